@@ -1,0 +1,5 @@
+import sys
+
+from granpiv.cli import main
+
+sys.exit(main())

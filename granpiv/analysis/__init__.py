@@ -1,0 +1,1 @@
+"""granpiv.analysis (see docs/architecture.md)."""

@@ -1,0 +1,27 @@
+"""Exceptions that granpiv raises for bad input.
+
+Every error a user can cause (a foreign or truncated file, a bad option, an
+empty folder, NaNs) is a :class:`GranpivError`.  The CLI prints its message as
+one line ``granpiv: error: ...`` and exits 1; anything else is a bug and shows
+a traceback only with ``--verbose``.
+"""
+
+
+class GranpivError(Exception):
+    """Base class of all user-facing errors."""
+
+
+class FormatError(GranpivError):
+    """A file is not of the format it claims, or is corrupt or truncated."""
+
+
+class UnsupportedFormatError(FormatError):
+    """No reader can open the path; the message names the readers tried and why."""
+
+
+class ConfigError(GranpivError):
+    """A configuration key or value is wrong (the message names the key)."""
+
+
+class InputError(GranpivError):
+    """An argument or array given to a function is unusable (shape, NaNs, range)."""

@@ -1,0 +1,1 @@
+"""granpiv.figures (see docs/architecture.md)."""

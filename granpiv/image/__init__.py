@@ -1,0 +1,1 @@
+"""granpiv.image (see docs/architecture.md)."""

@@ -1,0 +1,102 @@
+"""The frame-source interface every reader implements (DESIGN section 2)."""
+
+from __future__ import annotations
+
+import abc
+from typing import Any
+
+import numpy as np
+
+from granpiv.errors import InputError
+
+
+class FrameSource(abc.ABC):
+    """Random access to the frames of one video, without loading it whole.
+
+    Attributes every reader sets
+    ----------------------------
+    shape : tuple (h, w)
+        Frame size in pixels; row 0 is the top of the image.
+    dtype : numpy dtype
+        dtype of the arrays ``read`` returns.
+    bit_depth : int
+        Significant bits per pixel (e.g. 12 for 12-bit data in 16-bit words).
+    times : ndarray of shape (n,), float64, seconds
+        Time of each frame, from the camera's own timestamps where the file
+        has them, else ``index / fps``.
+    fps : float
+        Nominal frame rate (frames per second).
+    meta : dict
+        Format-specific metadata (camera, exposure, ...).
+    """
+
+    format_name: str = "frames"
+    shape: tuple[int, int]
+    dtype: np.dtype
+    bit_depth: int
+    times: np.ndarray
+    fps: float
+    meta: dict[str, Any]
+
+    @abc.abstractmethod
+    def __len__(self) -> int: ...
+
+    @abc.abstractmethod
+    def _read(self, i: int) -> np.ndarray:
+        """Frame ``i`` (already bounds-checked, 0 <= i < len)."""
+
+    def _index(self, i: int) -> int:
+        n = len(self)
+        if isinstance(i, bool) or not isinstance(i, int | np.integer):
+            raise TypeError(f"frame index must be an integer, got {type(i).__name__}")
+        j = int(i) + n if i < 0 else int(i)
+        if not 0 <= j < n:
+            raise IndexError(f"frame {i} out of range for a video of {n} frames")
+        return j
+
+    def read(self, i: int) -> np.ndarray:
+        """Frame ``i`` as a 2-D array of shape (h, w) (or (h, w, 3) for colour)."""
+        return self._read(self._index(i))
+
+    def read_range(self, a: int, b: int) -> np.ndarray:
+        """Frames ``a`` to ``b - 1`` stacked, shape (b - a, h, w)."""
+        n = len(self)
+        if not (0 <= a <= b <= n):
+            raise IndexError(f"range {a}:{b} out of bounds for a video of {n} frames")
+        out = np.empty((b - a, *self.shape), dtype=self.dtype)
+        for k, i in enumerate(range(a, b)):
+            out[k] = self._read(i)
+        return out
+
+    def __getitem__(self, i: int) -> np.ndarray:
+        return self.read(i)
+
+    def __iter__(self):
+        for i in range(len(self)):
+            yield self._read(i)
+
+    def close(self) -> None:
+        """Release file handles (readers that hold them override this)."""
+        return None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def __repr__(self) -> str:
+        h, w = self.shape
+        return f"<{type(self).__name__} {len(self)} frames {w}x{h} {self.bit_depth}-bit>"
+
+
+def check_frame_times(times: np.ndarray) -> np.ndarray:
+    """Validate frame times: finite and strictly increasing (seconds)."""
+    t = np.asarray(times, dtype=np.float64)
+    if t.ndim != 1:
+        raise InputError("frame times must be one-dimensional")
+    if not np.all(np.isfinite(t)):
+        raise InputError("frame times contain NaN or infinite values")
+    if t.size > 1 and np.any(np.diff(t) <= 0):
+        raise InputError("frame times are not strictly increasing")
+    return t

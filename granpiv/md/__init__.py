@@ -1,0 +1,1 @@
+"""granpiv.md (see docs/architecture.md)."""

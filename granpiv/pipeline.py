@@ -1,0 +1,1 @@
+"""Chains the stages for one video (filled in by the analyze work)."""

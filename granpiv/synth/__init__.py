@@ -1,0 +1,1 @@
+"""granpiv.synth (see docs/architecture.md)."""

@@ -1,0 +1,57 @@
+"""The CLI's contract: fast help, version, one-line errors, exit codes."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import time
+
+from click.testing import CliRunner
+
+from granpiv import __version__
+from granpiv.cli import COMMANDS, cli, main
+
+HELP_STARTUP_LIMIT_S = 1.0  # DESIGN: `granpiv --help` starts in well under a second
+
+
+def test_version_flag_prints_version():
+    result = CliRunner().invoke(cli, ["--version"])
+    assert result.exit_code == 0
+    assert __version__ in result.output
+
+
+def test_help_lists_every_command():
+    result = CliRunner().invoke(cli, ["--help"])
+    assert result.exit_code == 0
+    for name in COMMANDS:
+        assert name in result.output
+
+
+def test_every_registered_command_imports_and_has_help():
+    runner = CliRunner()
+    for name in COMMANDS:
+        result = runner.invoke(cli, [name, "--help"])
+        assert result.exit_code == 0, (name, result.output)
+        assert "Usage" in result.output
+
+
+def test_unknown_command_is_usage_error_exit_2(capsys):
+    assert main(["no-such-command"]) == 2
+
+
+def test_help_starts_fast_without_heavy_imports():
+    code = (
+        "import sys, time; t=time.perf_counter(); from granpiv.cli import main;"
+        "import contextlib, io\n"
+        "with contextlib.redirect_stdout(io.StringIO()):\n"
+        "    main(['--help'])\n"
+        "heavy=[m for m in ('numba','cv2','matplotlib','h5py','scipy') if m in sys.modules];"
+        "print(time.perf_counter()-t, ','.join(heavy))"
+    )
+    t0 = time.perf_counter()
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    wall = time.perf_counter() - t0
+    elapsed, heavy = out.stdout.split()[0], out.stdout.split()[1:]
+    assert heavy == [], f"--help imported heavy modules: {heavy}"
+    assert float(elapsed) < HELP_STARTUP_LIMIT_S
+    assert wall < 3 * HELP_STARTUP_LIMIT_S

@@ -1,0 +1,31 @@
+"""Project-level contracts: import layers, README's commands match CI."""
+
+from __future__ import annotations
+
+import re
+import shutil
+import subprocess
+
+import pytest
+from conftest import REPO
+
+
+def test_import_layers_contract_holds():
+    exe = shutil.which("lint-imports")
+    if exe is None:
+        pytest.skip("import-linter not installed (it is in the test extra)")
+    out = subprocess.run([exe], cwd=REPO, capture_output=True, text=True)
+    assert out.returncode == 0, out.stdout + out.stderr
+
+
+def test_readme_opens_with_the_two_commands_and_ci_runs_the_test_one():
+    text = (REPO / "README.md").read_text()
+    first_block = text.split("```")[1]  # the first fenced block holds the two commands
+    cmds = [ln for ln in first_block.splitlines() if re.match(r"^(pip|python|granpiv|bash) ", ln)]
+    assert len(cmds) == 2
+    assert "granpiv analyze sample_frames/" in cmds[0]
+    assert "[test]" in cmds[1] and "pytest" in cmds[1]
+    ci = (REPO / ".ci" / "run").read_text()
+    pattern = re.search(r'grep -m1 -E "(.+?)" README.md', ci).group(1)
+    matches = [ln for ln in text.splitlines() if re.search(pattern, ln)]
+    assert matches[0] == cmds[1], "CI must run exactly README's test command"
