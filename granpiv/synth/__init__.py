@@ -1,1 +1,24 @@
-"""granpiv.synth (see docs/architecture.md)."""
+"""granpiv.synth: renders MD trajectories into frames and ground truth (see docs/architecture.md).
+
+The public names are imported lazily so that ``import granpiv.synth`` stays light (numba, cv2 and
+h5py load only when a renderer or writer is used).
+"""
+
+_EXPORTS = {
+    "render_disks": "granpiv.synth.render",
+    "Renderer": "granpiv.synth.render",
+    "Realism": "granpiv.synth.realism",
+    "get_realism": "granpiv.synth.realism",
+    "PRESETS": "granpiv.synth.realism",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name):
+    mod = _EXPORTS.get(name)
+    if mod is None:
+        raise AttributeError(f"module 'granpiv.synth' has no attribute {name!r}")
+    import importlib
+
+    return getattr(importlib.import_module(mod), name)
