@@ -27,10 +27,17 @@ class FrameSource(abc.ABC):
     fps : float
         Nominal frame rate (frames per second).
     meta : dict
-        Format-specific metadata (camera, exposure, ...).
+        Format-specific metadata (camera, exposure, ...).  Keys every reader fills (None when
+        unknown): ``format``, ``camera``, ``exposure_s``, ``trigger_time``, ``description``.
+    packing : str or None
+        Pixel packing on disk ("P10", "P12L") or None.
+    first_image_number : int
+        Number of the first frame relative to the trigger (0 where the format has no trigger).
     """
 
     format_name: str = "frames"
+    packing: str | None = None
+    first_image_number: int = 0
     shape: tuple[int, int]
     dtype: np.dtype
     bit_depth: int
