@@ -1,5 +1,24 @@
 """Mass-weighted PIV on binarized frames (DESIGN section 4)."""
 
+from granpiv.piv.energy import field_energy, translational_energy, window_weights
 from granpiv.piv.field import VelocityField
+from granpiv.piv.grid import Grid, make_grid
+from granpiv.piv.passes import piv_pair
 
-__all__ = ["VelocityField"]
+__all__ = [
+    "Grid",
+    "VelocityField",
+    "field_energy",
+    "make_grid",
+    "piv_pair",
+    "translational_energy",
+    "window_weights",
+]
+
+
+def __getattr__(name):
+    if name in ("piv_video", "PIVRun", "PIV_SCHEMA"):
+        from granpiv.piv import video
+
+        return getattr(video, name)
+    raise AttributeError(name)

@@ -1,0 +1,199 @@
+"""Numba kernels of the PIV passes (private: call them through granpiv.piv.correlate / passes).
+
+Conventions inside this file: images are row-major, ``r`` = row (down), ``c`` = column (right);
+a displacement is ``(dr, dc)`` in px.  A window is given by its top-left corner ``(r0, c0)`` and
+its size ``win``.  Pixels outside the image are zero (correlation) or excluded (gradient fit):
+nothing wraps around.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True, nogil=True)
+def corr_planes(a, b, r0, c0, oar, oac, obr, obc, win, radius, out):
+    """Normalized direct cross-correlation planes.
+
+    For window k, the frame-a window has its top-left at ``(r0 - oar, c0 - oac)``, the frame-b
+    window at ``(r0 + obr + sr, c0 + obc + sc)`` for every search shift ``sr, sc`` in
+    ``[-radius, radius]``.  ``out[k, sr + radius, sc + radius] = sum(A B) / sqrt(sum A^2 sum B^2)``
+    (0 where either window is empty).
+    """
+    h, w = a.shape
+    n = r0.shape[0]
+    m = 2 * radius + 1
+    wa = np.zeros((win, win), np.float32)
+    for k in range(n):
+        ra = r0[k] - oar[k]
+        ca = c0[k] - oac[k]
+        saa = 0.0
+        for i in range(win):
+            y = ra + i
+            for j in range(win):
+                x = ca + j
+                v = 0.0
+                if 0 <= y < h and 0 <= x < w:
+                    v = a[y, x]
+                wa[i, j] = v
+                saa += v * v
+        for si in range(m):
+            for sj in range(m):
+                rb = r0[k] + obr[k] + si - radius
+                cb = c0[k] + obc[k] + sj - radius
+                jlo = max(0, -cb)
+                jhi = min(win, w - cb)
+                s = 0.0
+                sbb = 0.0
+                for i in range(win):
+                    y = rb + i
+                    if y < 0 or y >= h:
+                        continue
+                    for j in range(jlo, jhi):
+                        v = b[y, cb + j]
+                        s += wa[i, j] * v
+                        sbb += v * v
+                den = saa * sbb
+                out[k, si, sj] = s / math.sqrt(den) if den > 0.0 else 0.0
+    return out
+
+
+@njit(cache=True, nogil=True)
+def lk_refine(a, b, gra, gca, grb, gcb, r0, c0, win, dr, dc, n_iter, out):
+    """Symmetric gradient (Lucas-Kanade) refinement with integer window offsets.
+
+    Window k of frame a is taken at ``(r0, c0) - lo`` and of frame b at ``(r0, c0) + hi`` with
+    ``lo = floor(D / 2)``, ``hi = D - lo`` and ``D = round(d)`` the integer part of the current
+    estimate ``d = (dr[k], dc[k])``.  The residual ``e`` (|e| <= 1/2 at convergence) solves
+    ``G e = -sum g (B' - A')`` with ``g`` the mean gradient of both windows; pixels where either
+    sample is outside the image are left out.  ``out[k] = (dr, dc, lambda_min, n_used)``, where
+    ``lambda_min`` is the smaller eigenvalue of ``G`` per used pixel (NaN when singular).
+    """
+    h, w = a.shape
+    n = r0.shape[0]
+    for k in range(n):
+        er = dr[k]
+        ec = dc[k]
+        lam = np.nan
+        used = 0.0
+        for _ in range(n_iter):
+            ir = int(math.floor(er + 0.5))
+            ic = int(math.floor(ec + 0.5))
+            lr = ir // 2
+            lc = ic // 2
+            hr = ir - lr
+            hc = ic - lc
+            srr = 0.0
+            src = 0.0
+            scc = 0.0
+            srt = 0.0
+            sct = 0.0
+            cnt = 0
+            for i in range(win):
+                ya = r0[k] + i - lr
+                yb = r0[k] + i + hr
+                if ya < 0 or ya >= h or yb < 0 or yb >= h:
+                    continue
+                jlo = max(0, max(lc - c0[k], -hc - c0[k]))
+                jhi = min(win, min(w - c0[k] + lc, w - c0[k] - hc))
+                for j in range(jlo, jhi):
+                    xa = c0[k] + j - lc
+                    xb = c0[k] + j + hc
+                    gr = 0.5 * (gra[ya, xa] + grb[yb, xb])
+                    gc = 0.5 * (gca[ya, xa] + gcb[yb, xb])
+                    it = b[yb, xb] - a[ya, xa]
+                    srr += gr * gr
+                    src += gr * gc
+                    scc += gc * gc
+                    srt += gr * it
+                    sct += gc * it
+                cnt += max(jhi - jlo, 0)
+            det = srr * scc - src * src
+            used = cnt
+            if cnt == 0 or det <= 1e-12 * (srr + scc) ** 2 or srr + scc <= 0.0:
+                er = np.nan
+                ec = np.nan
+                lam = np.nan
+                break
+            e_r = -(scc * srt - src * sct) / det
+            e_c = -(-src * srt + srr * sct) / det
+            tr = 0.5 * (srr + scc)
+            lam = (tr - math.sqrt(max(tr * tr - det, 0.0))) / cnt
+            # a step larger than 2 px is not trusted: move at most 2 px and look again
+            e_r = min(max(e_r, -2.0), 2.0)
+            e_c = min(max(e_c, -2.0), 2.0)
+            er = ir + e_r
+            ec = ic + e_c
+            if abs(e_r) <= 0.5 and abs(e_c) <= 0.5:
+                break
+        out[k, 0] = er
+        out[k, 1] = ec
+        out[k, 2] = lam
+        out[k, 3] = used
+    return out
+
+
+@njit(cache=True, nogil=True)
+def peak_fit(planes, out):
+    """Integer peak, 3-point Gaussian sub-pixel offset and peak ratio of each plane.
+
+    ``out[k] = (dr, dc, peak, ratio)`` with ``dr, dc`` measured from the plane centre; the ratio is
+    the primary peak over the highest local maximum outside the primary's 3 x 3 neighbourhood
+    (inf when there is none).  Peaks on the plane border get no sub-pixel offset.
+    """
+    n, m, _ = planes.shape
+    c = m // 2
+    for k in range(n):
+        best = -1.0
+        bi = c
+        bj = c
+        for i in range(m):
+            for j in range(m):
+                if planes[k, i, j] > best:
+                    best = planes[k, i, j]
+                    bi = i
+                    bj = j
+        sec = 0.0
+        for i in range(m):
+            for j in range(m):
+                if abs(i - bi) <= 1 and abs(j - bj) <= 1:
+                    continue
+                v = planes[k, i, j]
+                ismax = True
+                for di in range(-1, 2):
+                    for dj in range(-1, 2):
+                        ii = i + di
+                        jj = j + dj
+                        if 0 <= ii < m and 0 <= jj < m and planes[k, ii, jj] > v:
+                            ismax = False
+                if ismax and v > sec:
+                    sec = v
+        fr = 0.0
+        fc = 0.0
+        if 0 < bi < m - 1 and best > 0.0:
+            fr = _gauss3(planes[k, bi - 1, bj], best, planes[k, bi + 1, bj])
+        if 0 < bj < m - 1 and best > 0.0:
+            fc = _gauss3(planes[k, bi, bj - 1], best, planes[k, bi, bj + 1])
+        out[k, 0] = bi - c + fr
+        out[k, 1] = bj - c + fc
+        out[k, 2] = best
+        out[k, 3] = best / sec if sec > 0.0 else np.inf
+    return out
+
+
+@njit(cache=True, nogil=True)
+def _gauss3(lo, mid, hi):
+    eps = 1e-6 * mid
+    lo = max(lo, eps)
+    hi = max(hi, eps)
+    ll = math.log(lo)
+    lm = math.log(mid)
+    lh = math.log(hi)
+    den = 2.0 * (ll - 2.0 * lm + lh)
+    if den >= 0.0:
+        return 0.0
+    f = (ll - lh) / den
+    return min(max(f, -0.5), 0.5)

@@ -1,0 +1,94 @@
+"""Outlier detection and replacement of PIV vectors."""
+
+from __future__ import annotations
+
+import numpy as np
+
+#: Westerweel & Scarano (2005) defaults: residual threshold and noise level (px)
+MEDIAN_THRESHOLD = 2.0
+MEDIAN_EPS = 0.1
+
+
+def _neighbours(f: np.ndarray, radius: int = 1) -> np.ndarray:
+    """(ny, nx, k) stack of the neighbours of each point (centre excluded), NaN outside."""
+    ny, nx = f.shape
+    p = np.pad(f, radius, constant_values=np.nan)
+    out = []
+    for di in range(-radius, radius + 1):
+        for dj in range(-radius, radius + 1):
+            if di == 0 and dj == 0:
+                continue
+            out.append(p[radius + di : radius + di + ny, radius + dj : radius + dj + nx])
+    return np.stack(out, axis=-1)
+
+
+def normalized_median_test(
+    u: np.ndarray,
+    v: np.ndarray,
+    *,
+    threshold: float = MEDIAN_THRESHOLD,
+    eps: float = MEDIAN_EPS,
+) -> np.ndarray:
+    """Normalized median test (Westerweel & Scarano 2005) on the 3 x 3 neighbourhood.
+
+    For each component, ``r = |f - median(nb)| / (median(|nb - median(nb)|) + eps)``; a vector is
+    an outlier when ``sqrt(r_u^2 + r_v^2) > threshold``.  NaN vectors and NaN neighbours are
+    ignored; a vector with fewer than 2 neighbours is kept.
+
+    Parameters
+    ----------
+    u, v : ndarray of shape (ny, nx), px
+    threshold : float
+    eps : float, px
+
+    Returns
+    -------
+    ndarray of shape (ny, nx), bool: True where the vector passes.
+    """
+    import warnings
+
+    res2 = np.zeros(u.shape)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN neighbourhoods
+        for f in (u, v):
+            nb = _neighbours(f)
+            med = np.nanmedian(nb, axis=-1)
+            fluct = np.nanmedian(np.abs(nb - med[..., None]), axis=-1)
+            r = np.abs(f - med) / (fluct + eps)
+            res2 += np.where(np.isfinite(r), r, 0.0) ** 2
+    count = np.sum(np.isfinite(_neighbours(u)), axis=-1)
+    ok = (np.sqrt(res2) <= threshold) | (count < 2)
+    return ok & np.isfinite(u) & np.isfinite(v)
+
+
+def replace_outliers(u: np.ndarray, v: np.ndarray, bad: np.ndarray, max_radius: int = 3):
+    """Replace ``bad`` vectors by the median of their good neighbours.
+
+    The neighbourhood grows from 3 x 3 up to ``(2 max_radius + 1)^2`` until it holds a good
+    vector; vectors with none stay NaN.
+
+    Returns
+    -------
+    (u, v) : ndarrays of shape (ny, nx), px (copies)
+    """
+    import warnings
+
+    u = u.copy()
+    v = v.copy()
+    todo = bad.copy()
+    gu = np.where(bad, np.nan, u)
+    gv = np.where(bad, np.nan, v)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        for rad in range(1, max_radius + 1):
+            if not todo.any():
+                break
+            mu = np.nanmedian(_neighbours(gu, rad), axis=-1)
+            mv = np.nanmedian(_neighbours(gv, rad), axis=-1)
+            fill = todo & np.isfinite(mu) & np.isfinite(mv)
+            u[fill] = mu[fill]
+            v[fill] = mv[fill]
+            todo &= ~fill
+    u[todo] = np.nan
+    v[todo] = np.nan
+    return u, v
