@@ -173,6 +173,8 @@ def describe(src: FrameSource, *, gap_factor: float = 1.5) -> dict[str, Any]:
         exposure_s=meta.get("exposure_s"),
         time_source=meta.get("time_source"),
     )
+    if meta.get("colour") is not None:
+        out["colour"] = meta["colour"]
     if meta.get("px_per_cm") is not None:
         out["px_per_cm"] = meta["px_per_cm"]
     return out
