@@ -1,0 +1,383 @@
+"""The two clusters in binary frames: segmentation, contact detection, geometry.
+
+Pixel conventions follow DESIGN section 2: arrays are row-major with row 0 at
+the top; physical positions use x to the right and y up from the bottom-left,
+with the pixel (r, c) of an H-row image centred at ``x = c + 0.5``,
+``y = H - r - 0.5``.
+
+How the clusters are found.  In the first frame, particles are blurred over a
+couple of particle diameters and thresholded on local area fraction: the two
+largest dense regions are the clusters (sparse gas is ignored).  Every
+particle blob (8-connected white component) takes the cluster of the dense
+region it lies in.  In the following frames each blob inherits the cluster of
+the previous frame's cluster pixels it overlaps once they are shifted by that
+cluster's last displacement; this needs a displacement per frame smaller than
+a particle, which is true for the paper's videos (about 4 px per frame for
+10-px particles).  The clusters *touch* in the first frame where one blob
+overlaps both clusters (particles of the two clusters merged into one blob) or
+the smallest distance between their white pixels is at most ``touch_px``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from granpiv.errors import InputError
+
+_EIGHT = np.ones((3, 3), dtype=bool)
+
+
+def particle_area_px(binary: np.ndarray) -> float:
+    """Median area of the white blobs of a binary frame (px), a particle's area.
+
+    Close-packed particles that touch merge into larger blobs; the median is
+    dominated by single particles as long as most are separate.
+    """
+    from scipy import ndimage
+
+    lab, n = ndimage.label(np.asarray(binary, dtype=bool), structure=_EIGHT)
+    if n == 0:
+        raise InputError("the frame has no white pixels: check the binarization")
+    areas = np.bincount(lab.ravel())[1:]
+    areas = areas[areas >= 4]  # single-pixel specks are noise, not particles
+    if areas.size == 0:
+        raise InputError("the frame has no particle-sized white blobs")
+    return float(np.median(areas))
+
+
+def _cluster_regions(
+    binary: np.ndarray, smooth_px: int, density_threshold: float, min_fraction: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Label image (0, 1, 2) of the two densest large regions, 1 = the left one."""
+    from scipy import ndimage
+
+    b = np.asarray(binary, dtype=np.float32)
+    dens = ndimage.uniform_filter(b, size=max(3, int(smooth_px)), mode="constant")
+    lab, n = ndimage.label(dens > density_threshold, structure=_EIGHT)
+    if n < 2:
+        raise InputError(
+            f"found {n} dense cluster region(s) in the first frame, expected two separate "
+            "clusters: start the analysis before the collision (--frames) or check "
+            "[contact] density_threshold"
+        )
+    mass = ndimage.sum_labels(b, lab, index=np.arange(1, n + 1))
+    order = np.argsort(mass)[::-1]
+    first, second = order[0] + 1, order[1] + 1
+    if mass[order[1]] < min_fraction * mass[order[0]]:
+        raise InputError(
+            "only one cluster found in the first frame (the second-largest dense region holds "
+            f"{mass[order[1]] / mass[order[0]]:.0%} of the largest's mass): start before the "
+            "collision (--frames)"
+        )
+    cols = np.arange(b.shape[1])
+    cx = [
+        float(ndimage.sum_labels(b * cols[None, :], lab, index=k) / mass[k - 1])
+        for k in (first, second)
+    ]
+    left, right = (first, second) if cx[0] <= cx[1] else (second, first)
+    out = np.zeros(b.shape, dtype=np.int8)
+    out[lab == left] = 1
+    out[lab == right] = 2
+    return out, np.array([mass[left - 1], mass[right - 1]])
+
+
+def _shift(mask: np.ndarray, dr: int, dc: int) -> np.ndarray:
+    """``mask`` moved by (dr, dc) pixels with zero fill (no wrap-around)."""
+    out = np.zeros_like(mask)
+    h, w = mask.shape
+    if abs(dr) >= h or abs(dc) >= w:
+        return out
+    src_r = slice(max(0, -dr), h - max(0, dr))
+    dst_r = slice(max(0, dr), h - max(0, -dr))
+    src_c = slice(max(0, -dc), w - max(0, dc))
+    dst_c = slice(max(0, dc), w - max(0, -dc))
+    out[dst_r, dst_c] = mask[src_r, src_c]
+    return out
+
+
+def _bbox(mask: np.ndarray) -> tuple[int, int, int, int] | None:
+    rows = np.flatnonzero(mask.any(axis=1))
+    if rows.size == 0:
+        return None
+    cols = np.flatnonzero(mask.any(axis=0))
+    return int(rows[0]), int(rows[-1]), int(cols[0]), int(cols[-1])
+
+
+def white_gap(a: np.ndarray, b: np.ndarray, *, max_px: float) -> tuple[float, tuple]:
+    """Smallest distance between the white pixels of two masks, minus one pixel.
+
+    Two pixels side by side give 0 (they touch); one black pixel between them
+    gives 1.  Distances above ``max_px`` are reported as a lower bound (the
+    boxes' separation), which is all contact detection needs.
+
+    Returns
+    -------
+    gap : float, px
+    where : tuple (row, col) or ()
+        The midpoint (image rows/columns, float) of the closest pair, when found.
+    """
+    from scipy import ndimage
+
+    ba, bb = _bbox(a), _bbox(b)
+    if ba is None or bb is None:
+        return float("inf"), ()
+    m = int(np.ceil(max_px)) + 2
+    r0 = max(ba[0], bb[0]) - m
+    r1 = min(ba[1], bb[1]) + m
+    c0 = max(ba[2], bb[2]) - m
+    c1 = min(ba[3], bb[3]) + m
+    dr = max(0, max(ba[0], bb[0]) - min(ba[1], bb[1]))
+    dc = max(0, max(ba[2], bb[2]) - min(ba[3], bb[3]))
+    box = float(np.hypot(dr, dc)) - 1.0
+    if r1 < r0 or c1 < c0 or box > max_px + 1:
+        return box, ()
+    h, w = a.shape
+    r0, c0 = max(r0, 0), max(c0, 0)
+    r1, c1 = min(r1, h - 1), min(c1, w - 1)
+    ca = a[r0 : r1 + 1, c0 : c1 + 1]
+    cb = b[r0 : r1 + 1, c0 : c1 + 1]
+    if not ca.any() or not cb.any():
+        return max(box, float(m)), ()
+    dist, ind = ndimage.distance_transform_edt(~ca, return_indices=True)
+    d = np.where(cb, dist, np.inf)
+    k = int(np.argmin(d))
+    rb, cbb = np.unravel_index(k, d.shape)
+    ra, caa = ind[0][rb, cbb], ind[1][rb, cbb]
+    mid = (r0 + (ra + rb) / 2.0, c0 + (caa + cbb) / 2.0)
+    return float(d.flat[k]) - 1.0, mid
+
+
+@dataclass
+class ContactStep:
+    """What :class:`ContactTracker` saw in one frame.
+
+    Attributes
+    ----------
+    gap_px : float
+        Smallest white-to-white gap between the clusters (px); 0 or less when touching.
+    touching : bool
+    where : tuple
+        (row, col) image position of the closest approach, if found.
+    """
+
+    gap_px: float
+    touching: bool
+    where: tuple
+
+
+class ContactTracker:
+    """Follows the two clusters from frame to frame until they touch.
+
+    Parameters
+    ----------
+    first : ndarray of shape (h, w), bool
+        The first binary frame; the clusters must be apart in it.
+    smooth_px : int
+        Blur width for finding the dense regions (0: two particle diameters).
+    density_threshold : float
+        Local area fraction above which a region is part of a cluster.
+    min_fraction : float
+        The smaller cluster must hold at least this share of the larger's mass.
+    touch_px : float
+        The clusters touch when their white pixels come this close (px of black between).
+    """
+
+    def __init__(
+        self,
+        first: np.ndarray,
+        *,
+        smooth_px: int = 0,
+        density_threshold: float = 0.3,
+        min_fraction: float = 0.2,
+        touch_px: float = 1.0,
+    ) -> None:
+        from scipy import ndimage
+
+        first = np.asarray(first, dtype=bool)
+        if first.ndim != 2:
+            raise InputError(f"a binary frame must be 2-D, got shape {first.shape}")
+        self.particle_area = particle_area_px(first)
+        self.particle_radius = float(np.sqrt(self.particle_area / np.pi))
+        if smooth_px <= 0:
+            smooth_px = int(round(4 * self.particle_radius)) | 1
+        regions, _ = _cluster_regions(first, smooth_px, density_threshold, min_fraction)
+        lab, n = ndimage.label(first, structure=_EIGHT)
+        cnt1 = np.bincount(lab[regions == 1], minlength=n + 1)
+        cnt2 = np.bincount(lab[regions == 2], minlength=n + 1)
+        self.touch_px = float(touch_px)
+        self._assign(lab, cnt1, cnt2)
+        self.displacement = [(0, 0), (0, 0)]
+        self.first_step = self._measure()
+
+    def _assign(self, lab: np.ndarray, cnt1: np.ndarray, cnt2: np.ndarray) -> bool:
+        comp = np.zeros(cnt1.size, dtype=np.int8)
+        comp[(cnt1 > cnt2) & (cnt1 > 0)] = 1
+        comp[(cnt2 >= cnt1) & (cnt2 > 0)] = 2
+        comp[0] = 0
+        # a blob overlapping both predicted clusters substantially: they merged
+        both = np.minimum(cnt1, cnt2) >= max(2.0, 0.05 * self.particle_area)
+        both[0] = False
+        pix = comp[lab]
+        self.masks = [pix == 1, pix == 2]
+        return bool(both.any())
+
+    def _measure(self, spanning: bool = False) -> ContactStep:
+        gap, where = white_gap(self.masks[0], self.masks[1], max_px=self.touch_px + 4)
+        touching = spanning or gap <= self.touch_px
+        return ContactStep(
+            gap_px=min(gap, 0.0) if spanning else gap, touching=touching, where=where
+        )
+
+    def centroids(self) -> list[tuple[float, float]]:
+        """(row, col) centroid of each cluster's white pixels, left cluster first."""
+        out = []
+        for m in self.masks:
+            r, c = np.nonzero(m)
+            out.append((float(r.mean()), float(c.mean())) if r.size else (np.nan, np.nan))
+        return out
+
+    def step(self, binary: np.ndarray) -> ContactStep:
+        """Advance to the next binary frame and report the gap."""
+        from scipy import ndimage
+
+        binary = np.asarray(binary, dtype=bool)
+        before = self.centroids()
+        pred = [_shift(m, *d) for m, d in zip(self.masks, self.displacement, strict=True)]
+        lab, n = ndimage.label(binary, structure=_EIGHT)
+        cnt1 = np.bincount(lab[pred[0]], minlength=n + 1)
+        cnt2 = np.bincount(lab[pred[1]], minlength=n + 1)
+        spanning = self._assign(lab, cnt1, cnt2)
+        after = self.centroids()
+        self.displacement = [
+            (int(round(a[0] - b[0])), int(round(a[1] - b[1])))
+            if np.isfinite(a[0]) and np.isfinite(b[0])
+            else (0, 0)
+            for a, b in zip(after, before, strict=True)
+        ]
+        return self._measure(spanning)
+
+
+@dataclass(frozen=True)
+class ClusterGeometry:
+    """Shape of one cluster in the last frame before contact.
+
+    Attributes
+    ----------
+    side : str
+        ``"left"`` or ``"right"``.
+    phi0 : float
+        Area fraction: white area over the area of the filled outline.
+    a_cm, b_cm : float, cm
+        Semi-axes along x (the direction of motion) and along y, from the second
+        moments of the filled outline (exact for an ellipse: ``a = 2 sqrt(var x)``).
+    x_cm, y_cm : float, cm
+        Centroid of the white pixels (y up from the bottom edge).
+    mass_px : float
+        White pixels.
+    outline_px : float
+        Area of the filled outline, px.
+    """
+
+    side: str
+    phi0: float
+    a_cm: float
+    b_cm: float
+    x_cm: float
+    y_cm: float
+    mass_px: float
+    outline_px: float
+
+
+def filled_outline(mask: np.ndarray, radius_px: float) -> np.ndarray:
+    """The cluster's filled outline: closing with a disk of ``radius_px``, holes filled."""
+    from scipy import ndimage
+
+    r = max(1, int(np.ceil(radius_px)))
+    yy, xx = np.mgrid[-r : r + 1, -r : r + 1]
+    disk = xx * xx + yy * yy <= r * r
+    bb = _bbox(mask)
+    if bb is None:
+        return np.zeros_like(mask, dtype=bool)
+    pad = r + 2
+    r0, c0 = max(bb[0] - pad, 0), max(bb[2] - pad, 0)
+    r1, c1 = min(bb[1] + pad + 1, mask.shape[0]), min(bb[3] + pad + 1, mask.shape[1])
+    crop = np.pad(mask[r0:r1, c0:c1], pad)
+    closed = ndimage.binary_closing(crop, structure=disk)
+    filled = ndimage.binary_fill_holes(closed)[pad:-pad, pad:-pad]
+    out = np.zeros(mask.shape, dtype=bool)
+    out[r0:r1, c0:c1] = filled
+    return out
+
+
+def cluster_geometry(
+    mask: np.ndarray, *, side: str, px_per_cm: float, fill_radius_px: float
+) -> tuple[ClusterGeometry, np.ndarray]:
+    """Area fraction, semi-axes and centroid of one cluster.
+
+    Parameters
+    ----------
+    mask : ndarray of shape (h, w), bool
+        The cluster's white pixels.
+    side : str
+        Label stored in the result.
+    px_per_cm : float
+    fill_radius_px : float
+        Closing radius that bridges the gaps between neighbouring particles
+        (about one particle radius).
+
+    Returns
+    -------
+    ClusterGeometry, and the outline mask of shape (h, w).
+    """
+    mask = np.asarray(mask, dtype=bool)
+    if not mask.any():
+        raise InputError(f"the {side} cluster has no white pixels")
+    outline = filled_outline(mask, fill_radius_px)
+    h = mask.shape[0]
+    r, c = np.nonzero(outline)
+    x = c + 0.5
+    y = h - r - 0.5
+    a_px = 2.0 * float(np.sqrt(x.var() + 1.0 / 12.0))
+    b_px = 2.0 * float(np.sqrt(y.var() + 1.0 / 12.0))
+    wr, wc = np.nonzero(mask)
+    geom = ClusterGeometry(
+        side=side,
+        phi0=float(mask.sum() / outline.sum()),
+        a_cm=a_px / px_per_cm,
+        b_cm=b_px / px_per_cm,
+        x_cm=float((wc + 0.5).mean()) / px_per_cm,
+        y_cm=float((h - wr - 0.5).mean()) / px_per_cm,
+        mass_px=float(mask.sum()),
+        outline_px=float(outline.sum()),
+    )
+    return geom, outline
+
+
+def window_cluster_labels(
+    outlines: list[np.ndarray], x_px: np.ndarray, y_px: np.ndarray, margin_px: float
+) -> np.ndarray:
+    """Which cluster (1 left, 2 right, 0 none) each PIV window centre belongs to.
+
+    Parameters
+    ----------
+    outlines : list of two bool arrays (h, w)
+        Filled outlines (left, right).
+    x_px, y_px : ndarray of shape (nx,), (ny,)
+        Window centres (y up from the bottom edge, DESIGN section 2).
+    margin_px : float
+        Grow each outline by this much first (about half a window), so windows
+        straddling the edge still count.
+    """
+    from scipy import ndimage
+
+    h, w = outlines[0].shape
+    cols = np.clip(np.floor(x_px).astype(int), 0, w - 1)
+    rows = np.clip(np.floor(h - y_px).astype(int), 0, h - 1)
+    out = np.zeros((y_px.size, x_px.size), dtype=np.int8)
+    for k, ol in enumerate(outlines, start=1):
+        grown = ndimage.distance_transform_edt(~ol) <= margin_px
+        sel = grown[np.ix_(rows, cols)]
+        out[sel & (out == 0)] = k
+    return out

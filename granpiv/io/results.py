@@ -1,0 +1,335 @@
+"""The HDF5 result file of one analysed video (DESIGN section 3).
+
+Writing is crash-safe: everything goes to ``<out>.partial`` first, pairs are
+appended (chunked, compressed) as they finish and the count of complete pairs
+is recorded after each append, so an interrupted run keeps what it did and
+``resume=True`` carries on from there.  Only :meth:`ResultWriter.finalize`
+moves the file into place (``os.replace``, atomic on one file system): an
+existing result is never damaged by a failed or interrupted run.
+
+Every dataset carries a ``units`` attribute ("1" for dimensionless).
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import os
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from granpiv._version import __version__
+from granpiv.errors import FormatError, InputError
+
+PAIR_CHUNK = 16  # pairs per HDF5 chunk along the time axis
+PIV_DATASETS = {
+    # name: (dtype, units)
+    "u": (np.float32, "cm/s"),
+    "v": (np.float32, "cm/s"),
+    "mass": (np.float32, "white px"),
+    "weight": (np.float32, "white px"),
+    "valid": (np.bool_, "1"),
+    "peak_ratio": (np.float32, "1"),
+}
+SERIES = {
+    "time": (np.float64, "s"),
+    "dt": (np.float64, "s"),
+    "E_T": (np.float64, "white px cm^2/s^2"),
+}
+
+
+def partial_path(out: str | Path) -> Path:
+    """Where the unfinished result of ``out`` is kept."""
+    out = Path(out)
+    return out.with_name(out.name + ".partial")
+
+
+def _h5py():
+    import h5py
+
+    return h5py
+
+
+def _attr(value: Any) -> Any:
+    if value is None:
+        return "none"
+    if isinstance(value, tuple | list):
+        return np.asarray(value, dtype=np.float64)
+    return value
+
+
+class ResultWriter:
+    """Writes one result file; see the module docstring for the guarantees.
+
+    Parameters
+    ----------
+    out : path
+        Final result path.
+    fingerprint : str
+        Identifies the run (input, options, config); a resumed run must match.
+    resume : bool
+        Continue an existing ``.partial`` with the same fingerprint.
+    root_attrs : mapping
+        Stored on ``/`` (granpiv_version and created are added).
+    """
+
+    def __init__(
+        self,
+        out: str | Path,
+        *,
+        fingerprint: str,
+        resume: bool = False,
+        root_attrs: Mapping[str, Any] | None = None,
+    ) -> None:
+        h5py = _h5py()
+        self.out = Path(out)
+        self.tmp = partial_path(self.out)
+        if not self.out.parent.is_dir():
+            raise InputError(f"output folder does not exist: {self.out.parent}")
+        self._file = None
+        if resume and self.tmp.exists():
+            try:
+                f = h5py.File(self.tmp, "r+")
+            except OSError as exc:
+                raise FormatError(f"cannot resume: {self.tmp} is unreadable ({exc})") from None
+            if f.attrs.get("fingerprint", "") != fingerprint:
+                f.close()
+                raise InputError(
+                    f"cannot resume: {self.tmp} was made from other input, options or config; "
+                    "run without --resume to start again"
+                )
+            self._file = f
+            done = int(f.attrs.get("pairs_done", 0))
+            if "piv" in f:
+                for name in list(PIV_DATASETS) + list(SERIES):
+                    if name in f["piv"]:
+                        f["piv"][name].resize(done, axis=0)
+            for grp in ("energy", "jamming", "decay", "distributions", "geometry", "montage"):
+                if grp in f:
+                    del f[grp]
+        else:
+            if self.tmp.exists():
+                self.tmp.unlink()
+            f = h5py.File(self.tmp, "w")
+            f.attrs["fingerprint"] = fingerprint
+            f.attrs["pairs_done"] = 0
+            f.attrs["granpiv_version"] = __version__
+            f.attrs["created"] = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
+            for k, v in (root_attrs or {}).items():
+                f.attrs[k] = _attr(v)
+            self._file = f
+
+    @property
+    def file(self):
+        return self._file
+
+    @property
+    def pairs_done(self) -> int:
+        """Number of complete pairs already stored."""
+        return int(self._file.attrs["pairs_done"])
+
+    def write_frames(self, time: np.ndarray, attrs: Mapping[str, Any]) -> None:
+        """``/frames``: the analysed frames' times and the video's attributes."""
+        f = self._file
+        if "frames" in f:
+            del f["frames"]
+        g = f.create_group("frames")
+        d = g.create_dataset("time", data=np.asarray(time, dtype=np.float64))
+        d.attrs["units"] = "s"
+        for k, v in attrs.items():
+            g.attrs[k] = _attr(v)
+
+    def init_piv(self, x_cm: np.ndarray, y_cm: np.ndarray) -> None:
+        """Create the appendable ``/piv`` datasets for a grid (no-op when resuming)."""
+        f = self._file
+        if "piv" in f:
+            g = f["piv"]
+            if g["x"].shape != (np.size(x_cm),) or g["y"].shape != (np.size(y_cm),):
+                raise InputError("cannot resume: the PIV grid differs from the stored one")
+            return
+        g = f.create_group("piv")
+        for name, arr in (("x", x_cm), ("y", y_cm)):
+            d = g.create_dataset(name, data=np.asarray(arr, dtype=np.float64))
+            d.attrs["units"] = "cm"
+        ny, nx = np.size(y_cm), np.size(x_cm)
+        for name, (dtype, units) in PIV_DATASETS.items():
+            d = g.create_dataset(
+                name,
+                shape=(0, ny, nx),
+                maxshape=(None, ny, nx),
+                dtype=dtype,
+                chunks=(PAIR_CHUNK, ny, nx),
+                compression="gzip",
+                compression_opts=1,
+                shuffle=True,
+            )
+            d.attrs["units"] = units
+        for name, (dtype, units) in SERIES.items():
+            d = g.create_dataset(name, shape=(0,), maxshape=(None,), dtype=dtype, chunks=(256,))
+            d.attrs["units"] = units
+        g["time"].attrs["note"] = "pair time: midpoint of its two frames' times"
+        g["E_T"].attrs["note"] = "sum over windows of 1/2 weight |v|^2"
+
+    def append_pairs(self, arrays: Mapping[str, np.ndarray]) -> None:
+        """Append a block of consecutive pairs and record them as complete.
+
+        ``arrays`` holds every name of ``PIV_DATASETS`` (shape (k, ny, nx)) and
+        ``SERIES`` (shape (k,)), in the stored units.
+        """
+        g = self._file["piv"]
+        k = None
+        for name in list(PIV_DATASETS) + list(SERIES):
+            a = np.asarray(arrays[name])
+            if k is None:
+                k = a.shape[0]
+            d = g[name]
+            n = d.shape[0]
+            d.resize(n + k, axis=0)
+            d[n : n + k] = a
+        self._file.attrs["pairs_done"] = self.pairs_done + int(k)
+        self._file.flush()
+
+    def write_group(
+        self,
+        name: str,
+        datasets: Mapping[str, tuple[np.ndarray, str]],
+        attrs: Mapping[str, Any] | None = None,
+    ) -> None:
+        """Write a finished group: ``datasets`` maps name -> (array, units)."""
+        f = self._file
+        if name in f:
+            del f[name]
+        g = f.create_group(name)
+        for key, (arr, units) in datasets.items():
+            arr = np.asarray(arr)
+            big = arr.ndim >= 2 and arr.size > 4096
+            d = g.create_dataset(
+                key, data=arr, compression="gzip" if big else None, chunks=True if big else None
+            )
+            d.attrs["units"] = units
+        for k, v in (attrs or {}).items():
+            g.attrs[k] = _attr(v)
+
+    def set_root_attrs(self, attrs: Mapping[str, Any]) -> None:
+        for k, v in attrs.items():
+            self._file.attrs[k] = _attr(v)
+
+    def finalize(self) -> Path:
+        """Mark complete, close and move into place; returns the final path."""
+        self._file.attrs["complete"] = True
+        self._file.close()
+        self._file = None
+        os.replace(self.tmp, self.out)
+        return self.out
+
+    def close(self) -> None:
+        """Close without finishing (the ``.partial`` stays for ``resume``)."""
+        if self._file is not None:
+            try:
+                self._file.flush()
+            finally:
+                self._file.close()
+                self._file = None
+
+
+def open_result(path: str | Path):
+    """Open a finished result file read-only (an ``h5py.File``).
+
+    Raises
+    ------
+    FormatError
+        Not an HDF5 file, not a granpiv result, or not complete.
+    """
+    h5py = _h5py()
+    p = Path(path)
+    if not p.exists():
+        raise InputError(f"result file not found: {p}")
+    try:
+        f = h5py.File(p, "r")
+    except OSError as exc:
+        raise FormatError(f"{p} is not an HDF5 file ({exc})") from None
+    if "granpiv_version" not in f.attrs or not f.attrs.get("complete", False):
+        f.close()
+        raise FormatError(f"{p} is not a complete granpiv result file")
+    return f
+
+
+def _f(x) -> float | None:
+    v = float(x)
+    return v if np.isfinite(v) else None
+
+
+def _pair(x) -> list:
+    return [_f(v) for v in np.asarray(x, dtype=np.float64).ravel()[:2]]
+
+
+def summary(f) -> dict:
+    """The summary of a result (open ``h5py.File``), JSON-safe (NaN becomes None).
+
+    Keys: ``t0, E0, E0_std, t0_energy, t_jam, sigma_exponent, sigma_exponent_ci,
+    preferred_density_exponent, prediction_rms_log, gamma, gamma_ci,
+    gamma_fit_range, phi0, a_cm, b_cm, v0_cm_s, front_speed_cm_s, n_pairs,
+    tails`` (per distribution time: ``time, exp_slope_vx, exp_slope_vy,
+    kurtosis_vx, kurtosis_vy``) and ``notes``.  Times in s (t0 on the video's
+    clock, t0_energy and t_jam from t0), speeds in cm/s, lengths in cm.
+    """
+    import json
+
+    en, jm, dc, di = f["energy"].attrs, f["jamming"].attrs, f["decay"].attrs, f["distributions"]
+    exps = np.asarray(jm["density_exponents"]).ravel()
+    rms = np.asarray(jm["prediction_rms_log"]).ravel()
+    tails = []
+    for i, t in enumerate(di["times"][:]):
+        tails.append(
+            {
+                "time": _f(t),
+                "exp_slope_vx": _f(di["exp_slope_vx"][i]),
+                "exp_slope_vy": _f(di["exp_slope_vy"][i]),
+                "kurtosis_vx": _f(di["kurtosis_vx"][i]),
+                "kurtosis_vy": _f(di["kurtosis_vy"][i]),
+            }
+        )
+    return {
+        "t0": _f(en["t0"]),
+        "E0": _f(en["E0"]),
+        "E0_std": _f(en["E0_std"]),
+        "t0_energy": _f(en["t0_energy"]),
+        "t_jam": _f(jm["t_jam"]),
+        "sigma_exponent": _f(jm["exponent"]),
+        "sigma_exponent_ci": _pair(jm["exponent_ci"]),
+        "preferred_density_exponent": _f(jm["preferred_density_exponent"]),
+        "prediction_rms_log": {f"{p:g}": _f(r) for p, r in zip(exps, rms, strict=False)},
+        "gamma": _f(dc["gamma"]),
+        "gamma_ci": _pair(dc["gamma_ci"]),
+        "gamma_fit_range": _pair(dc["fit_range"]),
+        "phi0": _f(jm["phi0"]),
+        "a_cm": _f(jm["a"]),
+        "b_cm": _f(jm["b"]),
+        "v0_cm_s": _f(jm["v0"]),
+        "front_speed_cm_s": [_f(jm["front_speed_left"]), _f(jm["front_speed_right"])],
+        "n_pairs": int(f["piv"]["time"].shape[0]),
+        "tails": tails,
+        "notes": json.loads(f.attrs.get("notes", "[]")),
+    }
+
+
+def read_plot_data(f) -> dict:
+    """Everything the analysis plots need from a result (small arrays only).
+
+    The montage's velocity fields are read for its few pairs only, so memory
+    stays small for long videos.
+    """
+    d: dict[str, Any] = {"summary": summary(f)}
+    for grp in ("energy", "jamming", "distributions", "montage", "geometry"):
+        g = f[grp]
+        d[grp] = {k: g[k][()] for k in g}
+        d[grp]["attrs"] = {k: g.attrs[k] for k in g.attrs}
+    d["decay"] = {"attrs": {k: f["decay"].attrs[k] for k in f["decay"].attrs}}
+    p = f["piv"]
+    idx = np.asarray(d["montage"]["pair_index"], dtype=int)
+    d["montage"]["u"] = np.stack([p["u"][k] for k in idx]) if idx.size else np.zeros((0,))
+    d["montage"]["v"] = np.stack([p["v"][k] for k in idx]) if idx.size else np.zeros((0,))
+    d["piv"] = {"x": p["x"][:], "y": p["y"][:]}
+    return d
