@@ -332,4 +332,5 @@ def read_plot_data(f) -> dict:
     d["montage"]["u"] = np.stack([p["u"][k] for k in idx]) if idx.size else np.zeros((0,))
     d["montage"]["v"] = np.stack([p["v"][k] for k in idx]) if idx.size else np.zeros((0,))
     d["piv"] = {"x": p["x"][:], "y": p["y"][:]}
+    d["px_per_cm"] = float(f.attrs["px_per_cm"])
     return d
