@@ -10,6 +10,12 @@ _EXPORTS = {
     "Realism": "granpiv.synth.realism",
     "get_realism": "granpiv.synth.realism",
     "PRESETS": "granpiv.synth.realism",
+    "Camera": "granpiv.synth.camera",
+    "MDScale": "granpiv.synth.camera",
+    "FrameTruth": "granpiv.synth.truth",
+    "frame_truth": "granpiv.synth.truth",
+    "make_video": "granpiv.synth.video",
+    "VideoResult": "granpiv.synth.video",
 }
 
 __all__ = sorted(_EXPORTS)

@@ -124,13 +124,13 @@ IDEAL = Realism()
 #: on black, 8-bit) while a standard binarization (background subtraction + Otsu) still recovers
 #: the white mass within a few per cent.
 PAPER = Realism(
-    brightness=0.72,
+    brightness=0.8,
     brightness_spread=0.12,
     transparent_fraction=0.15,
     opacity_min=0.6,
     opacity_max=0.85,
     texture=0.12,
-    limb=0.1,
+    limb=0.05,
     outline=0.025,
     blur=0.6,
     noise=0.015,

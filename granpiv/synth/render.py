@@ -19,6 +19,7 @@ MAX_SIDE = 16384
 MAX_PIXELS = 2**27
 _STATIC_STREAM = 1
 _NOISE_STREAM = 2
+_BACKGROUND_STREAM = 3
 _N_OUTLINE_MODES = 3  # modes 2, 3, 4
 _N_TEXTURE_MODES = 3  # modes 1, 2, 3
 
@@ -115,7 +116,9 @@ class Renderer:
         amp = math.sqrt(2.0 / _N_TEXTURE_MODES)
         self.texture_amp = rz.texture * amp * rng.standard_normal((n, _N_TEXTURE_MODES))
         self.texture_phase = rng.uniform(0, 2 * np.pi, (n, _N_TEXTURE_MODES))
-        self.background = self._background(rng)
+        # the plate does not depend on the particles: its own stream, so an empty-plate frame
+        # rendered with the same seed shows the same background and specks
+        self.background = self._background(np.random.default_rng([self.seed, _BACKGROUND_STREAM]))
 
     def _background(self, rng) -> np.ndarray | None:
         rz = self.realism
