@@ -56,11 +56,21 @@ def _list_files(path) -> tuple[list[Path], Path]:
             if not files:
                 raise FormatError(f"{pattern}: no files match this pattern")
             folder = files[0].parent
-    bad = [f for f in files if f.suffix.lower() not in IMAGE_SUFFIXES]
-    if bad:
-        raise FormatError(f"{bad[0]}: not an image file (PNG, TIFF, BMP, JPEG)")
+            files = [q for q in files if q.suffix.lower() in IMAGE_SUFFIXES]
+            if not files:
+                raise FormatError(f"{pattern}: no images (PNG, TIFF, BMP, JPEG) match")
     files.sort(key=lambda q: natural_key(q.name))
     return files, folder
+
+
+def _is_tiff(f: Path) -> bool:
+    if f.suffix.lower() in TIFF_SUFFIXES:
+        return True
+    try:
+        with open(f, "rb") as fh:
+            return fh.read(4) in (b"II*\0", b"MM\0*")
+    except OSError:
+        return False
 
 
 def _to_gray(img: np.ndarray, cv2) -> np.ndarray:
@@ -113,9 +123,10 @@ class ImageSequence(FrameSource):
 
         # frame -> (file, page); TIFFs may hold several pages
         counts = []
-        for f in files:
+        self._tiff = [_is_tiff(f) for f in files]
+        for f, tiff in zip(files, self._tiff, strict=True):
             n = 1
-            if f.suffix.lower() in TIFF_SUFFIXES:
+            if tiff:
                 try:
                     n = int(cv2.imcount(str(f)))
                 except cv2.error:
@@ -165,10 +176,11 @@ class ImageSequence(FrameSource):
 
     def _load(self, i: int, check: bool = True) -> np.ndarray:
         cv2 = self._cv2
-        f = self.files[int(self._file_of[i])]
+        k = int(self._file_of[i])
+        f = self.files[k]
         page = int(self._page_of[i])
         try:
-            if f.suffix.lower() in TIFF_SUFFIXES:
+            if self._tiff[k]:
                 ok, mats = cv2.imreadmulti(str(f), page, 1, flags=cv2.IMREAD_UNCHANGED)
                 img = mats[0] if ok and len(mats) else None
             else:
