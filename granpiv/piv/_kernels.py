@@ -14,54 +14,46 @@ import numpy as np
 from numba import njit
 
 
-@njit(cache=True, nogil=True)
-def corr_planes(a, b, r0, c0, oar, oac, obr, obc, win, radius, out):
-    """Normalized direct cross-correlation planes.
+@njit(cache=True, nogil=True, fastmath=True)
+def corr_planes(a, b, r0, c0, oar, oac, obr, obc, win, radius, pad, out):
+    """Normalized direct cross-correlation planes on zero-padded frames.
 
-    For window k, the frame-a window has its top-left at ``(r0 - oar, c0 - oac)``, the frame-b
-    window at ``(r0 + obr + sr, c0 + obc + sc)`` for every search shift ``sr, sc`` in
-    ``[-radius, radius]``.  ``out[k, sr + radius, sc + radius] = sum(A B) / sqrt(sum A^2 sum B^2)``
-    (0 where either window is empty).
+    ``a`` and ``b`` are the frames padded with ``pad`` zeros on every side (``pad`` large enough
+    for every window and shift).  For window k, the frame-a window has its top-left at
+    ``(r0 - oar, c0 - oac)``, the frame-b window at ``(r0 + obr + sr, c0 + obc + sc)`` (unpadded
+    coordinates) for every search shift ``sr, sc`` in ``[-radius, radius]``;
+    ``out[k, sr + radius, sc + radius] = sum(A B) / sqrt(sum A^2 sum B^2)`` (0 where either
+    window is empty).
     """
-    h, w = a.shape
     n = r0.shape[0]
     m = 2 * radius + 1
     wa = np.zeros((win, win), np.float32)
     for k in range(n):
-        ra = r0[k] - oar[k]
-        ca = c0[k] - oac[k]
-        saa = 0.0
+        ra = r0[k] - oar[k] + pad
+        ca = c0[k] - oac[k] + pad
+        saa = np.float32(0.0)
         for i in range(win):
-            y = ra + i
             for j in range(win):
-                x = ca + j
-                v = 0.0
-                if 0 <= y < h and 0 <= x < w:
-                    v = a[y, x]
+                v = a[ra + i, ca + j]
                 wa[i, j] = v
                 saa += v * v
         for si in range(m):
             for sj in range(m):
-                rb = r0[k] + obr[k] + si - radius
-                cb = c0[k] + obc[k] + sj - radius
-                jlo = max(0, -cb)
-                jhi = min(win, w - cb)
-                s = 0.0
-                sbb = 0.0
+                rb = r0[k] + obr[k] + si - radius + pad
+                cb = c0[k] + obc[k] + sj - radius + pad
+                s = np.float32(0.0)
+                sbb = np.float32(0.0)
                 for i in range(win):
-                    y = rb + i
-                    if y < 0 or y >= h:
-                        continue
-                    for j in range(jlo, jhi):
-                        v = b[y, cb + j]
+                    for j in range(win):
+                        v = b[rb + i, cb + j]
                         s += wa[i, j] * v
                         sbb += v * v
-                den = saa * sbb
-                out[k, si, sj] = s / math.sqrt(den) if den > 0.0 else 0.0
+                den = np.float64(saa) * np.float64(sbb)
+                out[k, si, sj] = s / math.sqrt(den) if den > 1e-20 else 0.0
     return out
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, fastmath=True)
 def lk_refine(a, b, gra, gca, grb, gcb, r0, c0, win, dr, dc, n_iter, out):
     """Symmetric gradient (Lucas-Kanade) refinement with integer window offsets.
 
@@ -99,17 +91,27 @@ def lk_refine(a, b, gra, gca, grb, gcb, r0, c0, win, dr, dc, n_iter, out):
                     continue
                 jlo = max(0, max(lc - c0[k], -hc - c0[k]))
                 jhi = min(win, min(w - c0[k] + lc, w - c0[k] - hc))
+                prr = np.float32(0.0)
+                prc = np.float32(0.0)
+                pcc = np.float32(0.0)
+                prt = np.float32(0.0)
+                pct = np.float32(0.0)
+                xa0 = c0[k] - lc
+                xb0 = c0[k] + hc
                 for j in range(jlo, jhi):
-                    xa = c0[k] + j - lc
-                    xb = c0[k] + j + hc
-                    gr = 0.5 * (gra[ya, xa] + grb[yb, xb])
-                    gc = 0.5 * (gca[ya, xa] + gcb[yb, xb])
-                    it = b[yb, xb] - a[ya, xa]
-                    srr += gr * gr
-                    src += gr * gc
-                    scc += gc * gc
-                    srt += gr * it
-                    sct += gc * it
+                    gr = np.float32(0.5) * (gra[ya, xa0 + j] + grb[yb, xb0 + j])
+                    gc = np.float32(0.5) * (gca[ya, xa0 + j] + gcb[yb, xb0 + j])
+                    it = b[yb, xb0 + j] - a[ya, xa0 + j]
+                    prr += gr * gr
+                    prc += gr * gc
+                    pcc += gc * gc
+                    prt += gr * it
+                    pct += gc * it
+                srr += prr
+                src += prc
+                scc += pcc
+                srt += prt
+                sct += pct
                 cnt += max(jhi - jlo, 0)
             det = srr * scc - src * src
             used = cnt
@@ -197,3 +199,97 @@ def _gauss3(lo, mid, hi):
         return 0.0
     f = (ll - lh) / den
     return min(max(f, -0.5), 0.5)
+
+
+@njit(cache=True, nogil=True)
+def _median(buf, n):
+    # insertion sort of the first n values (n <= 48)
+    for i in range(1, n):
+        v = buf[i]
+        j = i - 1
+        while j >= 0 and buf[j] > v:
+            buf[j + 1] = buf[j]
+            j -= 1
+        buf[j + 1] = v
+    if n % 2 == 1:
+        return buf[n // 2]
+    return 0.5 * (buf[n // 2 - 1] + buf[n // 2])
+
+
+@njit(cache=True, nogil=True)
+def median_test(u, v, threshold, eps, out):
+    """Normalized median test on the 3 x 3 neighbourhood (see granpiv.piv.validate)."""
+    ny, nx = u.shape
+    bu = np.empty(8)
+    bv = np.empty(8)
+    res = np.empty(8)
+    for i in range(ny):
+        for j in range(nx):
+            if not (np.isfinite(u[i, j]) and np.isfinite(v[i, j])):
+                out[i, j] = False
+                continue
+            n = 0
+            for di in range(-1, 2):
+                for dj in range(-1, 2):
+                    if di == 0 and dj == 0:
+                        continue
+                    ii = i + di
+                    jj = j + dj
+                    if 0 <= ii < ny and 0 <= jj < nx:
+                        a = u[ii, jj]
+                        b = v[ii, jj]
+                        if np.isfinite(a) and np.isfinite(b):
+                            bu[n] = a
+                            bv[n] = b
+                            n += 1
+            if n < 2:
+                out[i, j] = True
+                continue
+            r2 = 0.0
+            for comp in range(2):
+                buf = bu if comp == 0 else bv
+                f = u[i, j] if comp == 0 else v[i, j]
+                for q in range(n):
+                    res[q] = buf[q]
+                med = _median(res, n)
+                for q in range(n):
+                    res[q] = abs(buf[q] - med)
+                fl = _median(res, n)
+                r = abs(f - med) / (fl + eps)
+                r2 += r * r
+            out[i, j] = math.sqrt(r2) <= threshold
+    return out
+
+
+@njit(cache=True, nogil=True)
+def replace_median(u, v, bad, max_radius, ou, ov):
+    """Bad vectors -> median of the good finite neighbours in a growing square (NaN if none)."""
+    ny, nx = u.shape
+    m = (2 * max_radius + 1) ** 2
+    bu = np.empty(m)
+    bv = np.empty(m)
+    for i in range(ny):
+        for j in range(nx):
+            ou[i, j] = u[i, j]
+            ov[i, j] = v[i, j]
+            if not bad[i, j]:
+                continue
+            ou[i, j] = np.nan
+            ov[i, j] = np.nan
+            for rad in range(1, max_radius + 1):
+                n = 0
+                for ii in range(max(0, i - rad), min(ny, i + rad + 1)):
+                    for jj in range(max(0, j - rad), min(nx, j + rad + 1)):
+                        if bad[ii, jj]:
+                            continue
+                        a = u[ii, jj]
+                        b = v[ii, jj]
+                        if np.isfinite(a) and np.isfinite(b):
+                            bu[n] = a
+                            bv[n] = b
+                            n += 1
+                if n > 0:
+                    ou[i, j] = _median(bu, n)
+                    ov[i, j] = _median(bv, n)
+                    break
+    return ou, ov

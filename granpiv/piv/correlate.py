@@ -115,9 +115,23 @@ def correlation_planes(
 
     m = 2 * radius + 1
     out = np.empty((n, m, m), np.float32)
+    if n == 0:
+        return out
+    h, w = a.shape
+    ra, ca = r0 - oa[:, 0], c0 - oa[:, 1]
+    rb, cb = r0 + ob[:, 0], c0 + ob[:, 1]
+    lo = min(int(ra.min()), int(ca.min()), int(rb.min()) - radius, int(cb.min()) - radius)
+    hi = max(
+        int(ra.max()) - h, int(ca.max()) - w, int(rb.max()) + radius - h, int(cb.max()) + radius - w
+    )
+    pad = max(0, -lo, hi + window)
+    if pad > 4 * max(h, w):
+        raise InputError("window offsets reach far outside the image")
+    ap = np.pad(a, pad) if pad else a
+    bp = np.pad(b, pad) if pad else b
     _kernels.corr_planes(
-        a,
-        b,
+        ap,
+        bp,
         r0,
         c0,
         np.ascontiguousarray(oa[:, 0]),
@@ -126,6 +140,7 @@ def correlation_planes(
         np.ascontiguousarray(ob[:, 1]),
         int(window),
         int(radius),
+        pad,
         out,
     )
     return out

@@ -23,6 +23,7 @@ Where the sub-pixel estimate comes from (DESIGN section 4 asks to decide it deli
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -57,43 +58,198 @@ def soft_image(frame: np.ndarray, level: float, background=None) -> np.ndarray:
     return out
 
 
+def _integral(img: np.ndarray) -> np.ndarray:
+    import cv2
+
+    src = img.view(np.uint8) if img.dtype == bool else img
+    if src.dtype == np.uint8:
+        return cv2.integral(src, sdepth=cv2.CV_32S)
+    return cv2.integral(np.ascontiguousarray(src, np.float64), sdepth=cv2.CV_64F)
+
+
 def _window_sums(img: np.ndarray, grid: Grid) -> np.ndarray:
-    cs = np.zeros((img.shape[0] + 1, img.shape[1] + 1), np.float64)
-    np.cumsum(np.cumsum(img, axis=0, dtype=np.float64), axis=1, out=cs[1:, 1:])
+    """Sum of ``img`` over every window of the grid, shape (ny, nx), float64."""
+    cs = _integral(img)
     r = grid.r0[:, None]
     c = grid.c0[None, :]
     w = grid.window
-    return cs[r + w, c + w] - cs[r, c + w] - cs[r + w, c] + cs[r, c]
+    return (cs[r + w, c + w] - cs[r, c + w] - cs[r + w, c] + cs[r, c]).astype(np.float64)
+
+
+#: fourth-order central difference: the 3-point one underestimates the slope of a blurred
+#: edge by ~5 %, which would inflate every sub-pixel residual by as much
+_DERIV = np.array([[1.0, -8.0, 0.0, 8.0, -1.0]], np.float32) / 12.0
 
 
 def _gradients(img: np.ndarray):
-    gr = np.zeros_like(img)
-    gc = np.zeros_like(img)
-    gr[1:-1] = 0.5 * (img[2:] - img[:-2])
-    gc[:, 1:-1] = 0.5 * (img[:, 2:] - img[:, :-2])
+    """Derivatives along rows and columns (4th-order central differences), float32."""
+    import cv2
+
+    gc = cv2.filter2D(img, cv2.CV_32F, _DERIV, borderType=cv2.BORDER_REPLICATE)
+    gr = cv2.filter2D(img, cv2.CV_32F, _DERIV.T, borderType=cv2.BORDER_REPLICATE)
     return gr, gc
 
 
-def _coarse(sa, sb, grid: Grid, factor: int, max_disp: float, engine: str):
-    """Predictor on every other grid point: (dr, dc) in full-res px, and peak ratios."""
+@dataclass(frozen=True)
+class PIVSettings:
+    """Options of :func:`piv_pair` (documented there), checked once."""
+
+    window: int = 32
+    step: int = 16
+    max_displacement: float = 10.0
+    engine: str = "direct"
+    downsample: int = 4
+    blur: float = 1.0
+    n_iter: int = 6
+    median_threshold: float = MEDIAN_THRESHOLD
+    median_eps: float = MEDIAN_EPS
+    min_peak_ratio: float = 1.0
+
+    def __post_init__(self) -> None:
+        _check_int("window", self.window, 4)
+        _check_int("step", self.step, 1)
+        _check_int("downsample", self.downsample, 1)
+        _check_int("n_iter", self.n_iter, 1)
+        if self.engine not in ENGINES:
+            raise InputError(f"unknown correlation engine {self.engine!r}; choose one of {ENGINES}")
+        _check_float("max_displacement", self.max_displacement, 0.0, 256.0, open_lo=True)
+        _check_float("blur", self.blur, 0.0, 10.0)
+        _check_float("median_threshold", self.median_threshold, 0.0, 1e6, open_lo=True)
+        _check_float("median_eps", self.median_eps, 0.0, 1e6)
+        _check_float("min_peak_ratio", self.min_peak_ratio, 0.0, 1e6)
+
+
+@dataclass
+class PreparedFrame:
+    """One frame made ready for PIV (reused by both pairs a frame belongs to in a video).
+
+    Attributes
+    ----------
+    binary : ndarray of shape (h, w), bool
+        Particles True (mass).
+    soft : ndarray of shape (h, w), float32
+        Background 0, binarization level 1/2, bright particles 1 (see :func:`soft_image`).
+    coarse : ndarray of shape (h // f, w // f), float32
+        ``soft`` reduced ``downsample`` times by area averaging.
+    smooth, grad_r, grad_c : ndarray of shape (h, w), float32
+        ``soft`` blurred, and its central differences along rows and columns.
+    """
+
+    binary: np.ndarray
+    soft: np.ndarray
+    coarse: np.ndarray
+    smooth: np.ndarray
+    grad_r: np.ndarray
+    grad_c: np.ndarray
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.soft.shape
+
+
+def _check_float(name, value, lo, hi, open_lo=False):
+    ok = isinstance(value, int | float | np.floating | np.integer) and not isinstance(value, bool)
+    ok = ok and np.isfinite(value) and (value > lo if open_lo else value >= lo) and value <= hi
+    if not ok:
+        bracket = "(" if open_lo else "["
+        raise InputError(f"{name} must be a number in {bracket}{lo:g}, {hi:g}], got {value!r}")
+
+
+def _check_int(name: str, value: Any, lo: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < lo:
+        raise InputError(f"{name} must be a whole number >= {lo}, got {value!r}")
+    return int(value)
+
+
+def frame_level(frame, binarize_options: dict | None = None) -> float | None:
+    """The global binarization level of a grey frame (None for boolean frames or the
+    ``adaptive`` method, which has no single level)."""
+    from granpiv.image import threshold_level
+
+    arr = np.asarray(frame)
+    opts = dict(binarize_options or {})
+    method = opts.get("method", "otsu")
+    if arr.dtype == bool or method == "adaptive":
+        return None
+    return float(
+        threshold_level(
+            arr, method, threshold=opts.get("threshold"), background=opts.get("background")
+        )
+    )
+
+
+def prepare_frame(
+    frame,
+    settings: PIVSettings | None = None,
+    binarize_options: dict | None = None,
+    level: float | None = None,
+    need_binary: bool = True,
+) -> PreparedFrame:
+    """Binary, soft, coarse and smoothed images of one frame, as used by :func:`piv_pair`.
+
+    A boolean frame is its own soft image.  A grey frame is binarized with
+    :func:`granpiv.image.binarize` (``binarize_options`` passed on) at ``level`` (default: the
+    method's level for this frame, :func:`frame_level`) and mapped by :func:`soft_image`
+    around that level.  ``need_binary=False`` skips the binary clean-up (frame b of a pair).
+    """
     import cv2
 
-    h, w = sa.shape
-    hc, wc = h // factor, w // factor
-    if factor > 1:
-        ca = cv2.resize(sa[: hc * factor, : wc * factor], (wc, hc), interpolation=cv2.INTER_AREA)
-        cb = cv2.resize(sb[: hc * factor, : wc * factor], (wc, hc), interpolation=cv2.INTER_AREA)
+    from granpiv.image import binarize, roi_mask
+
+    st = settings or PIVSettings()
+    arr = np.asarray(frame)
+    if arr.ndim != 2:
+        raise InputError(f"frames must be 2-D grey or boolean images, got shape {arr.shape}")
+    opts = dict(binarize_options or {})
+    roi = opts.get("roi")
+    if arr.dtype == bool:
+        binary = arr & roi_mask(roi, arr.shape) if roi is not None else arr
+        soft = binary.astype(np.float32)
+    elif opts.get("method", "otsu") == "adaptive":
+        binary = binarize(arr, **opts)
+        soft = binary.astype(np.float32)
     else:
-        ca, cb = sa, sb
+        if level is None:
+            level = frame_level(arr, opts)
+        bg = opts.get("background")
+        soft = soft_image(arr, level, bg)
+        if roi is not None:
+            soft *= roi_mask(roi, arr.shape)
+        if need_binary:
+            raw = soft > 0.5
+            clean = {k: opts[k] for k in ("opening_radius", "fill_holes", "min_area") if k in opts}
+            binary = binarize(raw, **clean)
+        else:
+            binary = np.zeros(arr.shape, bool)
+    f = st.downsample
+    h, w = soft.shape
+    hc, wc = h // f, w // f
+    if f > 1 and hc > 0 and wc > 0:
+        coarse = cv2.resize(soft[: hc * f, : wc * f], (wc, hc), interpolation=cv2.INTER_AREA)
+    else:
+        coarse = soft
+    if st.blur > 0:
+        k = 2 * int(math.ceil(3 * st.blur)) + 1
+        smooth = cv2.GaussianBlur(soft, (k, k), st.blur, borderType=cv2.BORDER_CONSTANT)
+    else:
+        smooth = soft
+    gr, gc = _gradients(smooth)
+    return PreparedFrame(binary, soft, coarse, smooth, gr, gc)
+
+
+def _coarse(pa: PreparedFrame, pb: PreparedFrame, grid: Grid, st: PIVSettings):
+    """Predictor on every other grid point: (dr, dc) in full-res px, and peak ratios."""
+    factor = st.downsample
+    ca, cb = pa.coarse, pb.coarse
     cwin = max(8, int(round(2 * grid.window / factor)))
-    radius = int(math.ceil(max_disp / factor)) + 1
+    radius = int(math.ceil(st.max_displacement / factor))
     rows = grid.r0[::2] + grid.window / 2.0
     cols = grid.c0[::2] + grid.window / 2.0
     rr = np.round(rows / factor - cwin / 2.0).astype(np.int64)
     cc = np.round(cols / factor - cwin / 2.0).astype(np.int64)
     r0 = np.repeat(rr, len(cc))
     c0 = np.tile(cc, len(rr))
-    planes = correlation_planes(ca, cb, r0, c0, cwin, radius, engine=engine)
+    planes = correlation_planes(ca, cb, r0, c0, cwin, radius, engine=st.engine)
     peaks = fit_peaks(planes)
     shape = (len(rr), len(cc))
     dr = peaks[:, 0].reshape(shape) * factor
@@ -103,7 +259,7 @@ def _coarse(sa, sb, grid: Grid, factor: int, max_disp: float, engine: str):
     dr[height <= 0] = np.nan
     dc[height <= 0] = np.nan
     ok = normalized_median_test(dc, -dr, threshold=MEDIAN_THRESHOLD, eps=0.5)
-    dr, dc = _replace(dr, dc, ~ok, max_radius=4)
+    dr, dc = _replace(dr, dc, ~ok, max_radius=3)
     dr = np.nan_to_num(dr)
     dc = np.nan_to_num(dc)
     return dr, dc, ratio
@@ -125,67 +281,109 @@ def _to_fine(f: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
     return top * (1 - ty) + bot * ty
 
 
-def _lk(ga, gb, grads, grid: Grid, dr, dc, n_iter):
+def _lk(pa: PreparedFrame, pb: PreparedFrame, r0, c0, window, dr, dc, n_iter):
+    """Gradient refinement of the windows with top-left corners (r0, c0), all (n,)."""
     from granpiv.piv import _kernels
 
+    out = np.empty((r0.size, 4), np.float64)
+    if r0.size:
+        _kernels.lk_refine(
+            pa.smooth,
+            pb.smooth,
+            pa.grad_r,
+            pa.grad_c,
+            pb.grad_r,
+            pb.grad_c,
+            np.ascontiguousarray(r0, np.int64),
+            np.ascontiguousarray(c0, np.int64),
+            int(window),
+            np.ascontiguousarray(dr, np.float64),
+            np.ascontiguousarray(dc, np.float64),
+            int(n_iter),
+            out,
+        )
+    return out[:, 0], out[:, 1], out[:, 2]
+
+
+def piv_prepared(pa: PreparedFrame, pb: PreparedFrame, settings: PIVSettings) -> VelocityField:
+    """:func:`piv_pair` on two prepared frames (see :func:`prepare_frame`)."""
+    from granpiv.piv.energy import window_weights
+
+    st = settings
+    if pa.shape != pb.shape:
+        raise InputError(f"frames differ in shape: {pa.shape} and {pb.shape}")
+    grid = make_grid(pa.shape, st.window, st.step)
     ny, nx = grid.n
+    mass = _window_sums(pa.binary, grid)
+    weight = window_weights(pa.binary, grid)
+
+    dr_c, dc_c, ratio_c = _coarse(pa, pb, grid, st)
+    dr0 = _to_fine(dr_c, (ny, nx)).ravel()
+    dc0 = _to_fine(dc_c, (ny, nx)).ravel()
+    ratio = ratio_c[np.arange(ny) // 2][:, np.arange(nx) // 2]
+
     r0 = np.repeat(grid.r0, nx)
     c0 = np.tile(grid.c0, ny)
-    out = np.empty((r0.size, 4), np.float64)
-    _kernels.lk_refine(
-        ga,
-        gb,
-        grads[0],
-        grads[1],
-        grads[2],
-        grads[3],
-        r0,
-        c0,
-        grid.window,
-        np.ascontiguousarray(dr.ravel(), np.float64),
-        np.ascontiguousarray(dc.ravel(), np.float64),
-        int(n_iter),
-        out,
+    dr, dc, lam = _lk(pa, pb, r0, c0, st.window, dr0, dc0, st.n_iter)
+    dr = dr.reshape(ny, nx)
+    dc = dc.reshape(ny, nx)
+    lam = lam.reshape(ny, nx)
+
+    has_mass = mass > 0
+    u = np.where(has_mass, dc, np.nan)
+    v = np.where(has_mass, -dr, np.nan)
+    fit_ok = np.isfinite(u) & (np.nan_to_num(lam) >= MIN_GRADIENT_EIGEN)
+    valid = fit_ok & (ratio >= st.min_peak_ratio)
+    valid &= normalized_median_test(
+        np.where(valid, u, np.nan),
+        np.where(valid, v, np.nan),
+        threshold=st.median_threshold,
+        eps=st.median_eps,
     )
-    return (out[:, 0].reshape(ny, nx), out[:, 1].reshape(ny, nx), out[:, 2].reshape(ny, nx))
-
-
-def _check_int(name: str, value: Any, lo: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < lo:
-        raise InputError(f"{name} must be a whole number >= {lo}, got {value!r}")
-    return int(value)
-
-
-def prepare_frame(frame, binarize_options: dict | None = None):
-    """(binary, soft) images of one frame, as used by :func:`piv_pair`.
-
-    A boolean frame is its own soft image; a grey frame is binarized with
-    :func:`granpiv.image.binarize` (``binarize_options`` passed on) and mapped by
-    :func:`soft_image` around the binarization level.
-    """
-    from granpiv.image import binarize, threshold_level
-
-    arr = np.asarray(frame)
-    if arr.ndim != 2:
-        raise InputError(f"frames must be 2-D grey or boolean images, got shape {arr.shape}")
-    if arr.dtype == bool:
-        return arr, arr.astype(np.float32)
-    opts = dict(binarize_options or {})
-    method = opts.get("method", "otsu")
-    bg = opts.get("background")
-    if method == "adaptive":
-        binary = binarize(arr, **opts)
-        soft = binary.astype(np.float32)
-        return binary, soft
-    level = threshold_level(arr, method, threshold=opts.get("threshold"), background=bg)
-    binary = binarize(arr, **{**opts, "method": "fixed", "threshold": level})
-    soft = soft_image(arr, level, bg)
-    roi = opts.get("roi")
-    if roi is not None:
-        from granpiv.image import roi_mask
-
-        soft *= roi_mask(roi, arr.shape)
-    return binary, soft
+    bad = has_mass & ~valid
+    if bad.any():
+        # second chance: re-fit the rejected windows from the median of their good neighbours
+        ru, rv = _replace(np.where(valid, u, np.nan), np.where(valid, v, np.nan), bad)
+        idx = np.flatnonzero(bad & np.isfinite(ru))
+        dr2, dc2, lam2 = _lk(
+            pa, pb, r0[idx], c0[idx], st.window, -rv.ravel()[idx], ru.ravel()[idx], st.n_iter
+        )
+        u2 = u.copy().ravel()
+        v2 = v.copy().ravel()
+        ok2 = np.zeros(u2.shape, bool)
+        u2[idx] = dc2
+        v2[idx] = -dr2
+        ok2[idx] = np.isfinite(dc2) & (np.nan_to_num(lam2) >= MIN_GRADIENT_EIGEN)
+        ok2 = ok2.reshape(ny, nx) | valid
+        u2 = u2.reshape(ny, nx)
+        v2 = v2.reshape(ny, nx)
+        ok2 &= normalized_median_test(
+            np.where(ok2, u2, np.nan),
+            np.where(ok2, v2, np.nan),
+            threshold=st.median_threshold,
+            eps=st.median_eps,
+        )
+        rescued = bad & ok2 & (ratio >= st.min_peak_ratio)
+        u = np.where(rescued, u2, u)
+        v = np.where(rescued, v2, v)
+        valid |= rescued
+        bad &= ~rescued
+        ru, rv = _replace(np.where(valid, u, np.nan), np.where(valid, v, np.nan), bad)
+        u = np.where(bad, ru, u)
+        v = np.where(bad, rv, v)
+    valid &= has_mass
+    u = np.where(has_mass, u, np.nan)
+    v = np.where(has_mass, v, np.nan)
+    return VelocityField(
+        x=grid.x.astype(np.float64),
+        y=grid.y.astype(np.float64),
+        u=u.astype(np.float64),
+        v=v.astype(np.float64),
+        mass=mass,
+        peak_ratio=ratio.astype(np.float64),
+        valid=valid,
+        weight=weight,
+    )
 
 
 def piv_pair(
@@ -204,14 +402,14 @@ def piv_pair(
     min_peak_ratio: float = 1.0,
     binarize_options: dict | None = None,
 ) -> VelocityField:
-    """Mass-weighted PIV of one frame pair (DESIGN section 4).
+    """Mass-weighted PIV of one frame pair (DESIGN section 4; method in the module docstring).
 
     Parameters
     ----------
     frame_a, frame_b : array_like of shape (h, w)
         Frames n and n+1.  Boolean frames are used as they are; other arrays are binarized
-        with :func:`granpiv.image.binarize` (``binarize_options``) and refined on their grey
-        levels (module docstring).
+        with :func:`granpiv.image.binarize` (``binarize_options``; the level of frame a is used
+        for both frames) and refined on their grey levels.
     window : int
         Interrogation window size, px.
     step : int
@@ -238,97 +436,31 @@ def piv_pair(
     -------
     VelocityField
         In pixel units: ``x`` window-centre columns, ``y`` heights from the bottom edge; ``u``,
-        ``v`` displacement in px per frame (``v > 0`` up); ``mass`` white pixels of the window in
-        frame a; ``weight`` each window's share of the mass such that every white pixel counts
-        once (see :func:`granpiv.piv.energy.window_weights`); ``valid`` False where a vector was
-        replaced; ``peak_ratio`` of the coarse correlation at the nearest coarse window.
-        Windows without mass have NaN ``u``, ``v``, zero mass and ``valid`` False.
+        ``v`` displacement in px per frame (``u > 0`` right, ``v > 0`` up); ``mass`` white
+        pixels of the window in frame a; ``weight`` each window's share of the mass such that
+        every white pixel counts once (:func:`granpiv.piv.energy.window_weights`); ``valid``
+        False where a vector was replaced; ``peak_ratio`` of the coarse correlation at the
+        nearest coarse window.  Windows without mass have NaN ``u``, ``v``, zero mass and
+        ``valid`` False.
     """
-    import cv2
-
-    from granpiv.piv.energy import window_weights
-
-    window = _check_int("window", window, 4)
-    step = _check_int("step", step, 1)
-    downsample = _check_int("downsample", downsample, 1)
-    n_iter = _check_int("n_iter", n_iter, 1)
-    if engine not in ENGINES:
-        raise InputError(f"unknown correlation engine {engine!r}; choose one of {ENGINES}")
-    if not (np.isfinite(max_displacement) and 0 < max_displacement <= 256):
-        raise InputError(f"max_displacement must be in (0, 256] px, got {max_displacement!r}")
-    if not (np.isfinite(blur) and 0 <= blur <= 10):
-        raise InputError(f"blur must be in [0, 10] px, got {blur!r}")
+    st = PIVSettings(
+        window,
+        step,
+        max_displacement,
+        engine,
+        downsample,
+        blur,
+        n_iter,
+        median_threshold,
+        median_eps,
+        min_peak_ratio,
+    )
     a = np.asarray(frame_a)
     b = np.asarray(frame_b)
     if a.shape != b.shape:
         raise InputError(f"frames differ in shape: {a.shape} and {b.shape}")
-    binary_a, sa = prepare_frame(a, binarize_options)
-    _, sb = prepare_frame(b, binarize_options)
-    grid = make_grid(a.shape, window, step)
-    ny, nx = grid.n
-
-    mass = _window_sums(binary_a, grid)
-    weight = window_weights(binary_a, grid)
-
-    dr_c, dc_c, ratio_c = _coarse(sa, sb, grid, downsample, float(max_displacement), engine)
-    dr0 = _to_fine(dr_c, (ny, nx))
-    dc0 = _to_fine(dc_c, (ny, nx))
-    ratio = ratio_c[np.arange(ny) // 2][:, np.arange(nx) // 2]
-
-    if blur > 0:
-        k = 2 * int(math.ceil(3 * blur)) + 1
-        ga = cv2.GaussianBlur(sa, (k, k), blur, borderType=cv2.BORDER_CONSTANT)
-        gb = cv2.GaussianBlur(sb, (k, k), blur, borderType=cv2.BORDER_CONSTANT)
-    else:
-        ga, gb = sa, sb
-    grads = (*_gradients(ga), *_gradients(gb))
-    dr, dc, lam = _lk(ga, gb, grads, grid, dr0, dc0, n_iter)
-
-    has_mass = mass > 0
-    u = np.where(has_mass, dc, np.nan)
-    v = np.where(has_mass, -dr, np.nan)
-    fit_ok = np.isfinite(u) & (np.nan_to_num(lam) >= MIN_GRADIENT_EIGEN)
-    valid = fit_ok & (ratio >= min_peak_ratio)
-    valid &= normalized_median_test(
-        np.where(valid, u, np.nan),
-        np.where(valid, v, np.nan),
-        threshold=median_threshold,
-        eps=median_eps,
-    )
-    bad = has_mass & ~valid
-    if bad.any():
-        # second chance: re-fit from the median of the good neighbours
-        ru, rv = _replace(np.where(valid, u, np.nan), np.where(valid, v, np.nan), bad)
-        seed_r = np.where(bad, -np.nan_to_num(rv), dr)
-        seed_c = np.where(bad, np.nan_to_num(ru), dc)
-        dr2, dc2, lam2 = _lk(ga, gb, grads, grid, seed_r, seed_c, n_iter)
-        u2 = np.where(bad, dc2, u)
-        v2 = np.where(bad, -dr2, v)
-        ok2 = np.isfinite(u2) & (np.nan_to_num(np.where(bad, lam2, lam)) >= MIN_GRADIENT_EIGEN)
-        ok2 &= normalized_median_test(
-            np.where(ok2, u2, np.nan),
-            np.where(ok2, v2, np.nan),
-            threshold=median_threshold,
-            eps=median_eps,
-        )
-        rescued = bad & ok2 & (ratio >= min_peak_ratio)
-        u = np.where(rescued, u2, u)
-        v = np.where(rescued, v2, v)
-        valid |= rescued
-        bad &= ~rescued
-        ru, rv = _replace(np.where(valid, u, np.nan), np.where(valid, v, np.nan), bad)
-        u = np.where(bad, ru, u)
-        v = np.where(bad, rv, v)
-    valid &= has_mass
-    u = np.where(has_mass, u, np.nan)
-    v = np.where(has_mass, v, np.nan)
-    return VelocityField(
-        x=grid.x.astype(np.float64),
-        y=grid.y.astype(np.float64),
-        u=u.astype(np.float64),
-        v=v.astype(np.float64),
-        mass=mass.astype(np.float64),
-        peak_ratio=ratio.astype(np.float64),
-        valid=valid,
-        weight=weight,
-    )
+    make_grid(a.shape, window, step)  # size checks before any work
+    level = frame_level(a, binarize_options) if b.dtype != bool else None
+    pa = prepare_frame(a, st, binarize_options, level)
+    pb = prepare_frame(b, st, binarize_options, level, need_binary=False)
+    return piv_prepared(pa, pb, st)

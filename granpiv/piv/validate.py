@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from granpiv.errors import InputError
+
 #: Westerweel & Scarano (2005) defaults: residual threshold and noise level (px)
 MEDIAN_THRESHOLD = 2.0
 MEDIAN_EPS = 0.1
@@ -22,7 +24,7 @@ def _neighbours(f: np.ndarray, radius: int = 1) -> np.ndarray:
     return np.stack(out, axis=-1)
 
 
-def normalized_median_test(
+def normalized_median_test_reference(
     u: np.ndarray,
     v: np.ndarray,
     *,
@@ -61,7 +63,7 @@ def normalized_median_test(
     return ok & np.isfinite(u) & np.isfinite(v)
 
 
-def replace_outliers(u: np.ndarray, v: np.ndarray, bad: np.ndarray, max_radius: int = 3):
+def replace_outliers_reference(u: np.ndarray, v: np.ndarray, bad: np.ndarray, max_radius: int = 3):
     """Replace ``bad`` vectors by the median of their good neighbours.
 
     The neighbourhood grows from 3 x 3 up to ``(2 max_radius + 1)^2`` until it holds a good
@@ -92,3 +94,64 @@ def replace_outliers(u: np.ndarray, v: np.ndarray, bad: np.ndarray, max_radius: 
     u[todo] = np.nan
     v[todo] = np.nan
     return u, v
+
+
+def normalized_median_test(
+    u: np.ndarray,
+    v: np.ndarray,
+    *,
+    threshold: float = MEDIAN_THRESHOLD,
+    eps: float = MEDIAN_EPS,
+) -> np.ndarray:
+    """Normalized median test (Westerweel & Scarano 2005) on the 3 x 3 neighbourhood.
+
+    For each component, ``r = |f - median(nb)| / (median(|nb - median(nb)|) + eps)`` over the
+    finite neighbours ``nb``; a vector is an outlier when ``sqrt(r_u^2 + r_v^2) > threshold``.
+    NaN vectors fail; a vector with fewer than 2 finite neighbours passes.
+
+    Parameters
+    ----------
+    u, v : ndarray of shape (ny, nx), px
+    threshold : float
+    eps : float, px
+
+    Returns
+    -------
+    ndarray of shape (ny, nx), bool: True where the vector passes.
+    """
+    from granpiv.piv import _kernels
+
+    uu = np.ascontiguousarray(u, dtype=np.float64)
+    vv = np.ascontiguousarray(v, dtype=np.float64)
+    if uu.shape != vv.shape or uu.ndim != 2:
+        raise InputError(f"u and v must be 2-D of equal shape, got {uu.shape}, {vv.shape}")
+    if not (threshold > 0 and eps >= 0):
+        raise InputError("median test needs threshold > 0 and eps >= 0")
+    out = np.empty(uu.shape, bool)
+    _kernels.median_test(uu, vv, float(threshold), float(eps), out)
+    return out
+
+
+def replace_outliers(u: np.ndarray, v: np.ndarray, bad: np.ndarray, max_radius: int = 3):
+    """Replace ``bad`` vectors by the median of their good finite neighbours.
+
+    The neighbourhood grows from 3 x 3 up to ``(2 max_radius + 1)^2`` until it holds a good
+    vector; vectors with none become NaN.
+
+    Returns
+    -------
+    (u, v) : ndarrays of shape (ny, nx), px (new arrays)
+    """
+    from granpiv.piv import _kernels
+
+    uu = np.ascontiguousarray(u, dtype=np.float64)
+    vv = np.ascontiguousarray(v, dtype=np.float64)
+    bb = np.ascontiguousarray(bad, dtype=bool)
+    if not (uu.shape == vv.shape == bb.shape) or uu.ndim != 2:
+        raise InputError("u, v and bad must be 2-D of equal shape")
+    if not 1 <= max_radius <= 3:
+        raise InputError(f"max_radius must be 1, 2 or 3, got {max_radius}")
+    ou = np.empty_like(uu)
+    ov = np.empty_like(vv)
+    _kernels.replace_median(uu, vv, bb, int(max_radius), ou, ov)
+    return ou, ov

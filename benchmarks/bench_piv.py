@@ -1,0 +1,253 @@
+"""Benchmark: granpiv.piv against OpenPIV 0.26 and fluidimage 0.5 on one paper-like pair.
+
+One 1200 x 1200 pair of radius-10-px disks (two dense clusters, area fractions 0.70 and 0.55,
+moving rigidly toward each other, plus a sparse gas in a vortex), rendered with anti-aliased
+coverage and quantized to 8 bits.  Every method runs in this process with the thread variables
+set to 1.  Reported: milliseconds per pair (best of ``--repeat``), inlier RMS error and outlier
+fraction against the known truth (the coverage-weighted mean displacement of each 32 px window;
+an outlier is an error above ``--outlier`` px), and the ratios to fluidimage's two-pass.
+Then the throughput of ``piv_video`` over a short 1200 x 1200 video on ``--workers`` processes.
+
+Run:  python benchmarks/bench_piv.py [--repeat 3] [--video-frames 41] [--workers 2]
+The peers are in the ``bench`` extra: pip install 'openpiv==0.26.*' 'fluidimage==0.5.*'.
+"""
+
+from __future__ import annotations
+
+import os
+
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS",
+             "VECLIB_MAXIMUM_THREADS", "NUMEXPR_NUM_THREADS", "PYFFTW_NUM_THREADS"):
+    os.environ[_var] = "1"
+
+import argparse  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+import warnings  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "piv"))
+import _scenes  # noqa: E402
+
+WINDOW = 32
+
+
+def _errors(x, y, u, v, scene):
+    """Error statistics on the windows that hold particles (truth defined)."""
+    tu, tv = _scenes.window_truth(scene, x, y, WINDOW)
+    ok = np.isfinite(tu)
+    eu = np.where(np.isfinite(u), u, 0.0) - tu
+    ev = np.where(np.isfinite(v), v, 0.0) - tv
+    return np.hypot(eu, ev)[ok]
+
+
+def _score(e, thr):
+    out = e > thr
+    rms = float(np.sqrt(np.mean(e[~out] ** 2))) if (~out).any() else float("nan")
+    return rms, float(out.mean())
+
+
+def _time(fn, repeat):
+    fn()  # warm-up (JIT, FFT plans)
+    best = np.inf
+    for _ in range(repeat):
+        t = time.perf_counter()
+        res = fn()
+        best = min(best, time.perf_counter() - t)
+    return best, res
+
+
+def _orient(x, y_top, u, v_down, scene):
+    """Peers report rows downward or upward: pick the convention the truth confirms."""
+    h = scene.a.shape[0]
+    best = None
+    for y_c, sv in ((h - y_top, -1.0), (h - y_top, 1.0), (y_top, 1.0), (y_top, -1.0)):
+        order = np.argsort(y_c)[::-1]
+        e = _errors(x, y_c[order], u[order], sv * v_down[order], scene)
+        med = np.median(e)
+        if best is None or med < best[0]:
+            best = (med, e)
+    return best[1]
+
+
+def run_granpiv(a, b, scene, repeat):
+    from granpiv.piv import piv_pair
+
+    t, f = _time(lambda: piv_pair(a, b, window=WINDOW, step=16), repeat)
+    return t, _errors(f.x, f.y, f.u, f.v, scene)
+
+
+def run_openpiv_windef(a, b, scene, repeat):
+    from openpiv import windef
+
+    s = windef.PIVSettings()
+    s.windowsizes = (64, 32)
+    s.overlap = (32, 16)
+    s.num_iterations = 2
+    s.show_plot = False
+    s.save_plot = False
+
+    def go():
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            return windef.simple_multipass(a.astype(np.float64), b.astype(np.float64), s)
+
+    t, (x, y, u, v, _) = _time(go, repeat)
+    # simple_multipass returns physical coordinates: y up from the bottom, v > 0 up
+    xs = x[0]
+    ys = y[:, 0]
+    order = np.argsort(ys)[::-1]
+    return t, _errors(xs, ys[order], u[order], v[order], scene)
+
+
+def run_openpiv_esa(a, b, scene, repeat):
+    from openpiv import pyprocess, validation, filters
+
+    def go():
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            fa = a.astype(np.int32)
+            fb = b.astype(np.int32)
+            u, v, s2n = pyprocess.extended_search_area_piv(
+                fa, fb, window_size=32, overlap=16, search_area_size=32,
+                sig2noise_method="peak2peak")
+            x, y = pyprocess.get_coordinates(fa.shape, 32, 16)
+            flags = validation.sig2noise_val(s2n, threshold=1.05)
+            u, v = filters.replace_outliers(u, v, flags, method="localmean", max_iter=3,
+                                            kernel_size=2)
+            return x, y, u, v
+
+    t, (x, y, u, v) = _time(go, repeat)
+    # image coordinates: y = row from the top, v > 0 downward (pyprocess convention)
+    return t, _orient(x[0], y[:, 0], u, v, scene)
+
+
+def run_fluidimage(a, b, scene, repeat):
+    from fluidimage.works.piv import WorkPIV
+
+    params = WorkPIV.create_default_params()
+    params.piv0.shape_crop_im0 = 64
+    params.piv0.grid.overlap = 0.5
+    params.multipass.number = 2
+    params.multipass.use_tps = False
+    params.fix.displacement_max = 12
+    work = WorkPIV(params=params)
+
+    def go():
+        import contextlib
+        import io
+
+        with contextlib.redirect_stdout(io.StringIO()), warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            return work.calcul_from_arrays(a.astype(np.float32), b.astype(np.float32))
+
+    t, res = _time(go, repeat)
+    last = res.passes[-1] if hasattr(res, "passes") else res.piv1
+    ix = np.asarray(last.ixvecs_final)
+    iy = np.asarray(last.iyvecs_final)
+    dx = np.asarray(last.deltaxs_final)
+    dy = np.asarray(last.deltays_final)
+    xs = np.unique(ix)
+    ys = np.unique(iy)
+    u = np.full((ys.size, xs.size), np.nan)
+    v = np.full((ys.size, xs.size), np.nan)
+    u[np.searchsorted(ys, iy), np.searchsorted(xs, ix)] = dx
+    v[np.searchsorted(ys, iy), np.searchsorted(xs, ix)] = dy
+    # vector positions are pixel indices of the window centres (row down); add half a pixel
+    return t, _orient(xs + 0.5, ys + 0.5, u, v, scene)
+
+
+class _MemorySource:
+    """A FrameSource-like video in memory (the benchmark's scene, drifting)."""
+
+    def __init__(self, frames, fps=100.0):
+        from granpiv.io.base import FrameSource
+
+        class Src(FrameSource):
+            def __init__(s):
+                s.shape = frames.shape[1:]
+                s.dtype = frames.dtype
+                s.bit_depth = 8
+                s.fps = fps
+                s.times = np.arange(len(frames)) / fps
+                s.meta = {}
+
+            def __len__(s):
+                return len(frames)
+
+            def _read(s, i):
+                return frames[i]
+
+        self.src = Src()
+
+
+def run_video(scene_rng, n_frames, workers):
+    from granpiv.piv import piv_video
+
+    # a video: the same scene moved on, frame after frame (rigid clusters, vortex gas)
+    sc = _scenes.paper_scene(scene_rng)
+    frames = np.empty((n_frames, *sc.a.shape), np.uint8)
+    h, w = sc.a.shape
+    for k in range(n_frames):
+        img = _scenes.render(sc.centers + k * sc.disp, _scenes.RADIUS, (h, w))
+        frames[k] = np.round(img * 255)
+    src = _MemorySource(frames).src
+    cfg = {"piv": {"window": WINDOW, "step": 16}, "run": {"workers": workers}}
+    piv_video(src, cfg)  # warm-up: workers compile / load the numba cache
+    t = time.perf_counter()
+    run = piv_video(src, cfg)
+    dt = time.perf_counter() - t
+    return (n_frames - 1) / dt, run
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--outlier", type=float, default=1.0, help="outlier threshold, px")
+    ap.add_argument("--video-frames", type=int, default=41)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--skip-peers", action="store_true")
+    args = ap.parse_args(argv)
+
+    import cv2
+
+    cv2.setNumThreads(1)
+    rng = np.random.default_rng(2024)
+    scene = _scenes.paper_scene(rng)
+    a = np.round(scene.a * 255).astype(np.uint8)
+    b = np.round(scene.b * 255).astype(np.uint8)
+    print(f"scene: {a.shape[1]} x {a.shape[0]} px, {len(scene.centers)} disks of radius "
+          f"{_scenes.RADIUS:g} px; outlier = error > {args.outlier} px; best of {args.repeat}")
+
+    runs = [("granpiv piv_pair 32/16", run_granpiv)]
+    if not args.skip_peers:
+        runs += [("fluidimage 0.5 two-pass 64->32", run_fluidimage),
+                 ("OpenPIV 0.26 windef 64->32", run_openpiv_windef),
+                 ("OpenPIV 0.26 ext. search 32/16", run_openpiv_esa)]
+    results = {}
+    for name, fn in runs:
+        try:
+            t, e = fn(a, b, scene, args.repeat)
+        except Exception as exc:  # a peer failing must not hide the others
+            print(f"{name:34s} FAILED: {type(exc).__name__}: {exc}")
+            continue
+        rms, out = _score(e, args.outlier)
+        rms05, out05 = _score(e, 0.5)
+        results[name] = (t, rms, out)
+        print(f"{name:34s} {t * 1e3:8.1f} ms/pair   inlier RMS {rms:.3f} px   outliers "
+              f"{out * 100:5.2f} %   (|e|>0.5 px: {out05 * 100:5.2f} %, RMS {rms05:.3f})")
+    ours = results.get("granpiv piv_pair 32/16")
+    for name, (t, rms, out) in results.items():
+        if ours and name != "granpiv piv_pair 32/16":
+            print(f"  vs {name:34s} speed x{t / ours[0]:6.1f}   RMS ratio "
+                  f"{ours[1] / rms:5.2f}   outlier ratio {ours[2] / max(out, 1e-9):5.2f}")
+    if args.video_frames > 1:
+        rate, run = run_video(np.random.default_rng(7), args.video_frames, args.workers)
+        print(f"piv_video: {args.video_frames} frames of 1200 x 1200 on {args.workers} "
+              f"process(es): {rate:.1f} pairs/s")
+
+
+if __name__ == "__main__":
+    main()
