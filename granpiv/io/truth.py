@@ -67,6 +67,17 @@ def _attr_value(v: Any):
     return v
 
 
+def _plain(v):
+    """An HDF5 attribute as a Python scalar or str, arrays kept as arrays."""
+    if isinstance(v, bytes):
+        return v.decode()
+    if isinstance(v, np.ndarray):
+        return v.item() if v.size == 1 and v.ndim == 0 else v
+    if isinstance(v, np.generic):
+        return v.item()
+    return v
+
+
 def _version() -> str:
     from granpiv._version import __version__
 
@@ -179,7 +190,7 @@ def read_truth(path) -> dict[str, Any]:
         if f.attrs.get("kind") != TRUTH_KIND:
             raise FormatError(f"{p}: not a granpiv truth file")
         out: dict[str, Any] = {name: f[name][()] for name in TRUTH_FIELDS if name in f}
-        out["attrs"] = {k: (v.item() if hasattr(v, "item") else v) for k, v in f.attrs.items()}
+        out["attrs"] = {k: _plain(v) for k, v in f.attrs.items()}
     return out
 
 

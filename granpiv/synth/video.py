@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import os
 import time as _time
 from collections.abc import Callable
 from pathlib import Path
@@ -76,6 +77,13 @@ def _check_spacing(t_s: np.ndarray, fps: float) -> None:
             f"takes a frame every {1 / fps:.6g} s; simulate with "
             "snapshot_times=camera.md_snapshot_times(n_frames, units)"
         )
+
+
+def _relative(path: Path, start: Path) -> str:
+    try:
+        return os.path.relpath(path, start)
+    except ValueError:  # another drive (Windows)
+        return str(path)
 
 
 def _toml_text(camera: Camera, n_frames: int) -> str:
@@ -194,6 +202,7 @@ class SyntheticVideo:
         chunk: int = 32,
         overwrite: bool = False,
         progress: Callable[[int, int | None], None] | None = None,
+        truth_attrs: dict | None = None,
     ):
         self._t0 = _time.perf_counter()
         fmt = infer_format(out_path) if fmt is None else str(fmt).lower()
@@ -250,9 +259,10 @@ class SyntheticVideo:
                         "fps": camera.fps,
                         "sigma_cm": self.units.sigma_cm,
                         "c_cm_per_s": self.units.c_cm_per_s,
-                        "video": str(self.path),
+                        "video": _relative(self.path, self.truth_path.parent),
                         "video_format": fmt,
                         "synth": json.dumps(meta),
+                        **(truth_attrs or {}),
                     },
                 )
         except BaseException:
@@ -366,6 +376,7 @@ def make_video(
     chunk: int = 32,
     overwrite: bool = False,
     progress: Callable[[int, int], None] | None = None,
+    truth_attrs: dict | None = None,
 ) -> VideoResult:
     """Render a trajectory into a video (and its ground truth), streaming in chunks.
 
@@ -395,6 +406,8 @@ def make_video(
         Replace the frames of an existing image-sequence folder.
     progress : callable(done, total), optional
         Called after each chunk.
+    truth_attrs : dict, optional
+        Extra root attributes of the truth file (e.g. the MD run's parameters).
 
     Returns
     -------
@@ -424,6 +437,7 @@ def make_video(
         chunk=chunk,
         overwrite=overwrite,
         progress=progress,
+        truth_attrs=truth_attrs,
     )
     with video:
         for a in range(0, n_frames, chunk):
