@@ -103,7 +103,7 @@ def run_openpiv_windef(a, b, scene, repeat):
 
 
 def run_openpiv_esa(a, b, scene, repeat):
-    from openpiv import pyprocess, validation, filters
+    from openpiv import filters, pyprocess, validation
 
     def go():
         with warnings.catch_warnings():

@@ -54,14 +54,15 @@ def corr_planes(a, b, r0, c0, oar, oac, obr, obc, win, radius, pad, out):
 
 
 @njit(cache=True, nogil=True, fastmath=True)
-def lk_refine(a, b, gra, gca, grb, gcb, r0, c0, win, dr, dc, n_iter, out):
+def lk_refine(a, b, gra, gca, grb, gcb, r0, c0, win, dr, dc, n_iter, margin, out):
     """Symmetric gradient (Lucas-Kanade) refinement with integer window offsets.
 
     Window k of frame a is taken at ``(r0, c0) - lo`` and of frame b at ``(r0, c0) + hi`` with
     ``lo = floor(D / 2)``, ``hi = D - lo`` and ``D = round(d)`` the integer part of the current
     estimate ``d = (dr[k], dc[k])``.  The residual ``e`` (|e| <= 1/2 at convergence) solves
     ``G e = -sum g (B' - A')`` with ``g`` the mean gradient of both windows; pixels where either
-    sample is outside the image are left out.  ``out[k] = (dr, dc, lambda_min, n_used)``, where
+    sample is within ``margin`` px of the image border (where the blur and the derivative
+    filters see beyond the image) are left out.  ``out[k] = (dr, dc, lambda_min, n_used)``, where
     ``lambda_min`` is the smaller eigenvalue of ``G`` per used pixel (NaN when singular).
     """
     h, w = a.shape
@@ -87,10 +88,10 @@ def lk_refine(a, b, gra, gca, grb, gcb, r0, c0, win, dr, dc, n_iter, out):
             for i in range(win):
                 ya = r0[k] + i - lr
                 yb = r0[k] + i + hr
-                if ya < 0 or ya >= h or yb < 0 or yb >= h:
+                if ya < margin or ya >= h - margin or yb < margin or yb >= h - margin:
                     continue
-                jlo = max(0, max(lc - c0[k], -hc - c0[k]))
-                jhi = min(win, min(w - c0[k] + lc, w - c0[k] - hc))
+                jlo = max(0, max(margin + lc - c0[k], margin - hc - c0[k]))
+                jhi = min(win, min(w - margin - c0[k] + lc, w - margin - c0[k] - hc))
                 prr = np.float32(0.0)
                 prc = np.float32(0.0)
                 pcc = np.float32(0.0)

@@ -51,9 +51,12 @@ def _fft_planes(a, b, r0, c0, oa_r, oa_c, ob_r, ob_c, win, radius):
     fb2 = sfft.rfft2(wb * wb, s=(p, p), workers=1)
     sbb = sfft.irfft2(np.conj(fo)[None] * fb2, s=(p, p), workers=1)[:, :m, :m]
     saa = np.einsum("kij,kij->k", wa, wa)[:, None, None]
-    den = saa * np.maximum(sbb, 0.0)
+    # FFT round-off leaves ~1e-7 of the patch energy where a shifted window is really empty
+    floor = 1e-5 * np.einsum("kij,kij->k", wb, wb)[:, None, None]
+    sbb = np.where(sbb > floor, sbb, 0.0)
+    den = saa * sbb
     out = np.zeros(num.shape, np.float32)
-    ok = den > 1e-12
+    ok = den > 0
     out[ok] = num[ok] / np.sqrt(den[ok])
     return out
 

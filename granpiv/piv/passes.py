@@ -281,7 +281,7 @@ def _to_fine(f: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
     return top * (1 - ty) + bot * ty
 
 
-def _lk(pa: PreparedFrame, pb: PreparedFrame, r0, c0, window, dr, dc, n_iter):
+def _lk(pa: PreparedFrame, pb: PreparedFrame, r0, c0, window, dr, dc, n_iter, margin):
     """Gradient refinement of the windows with top-left corners (r0, c0), all (n,)."""
     from granpiv.piv import _kernels
 
@@ -300,6 +300,7 @@ def _lk(pa: PreparedFrame, pb: PreparedFrame, r0, c0, window, dr, dc, n_iter):
             np.ascontiguousarray(dr, np.float64),
             np.ascontiguousarray(dc, np.float64),
             int(n_iter),
+            int(margin),
             out,
         )
     return out[:, 0], out[:, 1], out[:, 2]
@@ -324,7 +325,9 @@ def piv_prepared(pa: PreparedFrame, pb: PreparedFrame, settings: PIVSettings) ->
 
     r0 = np.repeat(grid.r0, nx)
     c0 = np.tile(grid.c0, ny)
-    dr, dc, lam = _lk(pa, pb, r0, c0, st.window, dr0, dc0, st.n_iter)
+    # pixels this close to the border see the blur's and derivative's zero/replicated outside
+    margin = int(math.ceil(3 * st.blur)) + 2
+    dr, dc, lam = _lk(pa, pb, r0, c0, st.window, dr0, dc0, st.n_iter, margin)
     dr = dr.reshape(ny, nx)
     dc = dc.reshape(ny, nx)
     lam = lam.reshape(ny, nx)
@@ -346,7 +349,7 @@ def piv_prepared(pa: PreparedFrame, pb: PreparedFrame, settings: PIVSettings) ->
         ru, rv = _replace(np.where(valid, u, np.nan), np.where(valid, v, np.nan), bad)
         idx = np.flatnonzero(bad & np.isfinite(ru))
         dr2, dc2, lam2 = _lk(
-            pa, pb, r0[idx], c0[idx], st.window, -rv.ravel()[idx], ru.ravel()[idx], st.n_iter
+            pa, pb, r0[idx], c0[idx], st.window, -rv.ravel()[idx], ru.ravel()[idx], st.n_iter, margin
         )
         u2 = u.copy().ravel()
         v2 = v.copy().ravel()

@@ -1,0 +1,63 @@
+"""Window weights count every white pixel once; E_T = sum 1/2 m_w |v_w|^2."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from _scenes import translation_pair
+
+from granpiv.errors import InputError
+from granpiv.piv import make_grid, piv_pair, translational_energy, window_weights
+from granpiv.piv.energy import field_energy
+
+REL = 1e-9
+
+
+def reference_weights(binary, grid):
+    """Loops: count the windows over each pixel, then share each white pixel among them."""
+    h, w = binary.shape
+    count = np.zeros((h, w))
+    for r in grid.r0:
+        for c in grid.c0:
+            count[r : r + grid.window, c : c + grid.window] += 1
+    out = np.zeros((len(grid.r0), len(grid.c0)))
+    for j, r in enumerate(grid.r0):
+        for i, c in enumerate(grid.c0):
+            blk = binary[r : r + grid.window, c : c + grid.window]
+            cnt = count[r : r + grid.window, c : c + grid.window]
+            out[j, i] = np.sum(blk / cnt)
+    return out, count
+
+
+@pytest.mark.parametrize("shape,window,step", [((97, 131), 32, 16), ((80, 80), 16, 5),
+                                               ((64, 70), 16, 16), ((50, 61), 12, 20)])
+def test_weights_match_reference_and_count_each_white_pixel_once(rng, shape, window, step):
+    binary = rng.random(shape) < 0.4
+    g = make_grid(shape, window, step)
+    got = window_weights(binary, g)
+    want, count = reference_weights(binary, g)
+    np.testing.assert_allclose(got, want, rtol=REL, atol=1e-9)
+    assert got.sum() == pytest.approx(np.count_nonzero(binary & (count > 0)), rel=REL)
+
+
+def test_uniform_translation_energy_is_half_mass_speed_squared():
+    rng = np.random.default_rng(2)
+    shift = (2.5, -1.5)
+    a, b = translation_pair(rng, (192, 192), shift)
+    f = piv_pair(a, b, window=32, step=16)
+    covered = f.weight.sum()
+    e_true = 0.5 * covered * (shift[0] ** 2 + shift[1] ** 2)
+    assert field_energy(f) == pytest.approx(e_true, rel=0.01)
+    # with overlapping windows, the raw masses would count each pixel ~4 times
+    assert translational_energy(f.mass, f.u, f.v) > 3 * e_true
+
+
+def test_energy_of_stacked_fields_and_nan_windows():
+    w = np.ones((3, 2, 2))
+    u = np.full((3, 2, 2), 2.0)
+    v = np.zeros((3, 2, 2))
+    u[1, 0, 0] = np.nan
+    e = translational_energy(w, u, v)
+    np.testing.assert_allclose(e, [8.0, 6.0, 8.0])
+    with pytest.raises(InputError):
+        translational_energy(np.ones((2, 2)), np.ones((2, 3)), np.ones((2, 2)))

@@ -1,0 +1,94 @@
+"""piv_video: streaming in chunks, in processes, with each pair's own time step."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from _scenes import random_disks, render
+
+from granpiv.errors import ConfigError, InputError
+from granpiv.io.base import FrameSource
+from granpiv.piv import piv_pair
+from granpiv.piv.video import iter_piv_video, piv_video
+
+VEL = np.array([180.0, -75.0])  # px/s, x right / y up
+TOL = 0.03  # relative error of the median velocity
+
+
+class MemorySource(FrameSource):
+    """A FrameSource over an in-memory stack (counts what is read)."""
+
+    def __init__(self, frames, times):
+        self.frames = frames
+        self.shape = frames.shape[1:]
+        self.dtype = frames.dtype
+        self.bit_depth = 8
+        self.times = np.asarray(times, float)
+        self.fps = 1.0 / np.median(np.diff(self.times))
+        self.meta = {}
+        self.max_range = 0
+
+    def __len__(self):
+        return len(self.frames)
+
+    def _read(self, i):
+        return self.frames[i]
+
+    def read_range(self, a, b):
+        self.max_range = max(self.max_range, b - a)
+        return super().read_range(a, b)
+
+
+@pytest.fixture(scope="module")
+def video():
+    rng = np.random.default_rng(21)
+    h, w = 128, 160
+    pts = random_disks(rng, 90, (h + 80, w + 80)) - 40.0
+    dts = np.tile([0.010, 0.016, 0.012], 4)[:9]  # uneven frame intervals
+    times = np.r_[0.0, np.cumsum(dts)]
+    frames = np.stack([np.round(220 * render(pts + VEL * t, 10.0, (h, w)) + 20).astype(np.uint8)
+                       for t in times])
+    return MemorySource(frames, times)
+
+
+def test_velocities_use_each_pairs_time_step(video):
+    run = piv_video(video, {"run": {"workers": 1, "chunk": 3}})
+    assert run.u.shape[0] == len(video) - 1
+    np.testing.assert_allclose(run.dt, np.diff(video.times))
+    np.testing.assert_allclose(run.time, 0.5 * (video.times[1:] + video.times[:-1]))
+    med_u = np.nanmedian(run.u[:, 1:-1, 1:-1], axis=(1, 2))
+    med_v = np.nanmedian(run.v[:, 1:-1, 1:-1], axis=(1, 2))
+    np.testing.assert_allclose(med_u, VEL[0], rtol=TOL)
+    np.testing.assert_allclose(med_v, VEL[1], rtol=TOL)
+    assert video.max_range <= 4  # chunk of 3 pairs + one frame of overlap: memory bounded
+
+
+def test_processes_give_the_same_result_as_one(video):
+    one = piv_video(video, {"run": {"workers": 1, "chunk": 2}})
+    two = piv_video(video, {"run": {"workers": 2, "chunk": 2}})
+    np.testing.assert_array_equal(one.valid, two.valid)
+    np.testing.assert_allclose(one.u, two.u, equal_nan=True)
+    np.testing.assert_allclose(one.v, two.v, equal_nan=True)
+
+
+def test_stream_matches_piv_pair_at_the_video_level(video):
+    it = iter_piv_video(video, {"run": {"workers": 1, "start": 2, "stop": 5}})
+    got = list(it)
+    assert [g[0] for g in got] == [2, 3]
+    level = 0.5 * (20 + 240)  # roughly: the fields must agree where both see mass
+    f = piv_pair(video.read(2), video.read(3), binarize_options={"method": "fixed",
+                                                                 "threshold": level})
+    m = (f.mass > 0) & (got[0][3].mass > 0)
+    assert np.nanmedian(np.abs(got[0][3].u[m] - f.u[m])) < 0.05
+
+
+def test_config_errors_are_one_line(video):
+    with pytest.raises(ConfigError, match="did you mean"):
+        piv_video(video, {"piv": {"windw": 16}})
+    with pytest.raises(ConfigError, match="window"):
+        piv_video(video, {"piv": {"window": 2}})
+    with pytest.raises(ConfigError, match="fewer than 2"):
+        piv_video(video, {"run": {"start": 5, "stop": 6}})
+    bad = MemorySource(video.frames[:3], [0.0, 0.02, 0.01])
+    with pytest.raises(InputError, match="increasing"):
+        piv_video(bad)
