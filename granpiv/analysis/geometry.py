@@ -165,6 +165,7 @@ class ContactStep:
     gap_px: float
     touching: bool
     where: tuple
+    spanning: bool = False
 
 
 class ContactTracker:
@@ -224,11 +225,10 @@ class ContactTracker:
         return bool(both.any())
 
     def _measure(self, spanning: bool = False) -> ContactStep:
+        if spanning:  # the blobs merged: the split into clusters is no longer reliable
+            return ContactStep(gap_px=0.0, touching=True, where=(), spanning=True)
         gap, where = white_gap(self.masks[0], self.masks[1], max_px=self.touch_px + 4)
-        touching = spanning or gap <= self.touch_px
-        return ContactStep(
-            gap_px=min(gap, 0.0) if spanning else gap, touching=touching, where=where
-        )
+        return ContactStep(gap_px=gap, touching=gap <= self.touch_px, where=where)
 
     def centroids(self) -> list[tuple[float, float]]:
         """(row, col) centroid of each cluster's white pixels, left cluster first."""
