@@ -129,7 +129,8 @@ def particles_add(
     of a circle with the local radius R(phi) at the pixel centre's polar angle, which is accurate
     to second order in the (small) outline amplitudes.  The texture is 1 + sum_m tex_amp[k, m]
     (rho/R)^(m+1) cos((m + 1)(phi - theta_k) + tex_phase[k, m]) - limb (rho/R)^2, so it turns
-    with the particle.
+    with the particle.  The harmonics are powers of the unit complex number e^{i(phi - theta)}
+    (no trigonometric calls per pixel).
     """
     h, w = layer.shape
     n_out = out_amp.shape[1]
@@ -141,36 +142,70 @@ def particles_add(
         for m in range(n_out):
             ssum += abs(out_amp[k, m])
         rmax = r * (1.0 + ssum) + 1.0
+        rmin = r * (1.0 - ssum) - 1.0
+        rmin2 = rmin * rmin if rmin > 0.0 else 0.0
         c_lo = max(int(math.floor(xc - rmax)), 0)
         c_hi = min(int(math.floor(xc + rmax)), w - 1)
         r_lo = max(h - 1 - int(math.floor(yc + rmax)), 0)
         r_hi = min(h - 1 - int(math.floor(yc - rmax)), h - 1)
-        th = theta[k]
+        ct = math.cos(theta[k])
+        st = math.sin(theta[k])
         gain = opac[k] * bright[k]
+        # e^{i p_m} of each harmonic's phase
+        ocos = np.empty(n_out)
+        osin = np.empty(n_out)
+        for m in range(n_out):
+            ocos[m] = math.cos(out_phase[k, m])
+            osin[m] = math.sin(out_phase[k, m])
+        tcos = np.empty(n_tex)
+        tsin = np.empty(n_tex)
+        for m in range(n_tex):
+            tcos[m] = math.cos(tex_phase[k, m])
+            tsin[m] = math.sin(tex_phase[k, m])
         for rr in range(r_lo, r_hi + 1):
             y0 = (h - rr - 1) - yc
             py = y0 + 0.5
             for cc in range(c_lo, c_hi + 1):
                 x0 = cc - xc
                 px = x0 + 0.5
-                phi = math.atan2(py, px) - th
+                rho2 = px * px + py * py
+                rho = math.sqrt(rho2)
+                if rho > 0.0:
+                    ex = px / rho
+                    ey = py / rho
+                else:
+                    ex = 1.0
+                    ey = 0.0
+                # z = e^{i(phi - theta)}
+                zr = ex * ct + ey * st
+                zi = ey * ct - ex * st
                 rloc = r
                 if n_out > 0:
+                    # z^2, then multiply up: Re(z^(m+2) e^{i p}) = cos((m+2)(phi-theta) + p)
+                    qr = zr * zr - zi * zi
+                    qi = 2.0 * zr * zi
                     f = 1.0
                     for m in range(n_out):
-                        f += out_amp[k, m] * math.cos((m + 2) * phi + out_phase[k, m])
+                        f += out_amp[k, m] * (qr * ocos[m] - qi * osin[m])
+                        qr, qi = qr * zr - qi * zi, qr * zi + qi * zr
                     rloc = r * f
-                a = _pixel_cover(x0, y0, rloc, rloc * rloc)
+                if rho2 < rmin2:
+                    a = 1.0
+                else:
+                    a = _pixel_cover(x0, y0, rloc, rloc * rloc)
                 if a <= 0.0:
                     continue
-                q = math.sqrt(px * px + py * py) / rloc
+                q = rho / rloc
                 if q > 1.0:
                     q = 1.0
                 t = 1.0 - limb * q * q
                 qm = 1.0
+                pr = zr
+                pi_ = zi
                 for m in range(n_tex):
                     qm *= q
-                    t += tex_amp[k, m] * qm * math.cos((m + 1) * phi + tex_phase[k, m])
+                    t += tex_amp[k, m] * qm * (pr * tcos[m] - pi_ * tsin[m])
+                    pr, pi_ = pr * zr - pi_ * zi, pr * zi + pi_ * zr
                 if t < 0.0:
                     t = 0.0
                 layer[rr, cc] += a * gain * t
@@ -189,6 +224,52 @@ def composite(background, layer, alpha, out):
         if a > 1.0:
             a = 1.0
         o[i] = b[i] * (1.0 - a) + la[i]
+
+
+@nb.njit(cache=True, inline="always")
+def _splitmix64(x):
+    x = (x + np.uint64(0x9E3779B97F4A7C15)) & np.uint64(0xFFFFFFFFFFFFFFFF)
+    z = x
+    z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    return x, z ^ (z >> np.uint64(31))
+
+
+@nb.njit(cache=True)
+def add_noise_clip(img, noise, shot, key):
+    """In place: img += sqrt(noise^2 + shot^2 clip(img)) * g, then clip to [0, 1].
+
+    g is zero-mean, unit-variance noise, independent between pixels: the sum of four 16-bit
+    uniforms of one splitmix64 draw (Irwin-Hall, n = 4), scaled by sqrt(3); its tails stop at
+    3.46 standard deviations.  ``key`` (uint64) fixes the stream: same key, same noise.
+    """
+    flat = img.ravel()
+    n2 = noise * noise
+    s2 = shot * shot
+    state = np.uint64(key)
+    mask = np.uint64(0xFFFF)
+    scale = math.sqrt(3.0) / 65536.0
+    for i in range(flat.shape[0]):
+        state, z = _splitmix64(state)
+        u = (
+            float(z & mask)
+            + float((z >> np.uint64(16)) & mask)
+            + float((z >> np.uint64(32)) & mask)
+            + float(z >> np.uint64(48))
+        )
+        g = (u + 2.0) * scale - 2.0 * math.sqrt(3.0)  # (sum of 4 U(0,1)) - 2, times sqrt 3
+        v = flat[i]
+        c = v
+        if c < 0.0:
+            c = 0.0
+        elif c > 1.0:
+            c = 1.0
+        v += math.sqrt(n2 + s2 * c) * g
+        if v > 1.0:
+            v = 1.0
+        elif v < 0.0:
+            v = 0.0
+        flat[i] = v
 
 
 def _warm() -> None:  # pragma: no cover - only used to pre-compile in benchmarks

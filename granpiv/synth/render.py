@@ -227,9 +227,11 @@ class Renderer:
 
             img = cv2.GaussianBlur(img, (0, 0), sigmaX=rz.blur, borderType=cv2.BORDER_REFLECT)
         if rz.noise > 0 or rz.shot_noise > 0:
-            rng = np.random.default_rng([self.seed, _NOISE_STREAM, int(frame_index)])
-            std = np.sqrt(rz.noise**2 + rz.shot_noise**2 * np.clip(img, 0.0, 1.0))
-            img = img + std * rng.standard_normal((h, w), dtype=np.float32)
+            ss = np.random.SeedSequence([self.seed, _NOISE_STREAM, int(frame_index)])
+            key = int(ss.generate_state(1, np.uint64)[0])
+            img = np.ascontiguousarray(img, dtype=np.float32)
+            K.add_noise_clip(img, float(rz.noise), float(rz.shot_noise), np.uint64(key))
+            return img
         return np.clip(img, 0.0, 1.0).astype(np.float32, copy=False)
 
 

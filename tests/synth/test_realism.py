@@ -138,3 +138,77 @@ def test_presets_and_overrides():
         Realism(opacity_min=0.9, opacity_max=0.5)
     with pytest.raises(ConfigError):
         Realism(noise=-1.0)
+
+
+def naive_particle(cx, cy, r, theta, out_amp, out_phase, tex_amp, tex_phase, limb, shape, n=32):
+    """Slow obvious reference of one textured, non-circular disk (brightness 1, opaque).
+
+    Point-samples the true outline R(phi) n x n times per pixel; the texture is evaluated at the
+    pixel centre, as the kernel does.
+    """
+    h, w = shape
+    off = (np.arange(n) + 0.5) / n
+    img = np.zeros(shape)
+    for row in range(h):
+        for col in range(w):
+            xs = col + off[None, :] - cx
+            ys = (h - row - 1) + off[:, None] - cy
+            phi = np.arctan2(ys, xs) - theta
+            rr = r * (1 + sum(a * np.cos((m + 2) * phi + p) for m, (a, p) in enumerate(
+                zip(out_amp, out_phase, strict=True))))  # fmt: skip
+            cover = np.mean(xs**2 + ys**2 < rr**2)
+            if cover == 0:
+                continue
+            px, py = col + 0.5 - cx, h - row - 0.5 - cy
+            pc = np.arctan2(py, px) - theta
+            rc = r * (1 + sum(a * np.cos((m + 2) * pc + p) for m, (a, p) in enumerate(
+                zip(out_amp, out_phase, strict=True))))  # fmt: skip
+            q = min(np.hypot(px, py) / rc, 1.0)
+            t = (
+                1
+                - limb * q * q
+                + sum(
+                    a * q ** (m + 1) * np.cos((m + 1) * pc + p)
+                    for m, (a, p) in enumerate(zip(tex_amp, tex_phase, strict=True))
+                )
+            )
+            img[row, col] = cover * max(t, 0.0)
+    return img
+
+
+def test_textured_outlined_disk_kernel_matches_the_naive_reference():
+    from granpiv.synth import _kernels as K
+
+    shape = (36, 40)
+    args = dict(cx=19.3, cy=17.8, r=12.0, theta=0.7, out_amp=[0.05, -0.03, 0.02],
+                out_phase=[0.3, 2.0, 4.1], tex_amp=[0.2, -0.1, 0.05], tex_phase=[1.0, 0.2, 3.0],
+                limb=0.1)  # fmt: skip
+    ref = naive_particle(**args, shape=shape)
+    layer = np.zeros(shape, np.float32)
+    alpha = np.zeros(shape, np.float32)
+    K.particles_add(
+        layer, alpha, np.array([args["cx"]]), np.array([args["cy"]]), args["r"],
+        np.array([args["theta"]]), np.ones(1), np.ones(1), np.array([args["out_amp"]]),
+        np.array([args["out_phase"]]), np.array([args["tex_amp"]]),
+        np.array([args["tex_phase"]]), args["limb"],
+    )  # fmt: skip
+    # boundary pixels: point sampling miscounts < 3/32; the local-circle coverage of the
+    # kernel differs from the true outline at second order in the amplitudes (~0.02)
+    assert np.max(np.abs(layer - ref)) < 3 / 32 + 0.03
+    assert layer.sum() == pytest.approx(ref.sum(), rel=0.005)
+    rows, cols = np.mgrid[: shape[0], : shape[1]]
+    rho = np.hypot(cols + 0.5 - args["cx"], shape[0] - rows - 0.5 - args["cy"])
+    inside = rho < args["r"] * (1 - 0.1) - 1  # whole pixels inside the outline: texture only
+    np.testing.assert_allclose(layer[inside], ref[inside], atol=1e-5)
+
+
+def test_sensor_noise_is_independent_between_pixels_and_frames():
+    rz = Realism(background=0.5, noise=0.05)
+    a = empty_plate(rz, seed=2, frame_index=0).astype(np.float64) - 0.5
+    b = empty_plate(rz, seed=2, frame_index=1).astype(np.float64) - 0.5
+    n = a.size
+    corr_tol = 5 / np.sqrt(n)  # 5 standard errors of a correlation of independent samples
+    assert abs(np.corrcoef(a.ravel(), b.ravel())[0, 1]) < corr_tol
+    assert abs(np.corrcoef(a[:, 1:].ravel(), a[:, :-1].ravel())[0, 1]) < corr_tol
+    assert abs(np.corrcoef(a[1:].ravel(), a[:-1].ravel())[0, 1]) < corr_tol
+    assert abs(a.mean()) < 5 * 0.05 / np.sqrt(n)
