@@ -12,10 +12,14 @@ _EXPORTS = {
     "PRESETS": "granpiv.synth.realism",
     "Camera": "granpiv.synth.camera",
     "MDScale": "granpiv.synth.camera",
+    "camera_from_config": "granpiv.synth.camera",
+    "CAMERA_SCHEMA": "granpiv.synth.camera",
     "FrameTruth": "granpiv.synth.truth",
     "frame_truth": "granpiv.synth.truth",
     "make_video": "granpiv.synth.video",
     "VideoResult": "granpiv.synth.video",
+    "SyntheticVideo": "granpiv.synth.video",
+    "simulate_video": "granpiv.synth.video",
 }
 
 __all__ = sorted(_EXPORTS)

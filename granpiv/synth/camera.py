@@ -173,3 +173,46 @@ class Camera:
         """Intensity in [0, 1] → integer counts of ``bit_depth`` bits (rounded, clipped)."""
         x = np.clip(np.asarray(intensity, dtype=np.float32), 0.0, 1.0) * np.float32(self.full_scale)
         return np.rint(x).astype(self.dtype)
+
+
+#: The ``[camera]`` section of a simulate config (defaults: the paper's Phantom v9.0).
+#: ``origin_px`` = [] centres the image on the box.
+CAMERA_SCHEMA: dict = {
+    "px_per_cm": 12.5,
+    "width": 1200,
+    "height": 1200,
+    "fps": 100.0,
+    "bit_depth": 8,
+    "exposure_s": 5e-4,
+    "origin_px": [],
+}
+
+
+def camera_from_config(section=None, box_size=None, units=None) -> Camera:
+    """A :class:`Camera` from a config section (see :data:`CAMERA_SCHEMA`).
+
+    Parameters
+    ----------
+    section : mapping, optional
+        The ``[camera]`` table; unknown keys raise ConfigError naming the closest one.
+    box_size : (float, float), optional
+        The MD box (σ); with ``origin_px`` empty the image is centred on it.
+    units : granpiv.md.Units or MDScale, optional
+        Gives σ in cm (hence the disk radius in px).
+    """
+    from granpiv.config import merge
+    from granpiv.errors import ConfigError
+
+    cfg = merge(CAMERA_SCHEMA, dict(section or {}), prefix="camera.")
+    origin = cfg.pop("origin_px")
+    sc = md_scale(units)
+    try:
+        if origin:
+            if len(origin) != 2:
+                raise ConfigError("config key 'camera.origin_px' must be [x, y] in px or []")
+            return Camera(**cfg, origin_px=tuple(origin), sigma_cm=sc.sigma_cm)
+        if box_size is None:
+            return Camera(**cfg, sigma_cm=sc.sigma_cm)
+        return Camera.centered_on(*box_size, **cfg, sigma_cm=sc.sigma_cm)
+    except InputError as exc:
+        raise ConfigError(str(exc)) from None

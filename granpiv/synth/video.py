@@ -444,3 +444,81 @@ def make_video(
             s = _slice(traj, a, min(a + chunk, n_frames))
             video.append(s.time, s.positions, s.velocities, s.omega)
     return video.close()
+
+
+def simulate_video(
+    state,
+    camera: Camera,
+    out_path,
+    n_frames: int,
+    *,
+    box=None,
+    model=None,
+    units=None,
+    fmt: str | None = None,
+    realism=None,
+    truth_path=None,
+    seed: int = 0,
+    chunk: int = 32,
+    overwrite: bool = False,
+    dt: float | None = None,
+    threads: int | None = None,
+    progress: Callable[[int, int], None] | None = None,
+    truth_attrs: dict | None = None,
+):
+    """Run granpiv.md from ``state`` and film it, streaming: memory stays O(N + chunk frames).
+
+    The engine is sampled at the camera's frame times (``camera.md_snapshot_times``), each
+    snapshot goes straight to the renderer (``on_snapshot``, ``keep_snapshots=False``).
+
+    Parameters
+    ----------
+    state : granpiv.md.State
+        Initial state at t = 0 (frame 0).
+    camera : Camera
+    out_path, fmt, realism, truth_path, units, seed, chunk, overwrite, truth_attrs
+        As in :func:`make_video`.
+    n_frames : int
+        Number of frames (the run lasts (n_frames − 1) / fps).
+    box, model, dt, threads
+        Passed to :func:`granpiv.md.simulate`.
+    progress : callable(frames_done, n_frames), optional
+
+    Returns
+    -------
+    (VideoResult, granpiv.md.Trajectory)
+        The trajectory holds times and energies only (positions are not kept).
+    """
+    from granpiv.md import simulate
+
+    if isinstance(n_frames, bool) or not isinstance(n_frames, int | np.integer) or n_frames < 1:
+        raise InputError(f"n_frames must be a positive whole number, got {n_frames!r}")
+    times = camera.md_snapshot_times(int(n_frames), units)
+    video = SyntheticVideo(
+        camera,
+        out_path,
+        int(state.n),
+        n_frames=int(n_frames),
+        fmt=fmt,
+        realism=realism,
+        truth_path=truth_path,
+        units=units,
+        seed=seed,
+        chunk=chunk,
+        overwrite=overwrite,
+        progress=progress,
+        truth_attrs=truth_attrs,
+    )
+    with video:
+        traj = simulate(
+            state,
+            box=box,
+            model=model,
+            t_end=float(times[-1]),
+            dt=dt,
+            snapshot_times=times,
+            threads=threads,
+            on_snapshot=video.add_snapshot,
+            keep_snapshots=False,
+        )
+    return video.close(), traj

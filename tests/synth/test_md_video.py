@@ -13,6 +13,8 @@ from granpiv.io import open_frames
 from granpiv.io.truth import read_truth
 from granpiv.synth import Camera, make_video
 
+from .helpers import UNITS
+
 ENERGY_RTOL = 1e-12  # the truth's energies are the engine's times m_px c²: rounding only
 MASS_REL_TOL = 0.03  # issue 4
 SAMPLE_MAX_BYTES = 5_000_000  # issue 4: sample_frames/ under 5 MB in all
@@ -94,3 +96,42 @@ def test_make_sample_frames_reproduces_the_bundled_frames_exactly():
         text=True,
     )
     assert out.returncode == 0, out.stdout + out.stderr
+
+
+def test_simulate_video_streams_the_same_video_as_make_video(tmp_path):
+    md = pytest.importorskip("granpiv.md")
+    from granpiv.io.truth import FrameStackSource
+    from granpiv.synth import simulate_video
+
+    units = md.Units()
+    v0 = float(units.velocity_from_cm_per_s(50.0))
+    state = md.State([[8.0, 10.0], [12.5, 10.6], [10.0, 14.0]], [[v0, 0], [-v0, 0], [0, -v0]])
+    cam = Camera.centered_on(20.0, 20.0, width=200, height=200)
+    box = md.Box(20.0, 20.0)
+    times = cam.md_snapshot_times(7, units)
+    traj = md.simulate(state, box=box, t_end=float(times[-1]), snapshot_times=times, threads=1)
+    make_video(traj, cam, tmp_path / "a.h5", realism="paper", truth_path=tmp_path / "a.t.h5",
+               units=units, seed=3)  # fmt: skip
+    res, streamed = simulate_video(state, cam, tmp_path / "b.h5", 7, box=box, units=units,
+                                   realism="paper", truth_path=tmp_path / "b.t.h5", seed=3,
+                                   chunk=3, threads=1)  # fmt: skip
+    assert res.n_frames == 7 and streamed.positions.shape[0] == 0  # nothing kept in memory
+    with FrameStackSource(tmp_path / "a.h5") as a, FrameStackSource(tmp_path / "b.h5") as b:
+        assert np.array_equal(a.read_range(0, 7), b.read_range(0, 7))
+    ta, tb = read_truth(tmp_path / "a.t.h5"), read_truth(tmp_path / "b.t.h5")
+    for name in ("positions_px", "velocities", "omega", "angle", "E_T", "E_R"):
+        np.testing.assert_array_equal(ta[name], tb[name])
+
+
+def test_camera_from_config_checks_keys_and_centres_the_box():
+    from granpiv.errors import ConfigError
+    from granpiv.synth import camera_from_config
+
+    cam = camera_from_config({"width": 400, "height": 300}, box_size=(40.0, 30.0))
+    assert cam.origin_px == pytest.approx((0.0, 0.0)) and cam.radius_px == pytest.approx(10.0)
+    cam = camera_from_config({"origin_px": [5, 7]}, units=UNITS)
+    assert cam.origin_px == (5.0, 7.0)
+    with pytest.raises(ConfigError, match="px_per_cm"):
+        camera_from_config({"px_per_cn": 10})
+    with pytest.raises(ConfigError):
+        camera_from_config({"bit_depth": 4})
