@@ -65,14 +65,30 @@ class FrameSource(abc.ABC):
         """Frame ``i`` as a 2-D array of shape (h, w) (or (h, w, 3) for colour)."""
         return self._read(self._index(i))
 
-    def read_range(self, a: int, b: int) -> np.ndarray:
-        """Frames ``a`` to ``b - 1`` stacked, shape (b - a, h, w)."""
-        n = len(self)
-        if not (0 <= a <= b <= n):
-            raise IndexError(f"range {a}:{b} out of bounds for a video of {n} frames")
-        out = np.empty((b - a, *self.shape), dtype=self.dtype)
+    def read_range(self, a: int, b: int, out: np.ndarray | None = None) -> np.ndarray:
+        """Frames ``a`` to ``b - 1`` stacked, shape (b - a, h, w).
+
+        ``out``, if given, is filled and returned (shape (b - a, h, w), dtype ``self.dtype``):
+        streaming consumers reuse one buffer instead of allocating a block per chunk.
+        """
+        out = self._range_out(a, b, out)
         for k, i in enumerate(range(a, b)):
             out[k] = self._read(i)
+        return out
+
+    def _range_out(self, a: int, b: int, out: np.ndarray | None) -> np.ndarray:
+        n = len(self)
+        if isinstance(a, bool) or isinstance(b, bool):
+            raise TypeError("frame range bounds must be integers")
+        if not (0 <= a <= b <= n):
+            raise IndexError(f"range {a}:{b} out of bounds for a video of {n} frames")
+        shape = (b - a, *self.shape)
+        if out is None:
+            return np.empty(shape, dtype=self.dtype)
+        if out.shape != shape or out.dtype != self.dtype:
+            raise InputError(
+                f"out must have shape {shape} and dtype {self.dtype}, got {out.shape} {out.dtype}"
+            )
         return out
 
     def __getitem__(self, i: int) -> np.ndarray:

@@ -65,6 +65,7 @@ TAG_RANGE = 1004
 TAG_TIMECODE = 1007
 
 TIME64_UNIT = 2.0**32
+IOV_BATCH = 512  # buffers per preadv call (IOV_MAX is 1024 on Linux)
 # Largest frame (pixels) we agree to decode: guards a nonsense header before any allocation
 # (the file-size checks already bound it; this keeps error messages about the header).
 MAX_SIDE = 1 << 16
@@ -289,6 +290,7 @@ class CineReader(FrameSource):
             raise InputError(f"{name}: cannot open: {exc.strerror or exc}") from None
         if size == 0:
             raise FormatError(f"{name}: empty file")
+        self._fd = None
         self._mm = np.memmap(self.path, dtype=np.uint8, mode="r")
         hd = CineHeader(self._mm, size, name)
         self.header = hd
@@ -306,6 +308,7 @@ class CineReader(FrameSource):
         self.bit_depth = 12 if self._linearize else hd.real_bits
         self._pix_offset = np.full(self._n, -1, dtype=np.int64)
         self._lut = None
+        self._fd = os.open(self.path, os.O_RDONLY)
         self._timing()
         self.meta = self._meta()
 
@@ -412,6 +415,41 @@ class CineReader(FrameSource):
 
     def close(self) -> None:
         self._mm = None
+        if self._fd is not None:
+            os.close(self._fd)
+            self._fd = None
+
+    def __del__(self) -> None:
+        fd = getattr(self, "_fd", None)
+        if fd is not None:
+            os.close(fd)
+
+    def _pread(self, offset: int, buffers: list) -> None:
+        """Read consecutive file bytes from ``offset`` into ``buffers`` (page cache -> memory).
+
+        One copy, no page-table faults: faster than touching a fresh part of the memory map.
+        """
+        if self._fd is None:
+            raise InputError(f"{self.header.name}: reader is closed")
+        for k in range(0, len(buffers), IOV_BATCH):
+            batch = buffers[k : k + IOV_BATCH]
+            want = sum(b.nbytes for b in batch)
+            got = os.preadv(self._fd, batch, offset)
+            if got != want:  # short read (a signal, or the file shrank): finish with pread
+                tail = bytearray()
+                while got + len(tail) < want:
+                    chunk = os.pread(self._fd, want - got - len(tail), offset + got + len(tail))
+                    if not chunk:
+                        raise FormatError(f"{self.header.name}: the file shrank while reading")
+                    tail += chunk
+                pos = 0
+                for buf in batch:
+                    lo = max(got - pos, 0)
+                    if lo < buf.nbytes:
+                        start = pos + lo - got
+                        buf[lo:] = tail[start : start + buf.nbytes - lo]
+                    pos += buf.nbytes
+            offset += want
 
     def _require_open(self):
         if self._mm is None:
@@ -479,6 +517,8 @@ class CineReader(FrameSource):
         if out is None:
             out = np.empty((h, w), dtype=np.uint16)
         flat = out.reshape(-1)
+        raw = np.empty(hd.frame_bytes, dtype=np.uint8)
+        self._pread(off, [memoryview(raw)])
         if kind == "p10":
             if self._linearize:
                 _kernels.unpack_p10_lut(raw, flat, self._p10_lut())
@@ -493,11 +533,8 @@ class CineReader(FrameSource):
             self._lut = p10_linearization_table()
         return self._lut
 
-    def read_range(self, a: int, b: int) -> np.ndarray:
-        n = len(self)
-        if not (0 <= a <= b <= n):
-            raise IndexError(f"range {a}:{b} out of bounds for a video of {n} frames")
-        out = np.empty((b - a, *self.shape), dtype=self.dtype)
+    def read_range(self, a: int, b: int, out: np.ndarray | None = None) -> np.ndarray:
+        out = self._range_out(a, b, out)
         for k, i in enumerate(range(a, b)):
             self._decode(i, out[k])
         return out

@@ -305,3 +305,22 @@ def test_writer_refuses_bad_options(tmp_path):
     w = CineWriter(tmp_path / "z.cine", 4, 4)
     with pytest.raises(InputError, match="no frames"):
         w.close()
+
+
+def test_read_range_survives_short_reads(make_cine, monkeypatch):
+    """preadv may return fewer bytes than asked; the reader must finish the job."""
+    import os as _os
+
+    path, frames = make_cine("16bit-12real")
+    real = _os.preadv
+
+    def short(fd, buffers, offset):
+        first = memoryview(buffers[0]).cast("B")
+        n = max(1, first.nbytes // 3)
+        return real(fd, [first[:n]], offset)
+
+    monkeypatch.setattr("granpiv.io.cine.os.preadv", short)
+    r = CineReader(path)
+    np.testing.assert_array_equal(r.read_range(0, N_FRAMES), frames)
+    p10, packed = make_cine("P10")
+    np.testing.assert_array_equal(CineReader(p10).read_range(0, N_FRAMES), packed)

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 from _iohelpers import CINE_VARIANTS, N_FRAMES, random_frames
 
+from granpiv.errors import InputError
 from granpiv.io import FrameSource, open_frames
 
 REQUIRED_META = ("format", "camera", "exposure_s", "trigger_time", "description")
@@ -109,6 +110,11 @@ def test_read_range_matches_read(source):
     for k, i in enumerate(range(1, n - 1)):
         np.testing.assert_array_equal(block[k], src.read(i))
     assert src.read_range(2, 2).shape == (0, *src.shape)
+    buf = np.zeros((3, *src.shape), dtype=src.dtype)
+    assert src.read_range(2, 5, out=buf) is buf
+    np.testing.assert_array_equal(buf, block[1:4])
+    with pytest.raises(InputError):
+        src.read_range(0, 2, out=buf)  # wrong length
 
 
 def test_random_order_matches_sequential(source):
