@@ -108,9 +108,23 @@ class FrameSource(abc.ABC):
     def __exit__(self, *exc) -> None:
         self.close()
 
+    # Readers hold file handles, memory maps or decoders, none of which should travel to a
+    # worker process: a pickled reader is just "reopen this path with these options".
+    _reopen_args: tuple[tuple, dict] | None = None
+
+    def __reduce__(self):
+        if self._reopen_args is None:
+            raise TypeError(f"{type(self).__name__} cannot be pickled")
+        args, kwargs = self._reopen_args
+        return (_reopen, (type(self), args, kwargs))
+
     def __repr__(self) -> str:
         h, w = self.shape
         return f"<{type(self).__name__} {len(self)} frames {w}x{h} {self.bit_depth}-bit>"
+
+
+def _reopen(cls, args, kwargs):
+    return cls(*args, **kwargs)
 
 
 def check_frame_times(times: np.ndarray) -> np.ndarray:

@@ -283,6 +283,7 @@ class CineReader(FrameSource):
 
     def __init__(self, path, *, linearize: bool = False, bayer: str = "mosaic") -> None:
         self.path = Path(path)
+        self._reopen_args = ((str(path),), {"linearize": linearize, "bayer": bayer})
         name = str(path)
         try:
             size = os.path.getsize(self.path)

@@ -100,6 +100,7 @@ class ImageSequence(FrameSource):
         import cv2
 
         self._cv2 = cv2
+        self._reopen_args = ((path,), {"fps": fps, "px_per_cm": px_per_cm})
         self.path = path if isinstance(path, list | tuple) else Path(path)
         files, folder = _list_files(path)
         self.files = files

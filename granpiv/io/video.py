@@ -50,6 +50,7 @@ class VideoReader(FrameSource):
         import cv2
 
         self._cv2 = cv2
+        self._reopen_args = ((str(path),), {"fps": fps})
         self.path = Path(path)
         if fps is not None and not (np.isfinite(fps) and fps > 0):
             raise InputError(f"fps must be a positive number, got {fps!r}")

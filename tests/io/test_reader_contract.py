@@ -10,6 +10,7 @@ from _iohelpers import CINE_VARIANTS, N_FRAMES, random_frames
 from granpiv.errors import InputError
 from granpiv.io import FrameSource, open_frames
 
+MAX_PICKLE_BYTES = 4096
 REQUIRED_META = ("format", "camera", "exposure_s", "trigger_time", "description")
 
 
@@ -156,3 +157,17 @@ def test_meta_has_the_common_keys(source):
     for key in REQUIRED_META:
         assert key in src.meta
     assert isinstance(src.first_image_number, int)
+
+
+def test_pickles_as_a_small_reopen_recipe(source):
+    """Readers travel to worker processes as 'reopen this path', never as pixels or handles."""
+    import pickle
+
+    src, _ = source
+    blob = pickle.dumps(src)
+    assert len(blob) < MAX_PICKLE_BYTES
+    twin = pickle.loads(blob)
+    assert len(twin) == len(src) and twin.shape == src.shape
+    np.testing.assert_array_equal(twin.read(len(src) - 1), src.read(len(src) - 1))
+    np.testing.assert_array_equal(twin.times, src.times)
+    twin.close()
