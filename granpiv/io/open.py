@@ -74,7 +74,7 @@ def open_frames(path, **options) -> FrameSource:
 
     Parameters
     ----------
-    path : str or Path
+    path : str, Path, or a list of image files
     **options
         Passed to the reader: ``linearize``, ``bayer`` (cine); ``fps``, ``px_per_cm`` (image
         sequences); ``fps`` (video, to override the container's rate).
@@ -88,6 +88,8 @@ def open_frames(path, **options) -> FrameSource:
     FormatError
         The file is of a known format but corrupt or truncated.
     """
+    if isinstance(path, list | tuple):
+        return _make("image sequence", list(path), options)
     p = Path(path)
     text = str(path)
     if p.is_dir():

@@ -36,10 +36,15 @@ def natural_key(name: str) -> list:
 
 
 def _list_files(path) -> tuple[list[Path], Path]:
-    """Image files for a folder / glob / single file, naturally sorted; and the folder."""
-    if isinstance(path, list | tuple):
+    """Image files for a folder / glob (naturally sorted) / single file / list; and the folder."""
+    if isinstance(path, list | tuple):  # the caller's order is kept
         files = [Path(p) for p in path]
-        folder = files[0].parent if files else Path(".")
+        if not files:
+            raise FormatError("an empty list of image files")
+        missing = [f for f in files if not f.is_file()]
+        if missing:
+            raise FormatError(f"{missing[0]}: no such image file")
+        return files, files[0].parent
     else:
         p = Path(path)
         if p.is_dir():

@@ -324,3 +324,34 @@ def test_read_range_survives_short_reads(make_cine, monkeypatch):
     np.testing.assert_array_equal(r.read_range(0, N_FRAMES), frames)
     p10, packed = make_cine("P10")
     np.testing.assert_array_equal(CineReader(p10).read_range(0, N_FRAMES), packed)
+
+
+def test_short_or_non_increasing_time_block_falls_back_to_the_nominal_rate(make_cine):
+    path, frames = make_cine("8bit", fps=500.0)
+    r = CineReader(path)
+    start, _ = r.header.tags[1002]
+    del r
+    patch(path, start + 8 * 3, "<Q", 0)  # stamp 3 jumps back to 1970
+    r = CineReader(path)
+    assert r.meta["time_source"] == "nominal"
+    np.testing.assert_allclose(r.times, (np.arange(N_FRAMES) - 3) / 500.0)
+    np.testing.assert_array_equal(r.read(3), frames[3])
+
+
+def test_no_frame_rate_anywhere_is_a_format_error(make_cine):
+    from granpiv.errors import FormatError
+
+    path, _ = make_cine("8bit", time_block=False)
+    off_setup = header_fields(path)[9]
+    for key, fmt in (("dFrameRate", "<d"), ("FrameRate", "<I"), ("FrameRate16", "<H")):
+        patch(path, off_setup + SETUP_FIELDS[key][0], fmt, 0)
+    with pytest.raises(FormatError, match="no frame rate"):
+        CineReader(path)
+
+
+def test_timestamps_alone_give_the_rate_when_setup_has_none(make_cine):
+    path, _ = make_cine("8bit", fps=400.0)
+    off_setup = header_fields(path)[9]
+    for key, fmt in (("dFrameRate", "<d"), ("FrameRate", "<I"), ("FrameRate16", "<H")):
+        patch(path, off_setup + SETUP_FIELDS[key][0], fmt, 0)
+    assert CineReader(path).fps == pytest.approx(400.0, rel=1e-6)

@@ -121,3 +121,11 @@ def test_content_beats_the_suffix(tmp_path, rng):
     cv2.imwrite(str(tmp_path / "img.png"), frames[0])
     (tmp_path / "really_png.cine").write_bytes((tmp_path / "img.png").read_bytes())
     assert isinstance(open_frames(tmp_path / "really_png.cine"), ImageSequence)
+
+
+def test_a_list_of_files_is_an_image_sequence_in_the_given_order(tmp_path, rng):
+    frames = rng.integers(0, 256, (3, 4, 5)).astype(np.uint8)
+    _write_images(tmp_path, frames, ["c.png", "a.png", "b.png"])
+    src = open_frames([tmp_path / "c.png", tmp_path / "a.png", tmp_path / "b.png"], fps=5.0)
+    assert len(src) == 3
+    np.testing.assert_array_equal(src.read(0), frames[0])
