@@ -65,7 +65,6 @@ TAG_RANGE = 1004
 TAG_TIMECODE = 1007
 
 TIME64_UNIT = 2.0**32
-IOV_BATCH = 512  # buffers per preadv call (IOV_MAX is 1024 on Linux)
 # Largest frame (pixels) we agree to decode: guards a nonsense header before any allocation
 # (the file-size checks already bound it; this keeps error messages about the header).
 MAX_SIDE = 1 << 16
@@ -425,32 +424,21 @@ class CineReader(FrameSource):
         if fd is not None:
             os.close(fd)
 
-    def _pread(self, offset: int, buffers: list) -> None:
-        """Read consecutive file bytes from ``offset`` into ``buffers`` (page cache -> memory).
+    def _pread(self, offset: int, buf: np.ndarray) -> None:
+        """Fill the contiguous array ``buf`` with file bytes from ``offset``.
 
-        One copy, no page-table faults: faster than touching a fresh part of the memory map.
+        One copy from the page cache and no page-table faults: faster, on a first pass, than
+        touching a fresh part of the memory map.
         """
         if self._fd is None:
             raise InputError(f"{self.header.name}: reader is closed")
-        for k in range(0, len(buffers), IOV_BATCH):
-            batch = buffers[k : k + IOV_BATCH]
-            want = sum(b.nbytes for b in batch)
-            got = os.preadv(self._fd, batch, offset)
-            if got != want:  # short read (a signal, or the file shrank): finish with pread
-                tail = bytearray()
-                while got + len(tail) < want:
-                    chunk = os.pread(self._fd, want - got - len(tail), offset + got + len(tail))
-                    if not chunk:
-                        raise FormatError(f"{self.header.name}: the file shrank while reading")
-                    tail += chunk
-                pos = 0
-                for buf in batch:
-                    lo = max(got - pos, 0)
-                    if lo < buf.nbytes:
-                        start = pos + lo - got
-                        buf[lo:] = tail[start : start + buf.nbytes - lo]
-                    pos += buf.nbytes
-            offset += want
+        view = memoryview(buf).cast("B")
+        done = os.preadv(self._fd, [view], offset)
+        while done < view.nbytes:  # short read: a signal, or the file shrank under us
+            got = os.preadv(self._fd, [view[done:]], offset + done)
+            if got <= 0:
+                raise FormatError(f"{self.header.name}: the file shrank while reading")
+            done += got
 
     def _require_open(self):
         if self._mm is None:
@@ -493,10 +481,10 @@ class CineReader(FrameSource):
     def _decode(self, i: int, out: np.ndarray | None) -> np.ndarray:
         hd = self.header
         off = self._pixels_at(i)
-        mm = self._require_open()
-        raw = mm[off : off + hd.frame_bytes].view(np.ndarray)
         h, w = self.shape
         kind = hd.kind
+        if kind in ("mono", "bayer", "bgr"):
+            raw = self._require_open()[off : off + hd.frame_bytes].view(np.ndarray)
         if kind in ("mono", "bayer"):
             img = raw.view(self.dtype.newbyteorder("<")).reshape(h, w)[::-1]
             if kind == "bayer" and self._bayer == "gray":
@@ -517,9 +505,12 @@ class CineReader(FrameSource):
 
         if out is None:
             out = np.empty((h, w), dtype=np.uint16)
+        elif not out.flags.c_contiguous:
+            out[...] = self._decode(i, None)
+            return out
         flat = out.reshape(-1)
         raw = np.empty(hd.frame_bytes, dtype=np.uint8)
-        self._pread(off, [memoryview(raw)])
+        self._pread(off, raw)
         if kind == "p10":
             if self._linearize:
                 _kernels.unpack_p10_lut(raw, flat, self._p10_lut())

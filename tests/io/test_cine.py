@@ -308,20 +308,16 @@ def test_writer_refuses_bad_options(tmp_path):
 
 
 def test_read_range_survives_short_reads(make_cine, monkeypatch):
-    """preadv may return fewer bytes than asked; the reader must finish the job."""
+    """preadv may return fewer bytes than asked; the packed reader must finish the job."""
     import os as _os
 
-    path, frames = make_cine("16bit-12real")
     real = _os.preadv
 
-    def short(fd, buffers, offset):
+    def short(fd, buffers, offset):  # at most a third of what was asked, at least 1 byte
         first = memoryview(buffers[0]).cast("B")
-        n = max(1, first.nbytes // 3)
-        return real(fd, [first[:n]], offset)
+        return real(fd, [first[: max(1, first.nbytes // 3)]], offset)
 
     monkeypatch.setattr("granpiv.io.cine.os.preadv", short)
-    r = CineReader(path)
-    np.testing.assert_array_equal(r.read_range(0, N_FRAMES), frames)
     p10, packed = make_cine("P10")
     np.testing.assert_array_equal(CineReader(p10).read_range(0, N_FRAMES), packed)
 
@@ -355,3 +351,12 @@ def test_timestamps_alone_give_the_rate_when_setup_has_none(make_cine):
     for key, fmt in (("dFrameRate", "<d"), ("FrameRate", "<I"), ("FrameRate16", "<H")):
         patch(path, off_setup + SETUP_FIELDS[key][0], fmt, 0)
     assert CineReader(path).fps == pytest.approx(400.0, rel=1e-6)
+
+
+def test_read_range_into_a_strided_buffer(make_cine):
+    for variant in ("8bit", "P10"):
+        path, frames = make_cine(variant)
+        buf = np.zeros((N_FRAMES, *frames.shape[1:], 2), dtype=frames.dtype)[..., 0]
+        assert not buf.flags.c_contiguous
+        CineReader(path).read_range(0, N_FRAMES, out=buf)
+        np.testing.assert_array_equal(buf, frames)
