@@ -360,3 +360,20 @@ def test_read_range_into_a_strided_buffer(make_cine):
         assert not buf.flags.c_contiguous
         CineReader(path).read_range(0, N_FRAMES, out=buf)
         np.testing.assert_array_equal(buf, frames)
+
+
+@pytest.mark.parametrize("variant", ["8bit", "16bit-12real", "P10", "P12L", "P12L-annotated"])
+def test_our_files_read_the_same_in_pims(variant, make_cine):
+    """An independent reader agrees on our writer's output (pims ignores u32 pointers, so 64)."""
+    import warnings
+
+    pims = pytest.importorskip("pims")
+    path, frames = make_cine(variant)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ref = pims.Cine(str(path))
+        assert len(ref) == N_FRAMES
+        for i in range(N_FRAMES):
+            np.testing.assert_array_equal(np.asarray(ref[i]), frames[i])
+        stamps = np.array([d.timestamp() + frac for d, frac in ref.frame_time_stamps])
+    np.testing.assert_allclose(np.diff(stamps), 1e-3, atol=1e-6)
