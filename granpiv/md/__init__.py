@@ -9,7 +9,7 @@ Imports only numpy and numba (numba lazily, on the first run)::
                     model=ContactModel(), t_end=1e5, snapshot_times=times)
 """
 
-from granpiv.md.engine import Snapshot, Trajectory, contact_forces, simulate
+from granpiv.md.engine import Snapshot, Trajectory, contact_forces, elastic_energy, simulate
 from granpiv.md.model import Box, ContactModel, State, Units, auto_dt, contact_time
 
 __all__ = [
@@ -22,5 +22,6 @@ __all__ = [
     "auto_dt",
     "contact_forces",
     "contact_time",
+    "elastic_energy",
     "simulate",
 ]

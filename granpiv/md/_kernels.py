@@ -27,7 +27,7 @@ INERTIA = 0.5  # ½ m σ² with m = σ = 1
 
 
 # --------------------------------------------------------------------------- neighbour lists
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _cell_grid(x, rc):
     n = x.shape[0]
     xmin = x[0, 0]
@@ -67,7 +67,7 @@ def _cell_grid(x, rc):
     return ncx, ncy, cstart, order, cid
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _scan(i, x, rc2, ncx, ncy, cstart, order, cid, out, off, write):
     c = cid[i]
     cx = c % ncx
@@ -91,7 +91,7 @@ def _scan(i, x, rc2, ncx, ncy, cstart, order, cid, out, off, write):
     return k
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True, cache=True, error_model="numpy")
 def build_neighbours(x, rc):
     """Full Verlet list of pairs closer than ``rc``: CSR arrays ``(start (N+1,), idx)``."""
     n = x.shape[0]
@@ -112,7 +112,7 @@ def build_neighbours(x, rc):
 
 
 # --------------------------------------------------------------------------- forces
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _force_on(i, x, v, w, start, idx, A, beta, mu, clip):
     """Contact force (fx, fy), torque and number of contacts of particle i."""
     xi = x[i, 0]
@@ -159,7 +159,7 @@ def _force_on(i, x, v, w, start, idx, A, beta, mu, clip):
     return fx, fy, tq, nc
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _external(xi, yi, walls, W, H, rw, ra, gx, gy):
     ax = 0.0
     ay = 0.0
@@ -179,7 +179,7 @@ def _external(xi, yi, walls, W, H, rw, ra, gx, gy):
     return ax, ay
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _advance_one(i, dt, x, v, w, f, tq, xo, vho, who, vpo, wpo, walls, W, H):
     """Opening half kick and drift of particle i from a synchronized (x, v, w, f, tq)."""
     c = 0.5 * dt
@@ -218,7 +218,7 @@ def _advance_one(i, dt, x, v, w, f, tq, xo, vho, who, vpo, wpo, walls, W, H):
     wpo[i] = wh + cI * tq[i]
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True, cache=True, error_model="numpy")
 def compute_forces(x, v, w, start, idx, A, beta, mu, clip, walls, W, H, rw, ra, gx, gy):
     """Forces (N, 2), torques (N,) and the number of contacts (pairs) at one instant."""
     n = x.shape[0]
@@ -235,7 +235,7 @@ def compute_forces(x, v, w, start, idx, A, beta, mu, clip, walls, W, H, rw, ra, 
     return f, tq, nc.sum() // 2
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True, cache=True, error_model="numpy")
 def _max_disp2(x, xref):
     n = x.shape[0]
     d2 = np.empty(n)
@@ -246,7 +246,7 @@ def _max_disp2(x, xref):
     return d2.max()
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True, cache=True, error_model="numpy")
 def run_block(
     nsteps, dt, x, xb, v, vp, vpb, w, wp, wpb, f, tq, xref, start, idx, skin,
     A, beta, mu, clip, walls, W, H, rw, ra, gx, gy,
@@ -308,7 +308,7 @@ def run_block(
     return x, xb, vp, vpb, wp, wpb, start, idx, nrebuild, nc.sum() // 2
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def probe(
     h, x, v, w, f, tq, xref, start, idx, skin, A, beta, mu, clip, walls, W, H, rw, ra, gx, gy
 ):

@@ -170,6 +170,18 @@ def contact_forces(
     return f, tq, int(nc)
 
 
+def elastic_energy(positions: np.ndarray) -> float:
+    """Total Hertz potential energy Σ_pairs (2/5)(ξ/2)^{5/2} of disks at ``positions`` (N, 2)."""
+    from granpiv.md import _kernels as K
+
+    x = np.ascontiguousarray(positions, dtype=np.float64)
+    start, idx = K.build_neighbours(x, 2.0)
+    i = np.repeat(np.arange(len(x)), np.diff(start))
+    d = x[i] - x[idx]
+    xi = 2.0 - np.hypot(d[:, 0], d[:, 1])
+    return 0.5 * float(np.sum(0.4 * (np.clip(xi, 0.0, None) / 2.0) ** 2.5))
+
+
 def _snapshot_times(snapshot_times, t_end: float) -> np.ndarray:
     if snapshot_times is None:
         return np.linspace(0.0, t_end, DEFAULT_SNAPSHOTS)
@@ -212,8 +224,8 @@ def simulate(
     t_end : float
         End time, σ/c.
     dt : float, optional
-        Time step (σ/c).  Default :func:`granpiv.md.model.auto_dt`: ``min(t_c/50, 0.12/β)``
-        at the initial fastest relative speed.
+        Time step (σ/c).  Default :func:`granpiv.md.model.auto_dt`: ``t_c/50`` at the
+        initial fastest relative speed (bounded by twice the fastest disk).
     snapshot_times : array_like of shape (T,), optional
         Non-decreasing times in ``[0, t_end]`` at which to record the state; each lands
         exactly (see the module docstring).  Default: 101 evenly spaced times.

@@ -256,19 +256,27 @@ class Units:
         return asdict(self)
 
 
-def auto_dt(state: State, model: ContactModel, box: Box | None = None) -> float:
-    """The automatic time step: ``min(t_c(g_max)/50, 0.12/β)``.
+def auto_dt(
+    state: State, model: ContactModel, box: Box | None = None, *, resolve_friction: bool = False
+) -> float:
+    """The automatic time step: ``t_c(g_max) / 50``.
 
     ``g_max = 2 (max |v| + v_ext)`` bounds the fastest relative normal speed, where ``v_ext`` is
-    what the ramps and tilt can add (:meth:`Box.max_external_speed`).  ``t_c/50`` keeps the
-    restitution coefficient within 0.005 of theory; ``0.12/β`` resolves the friction law
-    (only when μ > 0 and β > 0).  With nothing moving and no friction the step is 1.
+    what the ramps and tilt can add (:meth:`Box.max_external_speed`); ``t_c/50`` keeps the
+    restitution coefficient within 0.005 of theory (DESIGN §5).
+
+    With ``resolve_friction`` the step is also capped at ``0.12/β`` (when μ, β > 0), which
+    resolves the linear branch of the friction law (relaxation rate 6β).  That cap is off by
+    default: the Coulomb limit μ|F_n| bounds the friction force whenever the explicit linear
+    branch would overshoot, and the paper-speed cluster collision's E_T(t) and E_R(t) at
+    dt = t_c/50 ≈ 0.49 agree with dt = 0.06 within the chaotic run-to-run spread
+    (docs/architecture.md, "md").  With nothing moving the step is 1.
     """
     vmax = float(np.sqrt((state.velocities**2).sum(axis=1).max()))
     if box is not None:
         vmax += box.max_external_speed()
     dt = contact_time(2.0 * vmax) / STEPS_PER_CONTACT
-    if model.mu > 0 and model.beta > 0:
+    if resolve_friction and model.mu > 0 and model.beta > 0:
         dt = min(dt, DT_FRICTION / model.beta)
     if not math.isfinite(dt):
         dt = 1.0
