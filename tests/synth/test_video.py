@@ -176,3 +176,20 @@ def test_existing_image_sequence_is_not_overwritten_silently(tmp_path, small_cam
     with pytest.raises(InputError, match="overwrite"):
         make_video(line_traj, small_camera, tmp_path / "seq", units=UNITS)
     make_video(line_traj, small_camera, tmp_path / "seq", units=UNITS, overwrite=True)
+
+
+def test_memory_stays_bounded_by_the_chunk_not_the_video(tmp_path, small_camera):
+    import tracemalloc
+
+    traj = straight_line_trajectory(small_camera, n_frames=120, seed=1, speed_cm_s=2.0)
+    frame_bytes = small_camera.width * small_camera.height * 4  # one float32 render
+    make_video(traj, small_camera, tmp_path / "warm.h5", realism="paper", units=UNITS, chunk=4)
+    tracemalloc.start()
+    try:
+        make_video(traj, small_camera, tmp_path / "v.h5", realism="paper", units=UNITS, chunk=4,
+                   truth_path=tmp_path / "t.h5")  # fmt: skip
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    # a whole video would be 120 frames; the renderer holds a few float32 frames at a time
+    assert peak < 16 * frame_bytes
