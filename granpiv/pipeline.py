@@ -78,9 +78,9 @@ SCHEMA: dict[str, dict[str, Any]] = {
     "decay": {"fit_range": []},
     "distributions": {
         "times": [],
-        "bins": 60,
+        "bins": 120,
         "v_max": 3.0,
-        "tail_min": 0.5,
+        "tail_min": 0.1,
         "particle_area_px": 0.0,
     },
     "montage": {"panels": 8},

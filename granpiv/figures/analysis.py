@@ -212,9 +212,7 @@ def plot_montage(binaries, u, v, x_px, y_px, v0, times, *, vmax=1.2, ax=None):
 def _cmap():
     import matplotlib
 
-    cmap = matplotlib.colormaps["jet"].copy()
-    cmap.set_bad("black")
-    return cmap
+    return matplotlib.colormaps["jet"].with_extremes(bad="black")
 
 
 def write_plots(data: dict, out_dir: str | Path) -> list[Path]:

@@ -89,11 +89,19 @@ class ResultWriter:
         if not self.out.parent.is_dir():
             raise InputError(f"output folder does not exist: {self.out.parent}")
         self._file = None
+        f = None
+        self.resumed_from = 0
         if resume and self.tmp.exists():
             try:
                 f = h5py.File(self.tmp, "r+")
-            except OSError as exc:
-                raise FormatError(f"cannot resume: {self.tmp} is unreadable ({exc})") from None
+                _ = int(f.attrs.get("pairs_done", 0))
+            except (OSError, KeyError, ValueError):
+                # a run killed in the middle of a write can leave the partial file damaged;
+                # it holds nothing that cannot be recomputed, so start over
+                if f is not None:
+                    f.close()
+                f = None
+        if f is not None:
             if f.attrs.get("fingerprint", "") != fingerprint:
                 f.close()
                 raise InputError(
@@ -102,6 +110,7 @@ class ResultWriter:
                 )
             self._file = f
             done = int(f.attrs.get("pairs_done", 0))
+            self.resumed_from = done
             if "piv" in f:
                 for name in list(PIV_DATASETS) + list(SERIES):
                     if name in f["piv"]:

@@ -75,8 +75,12 @@ def make_toy(
     gamma=1.8,
     drift=6.0,
     seed=7,
+    vy_all=0.0,
 ) -> Toy:
-    """Build the toy (see the module docstring); lengths in px, speeds in cm/s."""
+    """Build the toy (see the module docstring); lengths in px, speeds in cm/s.
+
+    ``vy_all`` (cm/s) adds a common upward velocity to every particle (for sign checks).
+    """
     h, w = size
     rng = np.random.default_rng(seed)
     d = spacing * radius_px  # lattice spacing, px
@@ -122,9 +126,10 @@ def make_toy(
         else:  # pragma: no cover
             ydisp = drift * px_per_cm * t_d * np.log1p(ta / t_d)
         y = p0[:, 1] + vy_dir * ydisp * (t >= t_stop)
+        y = y + vy_all * px_per_cm * tk
         pos[k] = np.stack([x, y], axis=1) + centre
         vx = np.where(moving, sgn * v0, 0.0)
-        vy = np.where(moving, 0.0, vy_dir * vdrift / px_per_cm)
+        vy = np.where(moving, 0.0, vy_dir * vdrift / px_per_cm) + vy_all
         vel[k] = np.stack([vx, vy], axis=1)
     from granpiv.synth import render_disks
 

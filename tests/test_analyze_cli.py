@@ -1,0 +1,167 @@
+"""``granpiv analyze`` and ``granpiv report`` from the command line."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+from conftest import REPO
+
+from granpiv.cli import main
+
+SAMPLE = REPO / "sample_frames"
+PLOTS = {
+    "energy_linear.png",
+    "energy_log.png",
+    "sigma_tau.png",
+    "late_decay.png",
+    "P_vx.png",
+    "P_vy.png",
+    "montage.png",
+}
+JSON_KEYS = {
+    "t0",
+    "E0",
+    "t_jam",
+    "sigma_exponent",
+    "sigma_exponent_ci",
+    "gamma",
+    "gamma_ci",
+    "phi0",
+    "a_cm",
+    "v0_cm_s",
+    "n_pairs",
+}
+
+
+@pytest.fixture(scope="module")
+def toy_cine(tmp_path_factory):
+    sys.path.insert(0, str(REPO / "tests" / "analysis"))
+    from toy import make_toy
+
+    from granpiv.io.cine_writer import write_cine
+
+    toy = make_toy(cols=6, front_speed=60.0, n_frames=30)
+    path = tmp_path_factory.mktemp("cine") / "toy.cine"
+    write_cine(path, toy.frames, fps=100.0)
+    return path
+
+
+def _one_error_line(capsys) -> str:
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    assert err[0].startswith("granpiv: error: ")
+    return err[0]
+
+
+def test_readme_command_on_the_sample_prints_summary_and_writes_plots(tmp_path, capsys):
+    if not SAMPLE.is_dir():
+        pytest.skip("sample_frames/ is absent")
+    out = tmp_path / "sample_result.h5"
+    rc = main(["analyze", str(SAMPLE), "--out", str(out), "--plots", str(tmp_path / "plots")])
+    cap = capsys.readouterr()
+    text = cap.out
+    assert rc == 0, cap.err
+    for word in ("t0", "E0", "t_jam", "Sigma exponent", "gamma", "phi0", "a, b", "v0", "tails"):
+        assert word in text
+    written = {p.name for p in (tmp_path / "plots").iterdir() if p.stat().st_size > 1000}
+    assert written == PLOTS
+    rc = main(["report", str(out), "--json"])
+    data = json.loads(capsys.readouterr().out)
+    assert rc == 0 and JSON_KEYS <= set(data)
+    with h5py.File(out) as f:
+        assert data["n_pairs"] == f["piv/u"].shape[0] == 79
+        assert data["t_jam"] == pytest.approx(f["jamming"].attrs["t_jam"])
+    rc = main(["report", str(out), "--plots", str(tmp_path / "again")])
+    assert rc == 0 and {p.name for p in (tmp_path / "again").iterdir()} == PLOTS
+
+
+@pytest.mark.parametrize(
+    ("toml", "expect"),
+    [
+        ("[jamming]\nvelocity_fractoin = 0.5\n", "did you mean 'jamming.velocity_fraction'"),
+        ("[jamming]\nvelocity_fraction = nan\n", "jamming.velocity_fraction' must be finite"),
+        ("[jaming]\n", "did you mean 'jamming'"),
+        ("[jamming]\nfit_tau = [0.8, 0.2]\n", "jamming.fit_tau"),
+    ],
+)
+def test_bad_config_is_one_line_and_leaves_the_result_alone(
+    toy_cine, tmp_path, capsys, toml, expect
+):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(toml)
+    out = tmp_path / "r.h5"
+    out.write_bytes(b"previous result")
+    rc = main(["analyze", str(toy_cine), "-c", str(cfg), "--out", str(out), "--px-per-cm", "12.5"])
+    assert rc == 1
+    assert expect in _one_error_line(capsys)
+    assert out.read_bytes() == b"previous result"
+
+
+def test_truncated_video_and_empty_folder_are_one_line_errors(toy_cine, tmp_path, capsys):
+    cut = tmp_path / "cut.cine"
+    data = toy_cine.read_bytes()
+    cut.write_bytes(data[: len(data) // 2])
+    out = tmp_path / "r.h5"
+    out.write_bytes(b"previous result")
+    assert main(["analyze", str(cut), "--out", str(out), "--px-per-cm", "12.5"]) == 1
+    _one_error_line(capsys)
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    assert main(["analyze", str(empty), "--out", str(out)]) == 1
+    _one_error_line(capsys)
+    assert out.read_bytes() == b"previous result"
+    assert main(["report", str(tmp_path / "nothing.h5")]) == 1
+    _one_error_line(capsys)
+
+
+def _run(args, **kw):
+    env = dict(os.environ, NUMBA_NUM_THREADS="1", OMP_NUM_THREADS="1")
+    return subprocess.Popen(
+        [sys.executable, "-m", "granpiv", *args],
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        **kw,
+    )
+
+
+def test_killed_and_resumed_run_equals_an_uninterrupted_one(toy_cine, tmp_path):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text("[pipeline]\nchunk_pairs = 2\n")
+    common = [str(toy_cine), "-c", str(cfg), "--px-per-cm", "12.5"]
+    ref = tmp_path / "ref.h5"
+    assert _run(["analyze", *common, "--out", str(ref)]).wait(timeout=300) == 0
+    out = tmp_path / "r.h5"
+    partial = tmp_path / "r.h5.partial"
+    p = _run(["analyze", *common, "--out", str(out)])
+    deadline = time.monotonic() + 120
+    while not partial.exists() and time.monotonic() < deadline and p.poll() is None:
+        time.sleep(0.05)
+    time.sleep(0.5)
+    if p.poll() is None:
+        p.send_signal(signal.SIGKILL)
+    p.wait(timeout=60)
+    killed = p.returncode != 0
+    assert not out.exists() or not killed
+    assert _run(["analyze", *common, "--out", str(out), "--resume"]).wait(timeout=300) == 0
+    with h5py.File(ref) as a, h5py.File(out) as b:
+        names: list[str] = []
+        a.visit(names.append)
+        for name in names:
+            if isinstance(a[name], h5py.Dataset):
+                x, y = a[name][()], b[name][()]
+                nan_ok = np.issubdtype(np.asarray(x).dtype, np.floating)
+                assert np.array_equal(x, y, equal_nan=nan_ok), name
+        assert a["jamming"].attrs["t_jam"] == b["jamming"].attrs["t_jam"]
+    if not killed:  # pragma: no cover - the machine was too fast to interrupt it
+        pytest.skip("the first run finished before it could be killed")
+    assert Path(out).exists()
