@@ -113,6 +113,7 @@ class Renderer:
         amp = math.sqrt(2.0 / _N_OUTLINE_MODES)
         self.outline_amp = rz.outline * amp * rng.standard_normal((n, _N_OUTLINE_MODES))
         self.outline_phase = rng.uniform(0, 2 * np.pi, (n, _N_OUTLINE_MODES))
+        self._max_outline = float(np.abs(self.outline_amp).sum(axis=1).max(initial=0.0))
         amp = math.sqrt(2.0 / _N_TEXTURE_MODES)
         self.texture_amp = rz.texture * amp * rng.standard_normal((n, _N_TEXTURE_MODES))
         self.texture_phase = rng.uniform(0, 2 * np.pi, (n, _N_TEXTURE_MODES))
@@ -180,7 +181,7 @@ class Renderer:
         h, w = self.shape
         r = self.radius_px
         rz = self.realism
-        reach = r * (1.0 + 3 * rz.outline) + 2.0
+        reach = r * (1.0 + self._max_outline) + 2.0
         near = (
             (c[:, 0] > -reach) & (c[:, 0] < w + reach) & (c[:, 1] > -reach) & (c[:, 1] < h + reach)
         )
