@@ -193,3 +193,23 @@ def test_memory_stays_bounded_by_the_chunk_not_the_video(tmp_path, small_camera)
         tracemalloc.stop()
     # a whole video would be 120 frames; the renderer holds a few float32 frames at a time
     assert peak < 16 * frame_bytes
+
+
+def test_foreign_files_are_refused_with_format_errors(tmp_path, small_camera, line_traj):
+    from granpiv.errors import FormatError
+    from granpiv.io.truth import is_frame_stack
+
+    make_video(line_traj, small_camera, tmp_path / "v.h5", truth_path=tmp_path / "t.h5",
+               units=UNITS)  # fmt: skip
+    assert is_frame_stack(tmp_path / "v.h5") and not is_frame_stack(tmp_path / "t.h5")
+    with pytest.raises(FormatError, match="not a granpiv HDF5 frame stack"):
+        FrameStackSource(tmp_path / "t.h5")
+    with pytest.raises(FormatError, match="not a granpiv truth file"):
+        read_truth(tmp_path / "v.h5")
+    (tmp_path / "junk.h5").write_bytes(b"not hdf5 at all")
+    with pytest.raises(FormatError):
+        read_truth(tmp_path / "junk.h5")
+    with pytest.raises(FormatError):
+        FrameStackSource(tmp_path / "junk.h5")
+    with pytest.raises(InputError):
+        read_truth(tmp_path / "missing.h5")
