@@ -20,6 +20,7 @@ READERS: dict[str, tuple[str, str, tuple[str, ...]]] = {
     "cine": ("granpiv.io.cine", "CineReader", ("linearize", "bayer")),
     "image sequence": ("granpiv.io.sequence", "ImageSequence", ("fps", "px_per_cm")),
     "video": ("granpiv.io.video", "VideoReader", ("fps",)),
+    "hdf5 stack": ("granpiv.io.truth", "FrameStackSource", ()),
 }
 
 
@@ -34,6 +35,8 @@ def sniff(head: bytes) -> str | None:
         or head.startswith(b"\xff\xd8\xff")
     ):
         return "image sequence"
+    if head.startswith(b"\x89HDF\r\n\x1a\n"):
+        return "hdf5 stack"
     if head[:4] == b"RIFF" and head[8:12] == b"AVI ":
         return "video"
     if head[4:8] == b"ftyp" or head[:4] == b"\x1aE\xdf\xa3":  # MP4/MOV, Matroska/WebM
@@ -49,6 +52,8 @@ def by_suffix(path: Path) -> str | None:
         return "image sequence"
     if s in VIDEO_SUFFIXES:
         return "video"
+    if s in (".h5", ".hdf5"):
+        return "hdf5 stack"
     return None
 
 
@@ -69,7 +74,7 @@ def open_frames(path, **options) -> FrameSource:
     """Open a video, an image file, a folder of images or a glob as a :class:`FrameSource`.
 
     The reader is chosen by the file's magic bytes (``CI`` -> Phantom .cine; PNG/TIFF/BMP/JPEG
-    signatures -> image; RIFF AVI, ISO ``ftyp``, Matroska -> video through OpenCV), then by the
+    signatures -> image; HDF5 -> a granpiv frame stack; RIFF AVI, ISO ``ftyp``, Matroska -> video through OpenCV), then by the
     suffix; a folder or a glob pattern (``*``, ``?``, ``[``) is an image sequence.
 
     Parameters
@@ -115,6 +120,7 @@ def open_frames(path, **options) -> FrameSource:
     why = {
         "cine": "no 'CI' magic at the start",
         "image sequence": "not a PNG, TIFF, BMP or JPEG image (by signature), nor a folder",
+        "hdf5 stack": "no HDF5 signature",
         "video": f"suffix {p.suffix or '(none)'!r} is not a video type "
         f"({', '.join(VIDEO_SUFFIXES)}) and no AVI/MP4/Matroska signature",
     }

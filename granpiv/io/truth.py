@@ -257,6 +257,7 @@ class FrameStackSource(FrameSource):
         import h5py
 
         self.path = Path(path)
+        self._reopen_args = ((str(self.path),), {})
         try:
             self._f = h5py.File(self.path, "r")
         except FileNotFoundError:
@@ -283,7 +284,16 @@ class FrameStackSource(FrameSource):
                 times = np.arange(ds.shape[0]) / self.fps
             self.times = check_frame_times(times)
             ppc = float(ds.attrs.get("px_per_cm", 0.0))
-            self.meta = {"px_per_cm": ppc if ppc > 0 else None, "path": str(self.path)}
+            self.meta = {
+                "format": "granpiv HDF5 frame stack",
+                "camera": "granpiv.synth",
+                "exposure_s": None,
+                "trigger_time": None,
+                "description": str(self._f.attrs.get("description", "")),
+                "px_per_cm": ppc if ppc > 0 else None,
+                "path": str(self.path),
+                "time_source": "stored times" if "time" in self._f else "fps",
+            }
         except Exception:
             self._f.close()
             raise
@@ -294,11 +304,11 @@ class FrameStackSource(FrameSource):
     def _read(self, i: int) -> np.ndarray:
         return self._ds[i]
 
-    def read_range(self, a: int, b: int) -> np.ndarray:
-        n = len(self)
-        if not (0 <= a <= b <= n):
-            raise IndexError(f"range {a}:{b} out of bounds for a video of {n} frames")
-        return self._ds[a:b]
+    def read_range(self, a: int, b: int, out: np.ndarray | None = None) -> np.ndarray:
+        out = self._range_out(a, b, out)
+        if b > a:
+            self._ds.read_direct(out, np.s_[a:b])
+        return out
 
     def close(self) -> None:
         self._f.close()

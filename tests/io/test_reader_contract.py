@@ -56,6 +56,16 @@ def _video(tmp_path, rng, make_cine):
     return open_frames(path), frames
 
 
+def _hdf5_stack(tmp_path, rng, make_cine):
+    from granpiv.io.truth import FrameStackWriter
+
+    frames = random_frames(rng, 12).astype(np.uint16)
+    path = tmp_path / "stack.h5"
+    with FrameStackWriter(path, frames.shape[1:], frames.dtype, 40.0, 12, None) as w:
+        w.append(frames, np.arange(len(frames)) / 40.0)
+    return open_frames(path), frames
+
+
 FACTORIES = {f"cine-{v}": _cine(v) for v in CINE_VARIANTS}
 FACTORIES.update(
     {
@@ -66,6 +76,7 @@ FACTORIES.update(
         "bmp-8": _sequence(".bmp", 8),
         "jpeg-8": _sequence(".jpg", 8, lossless=False),
         "video-ffv1": _video,
+        "hdf5-stack": _hdf5_stack,
     }
 )
 

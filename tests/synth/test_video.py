@@ -115,7 +115,7 @@ def test_writer_reader_round_trip(tmp_path, small_camera, line_traj, fmt, name, 
     )  # fmt: skip
     assert res.n_frames == len(line_traj.time) and res.fmt == fmt
     expected, tr = _expected_frames(cam, line_traj, "paper", 11)
-    src = FrameStackSource(out) if fmt == "hdf5" else open_frames(out)
+    src = open_frames(out)
     with src:
         assert len(src) == len(expected) and src.shape == cam.shape
         assert src.bit_depth == bits
