@@ -74,8 +74,9 @@ def open_frames(path, **options) -> FrameSource:
     """Open a video, an image file, a folder of images or a glob as a :class:`FrameSource`.
 
     The reader is chosen by the file's magic bytes (``CI`` -> Phantom .cine; PNG/TIFF/BMP/JPEG
-    signatures -> image; HDF5 -> a granpiv frame stack; RIFF AVI, ISO ``ftyp``, Matroska -> video through OpenCV), then by the
-    suffix; a folder or a glob pattern (``*``, ``?``, ``[``) is an image sequence.
+    signatures -> image; HDF5 -> a granpiv frame stack; RIFF AVI, ISO ``ftyp``, Matroska ->
+    video through OpenCV), then by the suffix; a folder or a glob pattern (``*``, ``?``,
+    ``[``) is an image sequence.
 
     Parameters
     ----------
