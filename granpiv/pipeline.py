@@ -213,6 +213,20 @@ def _piv_block(src, frames: list[int], piv_opts: dict, bin_opts: dict) -> dict:
     return res
 
 
+def _warm_piv(piv_opts: dict, bin_opts: dict) -> None:
+    """Compile (or load from numba's cache) the PIV kernels once, on a tiny pair."""
+    from granpiv.errors import GranpivError
+    from granpiv.piv.passes import piv_pair
+
+    yy, xx = np.mgrid[0:96, 0:96]
+    a = (((xx - 40.0) ** 2 + (yy - 48.0) ** 2) < 100).astype(np.uint8) * 200 + 20
+    b = np.roll(a, 2, axis=1)
+    try:
+        piv_pair(a, b, binarize_options=bin_opts, **piv_opts)
+    except GranpivError:  # options that do not suit a tiny frame: the workers will compile
+        pass
+
+
 def _piv_block_worker(
     path: str, options: dict, frames: list[int], piv_opts: dict, bin_opts: dict
 ) -> dict:
@@ -518,6 +532,7 @@ def _run_piv(src, path, open_options, writer, a, b, times, scale, cfg, jobs, pro
         for s, e in blocks:
             store(s, e, _piv_block(src, list(range(a + s, a + e + 1)), piv_opts, bin_opts))
         return
+    _warm_piv(piv_opts, bin_opts)  # compiled kernels are inherited by forked workers
     pending: dict = {}
     ready: dict = {}
     nxt = 0  # index of the next block to store

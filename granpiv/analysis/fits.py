@@ -82,11 +82,12 @@ NAN_POWER_LAW = PowerLawFit(
 
 
 def _t_quantile(confidence: float, dof: int) -> float:
-    from scipy.stats import t as student_t
+    # scipy.special, not scipy.stats: the latter takes seconds to import
+    from scipy.special import stdtrit
 
     if dof <= 0:
         return float("inf")
-    return float(student_t.ppf(0.5 + confidence / 2.0, dof))
+    return float(stdtrit(dof, 0.5 + confidence / 2.0))
 
 
 def linear_fit(x: np.ndarray, y: np.ndarray, *, confidence: float = CONFIDENCE) -> LinearFit:

@@ -1,0 +1,198 @@
+"""End-to-end ``granpiv analyze`` benchmark: pairs/s and peak memory.
+
+Makes a synthetic 1200 x 1200 .cine of two colliding clusters (a kinematic collision: two
+hexagonal clusters of radius-10-px disks approach at +-50 cm/s = 4 px per frame, a jamming front
+stops them, then a slow drift; rendered with granpiv.synth.render_disks, the paper's 12.5 px/cm
+and 100 fps), then runs ``granpiv analyze`` on it in a subprocess and reports
+
+* end-to-end pairs/s and wall time (``--jobs``, default 2),
+* peak RSS of the whole process tree (main + workers) and of the largest single process,
+* the same for shorter and longer videos (``--rss-frames``), to show memory does not grow,
+* the peer in the same process: a bare loop of ``granpiv.piv.piv_pair`` over the same pairs
+  (what the PIV alone costs), so the pipeline's overhead is the ratio of the two.
+
+Usage::
+
+    python benchmarks/bench_analyze.py                       # 1000 frames; RSS at 300 and 3000
+    python benchmarks/bench_analyze.py --frames 200 --rss-frames 100,400   # a quick run
+
+Needs psutil (``pip install -e '.[bench]'``).  Targets (issue 6): >= 100 pairs/s on 2 cores,
+<= 1 GB peak RSS, and no growth of peak RSS with the video's length.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+SIZE = 1200
+RADIUS = 10.0
+PX_PER_CM = 12.5
+FPS = 100.0
+V0 = 50.0  # cm/s
+FRONT = 90.0  # cm/s, lab frame
+PRE_FRAMES = 10
+
+
+def _clusters(n_side=10):
+    d = 2.2 * RADIUS
+    pts = []
+    for i in range(n_side + 4):
+        for j in range(n_side):
+            y = (i - (n_side + 3) / 2) * d * np.sqrt(3) / 2
+            x = -(RADIUS + j * d + (i % 2) * d / 2)
+            pts.append((x, y))
+    left = np.array(pts)
+    right = left * np.array([-1.0, 1.0])
+    return np.concatenate([left, right]), np.r_[np.ones(len(left)), -np.ones(len(right))]
+
+
+def positions(k: int, p0: np.ndarray, sgn: np.ndarray, rng_dir: np.ndarray) -> np.ndarray:
+    """Centres (px, y up) at frame k of the kinematic collision."""
+    t = (k - PRE_FRAMES) / FPS + 0.3 / FPS
+    v0 = V0 * PX_PER_CM
+    dist = np.abs(p0[:, 0]) - RADIUS
+    t_stop = dist / (FRONT * PX_PER_CM + v0)
+    tt = np.minimum(t, t_stop)
+    x = p0[:, 0] + sgn * v0 * tt
+    ta = np.clip(t - t_stop, 0.0, None)
+    y = p0[:, 1] + rng_dir * 3.0 * PX_PER_CM * 0.05 * (np.sqrt(1 + ta / 0.05) - 1) * 2
+    return np.stack([x, y], axis=1) + SIZE / 2
+
+
+def make_cine(path: Path, n_frames: int) -> None:
+    from granpiv.io.cine_writer import CineWriter
+    from granpiv.synth import Renderer
+
+    p0, sgn = _clusters()
+    rng = np.random.default_rng(1)
+    dirs = rng.choice([-1.0, 1.0], size=p0.shape[0])
+    ren = Renderer((SIZE, SIZE), RADIUS, p0.shape[0])
+    with CineWriter(path, SIZE, SIZE, fps=FPS, bit_depth=8, frame_count=n_frames) as wr:
+        for k in range(n_frames):
+            img = ren.render(positions(k, p0, sgn, dirs), frame_index=k)
+            wr.append(np.round(20 + 200 * img).astype(np.uint8))
+
+
+def run_analyze(cine: Path, out: Path, jobs: int) -> dict:
+    import psutil
+
+    env = dict(os.environ, OMP_NUM_THREADS="1", NUMBA_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1")
+    cmd = [
+        sys.executable,
+        "-m",
+        "granpiv",
+        "analyze",
+        str(cine),
+        "--out",
+        str(out),
+        "--px-per-cm",
+        str(PX_PER_CM),
+        "--jobs",
+        str(jobs),
+    ]
+    t0 = time.perf_counter()
+    proc = subprocess.Popen(
+        cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True
+    )
+    ps = psutil.Process(proc.pid)
+    peak_tree = peak_one = 0
+    while proc.poll() is None:
+        try:
+            procs = [ps, *ps.children(recursive=True)]
+            rss = [p.memory_info().rss for p in procs]
+        except psutil.Error:
+            rss = [0]
+        peak_tree = max(peak_tree, sum(rss))
+        peak_one = max(peak_one, max(rss))
+        time.sleep(0.1)
+    wall = time.perf_counter() - t0
+    stdout = proc.stdout.read()
+    proc.stdout.close()
+    if proc.returncode != 0:
+        raise SystemExit(f"granpiv analyze failed ({proc.returncode}):\n{stdout}")
+    return {"wall": wall, "peak_tree": peak_tree, "peak_one": peak_one, "stdout": stdout}
+
+
+def bare_piv(cine: Path, n_pairs: int) -> float:
+    """Pairs/s of a plain piv_pair loop over the first pairs (one process)."""
+    from granpiv.io import open_frames
+    from granpiv.piv.passes import piv_pair
+
+    src = open_frames(cine)
+    a = src.read(0)
+    piv_pair(a, src.read(1))  # compile
+    t0 = time.perf_counter()
+    for i in range(1, n_pairs + 1):
+        b = src.read(i)
+        piv_pair(a, b)
+        a = b
+    src.close()
+    return n_pairs / (time.perf_counter() - t0)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--frames", type=int, default=1000)
+    ap.add_argument(
+        "--rss-frames",
+        default="300,3000",
+        help="comma-separated video lengths for the memory check ('' = skip)",
+    )
+    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--bare-pairs", type=int, default=20)
+    ap.add_argument("--keep", default=None, help="folder for the videos (default: temporary)")
+    args = ap.parse_args()
+    tmp = Path(args.keep or tempfile.mkdtemp(prefix="bench_analyze_"))
+    tmp.mkdir(parents=True, exist_ok=True)
+    lengths = [args.frames] + [int(s) for s in args.rss_frames.split(",") if s.strip()]
+    print(
+        f"# {SIZE}x{SIZE} synthetic .cine, {2 * 140} disks of r = {RADIUS:g} px, "
+        f"jobs = {args.jobs}, {os.cpu_count()} CPUs (shared with other work)"
+    )
+    rows = []
+    for n in dict.fromkeys(lengths):
+        cine = tmp / f"collision_{n}.cine"
+        if not cine.exists():
+            t0 = time.perf_counter()
+            make_cine(cine, n)
+            print(f"made {cine.name}: {n} frames in {time.perf_counter() - t0:.1f} s")
+        r = run_analyze(cine, tmp / f"result_{n}.h5", args.jobs)
+        rate = (n - 1) / r["wall"]
+        rows.append((n, r))
+        print(
+            f"frames {n:5d}: {r['wall']:7.1f} s wall, {rate:6.1f} pairs/s end to end, "
+            f"peak RSS tree {r['peak_tree'] / 2**20:6.0f} MiB, largest process "
+            f"{r['peak_one'] / 2**20:6.0f} MiB"
+        )
+        if cine.exists() and args.keep is None and n != args.frames:
+            cine.unlink()
+    bare = bare_piv(tmp / f"collision_{args.frames}.cine", args.bare_pairs)
+    main_rate = (args.frames - 1) / rows[0][1]["wall"]
+    print(f"peer: bare piv_pair loop, 1 process: {bare:.1f} pairs/s")
+    print(
+        f"ratio end-to-end (jobs={args.jobs}) / bare piv_pair (1 process): {main_rate / bare:.2f}"
+    )
+    if len(rows) > 1:
+        rs = sorted(rows, key=lambda x: x[0])
+        lo, hi = rs[0], rs[-1]
+        print(
+            f"peak RSS {hi[0]} frames / {lo[0]} frames: "
+            f"{hi[1]['peak_tree'] / lo[1]['peak_tree']:.2f} (tree)"
+        )
+    print(
+        f"target >= 100 pairs/s: {'met' if main_rate >= 100 else 'NOT met'}; "
+        f"<= 1 GiB: {'met' if max(r['peak_tree'] for _, r in rows) <= 2**30 else 'NOT met'}"
+    )
+    print("summary of the main run:\n" + rows[0][1]["stdout"])
+
+
+if __name__ == "__main__":
+    main()
