@@ -169,7 +169,7 @@ def fig_frames(exp: dict):
         ax.set_title(f"t = {ts[i]:+.2f} s", fontsize=8)
     _label(axs[1, 0], "(b)")
     fig.colorbar(im, ax=axs[1, :], shrink=0.9,
-                 label="ω (rad/s): red clockwise, blue counter-clockwise")  # fmt: skip
+                 label="ω (rad/s): red = clockwise")  # fmt: skip
     return fig
 
 
@@ -270,9 +270,9 @@ def fig_sigma(exps: list[dict], ellipses: list[dict]):
     sd = sigma_data(exps)
     if sd["sim_lo"] is not None:
         ok = np.isfinite(sd["sim_lo"]) & (sd["sim_hi"] > 0)
+        lab = f"simulations (min–max), exponent {sd['sim_fit'].exponent:.2f}"
         a.fill_between(sd["tau_sim"][ok], np.maximum(sd["sim_lo"][ok], 1e-4), sd["sim_hi"][ok],
-                       color="tab:red", alpha=0.4, lw=0,
-                       label=f"simulations (min–max), exponent {sd['sim_fit'].exponent:.2f}")  # fmt: skip
+                       color="tab:red", alpha=0.4, lw=0, label=lab)  # fmt: skip
     ok = np.isfinite(sd["mean"]) & (sd["mean"] > 0)
     f = sd["exp_fit"]
     a.errorbar(sd["tau_exp"][ok], sd["mean"][ok], yerr=np.nan_to_num(sd["sd"][ok]), fmt="o",
@@ -293,9 +293,11 @@ def fig_sigma(exps: list[dict], ellipses: list[dict]):
         t, s = d["time"], d["sigma"]
         ok = (t > 0) & (s > 0)
         fit = D.ellipse_exponent(d)
+        rms = D.ellipse_prediction_rms(d)
+        best = min(rms, key=rms.get)
         b.loglog(t[ok], s[ok], "-", color=c, lw=1.6,
                  label=f"b/a = {float(d['aspect']):g}, a = {float(d['a']):.1f}: "
-                       f"exponent {fit.exponent:.2f}")  # fmt: skip
+                       f"exponent {fit.exponent:.2f}, closer to factor$^{{{best:g}}}$")  # fmt: skip
         for p, ls in ((1.0, "--"), (1.5, ":")):
             pr = sigma_prediction(t[ok], v0=float(d["v0"]), a=float(d["a"]),
                                   phi0=float(d["phi0"]), density_exponent=p)  # fmt: skip
@@ -427,6 +429,7 @@ def fig_distributions(exps: list[dict]):
             for i, t in enumerate(times):
                 ax.plot(c, d[f"{who}_{comp}"][i], "-", lw=1, color=COLORS[i],
                         label=f"t = {t:+.2f} s")  # fmt: skip
+            ax.set_xlim(-1.6, 1.6)
             ax.set_xlabel(f"$v_{comp[1]}/v_0$")
             ax.set_ylabel(f"$P(v_{comp[1]})$")
             ax.legend(frameon=False, fontsize=6.5)
@@ -606,8 +609,11 @@ def figure_summary(data: dict) -> dict:
         s["ellipses"] = []
         for d in data["ellipses"]:
             f = D.ellipse_exponent(d)
+            rms = D.ellipse_prediction_rms(d)
             s["ellipses"].append(
                 {
+                    "prediction_rms_log10": {f"{p:g}": _num(r) for p, r in rms.items()},
+                    "fit_range_t_over_t_sweep": list(D.FIT_SWEEP),
                     "aspect_b_over_a": _num(d["aspect"]),
                     "a_sigma": _num(d["a"]),
                     "sigma_exponent": _num(f.exponent),

@@ -545,7 +545,6 @@ def run_experiment(
     for sec, vals in (analysis_overrides or {}).items():
         overrides.setdefault(sec, {}).update(vals)
     cfg, _ = load_config(None, overrides=overrides)
-    from granpiv.config import merge  # noqa: F401  (the schema check happened in load_config)
 
     t_a = _time.perf_counter()
     last = [t_a]
@@ -794,6 +793,24 @@ def ellipse_exponent(run: dict, fit_sweep=FIT_SWEEP):
     return power_law_fit(
         np.asarray(run["time"]), run["sigma"], x_range=(fit_sweep[0] * ts, fit_sweep[1] * ts)
     )
+
+
+def ellipse_prediction_rms(run: dict, fit_sweep=FIT_SWEEP) -> dict:
+    """RMS of log10(Σ / prediction) over the fit range, per density-factor exponent (1, 3/2)."""
+    from granpiv.analysis.jamming import DENSITY_EXPONENTS, sigma_prediction
+
+    t = np.asarray(run["time"])
+    s = np.asarray(run["sigma"])
+    ts = float(run["t_sweep"])
+    sel = (t >= fit_sweep[0] * ts) & (t <= fit_sweep[1] * ts) & (s > 0)
+    out = {}
+    for p in DENSITY_EXPONENTS:
+        pr = sigma_prediction(
+            t[sel], v0=float(run["v0"]), a=float(run["a"]), phi0=float(run["phi0"]),
+            density_exponent=p,
+        )  # fmt: skip
+        out[float(p)] = float(np.sqrt(np.mean(np.log10(s[sel] / pr) ** 2)))
+    return out
 
 
 def binary_cached(spec: BinarySpec, cache_dir: str | Path, log: LogFn = _quiet) -> dict:
