@@ -507,7 +507,15 @@ def make_figures(
         raise InputError(f"--jobs must be a whole number ≥ 1, got {jobs!r}")
     specs = specs or (D.QUICK_SPECS if quick else D.PAPER_SPECS)
     out = Path(out)
-    cache = out / "data" / ("quick" if specs == D.QUICK_SPECS else "paper")
+    if specs == D.QUICK_SPECS:
+        label = "quick"
+    elif specs == D.PAPER_SPECS:
+        label = "paper"
+    else:  # sizes given by a caller: their own cache, never mixed with the standard ones
+        import hashlib
+
+        label = "custom-" + hashlib.sha1(repr(specs).encode()).hexdigest()[:10]
+    cache = out / "data" / label
     out.mkdir(parents=True, exist_ok=True)
     need = {n for name in names for n in FIGURES[name][1]}
     t0 = _time.perf_counter()
