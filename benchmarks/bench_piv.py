@@ -16,8 +16,15 @@ from __future__ import annotations
 
 import os
 
-for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS",
-             "VECLIB_MAXIMUM_THREADS", "NUMEXPR_NUM_THREADS", "PYFFTW_NUM_THREADS"):
+for _var in (
+    "OMP_NUM_THREADS",
+    "OPENBLAS_NUM_THREADS",
+    "MKL_NUM_THREADS",
+    "NUMBA_NUM_THREADS",
+    "VECLIB_MAXIMUM_THREADS",
+    "NUMEXPR_NUM_THREADS",
+    "PYFFTW_NUM_THREADS",
+):
     os.environ[_var] = "1"
 
 import argparse  # noqa: E402
@@ -111,12 +118,18 @@ def run_openpiv_esa(a, b, scene, repeat):
             fa = a.astype(np.int32)
             fb = b.astype(np.int32)
             u, v, s2n = pyprocess.extended_search_area_piv(
-                fa, fb, window_size=32, overlap=16, search_area_size=32,
-                sig2noise_method="peak2peak")
+                fa,
+                fb,
+                window_size=32,
+                overlap=16,
+                search_area_size=32,
+                sig2noise_method="peak2peak",
+            )
             x, y = pyprocess.get_coordinates(fa.shape, 32, 16)
             flags = validation.sig2noise_val(s2n, threshold=1.05)
-            u, v = filters.replace_outliers(u, v, flags, method="localmean", max_iter=3,
-                                            kernel_size=2)
+            u, v = filters.replace_outliers(
+                u, v, flags, method="localmean", max_iter=3, kernel_size=2
+            )
             return x, y, u, v
 
     t, (x, y, u, v) = _time(go, repeat)
@@ -218,14 +231,18 @@ def main(argv=None):
     scene = _scenes.paper_scene(rng)
     a = np.round(scene.a * 255).astype(np.uint8)
     b = np.round(scene.b * 255).astype(np.uint8)
-    print(f"scene: {a.shape[1]} x {a.shape[0]} px, {len(scene.centers)} disks of radius "
-          f"{_scenes.RADIUS:g} px; outlier = error > {args.outlier} px; best of {args.repeat}")
+    print(
+        f"scene: {a.shape[1]} x {a.shape[0]} px, {len(scene.centers)} disks of radius "
+        f"{_scenes.RADIUS:g} px; outlier = error > {args.outlier} px; best of {args.repeat}"
+    )
 
     runs = [("granpiv piv_pair 32/16", run_granpiv)]
     if not args.skip_peers:
-        runs += [("fluidimage 0.5 two-pass 64->32", run_fluidimage),
-                 ("OpenPIV 0.26 windef 64->32", run_openpiv_windef),
-                 ("OpenPIV 0.26 ext. search 32/16", run_openpiv_esa)]
+        runs += [
+            ("fluidimage 0.5 two-pass 64->32", run_fluidimage),
+            ("OpenPIV 0.26 windef 64->32", run_openpiv_windef),
+            ("OpenPIV 0.26 ext. search 32/16", run_openpiv_esa),
+        ]
     results = {}
     for name, fn in runs:
         try:
@@ -236,17 +253,23 @@ def main(argv=None):
         rms, out = _score(e, args.outlier)
         rms05, out05 = _score(e, 0.5)
         results[name] = (t, rms, out)
-        print(f"{name:34s} {t * 1e3:8.1f} ms/pair   inlier RMS {rms:.3f} px   outliers "
-              f"{out * 100:5.2f} %   (|e|>0.5 px: {out05 * 100:5.2f} %, RMS {rms05:.3f})")
+        print(
+            f"{name:34s} {t * 1e3:8.1f} ms/pair   inlier RMS {rms:.3f} px   outliers "
+            f"{out * 100:5.2f} %   (|e|>0.5 px: {out05 * 100:5.2f} %, RMS {rms05:.3f})"
+        )
     ours = results.get("granpiv piv_pair 32/16")
     for name, (t, rms, out) in results.items():
         if ours and name != "granpiv piv_pair 32/16":
-            print(f"  vs {name:34s} speed x{t / ours[0]:6.1f}   RMS ratio "
-                  f"{ours[1] / rms:5.2f}   outlier ratio {ours[2] / max(out, 1e-9):5.2f}")
+            print(
+                f"  vs {name:34s} speed x{t / ours[0]:6.1f}   RMS ratio "
+                f"{ours[1] / rms:5.2f}   outlier ratio {ours[2] / max(out, 1e-9):5.2f}"
+            )
     if args.video_frames > 1:
         rate, run = run_video(np.random.default_rng(7), args.video_frames, args.workers)
-        print(f"piv_video: {args.video_frames} frames of 1200 x 1200 on {args.workers} "
-              f"process(es): {rate:.1f} pairs/s")
+        print(
+            f"piv_video: {args.video_frames} frames of 1200 x 1200 on {args.workers} "
+            f"process(es): {rate:.1f} pairs/s"
+        )
 
 
 if __name__ == "__main__":

@@ -92,7 +92,8 @@ def binarize(
     block_size: int = 51,
     offset: float | None = None,
     opening_radius: int = 0,
-    fill_holes: bool = True,
+    fill_holes: bool = False,
+    max_hole_area: int | None = None,
     min_area: int = 0,
     roi: ROI | None = None,
 ) -> np.ndarray:
@@ -102,9 +103,13 @@ def binarize(
     ``opening_radius`` px, hole filling, removal of particles smaller than ``min_area`` px,
     and the region of interest (outside = False).  A boolean frame skips the threshold.
 
-    The defaults cope with partially transparent, unevenly bright particles: Otsu's level on the
-    whole frame sits between the background and the dimmest particle bodies, and hole filling
-    restores particles whose centres let the dark plate show through (a bright ring).
+    The defaults cope with partially transparent, unevenly bright particles: Otsu's level (the
+    mean of the two class means) sits between the dark plate and the dimmest particle bodies, so
+    a dim, partly transparent particle is still white (tested on the synthetic ``paper``
+    realism: white mass within 3 % of the true area).  Hole filling is off by default: in a
+    dense packing the interstices between touching particles are enclosed dark regions, and
+    filling them adds ~10 % of mass; turn it on (with ``max_hole_area`` below a particle's
+    area) only for particles whose centres let the plate show through as a bright ring.
 
     Parameters
     ----------
@@ -116,6 +121,8 @@ def binarize(
         Disk radius of a morphological opening (0 = none).
     fill_holes : bool
         Fill dark holes enclosed by white.
+    max_hole_area : int, px, optional
+        Only holes up to this area are filled (None: any size).
     min_area : int, px
         Smallest particle kept (0 = all).
     roi : Rectangle, Circle, Polygon or ndarray of shape (h, w), optional
@@ -143,7 +150,7 @@ def binarize(
     if opening_radius:
         mask = opening(mask, opening_radius)
     if fill_holes:
-        mask = _fill_holes(mask)
+        mask = _fill_holes(mask, max_hole_area)
     if min_area:
         mask = remove_small(mask, min_area)
     if roi is not None:

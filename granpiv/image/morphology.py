@@ -39,14 +39,18 @@ def opening(mask, radius: int) -> np.ndarray:
     ).astype(bool)
 
 
-def fill_holes(mask) -> np.ndarray:
+def fill_holes(mask, max_area: int | None = None) -> np.ndarray:
     """Fill the holes of a binary frame: dark regions not connected (4-connectivity) to the
-    image border become white.  A partially transparent particle seen as a bright ring is
-    counted with its full area.
+    image border become white, if their area is at most ``max_area`` px (None: any size).
+
+    A partially transparent particle seen as a bright ring is then counted with its full area;
+    but in a dense packing the interstices between touching particles are holes too, which is
+    why :func:`granpiv.image.binarize` does not fill by default and why ``max_area`` exists.
 
     Parameters
     ----------
     mask : array_like of shape (h, w), bool
+    max_area : int, px, optional
 
     Returns
     -------
@@ -61,7 +65,16 @@ def fill_holes(mask) -> np.ndarray:
     ff = np.zeros((h + 4, w + 4), np.uint8)
     # flood the outside (the padded border is dark and connected to every border pixel)
     cv2.floodFill(pad, ff, (0, 0), 2, flags=4)
-    return pad[1:-1, 1:-1] != 2
+    filled = pad[1:-1, 1:-1] != 2
+    if max_area is None:
+        return filled
+    if isinstance(max_area, bool) or not isinstance(max_area, int | np.integer) or max_area < 0:
+        raise InputError(f"max_area must be a whole number of pixels >= 0, got {max_area!r}")
+    holes = (filled & (m == 0)).astype(np.uint8)
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(holes, connectivity=4)
+    small = stats[:, cv2.CC_STAT_AREA] <= max_area
+    small[0] = False
+    return (m != 0) | small[labels]
 
 
 def remove_small(mask, min_area: int) -> np.ndarray:

@@ -44,7 +44,8 @@ def _histogram(frame: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def threshold_otsu(frame) -> float:
     """Otsu's level: maximises the between-class variance of the grey histogram.
 
-    Returns the grey level ``t`` such that pixels ``> t`` are particles.
+    Returns the grey level ``t`` such that pixels ``> t`` are particles: the mean of the two
+    class means at the optimal split (Otsu's stationarity condition).
     """
     counts, centres = _histogram(check_frame(frame))
     if counts.size == 1:
@@ -59,7 +60,10 @@ def threshold_otsu(frame) -> float:
         between = w0 * w1 * (mu0 - mu1) ** 2
     between[~np.isfinite(between)] = -1.0
     k = int(np.argmax(between[:-1]))
-    return float(0.5 * (centres[k] + centres[k + 1]))
+    # At an interior optimum of the between-class variance the level is the mean of the two
+    # class means; returning that (rather than the first bin of the optimum) keeps the level
+    # in the middle of an empty gap between well-separated modes, where the variance is flat.
+    return float(0.5 * (mu0[k] + mu1[k]))
 
 
 def threshold_triangle(frame) -> float:

@@ -217,7 +217,8 @@ def prepare_frame(
             soft *= roi_mask(roi, arr.shape)
         if need_binary:
             raw = soft > 0.5
-            clean = {k: opts[k] for k in ("opening_radius", "fill_holes", "min_area") if k in opts}
+            keys = ("opening_radius", "fill_holes", "max_hole_area", "min_area")
+            clean = {k: opts[k] for k in keys if k in opts}
             binary = binarize(raw, **clean)
         else:
             binary = np.zeros(arr.shape, bool)
@@ -348,9 +349,9 @@ def piv_prepared(pa: PreparedFrame, pb: PreparedFrame, settings: PIVSettings) ->
         # second chance: re-fit the rejected windows from the median of their good neighbours
         ru, rv = _replace(np.where(valid, u, np.nan), np.where(valid, v, np.nan), bad)
         idx = np.flatnonzero(bad & np.isfinite(ru))
-        dr2, dc2, lam2 = _lk(
-            pa, pb, r0[idx], c0[idx], st.window, -rv.ravel()[idx], ru.ravel()[idx], st.n_iter, margin
-        )
+        seed_r = -rv.ravel()[idx]
+        seed_c = ru.ravel()[idx]
+        dr2, dc2, lam2 = _lk(pa, pb, r0[idx], c0[idx], st.window, seed_r, seed_c, st.n_iter, margin)
         u2 = u.copy().ravel()
         v2 = v.copy().ravel()
         ok2 = np.zeros(u2.shape, bool)

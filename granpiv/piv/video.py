@@ -48,7 +48,8 @@ PIV_SCHEMA: dict[str, Any] = {
         "block_size": 51,
         "offset": None,
         "opening_radius": 0,
-        "fill_holes": True,
+        "fill_holes": False,
+        "max_hole_area": -1,
         "min_area": 0,
         "background": "none",
         "background_frames": 25,
@@ -110,7 +111,10 @@ def _binarize_options(cfg: dict, roi_mask, background) -> dict:
     from granpiv.image import roi_mask as make_roi
 
     b = cfg["binarize"]
-    opts = {k: b[k] for k in ("method", "block_size", "opening_radius", "fill_holes", "min_area")}
+    keys = ("method", "block_size", "opening_radius", "fill_holes", "min_area")
+    opts = {k: b[k] for k in keys}
+    if b["max_hole_area"] >= 0:
+        opts["max_hole_area"] = b["max_hole_area"]
     if b["threshold"] is not None:
         opts["threshold"] = float(b["threshold"])
     if b["offset"] is not None:
@@ -226,7 +230,9 @@ def _stream(source, plan) -> Iterator[tuple[int, float, float, VelocityField]]:
     from collections import deque
     from concurrent.futures import ProcessPoolExecutor
 
-    ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
+    # spawn, not fork: a forked child inherits OpenCV's and numba's thread pools in whatever
+    # state they were (locks held) and can hang on its first cv2 call
+    ctx = mp.get_context("spawn")
     with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_init) as ex:
         pending: deque = deque()
         it = iter(bounds)

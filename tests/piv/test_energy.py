@@ -29,8 +29,10 @@ def reference_weights(binary, grid):
     return out, count
 
 
-@pytest.mark.parametrize("shape,window,step", [((97, 131), 32, 16), ((80, 80), 16, 5),
-                                               ((64, 70), 16, 16), ((50, 61), 12, 20)])
+@pytest.mark.parametrize(
+    "shape,window,step",
+    [((97, 131), 32, 16), ((80, 80), 16, 5), ((64, 70), 16, 16), ((50, 61), 12, 20)],
+)
 def test_weights_match_reference_and_count_each_white_pixel_once(rng, shape, window, step):
     binary = rng.random(shape) < 0.4
     g = make_grid(shape, window, step)

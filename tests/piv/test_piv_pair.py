@@ -16,8 +16,20 @@ PAPER_RMS_MAX = 0.15  # px
 PAPER_OUTLIERS_MAX = 0.01
 FLATNESS = 0.20  # fractional-part histogram within +-20 % of uniform
 
-SHIFTS = [(0.0, 0.0), (0.25, 0.0), (0.0, -0.5), (1.0, 0.75), (1.5, -0.7), (2.75, 2.2),
-          (-3.3, 0.4), (4.5, -4.25), (5.25, 0.5), (-6.5, -1.0), (7.75, 0.1), (8.0, -8.0)]
+SHIFTS = [
+    (0.0, 0.0),
+    (0.25, 0.0),
+    (0.0, -0.5),
+    (1.0, 0.75),
+    (1.5, -0.7),
+    (2.75, 2.2),
+    (-3.3, 0.4),
+    (4.5, -4.25),
+    (5.25, 0.5),
+    (-6.5, -1.0),
+    (7.75, 0.1),
+    (8.0, -8.0),
+]
 
 
 def _errors(f, shift):
@@ -67,8 +79,18 @@ def test_no_peak_locking_on_a_displacement_ramp():
     r0 = np.repeat(g.r0, len(g.c0))
     c0 = np.tile(g.c0, len(g.r0))
     pred = np.nan_to_num(np.c_[np.round(-f.v.ravel()), np.round(f.u.ravel())]).astype(int)
-    pk = fit_peaks(correlation_planes(sc_a > 0.5, render(pts + disp, 10.0, (h, w)) > 0.5, r0,
-                                      c0, 32, 2, np.zeros_like(pred), pred))
+    pk = fit_peaks(
+        correlation_planes(
+            sc_a > 0.5,
+            render(pts + disp, 10.0, (h, w)) > 0.5,
+            r0,
+            c0,
+            32,
+            2,
+            np.zeros_like(pred),
+            pred,
+        )
+    )
     binary_u = (pred[:, 1] + pk[:, 1]).reshape(f.u.shape)
     locked, _ = flatness(binary_u[ok])
     assert locked > FLATNESS

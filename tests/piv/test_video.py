@@ -46,8 +46,9 @@ def video():
     pts = random_disks(rng, 90, (h + 80, w + 80)) - 40.0
     dts = np.tile([0.010, 0.016, 0.012], 4)[:9]  # uneven frame intervals
     times = np.r_[0.0, np.cumsum(dts)]
-    frames = np.stack([np.round(220 * render(pts + VEL * t, 10.0, (h, w)) + 20).astype(np.uint8)
-                       for t in times])
+    frames = np.stack(
+        [np.round(220 * render(pts + VEL * t, 10.0, (h, w)) + 20).astype(np.uint8) for t in times]
+    )
     return MemorySource(frames, times)
 
 
@@ -76,8 +77,9 @@ def test_stream_matches_piv_pair_at_the_video_level(video):
     got = list(it)
     assert [g[0] for g in got] == [2, 3]
     level = 0.5 * (20 + 240)  # roughly: the fields must agree where both see mass
-    f = piv_pair(video.read(2), video.read(3), binarize_options={"method": "fixed",
-                                                                 "threshold": level})
+    f = piv_pair(
+        video.read(2), video.read(3), binarize_options={"method": "fixed", "threshold": level}
+    )
     m = (f.mass > 0) & (got[0][3].mass > 0)
     assert np.nanmedian(np.abs(got[0][3].u[m] - f.u[m])) < 0.05
 
