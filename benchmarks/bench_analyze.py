@@ -103,22 +103,32 @@ def run_analyze(cine: Path, out: Path, jobs: int) -> dict:
         cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True
     )
     ps = psutil.Process(proc.pid)
-    peak_tree = peak_one = 0
+    peak_tree = peak_one = peak_private = 0
     while proc.poll() is None:
         try:
             procs = [ps, *ps.children(recursive=True)]
-            rss = [p.memory_info().rss for p in procs]
+            mem = [p.memory_info() for p in procs]
         except psutil.Error:
-            rss = [0]
-        peak_tree = max(peak_tree, sum(rss))
-        peak_one = max(peak_one, max(rss))
+            mem = []
+        if mem:
+            rss = [m.rss for m in mem]
+            peak_tree = max(peak_tree, sum(rss))
+            peak_one = max(peak_one, max(rss))
+            # resident minus file-backed/shared pages: what the run itself allocated
+            peak_private = max(peak_private, sum(m.rss - m.shared for m in mem))
         time.sleep(0.1)
     wall = time.perf_counter() - t0
     stdout = proc.stdout.read()
     proc.stdout.close()
     if proc.returncode != 0:
         raise SystemExit(f"granpiv analyze failed ({proc.returncode}):\n{stdout}")
-    return {"wall": wall, "peak_tree": peak_tree, "peak_one": peak_one, "stdout": stdout}
+    return {
+        "wall": wall,
+        "peak_tree": peak_tree,
+        "peak_one": peak_one,
+        "peak_private": peak_private,
+        "stdout": stdout,
+    }
 
 
 def bare_piv(cine: Path, n_pairs: int) -> float:
@@ -138,6 +148,15 @@ def bare_piv(cine: Path, n_pairs: int) -> float:
     return n_pairs / (time.perf_counter() - t0)
 
 
+def pipeline_inprocess(cine: Path, n_pairs: int, out: Path) -> float:
+    """Pairs/s of analyze_video in this process (jobs=1) over the first n_pairs pairs."""
+    from granpiv.pipeline import analyze_video
+
+    t0 = time.perf_counter()
+    analyze_video(cine, out=out, frames=(0, n_pairs + 1), px_per_cm=PX_PER_CM, jobs=1)
+    return n_pairs / (time.perf_counter() - t0)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--frames", type=int, default=1000)
@@ -147,7 +166,7 @@ def main() -> None:
         help="comma-separated video lengths for the memory check ('' = skip)",
     )
     ap.add_argument("--jobs", type=int, default=2)
-    ap.add_argument("--bare-pairs", type=int, default=20)
+    ap.add_argument("--bare-pairs", type=int, default=40)
     ap.add_argument("--keep", default=None, help="folder for the videos (default: temporary)")
     args = ap.parse_args()
     tmp = Path(args.keep or tempfile.mkdtemp(prefix="bench_analyze_"))
@@ -169,14 +188,23 @@ def main() -> None:
         rows.append((n, r))
         print(
             f"frames {n:5d}: {r['wall']:7.1f} s wall, {rate:6.1f} pairs/s end to end, "
-            f"peak RSS tree {r['peak_tree'] / 2**20:6.0f} MiB, largest process "
+            f"peak RSS tree {r['peak_tree'] / 2**20:6.0f} MiB (private "
+            f"{r['peak_private'] / 2**20:5.0f} MiB), largest process "
             f"{r['peak_one'] / 2**20:6.0f} MiB"
         )
         if cine.exists() and args.keep is None and n != args.frames:
             cine.unlink()
-    bare = bare_piv(tmp / f"collision_{args.frames}.cine", args.bare_pairs)
+    cine = tmp / f"collision_{args.frames}.cine"
+    k = min(args.bare_pairs, args.frames - 1)
+    bare = bare_piv(cine, k)
+    inproc = pipeline_inprocess(cine, k, tmp / "inprocess.h5")
+    bare2 = bare_piv(cine, k)  # again, to bracket the load of the shared machine
     main_rate = (args.frames - 1) / rows[0][1]["wall"]
-    print(f"peer: bare piv_pair loop, 1 process: {bare:.1f} pairs/s")
+    print(f"peer: bare piv_pair loop, 1 process: {bare:.1f} / {bare2:.1f} pairs/s (before/after)")
+    print(
+        f"pipeline in this process, jobs=1, {k} pairs (contact scan, PIV, stages, HDF5, "
+        f"montage): {inproc:.1f} pairs/s = {inproc / (0.5 * (bare + bare2)):.2f} x bare"
+    )
     print(
         f"ratio end-to-end (jobs={args.jobs}) / bare piv_pair (1 process): {main_rate / bare:.2f}"
     )
@@ -185,7 +213,8 @@ def main() -> None:
         lo, hi = rs[0], rs[-1]
         print(
             f"peak RSS {hi[0]} frames / {lo[0]} frames: "
-            f"{hi[1]['peak_tree'] / lo[1]['peak_tree']:.2f} (tree)"
+            f"{hi[1]['peak_tree'] / lo[1]['peak_tree']:.2f} (tree), "
+            f"{hi[1]['peak_private'] / lo[1]['peak_private']:.2f} (private)"
         )
     print(
         f"target >= 100 pairs/s: {'met' if main_rate >= 100 else 'NOT met'}; "

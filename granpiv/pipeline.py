@@ -179,19 +179,17 @@ def _limit_threads() -> None:
         pass
 
 
-_WORKER_SOURCE: dict = {}
+def _open_block_source(path: str, options: dict):
+    """A fresh reader for one block of pairs.
 
+    Readers may memory-map the whole file (the .cine reader does); pages a process has read
+    stay in its resident set until the mapping goes, so a reader kept for the whole video
+    would make each worker's RSS grow with the video's length.  One reader per block keeps
+    it bounded by the block.
+    """
+    from granpiv.io import open_frames
 
-def _worker_source(path: str, options: dict):
-    key = (path, json.dumps(options, sort_keys=True))
-    src = _WORKER_SOURCE.get(key)
-    if src is None:
-        from granpiv.io import open_frames
-
-        _WORKER_SOURCE.clear()
-        src = open_frames(path, **options)
-        _WORKER_SOURCE[key] = src
-    return src
+    return open_frames(path, **options)
 
 
 def _piv_block(src, frames: list[int], piv_opts: dict, bin_opts: dict) -> dict:
@@ -231,7 +229,17 @@ def _piv_block_worker(
     path: str, options: dict, frames: list[int], piv_opts: dict, bin_opts: dict
 ) -> dict:
     _limit_threads()
-    return _piv_block(_worker_source(path, options), frames, piv_opts, bin_opts)
+    return _piv_block_path(path, options, frames, piv_opts, bin_opts)
+
+
+def _piv_block_path(
+    path: str, options: dict, frames: list[int], piv_opts: dict, bin_opts: dict
+) -> dict:
+    src = _open_block_source(path, options)
+    try:
+        return _piv_block(src, frames, piv_opts, bin_opts)
+    finally:
+        src.close()
 
 
 # --------------------------------------------------------------------------- contact scan
@@ -528,9 +536,19 @@ def _run_piv(src, path, open_options, writer, a, b, times, scale, cfg, jobs, pro
         if progress:
             progress(writer.pairs_done, total)
 
-    if jobs == 1 or path is None:
+    if path is None:  # an in-memory FrameSource: this process only
         for s, e in blocks:
             store(s, e, _piv_block(src, list(range(a + s, a + e + 1)), piv_opts, bin_opts))
+        return
+    if jobs == 1:
+        for s, e in blocks:
+            store(
+                s,
+                e,
+                _piv_block_path(
+                    path, open_options, list(range(a + s, a + e + 1)), piv_opts, bin_opts
+                ),
+            )
         return
     _warm_piv(piv_opts, bin_opts)  # compiled kernels are inherited by forked workers
     pending: dict = {}

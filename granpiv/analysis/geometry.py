@@ -212,7 +212,9 @@ class ContactTracker:
         self.displacement = [(0, 0), (0, 0)]
         self.first_step = self._measure()
 
-    def _assign(self, lab: np.ndarray, cnt1: np.ndarray, cnt2: np.ndarray) -> bool:
+    def _assign(
+        self, lab: np.ndarray, cnt1: np.ndarray, cnt2: np.ndarray, window: tuple | None = None
+    ) -> bool:
         comp = np.zeros(cnt1.size, dtype=np.int8)
         comp[(cnt1 > cnt2) & (cnt1 > 0)] = 1
         comp[(cnt2 >= cnt1) & (cnt2 > 0)] = 2
@@ -221,7 +223,16 @@ class ContactTracker:
         both = np.minimum(cnt1, cnt2) >= max(2.0, 0.05 * self.particle_area)
         both[0] = False
         pix = comp[lab]
-        self.masks = [pix == 1, pix == 2]
+        if window is None:
+            self.masks = [pix == 1, pix == 2]
+        else:
+            shape, (r0, r1, c0, c1) = window
+            self.masks = []
+            for k in (1, 2):
+                m = np.zeros(shape, dtype=bool)
+                m[r0:r1, c0:c1] = pix == k
+                self.masks.append(m)
+        self._boxes = [_bbox(m) for m in self.masks]
         return bool(both.any())
 
     def _measure(self, spanning: bool = False) -> ContactStep:
@@ -230,25 +241,48 @@ class ContactTracker:
         gap, where = white_gap(self.masks[0], self.masks[1], max_px=self.touch_px + 4)
         return ContactStep(gap_px=gap, touching=gap <= self.touch_px, where=where)
 
+    def _crop_box(self, shape) -> tuple[int, int, int, int]:
+        """Rows/columns around both clusters, wide enough for a frame's motion."""
+        boxes = [b for b in self._boxes if b is not None]
+        if not boxes:
+            return 0, shape[0], 0, shape[1]
+        dmax = max(max(abs(d[0]), abs(d[1])) for d in self.displacement)
+        m = int(np.ceil(4 * self.particle_radius)) + 2 * dmax + 4
+        r0 = max(min(b[0] for b in boxes) - m, 0)
+        r1 = min(max(b[1] for b in boxes) + m + 1, shape[0])
+        c0 = max(min(b[2] for b in boxes) - m, 0)
+        c1 = min(max(b[3] for b in boxes) + m + 1, shape[1])
+        return r0, r1, c0, c1
+
     def centroids(self) -> list[tuple[float, float]]:
         """(row, col) centroid of each cluster's white pixels, left cluster first."""
         out = []
-        for m in self.masks:
-            r, c = np.nonzero(m)
-            out.append((float(r.mean()), float(c.mean())) if r.size else (np.nan, np.nan))
+        for m, b in zip(self.masks, self._boxes, strict=True):
+            if b is None:
+                out.append((np.nan, np.nan))
+                continue
+            r, c = np.nonzero(m[b[0] : b[1] + 1, b[2] : b[3] + 1])
+            out.append((float(r.mean()) + b[0], float(c.mean()) + b[2]))
         return out
 
     def step(self, binary: np.ndarray) -> ContactStep:
-        """Advance to the next binary frame and report the gap."""
+        """Advance to the next binary frame and report the gap.
+
+        Only a window around the clusters (grown by two particle diameters and the last
+        displacement) is labelled: blobs far from both clusters are gas either way.
+        """
         from scipy import ndimage
 
         binary = np.asarray(binary, dtype=bool)
         before = self.centroids()
-        pred = [_shift(m, *d) for m, d in zip(self.masks, self.displacement, strict=True)]
-        lab, n = ndimage.label(binary, structure=_EIGHT)
+        r0, r1, c0, c1 = self._crop_box(binary.shape)
+        pred = [
+            _shift(m, *d)[r0:r1, c0:c1] for m, d in zip(self.masks, self.displacement, strict=True)
+        ]
+        lab, n = ndimage.label(binary[r0:r1, c0:c1], structure=_EIGHT)
         cnt1 = np.bincount(lab[pred[0]], minlength=n + 1)
         cnt2 = np.bincount(lab[pred[1]], minlength=n + 1)
-        spanning = self._assign(lab, cnt1, cnt2)
+        spanning = self._assign(lab, cnt1, cnt2, window=(binary.shape, (r0, r1, c0, c1)))
         after = self.centroids()
         self.displacement = [
             (int(round(a[0] - b[0])), int(round(a[1] - b[1])))
