@@ -136,3 +136,17 @@ def test_missing_scale_and_clusters_already_touching_are_clear_errors(toy, tmp_p
     with pytest.raises(GranpivError, match="never touch"):
         analyze_video(_source(toy), out=tmp_path / "a.h5", frames="0:5")
     assert not (tmp_path / "a.h5").exists()
+
+
+def test_two_worker_processes_give_the_same_result_as_one(toy, result, tmp_path):
+    from granpiv.io.cine_writer import write_cine
+
+    _, _, cfg = result
+    cine = write_cine(tmp_path / "toy.cine", toy.frames, fps=100.0)
+    outs = []
+    for jobs in (1, 2):
+        outs.append(tmp_path / f"j{jobs}.h5")
+        analyze_video(cine, out=outs[-1], config=cfg, jobs=jobs, px_per_cm=toy.px_per_cm)
+    with h5py.File(outs[0]) as a, h5py.File(outs[1]) as b:
+        for name in ("piv/u", "piv/v", "piv/weight", "energy/E_T_norm", "jamming/jammed_share"):
+            assert np.array_equal(a[name][()], b[name][()], equal_nan=True), name
