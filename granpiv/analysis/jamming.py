@@ -243,6 +243,9 @@ def analyze_sigma(
     sel = (tau >= fit_tau[0]) & (tau <= fit_tau[1]) & (np.asarray(sigma) > 0)
     rms = {}
     for p in exponents:
+        if not (0 < phi0 < phi_j):  # no prediction for an over-dense estimate; keep the fit
+            rms[float(p)] = float("nan")
+            continue
         pred = sigma_prediction(
             np.asarray(t)[sel], v0=v0, a=a, phi0=phi0, density_exponent=p, phi_j=phi_j
         )

@@ -176,3 +176,10 @@ def test_prediction_formula_at_one_point():
     s = sigma_prediction(np.array([0.1]), v0=50.0, a=10.0, phi0=0.5, density_exponent=1.0)
     expect = 4 * np.sqrt(2) / (3 * np.pi) * PHI_J / (PHI_J - 0.5) * (50 * 0.1 / 10) ** 1.5
     assert s[0] == pytest.approx(expect)
+
+
+def test_sigma_fit_survives_an_area_fraction_beyond_jamming():
+    t = np.arange(1, 30) * 0.005
+    sigma = 0.5 * (t / 0.1) ** 1.5
+    res = analyze_sigma(t, sigma, t_jam=0.1, fit_tau=(0.2, 0.8), v0=50.0, a=5.0, phi0=0.95)
+    assert res.fit.exponent == pytest.approx(1.5) and np.isnan(res.preferred)
