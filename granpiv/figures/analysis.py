@@ -81,6 +81,8 @@ def plot_sigma(tau, sigma, *, predictions=None, fit=None, fit_tau=None, preferre
             lw=1.5,
             label=f"fit: exponent {fit[0]:.2f}{ci}",
         )
+    if ok.any():  # predictions grow without bound; keep the data readable
+        ax.set_ylim(0.5 * sigma[ok].min(), max(2.0, 3 * sigma[ok].max()))
     ax.set_xlabel(r"$\tau = t / t_{jam}$")
     ax.set_ylabel(r"$\Sigma = (E_0 - E_T)/E_0$")
     ax.legend(frameon=False, fontsize=7)
