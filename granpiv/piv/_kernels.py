@@ -294,3 +294,162 @@ def replace_median(u, v, bad, max_radius, ou, ov):
                     ov[i, j] = _median(bv, n)
                     break
     return ou, ov
+
+
+@njit(cache=True, nogil=True, fastmath=True)
+def _block_sums(a, b, gra, gca, grb, gcb, r, c, g, ir, ic, margin, s):
+    """Gradient-fit sums of the g x g block at (r, c) for the integer displacement (ir, ic)."""
+    h, w = a.shape
+    lr = ir // 2
+    lc = ic // 2
+    hr = ir - lr
+    hc = ic - lc
+    srr = 0.0
+    src = 0.0
+    scc = 0.0
+    srt = 0.0
+    sct = 0.0
+    cnt = 0
+    xa0 = c - lc
+    xb0 = c + hc
+    jlo = max(0, max(margin - xa0, margin - xb0))
+    jhi = min(g, min(w - margin - xa0, w - margin - xb0))
+    for i in range(g):
+        ya = r + i - lr
+        yb = r + i + hr
+        if ya < margin or ya >= h - margin or yb < margin or yb >= h - margin:
+            continue
+        prr = np.float32(0.0)
+        prc = np.float32(0.0)
+        pcc = np.float32(0.0)
+        prt = np.float32(0.0)
+        pct = np.float32(0.0)
+        if g == 16 and jlo == 0 and jhi == 16:
+            # literal trip count: fully unrolled and vectorized (a 16-long runtime loop is not)
+            for j in range(16):
+                gr = np.float32(0.5) * (gra[ya, xa0 + j] + grb[yb, xb0 + j])
+                gc = np.float32(0.5) * (gca[ya, xa0 + j] + gcb[yb, xb0 + j])
+                it = b[yb, xb0 + j] - a[ya, xa0 + j]
+                prr += gr * gr
+                prc += gr * gc
+                pcc += gc * gc
+                prt += gr * it
+                pct += gc * it
+        else:
+            for j in range(jlo, jhi):
+                gr = np.float32(0.5) * (gra[ya, xa0 + j] + grb[yb, xb0 + j])
+                gc = np.float32(0.5) * (gca[ya, xa0 + j] + gcb[yb, xb0 + j])
+                it = b[yb, xb0 + j] - a[ya, xa0 + j]
+                prr += gr * gr
+                prc += gr * gc
+                pcc += gc * gc
+                prt += gr * it
+                pct += gc * it
+        srr += prr
+        src += prc
+        scc += pcc
+        srt += prt
+        sct += pct
+        cnt += max(jhi - jlo, 0)
+    s[0] = srr
+    s[1] = src
+    s[2] = scc
+    s[3] = srt
+    s[4] = sct
+    s[5] = cnt
+
+
+@njit(cache=True, nogil=True)
+def lk_refine_blocks(
+    a, b, gra, gca, grb, gcb, r0, c0, win, g, org_r, org_c, dr, dc, n_iter, margin, out
+):
+    """:func:`lk_refine` with the window sums assembled from g x g blocks.
+
+    Overlapping windows share blocks; a block's sums for one integer displacement are computed
+    once and reused by every window that needs them (a two-entry cache per block), so with
+    4-fold overlap and a smooth displacement field most pixels are visited once instead of 4
+    times.  Requires every ``r0 - org_r``, ``c0 - org_c`` and ``win`` to be multiples of ``g``.
+    Same output as :func:`lk_refine` (to round-off).
+    """
+    h, w = a.shape
+    n = r0.shape[0]
+    nbr = (h - org_r) // g + 1
+    nbc = (w - org_c) // g + 1
+    key = np.full((nbr, nbc, 2, 2), -(2**30), np.int64)
+    val = np.zeros((nbr, nbc, 2, 6))
+    slot = np.zeros((nbr, nbc), np.int64)
+    nb = win // g
+    tmp = np.zeros(6)
+    for k in range(n):
+        er = dr[k]
+        ec = dc[k]
+        lam = np.nan
+        used = 0.0
+        p0 = (r0[k] - org_r) // g
+        q0 = (c0[k] - org_c) // g
+        for _ in range(n_iter):
+            ir = int(math.floor(er + 0.5))
+            ic = int(math.floor(ec + 0.5))
+            srr = 0.0
+            src = 0.0
+            scc = 0.0
+            srt = 0.0
+            sct = 0.0
+            cnt = 0.0
+            for p in range(p0, p0 + nb):
+                for q in range(q0, q0 + nb):
+                    # two cache entries per block: the predictor's and the converged offset
+                    e = -1
+                    for z in range(2):
+                        if key[p, q, z, 0] == ir and key[p, q, z, 1] == ic:
+                            e = z
+                    if e < 0:
+                        e = slot[p, q]
+                        slot[p, q] = 1 - e
+                        _block_sums(
+                            a,
+                            b,
+                            gra,
+                            gca,
+                            grb,
+                            gcb,
+                            org_r + p * g,
+                            org_c + q * g,
+                            g,
+                            ir,
+                            ic,
+                            margin,
+                            tmp,
+                        )
+                        for t in range(6):
+                            val[p, q, e, t] = tmp[t]
+                        key[p, q, e, 0] = ir
+                        key[p, q, e, 1] = ic
+                    srr += val[p, q, e, 0]
+                    src += val[p, q, e, 1]
+                    scc += val[p, q, e, 2]
+                    srt += val[p, q, e, 3]
+                    sct += val[p, q, e, 4]
+                    cnt += val[p, q, e, 5]
+            det = srr * scc - src * src
+            used = cnt
+            if cnt == 0 or det <= 1e-12 * (srr + scc) ** 2 or srr + scc <= 0.0:
+                er = np.nan
+                ec = np.nan
+                lam = np.nan
+                break
+            e_r = -(scc * srt - src * sct) / det
+            e_c = -(-src * srt + srr * sct) / det
+            tr = 0.5 * (srr + scc)
+            lam = (tr - math.sqrt(max(tr * tr - det, 0.0))) / cnt
+            e_r = min(max(e_r, -2.0), 2.0)
+            e_c = min(max(e_c, -2.0), 2.0)
+            er = ir + e_r
+            ec = ic + e_c
+            if abs(e_r) <= 0.5 and abs(e_c) <= 0.5:
+                break
+        out[k, 0] = er
+        out[k, 1] = ec
+        out[k, 2] = lam
+        out[k, 3] = used
+    return out

@@ -38,26 +38,36 @@ def coverage_count(grid: Grid) -> tuple[np.ndarray, np.ndarray]:
 def window_weights(binary: np.ndarray, grid: Grid) -> np.ndarray:
     """Mass share of each window, white pixels, shape (ny, nx) (module docstring).
 
+    Exact: the window edges cut the image into cells of constant coverage count; the white
+    count of every cell comes from one integral image and is shared among its windows.
+
     Parameters
     ----------
     binary : ndarray of shape (h, w), bool
         Binary frame a.
     grid : Grid
     """
+    import cv2
+
     b = np.asarray(binary)
     if b.shape != tuple(grid.shape):
         raise InputError(f"binary frame {b.shape} does not match the grid {grid.shape}")
+    h, w = b.shape
     nr, nc = coverage_count(grid)
-    with np.errstate(divide="ignore"):
-        inv_r = np.where(nr > 0, 1.0 / np.maximum(nr, 1), 0.0)
-        inv_c = np.where(nc > 0, 1.0 / np.maximum(nc, 1), 0.0)
-    share = (b != 0) * inv_r[:, None] * inv_c[None, :]
-    cs = np.zeros((b.shape[0] + 1, b.shape[1] + 1), np.float64)
-    np.cumsum(np.cumsum(share, axis=0), axis=1, out=cs[1:, 1:])
-    r = grid.r0[:, None]
-    c = grid.c0[None, :]
-    wdw = grid.window
-    return cs[r + wdw, c + wdw] - cs[r, c + wdw] - cs[r + wdw, c] + cs[r, c]
+    br = np.unique(np.r_[0, grid.r0, grid.r0 + grid.window, h])
+    bc = np.unique(np.r_[0, grid.c0, grid.c0 + grid.window, w])
+    integ = cv2.integral(np.ascontiguousarray(b != 0, dtype=np.uint8), sdepth=cv2.CV_32S)
+    corner = integ[br][:, bc].astype(np.float64)
+    cells = corner[1:, 1:] - corner[:-1, 1:] - corner[1:, :-1] + corner[:-1, :-1]
+    cnt = nr[br[:-1]][:, None] * nc[bc[:-1]][None, :]
+    share = np.where(cnt > 0, cells / np.maximum(cnt, 1), 0.0)
+    cs = np.zeros((share.shape[0] + 1, share.shape[1] + 1))
+    cs[1:, 1:] = share.cumsum(0).cumsum(1)
+    i0 = np.searchsorted(br, grid.r0)[:, None]
+    i1 = np.searchsorted(br, grid.r0 + grid.window)[:, None]
+    j0 = np.searchsorted(bc, grid.c0)[None, :]
+    j1 = np.searchsorted(bc, grid.c0 + grid.window)[None, :]
+    return cs[i1, j1] - cs[i0, j1] - cs[i1, j0] + cs[i0, j0]
 
 
 def translational_energy(weight, u, v) -> float:

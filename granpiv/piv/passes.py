@@ -282,28 +282,31 @@ def _to_fine(f: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
     return top * (1 - ty) + bot * ty
 
 
-def _lk(pa: PreparedFrame, pb: PreparedFrame, r0, c0, window, dr, dc, n_iter, margin):
-    """Gradient refinement of the windows with top-left corners (r0, c0), all (n,)."""
+def _lk(pa: PreparedFrame, pb: PreparedFrame, r0, c0, window, dr, dc, n_iter, margin, step=None):
+    """Gradient refinement of the windows with top-left corners (r0, c0), all (n,).
+
+    With a grid step, windows are assembled from shared blocks of ``gcd(window, step)`` px
+    (the same numbers, computed ~2x faster for overlapping windows).
+    """
     from granpiv.piv import _kernels
 
+    r0 = np.ascontiguousarray(r0, np.int64)
+    c0 = np.ascontiguousarray(c0, np.int64)
+    dr = np.ascontiguousarray(dr, np.float64)
+    dc = np.ascontiguousarray(dc, np.float64)
     out = np.empty((r0.size, 4), np.float64)
-    if r0.size:
-        _kernels.lk_refine(
-            pa.smooth,
-            pb.smooth,
-            pa.grad_r,
-            pa.grad_c,
-            pb.grad_r,
-            pb.grad_c,
-            np.ascontiguousarray(r0, np.int64),
-            np.ascontiguousarray(c0, np.int64),
-            int(window),
-            np.ascontiguousarray(dr, np.float64),
-            np.ascontiguousarray(dc, np.float64),
-            int(n_iter),
-            int(margin),
-            out,
+    if r0.size == 0:
+        return out[:, 0], out[:, 1], out[:, 2]
+    imgs = (pa.smooth, pb.smooth, pa.grad_r, pa.grad_c, pb.grad_r, pb.grad_c)
+    g = math.gcd(int(window), int(step)) if step else 0
+    if g >= 8:
+        org_r = int(r0[0] % g)
+        org_c = int(c0[0] % g)
+        _kernels.lk_refine_blocks(
+            *imgs, r0, c0, int(window), g, org_r, org_c, dr, dc, int(n_iter), int(margin), out
         )
+    else:
+        _kernels.lk_refine(*imgs, r0, c0, int(window), dr, dc, int(n_iter), int(margin), out)
     return out[:, 0], out[:, 1], out[:, 2]
 
 
@@ -328,7 +331,7 @@ def piv_prepared(pa: PreparedFrame, pb: PreparedFrame, settings: PIVSettings) ->
     c0 = np.tile(grid.c0, ny)
     # pixels this close to the border see the blur's and derivative's zero/replicated outside
     margin = int(math.ceil(3 * st.blur)) + 2
-    dr, dc, lam = _lk(pa, pb, r0, c0, st.window, dr0, dc0, st.n_iter, margin)
+    dr, dc, lam = _lk(pa, pb, r0, c0, st.window, dr0, dc0, st.n_iter, margin, st.step)
     dr = dr.reshape(ny, nx)
     dc = dc.reshape(ny, nx)
     lam = lam.reshape(ny, nx)
@@ -351,7 +354,9 @@ def piv_prepared(pa: PreparedFrame, pb: PreparedFrame, settings: PIVSettings) ->
         idx = np.flatnonzero(bad & np.isfinite(ru))
         seed_r = -rv.ravel()[idx]
         seed_c = ru.ravel()[idx]
-        dr2, dc2, lam2 = _lk(pa, pb, r0[idx], c0[idx], st.window, seed_r, seed_c, st.n_iter, margin)
+        dr2, dc2, lam2 = _lk(
+            pa, pb, r0[idx], c0[idx], st.window, seed_r, seed_c, st.n_iter, margin, st.step
+        )
         u2 = u.copy().ravel()
         v2 = v.copy().ravel()
         ok2 = np.zeros(u2.shape, bool)
