@@ -250,14 +250,25 @@ def sigma_data(exps: list[dict], n_grid: int = 40) -> dict:
     ok = np.isfinite(mean) & (mean > 0)
     exp_fit = power_law_fit(grid[ok], mean[ok], x_range=D.FIT_TAU)
     sim_fit = None
+    sim_early = np.array([])
     if sx:
         smid = 0.5 * (lo + hi)
         sok = np.isfinite(smid) & (smid > 0)
         sim_fit = power_law_fit(sgrid[sok], smid[sok], x_range=D.FIT_TAU)
+        # each run's own exponent before the front nears the rear (dense MD samples)
+        sim_early = np.array([_early_exponent(x, y) for x, y in zip(sx, sy, strict=True)])
     return {
         "tau_exp": grid, "mean": mean, "sd": sd, "count": cnt,
         "tau_sim": sgrid, "sim_lo": lo, "sim_hi": hi, "exp_fit": exp_fit, "sim_fit": sim_fit,
+        "sim_early_exponents": sim_early,
     }  # fmt: skip
+
+
+def _early_exponent(tau: np.ndarray, sigma: np.ndarray) -> float:
+    try:
+        return D.sigma_exponent(tau, sigma, 1.0, D.FIT_TAU_EARLY).exponent
+    except InputError:  # too few samples in the range
+        return float("nan")
 
 
 def fig_sigma(exps: list[dict], ellipses: list[dict]):
@@ -270,7 +281,11 @@ def fig_sigma(exps: list[dict], ellipses: list[dict]):
     sd = sigma_data(exps)
     if sd["sim_lo"] is not None:
         ok = np.isfinite(sd["sim_lo"]) & (sd["sim_hi"] > 0)
-        lab = f"simulations (min–max), exponent {sd['sim_fit'].exponent:.2f}"
+        early = ", ".join(f"{v:.2f}" for v in sd["sim_early_exponents"])
+        lab = (
+            f"simulations (min–max), exponent {sd['sim_fit'].exponent:.2f}; "
+            f"τ ∈ [{D.FIT_TAU_EARLY[0]:g}, {D.FIT_TAU_EARLY[1]:g}]: {early}"
+        )
         a.fill_between(sd["tau_sim"][ok], np.maximum(sd["sim_lo"][ok], 1e-4), sd["sim_hi"][ok],
                        color="tab:red", alpha=0.4, lw=0, label=lab)  # fmt: skip
     ok = np.isfinite(sd["mean"]) & (sd["mean"] > 0)
@@ -604,6 +619,10 @@ def figure_summary(data: dict) -> dict:
             s["sigma_exponent_simulations"] = (
                 _num(sd["sim_fit"].exponent) if sd["sim_fit"] is not None else None
             )
+            early = [_num(v) for v in sd["sim_early_exponents"]]
+            s["sigma_exponent_simulations_early_each"] = early
+            s["sigma_fit_tau"] = list(D.FIT_TAU)
+            s["sigma_fit_tau_early"] = list(D.FIT_TAU_EARLY)
         except InputError as exc:
             s["sigma_note"] = str(exc)
         try:

@@ -48,6 +48,9 @@ VELOCITY_FRACTION = 0.5
 JAMMED_FRACTION = 0.95
 #: Fit range of the Σ exponent, in τ = t / t_jam (the pipeline's ``[jamming] fit_tau``).
 FIT_TAU = (0.2, 0.8)
+#: An earlier range, before the front nears the rear of the clusters, resolved only by the MD's
+#: dense (1 ms) samples of the simulations.
+FIT_TAU_EARLY = (0.02, 0.2)
 #: Moment of inertia of a disk over m σ².
 INERTIA = 0.5
 
@@ -104,7 +107,9 @@ class ExperimentSpec:
     n_per_cluster : int
         Disks per cluster (paper: ≈ 50–100).
     phi0 : float
-        Area fraction inside each cluster (close-packed by hand, slightly disordered).
+        Area fraction inside each cluster.  The paper's clusters were close-packed in their
+        retainers but loosened while sliding down the ramps; 0.72 gives a jamming front that
+        takes ≈ 17 frames to cross (0.80 crosses in ≈ 12 and Σ(τ) saturates by τ ≈ 0.2).
     aspect : float
         Cluster shape: an ellipse with b/a = aspect (< 1: elongated along the motion, as the
         paper's clusters were after sliding down the ramps).
@@ -137,7 +142,7 @@ class ExperimentSpec:
     """
 
     n_per_cluster: int = 80
-    phi0: float = 0.80
+    phi0: float = 0.72
     aspect: float = 0.75
     disorder: float = 0.3
     v0_cm_s: float = 50.0
