@@ -190,3 +190,21 @@ def test_data_module_does_not_import_matplotlib():
         "sys.exit('matplotlib' in sys.modules)"
     )
     assert subprocess.run([sys.executable, "-c", code], timeout=120).returncode == 0
+
+
+#: A planar front sweeping a circular cluster's cap gives Σ ∝ t^{3/2} (DESIGN §6); a small,
+#: fast cluster bends the power law, so the measured exponent only has to lie in this band.
+CIRCLE_EXPONENT_BAND = (1.0, 1.8)
+
+
+def test_circular_cluster_sigma_follows_a_power_law_near_three_halves():
+    spec = dataclasses.replace(D.QUICK_SPECS.ellipse, n_per_cluster=150, n_snapshots=50)
+    run = D.ellipse_run(spec, 1.0, threads=1)
+    sigma = run["sigma"]
+    assert np.all(sigma >= -1e-9) and np.all(sigma <= 1.0)
+    fit = D.ellipse_exponent(run)
+    lo, hi = CIRCLE_EXPONENT_BAND
+    assert lo < fit.exponent < hi
+    # the jammed share grows with Σ and most of the clusters end jammed
+    assert run["jammed_share"][-1] > 0.8
+    assert np.all(run["E_R"] < 0.2)
