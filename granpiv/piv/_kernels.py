@@ -27,15 +27,20 @@ def corr_planes(a, b, r0, c0, oar, oac, obr, obc, win, radius, pad, out):
     """
     n = r0.shape[0]
     m = 2 * radius + 1
-    wa = np.zeros((win, win), np.float32)
+    wp = a.shape[1]
+    # flat views and explicit offsets: 2-D indexing inside the inner loop costs ~5x here
+    af = a.reshape(-1)
+    bf = b.reshape(-1)
+    wa = np.zeros(win * win, np.float32)
     for k in range(n):
         ra = r0[k] - oar[k] + pad
         ca = c0[k] - oac[k] + pad
         saa = np.float32(0.0)
         for i in range(win):
+            pa = (ra + i) * wp + ca
             for j in range(win):
-                v = a[ra + i, ca + j]
-                wa[i, j] = v
+                v = af[pa + j]
+                wa[i * win + j] = v
                 saa += v * v
         for si in range(m):
             for sj in range(m):
@@ -44,9 +49,11 @@ def corr_planes(a, b, r0, c0, oar, oac, obr, obc, win, radius, pad, out):
                 s = np.float32(0.0)
                 sbb = np.float32(0.0)
                 for i in range(win):
+                    pb = (rb + i) * wp + cb
+                    pw = i * win
                     for j in range(win):
-                        v = b[rb + i, cb + j]
-                        s += wa[i, j] * v
+                        v = bf[pb + j]
+                        s += wa[pw + j] * v
                         sbb += v * v
                 den = np.float64(saa) * np.float64(sbb)
                 out[k, si, sj] = s / math.sqrt(den) if den > 1e-20 else 0.0
@@ -297,9 +304,12 @@ def replace_median(u, v, bad, max_radius, ou, ov):
 
 
 @njit(cache=True, nogil=True, fastmath=True)
-def _block_sums(a, b, gra, gca, grb, gcb, r, c, g, ir, ic, margin, s):
-    """Gradient-fit sums of the g x g block at (r, c) for the integer displacement (ir, ic)."""
-    h, w = a.shape
+def _block_sums(af, bf, graf, gcaf, grbf, gcbf, h, w, r, c, g, ir, ic, margin, s):
+    """Gradient-fit sums of the g x g block at (r, c) for the integer displacement (ir, ic).
+
+    The six images are flat views of (h, w) arrays (2-D indexing in the inner loop is ~5x
+    slower); ``s`` receives (srr, src, scc, srt, sct, pixel count).
+    """
     lr = ir // 2
     lc = ic // 2
     hr = ir - lr
@@ -319,17 +329,19 @@ def _block_sums(a, b, gra, gca, grb, gcb, r, c, g, ir, ic, margin, s):
         yb = r + i + hr
         if ya < margin or ya >= h - margin or yb < margin or yb >= h - margin:
             continue
+        pa = ya * w + xa0
+        pb = yb * w + xb0
         prr = np.float32(0.0)
         prc = np.float32(0.0)
         pcc = np.float32(0.0)
         prt = np.float32(0.0)
         pct = np.float32(0.0)
-        if g == 16 and jlo == 0 and jhi == 16:
-            # literal trip count: fully unrolled and vectorized (a 16-long runtime loop is not)
+        if jlo == 0 and jhi == 16:
+            # literal trip count: unrolled and vectorized (a runtime 16 is not)
             for j in range(16):
-                gr = np.float32(0.5) * (gra[ya, xa0 + j] + grb[yb, xb0 + j])
-                gc = np.float32(0.5) * (gca[ya, xa0 + j] + gcb[yb, xb0 + j])
-                it = b[yb, xb0 + j] - a[ya, xa0 + j]
+                gr = np.float32(0.5) * (graf[pa + j] + grbf[pb + j])
+                gc = np.float32(0.5) * (gcaf[pa + j] + gcbf[pb + j])
+                it = bf[pb + j] - af[pa + j]
                 prr += gr * gr
                 prc += gr * gc
                 pcc += gc * gc
@@ -337,9 +349,9 @@ def _block_sums(a, b, gra, gca, grb, gcb, r, c, g, ir, ic, margin, s):
                 pct += gc * it
         else:
             for j in range(jlo, jhi):
-                gr = np.float32(0.5) * (gra[ya, xa0 + j] + grb[yb, xb0 + j])
-                gc = np.float32(0.5) * (gca[ya, xa0 + j] + gcb[yb, xb0 + j])
-                it = b[yb, xb0 + j] - a[ya, xa0 + j]
+                gr = np.float32(0.5) * (graf[pa + j] + grbf[pb + j])
+                gc = np.float32(0.5) * (gcaf[pa + j] + gcbf[pb + j])
+                it = bf[pb + j] - af[pa + j]
                 prr += gr * gr
                 prc += gr * gc
                 pcc += gc * gc
@@ -380,6 +392,12 @@ def lk_refine_blocks(
     slot = np.zeros((nbr, nbc), np.int64)
     nb = win // g
     tmp = np.zeros(6)
+    af = a.reshape(-1)
+    bf = b.reshape(-1)
+    graf = gra.reshape(-1)
+    gcaf = gca.reshape(-1)
+    grbf = grb.reshape(-1)
+    gcbf = gcb.reshape(-1)
     for k in range(n):
         er = dr[k]
         ec = dc[k]
@@ -407,12 +425,14 @@ def lk_refine_blocks(
                         e = slot[p, q]
                         slot[p, q] = 1 - e
                         _block_sums(
-                            a,
-                            b,
-                            gra,
-                            gca,
-                            grb,
-                            gcb,
+                            af,
+                            bf,
+                            graf,
+                            gcaf,
+                            grbf,
+                            gcbf,
+                            h,
+                            w,
                             org_r + p * g,
                             org_c + q * g,
                             g,

@@ -45,8 +45,28 @@ def soft_image(frame: np.ndarray, level: float, background=None) -> np.ndarray:
     The background grey value is the frame's 1st percentile (after subtracting ``background``
     when given); pixels above ``2 level - background`` saturate at 1, so unevenly bright
     particles look alike while their anti-aliased edges keep their sub-pixel profile.
+    8- and 16-bit frames go through a lookup table (one pass).
     """
-    img = np.asarray(frame, dtype=np.float32)
+    arr = np.asarray(frame)
+    if background is None and arr.dtype in (np.uint8, np.uint16):
+        import cv2
+
+        sample = arr[::4, ::4]
+        if arr.dtype == np.uint8:
+            hist = np.bincount(sample.ravel(), minlength=256)
+        else:
+            hist = np.bincount(sample.ravel())
+        lo = float(np.searchsorted(np.cumsum(hist), 0.01 * sample.size))
+        span = 2.0 * (float(level) - lo)
+        levels = np.arange(hist.size if arr.dtype == np.uint8 else 65536, dtype=np.float32)
+        if span > 0:
+            lut = np.clip((levels - np.float32(lo)) * np.float32(1.0 / span), 0.0, 1.0)
+        else:
+            lut = (levels > level).astype(np.float32)
+        if arr.dtype == np.uint8:
+            return cv2.LUT(arr, lut.reshape(1, 256)).astype(np.float32, copy=False)
+        return lut[arr]
+    img = arr.astype(np.float32)
     if background is not None:
         img = img - np.asarray(background, dtype=np.float32)
     lo = float(np.percentile(img[::4, ::4], 1.0))
