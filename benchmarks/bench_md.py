@@ -169,7 +169,9 @@ def main() -> None:
         e0, e1, nc = traj.E_T[0], traj.E_T[-1], traj.contacts[-1]
         print(f"granpiv  {th} thread(s): {rate / 1e6:7.2f} M particle-steps/s"
               f"  (E_T {e0:.4e} -> {e1:.4e}, {nc} contacts)")  # fmt: skip
-    if not args.no_lammps and lammps_available():
+    if args.no_lammps:
+        pass
+    elif lammps_available():
         for ranks in (1, 2):
             res = run_lammps(args.steps, ranks, args.repeat, dt)
             if res is None:

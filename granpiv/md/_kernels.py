@@ -132,26 +132,19 @@ def _force_on(i, x, v, w, start, idx, A, beta, mu, clip):
         if r2 >= 4.0 or r2 == 0.0:
             continue
         r = math.sqrt(r2)
-        nx = dx / r
-        ny = dy / r
-        h = 0.5 * (2.0 - r)  # ξ/2
+        inv = 1.0 / r
+        nx = dx * inv
+        ny = dy * inv
+        h = 1.0 - 0.5 * r  # ξ/2
         sh = math.sqrt(h)
         dvx = vxi - v[j, 0]
         dvy = vyi - v[j, 1]
         xidot = -(dvx * nx + dvy * ny)
-        fn = 0.5 * h * sh + A * xidot * 0.375 * sh
-        if clip and fn < 0.0:
-            fn = 0.0
-        # tangent t = z × n = (-ny, nx); contact point at r/2 from both centres
+        fn = sh * (0.5 * h + A * 0.375 * xidot)
+        if clip:
+            fn = max(fn, 0.0)
         vt = dvy * nx - dvx * ny - 0.5 * r * (wi + w[j])
-        ft = beta * abs(vt)
-        cap = mu * abs(fn)
-        if cap < ft:
-            ft = cap
-        if vt > 0.0:
-            ft = -ft
-        elif vt == 0.0:
-            ft = 0.0
+        ft = -math.copysign(min(beta * abs(vt), mu * abs(fn)), vt)
         fx += fn * nx - ft * ny
         fy += fn * ny + ft * nx
         tq -= 0.5 * r * ft

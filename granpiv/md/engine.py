@@ -19,9 +19,15 @@ import numpy as np
 from granpiv.errors import InputError
 from granpiv.md.model import INERTIA, Box, ContactModel, State, auto_dt
 
-#: Default Verlet-list skin (σ): the list holds pairs closer than 2 + SKIN and is rebuilt
-#: when some disk has moved more than SKIN/2 since the last build.
+#: Verlet-list skin (σ): the list holds pairs closer than 2 + skin and is rebuilt when some
+#: disk has moved more than skin/2 since the last build.  The automatic skin aims at a
+#: rebuild every REBUILD_STEPS steps at the initial top speed, within [SKIN_MIN, SKIN_MAX]:
+#: a thin skin keeps the φ0 = 0.71 lattice (spacing 2.26) out of the list until disks
+#: actually approach, which halves the cost of a step there.
 SKIN = 0.4
+SKIN_MIN = 0.1
+SKIN_MAX = 0.5
+REBUILD_STEPS = 100
 
 #: A block of steps between two returns to Python holds about this many particle-steps
 #: (progress callbacks are called once per block).
@@ -32,6 +38,10 @@ GRID_SNAP_TOL = 1e-9
 
 #: Default number of snapshots when none are requested (evenly spaced, 0 and t_end included).
 DEFAULT_SNAPSHOTS = 101
+
+#: Below this many disks a step is too short to share between threads (a barrier per step
+#: costs more than it saves, badly so on a loaded machine): ``threads=None`` then means 1.
+PARALLEL_MIN_N = 2000
 
 #: Upper bound on kept snapshot data (float64 values) before the caller must stream.
 MAX_KEPT_VALUES = 2_000_000_000 // 8
@@ -209,7 +219,7 @@ def simulate(
     progress: Callable[[float, float, int], None] | None = None,
     on_snapshot: Callable[[Snapshot], None] | None = None,
     keep_snapshots: bool = True,
-    skin: float = SKIN,
+    skin: float | None = None,
 ) -> Trajectory:
     """Integrate N disks from ``state`` (taken at t = 0) until ``t_end``.
 
@@ -230,7 +240,8 @@ def simulate(
         Non-decreasing times in ``[0, t_end]`` at which to record the state; each lands
         exactly (see the module docstring).  Default: 101 evenly spaced times.
     threads : int, optional
-        Numba threads for this call (results do not depend on it).
+        Numba threads for this call (results do not depend on it).  Default: all of numba's
+        threads, or 1 below :data:`PARALLEL_MIN_N` disks.
     progress : callable, optional
         ``progress(t, t_end, steps)`` after each block of steps; the engine never prints.
     on_snapshot : callable, optional
@@ -238,8 +249,9 @@ def simulate(
     keep_snapshots : bool
         When False, ``positions``, ``velocities`` and ``omega`` of the returned trajectory are
         empty (shape (0, N, ...)): memory stays O(N) and snapshots go to ``on_snapshot`` only.
-    skin : float
-        Verlet-list skin, σ.
+    skin : float, optional
+        Verlet-list skin, σ.  Default: automatic (:data:`REBUILD_STEPS`); it changes only the
+        speed, never the result beyond round-off in the order of summation.
 
     Returns
     -------
@@ -252,14 +264,17 @@ def simulate(
     model = ContactModel() if model is None else model
     if not (isinstance(t_end, int | float) and math.isfinite(t_end) and t_end >= 0):
         raise InputError(f"t_end must be a finite number ≥ 0, got {t_end!r}")
-    if not (isinstance(skin, int | float) and 0 < skin < 10):
-        raise InputError(f"skin must be a number in (0, 10), got {skin!r}")
     _check_inside(state, box)
     if dt is None:
         dt = auto_dt(state, model, box)
     if not (isinstance(dt, int | float) and math.isfinite(dt) and dt > 0):
         raise InputError(f"dt must be a finite number > 0, got {dt!r}")
     dt = float(dt)
+    if skin is None:
+        vmax = float(np.sqrt((state.velocities**2).sum(axis=1).max()))
+        skin = min(max(2.0 * REBUILD_STEPS * vmax * dt, SKIN_MIN), SKIN_MAX)
+    if not (isinstance(skin, int | float) and 0 < skin < 10):
+        raise InputError(f"skin must be a number in (0, 10), got {skin!r}")
     ts = _snapshot_times(snapshot_times, float(t_end))
     n = state.n
     T = ts.size
@@ -298,6 +313,8 @@ def simulate(
         if on_snapshot is not None:
             on_snapshot(Snapshot(k, float(t), xs.copy(), vs.copy(), ws.copy(), et, er, int(nc)))
 
+    if threads is None and n < PARALLEL_MIN_N:
+        threads = 1
     with _numba_threads(threads):
         start, idx = K.build_neighbours(x, 2.0 + skin)
         f, tq, nc = K.compute_forces(x, v, w, start, idx, *margs, *bargs)

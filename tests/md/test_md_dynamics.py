@@ -46,7 +46,7 @@ def test_dense_elastic_cluster_collision_with_walls_conserves_energy():
     st = State(x, st.velocities)
     model = ContactModel(A=0.0, mu=0.0)
     g = 2e-2
-    times = np.linspace(0.0, 4000.0, 41)
+    times = np.linspace(0.0, 1500.0, 31)  # collide, bounce back, meet the walls
     traj = simulate(st, box=box, model=model, t_end=times[-1], dt=contact_time(g) / 300,
                     snapshot_times=times)  # fmt: skip
     assert traj.contacts.max() > 30  # many simultaneous contacts
