@@ -4,11 +4,12 @@ One 1200 x 1200 pair of radius-10-px disks (two dense clusters, area fractions 0
 moving rigidly toward each other, plus a sparse gas in a vortex), rendered with anti-aliased
 coverage and quantized to 8 bits.  Every method runs in this process with the thread variables
 set to 1.  Reported: milliseconds per pair (best of ``--repeat``), inlier RMS error and outlier
-fraction against the known truth (the coverage-weighted mean displacement of each 32 px window;
-an outlier is an error above ``--outlier`` px), and the ratios to fluidimage's two-pass.
+fraction against the known truth (the coverage-weighted mean displacement of each 32 px window
+holding at least MIN_COVERAGE px of particle; an outlier is an error above ``--outlier`` px; a
+missing vector counts as zero displacement), and the ratios to fluidimage's two-pass.
 Then the throughput of ``piv_video`` over a short 1200 x 1200 video on ``--workers`` processes.
 
-Run:  python benchmarks/bench_piv.py [--repeat 3] [--video-frames 41] [--workers 2]
+Run:  python benchmarks/bench_piv.py [--repeat 3] [--video-frames 161] [--workers 2]
 The peers are in the ``bench`` extra: pip install 'openpiv==0.26.*' 'fluidimage==0.5.*'.
 """
 
@@ -39,12 +40,15 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "piv"))
 import _scenes  # noqa: E402
 
 WINDOW = 32
+#: windows are scored where the truth holds at least this much particle coverage (px): a
+#: window touched by the faint anti-aliased rim of one particle has no meaningful velocity
+MIN_COVERAGE = 10.0
 
 
 def _errors(x, y, u, v, scene):
     """Error statistics on the windows that hold particles (truth defined)."""
-    tu, tv = _scenes.window_truth(scene, x, y, WINDOW)
-    ok = np.isfinite(tu)
+    tu, tv, cov = _scenes.window_truth(scene, x, y, WINDOW, return_coverage=True)
+    ok = np.isfinite(tu) & (cov >= MIN_COVERAGE)
     eu = np.where(np.isfinite(u), u, 0.0) - tu
     ev = np.where(np.isfinite(v), v, 0.0) - tv
     return np.hypot(eu, ev)[ok]
@@ -197,29 +201,42 @@ class _MemorySource:
 
 
 def run_video(scene_rng, n_frames, workers):
+    """Throughput of piv_video on a drifting paper-like scene, and the CPU time per pair."""
     from granpiv.piv import piv_video
+    from granpiv.piv.passes import PIVSettings, frame_level, piv_prepared, prepare_frame
+    from granpiv.synth import render_disks
 
-    # a video: the same scene moved on, frame after frame (rigid clusters, vortex gas)
     sc = _scenes.paper_scene(scene_rng)
-    frames = np.empty((n_frames, *sc.a.shape), np.uint8)
     h, w = sc.a.shape
+    frames = np.empty((n_frames, h, w), np.uint8)
     for k in range(n_frames):
-        img = _scenes.render(sc.centers + k * sc.disp, _scenes.RADIUS, (h, w))
+        img = render_disks(sc.centers + k * sc.disp, _scenes.RADIUS, (h, w))
         frames[k] = np.round(img * 255)
     src = _MemorySource(frames).src
-    cfg = {"piv": {"window": WINDOW, "step": 16}, "run": {"workers": workers}}
-    piv_video(src, cfg)  # warm-up: workers compile / load the numba cache
+    # single-thread CPU time of one pair as piv_video does it (each frame prepared once)
+    st = PIVSettings()
+    level = frame_level(frames[0])
+    prev = prepare_frame(frames[0], st, None, level)
+    cpu = []
+    for k in range(1, min(n_frames, 12)):
+        t = time.process_time()
+        cur = prepare_frame(frames[k], st, None, level)
+        piv_prepared(prev, cur, st)
+        cpu.append(time.process_time() - t)
+        prev = cur
+    cpu_pair = float(np.median(cpu[1:]))
+    cfg = {"piv": {"window": WINDOW, "step": 16}, "run": {"workers": workers, "chunk": 16}}
     t = time.perf_counter()
     run = piv_video(src, cfg)
     dt = time.perf_counter() - t
-    return (n_frames - 1) / dt, run
+    return (n_frames - 1) / dt, cpu_pair, run
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--outlier", type=float, default=1.0, help="outlier threshold, px")
-    ap.add_argument("--video-frames", type=int, default=41)
+    ap.add_argument("--video-frames", type=int, default=161)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--skip-peers", action="store_true")
     args = ap.parse_args(argv)
@@ -265,10 +282,14 @@ def main(argv=None):
                 f"{ours[1] / rms:5.2f}   outlier ratio {ours[2] / max(out, 1e-9):5.2f}"
             )
     if args.video_frames > 1:
-        rate, run = run_video(np.random.default_rng(7), args.video_frames, args.workers)
+        rate, cpu_pair, _ = run_video(np.random.default_rng(7), args.video_frames, args.workers)
         print(
             f"piv_video: {args.video_frames} frames of 1200 x 1200 on {args.workers} "
-            f"process(es): {rate:.1f} pairs/s"
+            f"process(es): {rate:.1f} pairs/s wall (including the worker start-up)"
+        )
+        print(
+            f"  CPU time per pair in one worker (frame prepared once): {cpu_pair * 1e3:.1f} ms"
+            f" -> {args.workers / cpu_pair:.0f} pairs/s on {args.workers} idle cores"
         )
 
 

@@ -148,12 +148,14 @@ def paper_scene(rng, size=1200, speed=3.3, radius=RADIUS, n_gas=None, omega=0.00
     return Scene(a, b, cov.astype(np.float64), cov_ux, cov_uy, centers, disp)
 
 
-def window_truth(scene: Scene, x, y, window):
-    """Coverage-weighted mean displacement (dx, dy) of the window centred at (x, y)."""
+def window_truth(scene: Scene, x, y, window, return_coverage=False):
+    """Coverage-weighted mean displacement (dx, dy) of the window centred at (x, y)
+    (and, with ``return_coverage``, the window's summed coverage, px)."""
     h = scene.a.shape[0]
     half = window // 2
     out_u = np.full((len(y), len(x)), np.nan)
     out_v = np.full((len(y), len(x)), np.nan)
+    out_c = np.zeros((len(y), len(x)))
     cs = [
         np.pad(np.cumsum(np.cumsum(m, 0), 1), ((1, 0), (1, 0)))
         for m in (scene.cov, scene.ux, scene.uy)
@@ -166,7 +168,10 @@ def window_truth(scene: Scene, x, y, window):
                 c[r0 + window, c0 + window] - c[r0, c0 + window] - c[r0 + window, c0] + c[r0, c0]
                 for c in cs
             ]
+            out_c[j, i] = s[0]
             if s[0] > 1e-6:
                 out_u[j, i] = s[1] / s[0]
                 out_v[j, i] = s[2] / s[0]
+    if return_coverage:
+        return out_u, out_v, out_c
     return out_u, out_v
