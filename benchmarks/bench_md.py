@@ -47,16 +47,17 @@ def make_system(dt_override=None):
     return state, box, model, dt, a
 
 
-def run_granpiv(steps: int, threads: int, repeat: int, dt: float | None):
+def run_granpiv(steps: int, threads: int, repeat: int, dt: float | None, skin: float):
     from granpiv.md import simulate
 
     state, box, model, dt, _ = make_system(dt)
-    simulate(state, box=box, model=model, t_end=5 * dt, dt=dt, threads=threads)  # compile
+    simulate(state, box=box, model=model, t_end=5 * dt, dt=dt, threads=threads, skin=skin)
     best = math.inf
     for _ in range(repeat):
         t0 = time.perf_counter()
         traj = simulate(state, box=box, model=model, t_end=steps * dt, dt=dt,
-                        snapshot_times=[0.0, steps * dt], threads=threads)  # fmt: skip
+                        snapshot_times=[0.0, steps * dt], threads=threads,
+                        skin=skin)  # fmt: skip
         best = min(best, time.perf_counter() - t0)
     return state.n * steps / best, traj
 
@@ -72,7 +73,7 @@ read_data {data}
 set type 1 mass 1.0
 pair_style granular
 pair_coeff * * hertz 0.25 7.5 damping viscoelastic tangential linear_nohistory 1.0 0.5
-neighbor 0.4 bin
+neighbor {skin} bin
 neigh_modify delay 0 every 1 check yes
 fix 1 all nve/sphere disc
 fix 2 all enforce2d
@@ -83,11 +84,11 @@ run 0
 """
 
 
-def lammps_worker(data: str, steps: int, dt: float, repeat: int) -> None:
+def lammps_worker(data: str, steps: int, dt: float, repeat: int, skin: float) -> None:
     from lammps import lammps
 
     lmp = lammps(cmdargs=["-log", "none", "-screen", "none", "-nocite"])
-    lmp.commands_string(LAMMPS_INPUT.format(data=data, dt=dt))
+    lmp.commands_string(LAMMPS_INPUT.format(data=data, dt=dt, skin=skin))
     n = lmp.get_natoms()
     best = math.inf
     for _ in range(repeat):
@@ -123,7 +124,7 @@ def lammps_available() -> bool:
     return True
 
 
-def run_lammps(steps: int, ranks: int, repeat: int, dt: float):
+def run_lammps(steps: int, ranks: int, repeat: int, dt: float, skin: float):
     state, box, *_ = make_system(dt)
     env = dict(os.environ)
     libdir = sysconfig.get_config_var("LIBDIR") or os.path.join(sys.prefix, "lib")
@@ -133,7 +134,8 @@ def run_lammps(steps: int, ranks: int, repeat: int, dt: float):
         data = os.path.join(tmp, "system.data")
         write_lammps_data(data, state, box)
         cmd = [sys.executable, os.path.abspath(__file__), "--lammps-worker", data,
-               "--steps", str(steps), "--dt", repr(dt), "--repeat", str(repeat)]  # fmt: skip
+               "--steps", str(steps), "--dt", repr(dt), "--repeat", str(repeat),
+               "--skin", repr(skin)]  # fmt: skip
         if ranks > 1:
             mpiexec = shutil.which("mpiexec") or shutil.which("mpirun")
             if mpiexec is None:
@@ -152,19 +154,29 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=20_000)
     ap.add_argument("--repeat", type=int, default=2, help="best of this many runs")
     ap.add_argument("--dt", type=float, default=None, help="default: the engine's auto dt")
+    ap.add_argument(
+        "--skin",
+        type=float,
+        default=None,
+        help="Verlet skin for both engines (default: granpiv's automatic skin)",
+    )
     ap.add_argument("--no-lammps", action="store_true")
     ap.add_argument("--lammps-worker", metavar="DATA", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.lammps_worker:
-        lammps_worker(args.lammps_worker, args.steps, args.dt, args.repeat)
+        lammps_worker(args.lammps_worker, args.steps, args.dt, args.repeat, args.skin)
         return
 
+    from granpiv.md.engine import auto_skin
+
     state, box, model, dt, a = make_system(args.dt)
+    skin = auto_skin(state, dt) if args.skin is None else args.skin
     print(f"system: {state.n} disks, box {box.width:.1f} x {box.height:.1f} σ, dt = {dt:.4g},"
+          f" skin = {skin:.3g},"
           f" {args.steps} steps from first contact (best of {args.repeat})")  # fmt: skip
     ours = {}
     for th in (1, 2):
-        rate, traj = run_granpiv(args.steps, th, args.repeat, dt)
+        rate, traj = run_granpiv(args.steps, th, args.repeat, dt, skin)
         ours[th] = rate
         e0, e1, nc = traj.E_T[0], traj.E_T[-1], traj.contacts[-1]
         print(f"granpiv  {th} thread(s): {rate / 1e6:7.2f} M particle-steps/s"
@@ -173,7 +185,7 @@ def main() -> None:
         pass
     elif lammps_available():
         for ranks in (1, 2):
-            res = run_lammps(args.steps, ranks, args.repeat, dt)
+            res = run_lammps(args.steps, ranks, args.repeat, dt, skin)
             if res is None:
                 continue
             ratio = ours[ranks] / res["rate"]

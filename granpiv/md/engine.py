@@ -148,6 +148,12 @@ def _check_inside(state: State, box: Box | None) -> None:
         )
 
 
+def auto_skin(state: State, dt: float) -> float:
+    """The default Verlet skin (σ): a rebuild every ~REBUILD_STEPS steps at the top speed."""
+    vmax = float(np.sqrt((state.velocities**2).sum(axis=1).max()))
+    return min(max(2.0 * REBUILD_STEPS * vmax * dt, SKIN_MIN), SKIN_MAX)
+
+
 def contact_forces(
     state: State, model: ContactModel | None = None, *, box: Box | None = None
 ) -> tuple[np.ndarray, np.ndarray, int]:
@@ -271,8 +277,7 @@ def simulate(
         raise InputError(f"dt must be a finite number > 0, got {dt!r}")
     dt = float(dt)
     if skin is None:
-        vmax = float(np.sqrt((state.velocities**2).sum(axis=1).max()))
-        skin = min(max(2.0 * REBUILD_STEPS * vmax * dt, SKIN_MIN), SKIN_MAX)
+        skin = auto_skin(state, dt)
     if not (isinstance(skin, int | float) and 0 < skin < 10):
         raise InputError(f"skin must be a number in (0, 10), got {skin!r}")
     ts = _snapshot_times(snapshot_times, float(t_end))
