@@ -292,6 +292,12 @@ def piv_video(source, config: dict | None = None, *, roi_mask=None) -> PIVRun:
     -------
     PIVRun
         Velocities in px/s using each pair's own time step.
+
+    Notes
+    -----
+    With ``workers > 1`` the worker processes are *spawned* (a forked child can hang in OpenCV),
+    so a script that calls this must guard its entry point with
+    ``if __name__ == "__main__":``, as Python's multiprocessing requires for spawn.
     """
     cfg = merge(PIV_SCHEMA, config or {})
     rows: dict[str, list] = {

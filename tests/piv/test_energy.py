@@ -2,9 +2,15 @@
 
 from __future__ import annotations
 
+import sys
+from pathlib import Path
+
+# the private scene helpers live next to the tests (no conftest: its module name is taken)
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
 import numpy as np
 import pytest
-from _scenes import translation_pair
+from _scenes import translation_pair  # noqa: E402
 
 from granpiv.errors import InputError
 from granpiv.piv import make_grid, piv_pair, translational_energy, window_weights

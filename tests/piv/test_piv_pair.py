@@ -2,9 +2,15 @@
 
 from __future__ import annotations
 
+import sys
+from pathlib import Path
+
+# the private scene helpers live next to the tests (no conftest: its module name is taken)
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
 import numpy as np
 import pytest
-from _scenes import paper_scene, random_disks, render, translation_pair, window_truth
+from _scenes import paper_scene, random_disks, render, translation_pair, window_truth  # noqa: E402
 
 from granpiv.errors import InputError
 from granpiv.piv import piv_pair
@@ -178,3 +184,23 @@ def test_bad_input_gives_one_clear_error():
         piv_pair(a, a, engine="gpu")
     with pytest.raises(InputError, match="2-D"):
         piv_pair(np.zeros((64, 64, 3)), np.zeros((64, 64, 3)))
+
+
+@pytest.mark.parametrize("shift", [(1.3, -0.4), (6.25, 0.3)])
+def test_paper_realism_translation(shift):
+    """Uneven, partly transparent, textured particles, noise, specks, uneven plate (synth)."""
+    from granpiv.synth import Renderer
+
+    rng = np.random.default_rng(3)
+    h = w = 224
+    pts = random_disks(rng, 160, (h + 40, w + 40)) - 20.0
+    ren = Renderer((h, w), 10.0, len(pts), realism="paper", seed=4)
+    a = np.round(255 * ren.render(pts, frame_index=0)).astype(np.uint8)
+    b = np.round(255 * ren.render(pts + np.asarray(shift), frame_index=1)).astype(np.uint8)
+    f = piv_pair(a, b)
+    eu, ev = _errors(f, shift)
+    e = np.hypot(eu, ev)
+    inl = e <= OUTLIER_PX
+    assert inl.mean() > 0.97
+    assert abs(eu[inl].mean()) <= BIAS_MAX and abs(ev[inl].mean()) <= BIAS_MAX
+    assert np.sqrt(np.mean(e[inl] ** 2)) <= RMS_MAX

@@ -2,9 +2,15 @@
 
 from __future__ import annotations
 
+import sys
+from pathlib import Path
+
+# the private scene helpers live next to the tests (no conftest: its module name is taken)
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
 import numpy as np
 import pytest
-from _scenes import random_disks, render
+from _scenes import random_disks, render  # noqa: E402
 
 from granpiv.errors import ConfigError, InputError
 from granpiv.io.base import FrameSource
