@@ -87,19 +87,20 @@ run 0
 def lammps_worker(data: str, steps: int, dt: float, repeat: int, skin: float) -> None:
     from lammps import lammps
 
-    lmp = lammps(cmdargs=["-log", "none", "-screen", "none", "-nocite"])
-    lmp.commands_string(LAMMPS_INPUT.format(data=data, dt=dt, skin=skin))
-    n = lmp.get_natoms()
     best = math.inf
-    for _ in range(repeat):
+    ke = None
+    for _ in range(repeat):  # each repeat from the same initial state
+        lmp = lammps(cmdargs=["-log", "none", "-screen", "none", "-nocite"])
+        lmp.commands_string(LAMMPS_INPUT.format(data=data, dt=dt, skin=skin))
+        n = lmp.get_natoms()
         t0 = time.perf_counter()
         lmp.command(f"run {steps} pre no post no")
         best = min(best, time.perf_counter() - t0)
-    ke = lmp.get_thermo("ke")
-    me = lmp.extract_setting("world_rank") if hasattr(lmp, "extract_setting") else 0
+        ke = lmp.get_thermo("ke")
+        me = lmp.extract_setting("world_rank")
+        lmp.close()
     if me == 0:
         print(json.dumps({"rate": n * steps / best, "ke": ke}), flush=True)
-    lmp.close()
 
 
 def write_lammps_data(path: str, state, box) -> None:
@@ -195,15 +196,12 @@ def main() -> None:
         print("LAMMPS not importable: no ratio (pip install 'lammps[mpi]==2025.7.22.4.0')")
     # the full paper-speed collision: the front sweeps 2a at speed v0 φ_J/(φ_J − φ0)
     t_cross = 2 * a * (PHI_J - PHI0) / (PHI_J * V0)
-    for label, step in (("auto dt", dt), ("dt = t_c/50", None)):
-        if step is None:
-            from granpiv.md import contact_time
-
-            step = contact_time(2 * V0) / 50
-        nsteps = t_cross / step
-        secs = state.n * nsteps / ours[2]
-        print(f"full collision until the front has crossed ({label} = {step:.3g}):"
-              f" {nsteps:.3g} steps, ≈ {secs:.0f} s at the 2-thread rate")  # fmt: skip
+    nsteps = t_cross / dt
+    for th in (1, 2):
+        secs = state.n * nsteps / ours[th]
+        print(f"full collision until the front has crossed (t = {t_cross:.3g}, dt = {dt:.3g}):"
+              f" {nsteps:.3g} steps, ≈ {secs:.0f} s at the {th}-thread rate of this"
+              " early-collision workload")  # fmt: skip
     print("note: run on a 2-core machine shared with other jobs; rates are best-of-N.")
 
 
