@@ -47,6 +47,7 @@ SCHEMA: dict[str, dict[str, Any]] = {
         "fill_holes": True,
         "min_area": 0,
     },
+    "roi": {"rectangle": [], "circle": [], "polygon": []},
     "piv": {
         "window": 32,
         "step": 16,
@@ -149,11 +150,18 @@ def load_config(path: str | Path | None = None, overrides: dict | None = None) -
     cfg = merge(SCHEMA, data)
     if overrides:
         cfg = merge(cfg, overrides)
-    return check_config(cfg), text
+    check_config(cfg)
+    _binarize_options(cfg)  # the ROI's shape is checked here, before any work
+    return cfg, text
 
 
 def _binarize_options(cfg: dict) -> dict:
+    from granpiv.image import roi_from_config
+
     b = dict(cfg["binarize"])
+    roi = roi_from_config({k: v for k, v in cfg["roi"].items() if v})
+    if roi is not None:
+        b["roi"] = roi
     if b["method"] != "fixed":
         b.pop("threshold")
     if b["offset"] < 0:

@@ -150,3 +150,10 @@ def test_two_worker_processes_give_the_same_result_as_one(toy, result, tmp_path)
     with h5py.File(outs[0]) as a, h5py.File(outs[1]) as b:
         for name in ("piv/u", "piv/v", "piv/weight", "energy/E_T_norm", "jamming/jammed_share"):
             assert np.array_equal(a[name][()], b[name][()], equal_nan=True), name
+
+
+def test_roi_masks_the_frames_before_cluster_finding(toy, tmp_path):
+    h, w = toy.frames.shape[1:]
+    cfg, _ = load_config(overrides={"roi": {"rectangle": [0, 0, w / 2, h]}})  # left half only
+    with pytest.raises(InputError, match="cluster"):
+        analyze_video(_source(toy), out=tmp_path / "a.h5", config=cfg)
