@@ -61,12 +61,19 @@ def _score(e, thr):
 
 
 def _time(fn, repeat):
+    """Best wall time and best CPU time (this process, all threads) of ``repeat`` runs.
+
+    On a machine shared with other work the CPU time is the steadier measure."""
     fn()  # warm-up (JIT, FFT plans)
     best = np.inf
+    best_cpu = np.inf
     for _ in range(repeat):
         t = time.perf_counter()
+        c = time.process_time()
         res = fn()
+        best_cpu = min(best_cpu, time.process_time() - c)
         best = min(best, time.perf_counter() - t)
+    _time.cpu = best_cpu
     return best, res
 
 
@@ -269,17 +276,18 @@ def main(argv=None):
             continue
         rms, out = _score(e, args.outlier)
         rms05, out05 = _score(e, 0.5)
-        results[name] = (t, rms, out)
+        results[name] = (t, rms, out, _time.cpu)
         print(
-            f"{name:34s} {t * 1e3:8.1f} ms/pair   inlier RMS {rms:.3f} px   outliers "
-            f"{out * 100:5.2f} %   (|e|>0.5 px: {out05 * 100:5.2f} %, RMS {rms05:.3f})"
+            f"{name:34s} {t * 1e3:8.1f} ms/pair (CPU {_time.cpu * 1e3:7.1f} ms)   "
+            f"inlier RMS {rms:.3f} px   outliers {out * 100:5.2f} %   "
+            f"(|e|>0.5 px: {out05 * 100:5.2f} %, RMS {rms05:.3f})"
         )
     ours = results.get("granpiv piv_pair 32/16")
-    for name, (t, rms, out) in results.items():
+    for name, (t, rms, out, cpu) in results.items():
         if ours and name != "granpiv piv_pair 32/16":
             print(
-                f"  vs {name:34s} speed x{t / ours[0]:6.1f}   RMS ratio "
-                f"{ours[1] / rms:5.2f}   outlier ratio {ours[2] / max(out, 1e-9):5.2f}"
+                f"  vs {name:34s} speed x{t / ours[0]:6.1f} wall, x{cpu / ours[3]:6.1f} CPU   "
+                f"RMS ratio {ours[1] / rms:5.2f}   outlier ratio {ours[2] / max(out, 1e-9):5.2f}"
             )
     if args.video_frames > 1:
         rate, cpu_pair, _ = run_video(np.random.default_rng(7), args.video_frames, args.workers)

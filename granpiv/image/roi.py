@@ -8,7 +8,7 @@ centre ``(c + 0.5, h - r - 0.5)`` does.  Nothing here reads files: a mask image 
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -131,7 +131,3 @@ def roi_from_config(cfg: Mapping | None) -> Rectangle | Circle | Polygon | None:
             "polygon": "[[x, y], [x, y], [x, y], ...]",
         }[key]
         raise ConfigError(f"ROI {key} must be {form} in px, got {val!r}") from None
-
-
-def as_sequence(obj) -> bool:
-    return isinstance(obj, Sequence) and not isinstance(obj, str)

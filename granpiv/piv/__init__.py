@@ -17,7 +17,7 @@ __all__ = [
 
 
 def __getattr__(name):
-    if name in ("piv_video", "PIVRun", "PIV_SCHEMA"):
+    if name in ("piv_video", "iter_piv_video", "PIVRun", "PIV_SCHEMA"):
         from granpiv.piv import video
 
         return getattr(video, name)
