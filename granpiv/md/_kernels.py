@@ -2,16 +2,15 @@
 
 Design, for speed and determinism on a few cores:
 
-* Verlet lists in CSR form (``start`` (N+1,), ``idx``), built from a cell grid with cells at
-  least one cut-off ``2 + skin`` wide: O(N) for dilute gases and dense packings alike.  The
-  list is *full* (each pair appears for both particles), so the force on particle i is
-  accumulated by the thread that owns i from its own list, in list order: no atomics, no
-  races, and results that do not depend on the number of threads.
-* The pair force is written so that evaluating it from j's side gives exactly the negative
-  force and the same torque (momentum is conserved to round-off).
-* One parallel loop per time step: forces at x(t+dt), the closing half kick, and the opening
-  half kick and drift of the next step are fused; positions and predicted velocities are
-  double-buffered because neighbours read them.
+* Verlet lists in CSR form, built from a cell grid with cells at least one cut-off
+  ``2 + skin`` wide: O(N) for dilute gases and dense packings alike.  Each pair's force is
+  computed once (half list, pass 1, into a per-pair buffer); pass 2 sums, for each particle,
+  its pairs' forces with the right sign in the order of its full list.  Each thread writes
+  only what it owns: no atomics, no races, and results that do not depend on the number of
+  threads.  Newton's third law holds bit for bit (momentum is conserved to round-off).
+* Two parallel loops per time step: the pair forces at x(t+dt), then per particle the sum,
+  the closing half kick and the opening half kick and drift of the next step (fused);
+  positions and predicted velocities are double-buffered because neighbours read them.
 * The velocity-dependent forces (viscous normal, friction) are evaluated with the predicted
   velocity v(t+dt) ≈ v(t+dt/2) + dt/2 · a(t): second order, unlike the half-step velocity.
 """
@@ -93,7 +92,13 @@ def _scan(i, x, rc2, ncx, ncy, cstart, order, cid, out, off, write):
 
 @njit(parallel=True, cache=True, error_model="numpy")
 def build_neighbours(x, rc):
-    """Full Verlet list of pairs closer than ``rc``: CSR arrays ``(start (N+1,), idx)``."""
+    """Verlet lists of pairs closer than ``rc``.
+
+    Returns ``(start, idx, hstart, hidx, pid, sgn)``: the full list in CSR form (each pair in
+    both particles' lists, in a deterministic order), the half list (pairs j > i, in the
+    same order) and, for every full-list entry, the half-list pair it is and the sign (+1
+    when the particle is the pair's first member, −1 otherwise).
+    """
     n = x.shape[0]
     ncx, ncy, cstart, order, cid = _cell_grid(x, rc)
     rc2 = rc * rc
@@ -108,48 +113,94 @@ def build_neighbours(x, rc):
     idx = np.empty(start[n], np.int64)
     for i in prange(n):
         _scan(i, x, rc2, ncx, ncy, cstart, order, cid, idx, start[i], True)
-    return start, idx
+    hcnt = np.zeros(n, np.int64)
+    for i in prange(n):
+        k = 0
+        for m in range(start[i], start[i + 1]):
+            if idx[m] > i:
+                k += 1
+        hcnt[i] = k
+    hstart = np.empty(n + 1, np.int64)
+    hstart[0] = 0
+    for i in range(n):
+        hstart[i + 1] = hstart[i] + hcnt[i]
+    hidx = np.empty(hstart[n], np.int64)
+    pid = np.empty(start[n], np.int64)
+    sgn = np.empty(start[n], np.float64)
+    for i in prange(n):
+        q = hstart[i]
+        for m in range(start[i], start[i + 1]):
+            j = idx[m]
+            if j > i:
+                hidx[q] = j
+                pid[m] = q
+                sgn[m] = 1.0
+                q += 1
+    for i in prange(n):
+        for m in range(start[i], start[i + 1]):
+            j = idx[m]
+            if j < i:
+                for q in range(hstart[j], hstart[j + 1]):
+                    if hidx[q] == i:
+                        pid[m] = q
+                        sgn[m] = -1.0
+                        break
+    return start, idx, hstart, hidx, pid, sgn
 
 
 # --------------------------------------------------------------------------- forces
 @njit(cache=True, inline="always", error_model="numpy")
-def _force_on(i, x, v, w, start, idx, A, beta, mu, clip):
-    """Contact force (fx, fy), torque and number of contacts of particle i."""
-    xi = x[i, 0]
-    yi = x[i, 1]
-    vxi = v[i, 0]
-    vyi = v[i, 1]
-    wi = w[i]
+def _pair(i, j, x, v, w, A, beta, mu, clip):
+    """Force (fx, fy) on i from j, the torque on either (the same number) and 1 if touching."""
+    dx = x[i, 0] - x[j, 0]
+    dy = x[i, 1] - x[j, 1]
+    r2 = dx * dx + dy * dy
+    if r2 >= 4.0 or r2 == 0.0:
+        return 0.0, 0.0, 0.0, 0
+    r = math.sqrt(r2)
+    inv = 1.0 / r
+    nx = dx * inv
+    ny = dy * inv
+    h = 1.0 - 0.5 * r  # ξ/2
+    sh = math.sqrt(h)
+    dvx = v[i, 0] - v[j, 0]
+    dvy = v[i, 1] - v[j, 1]
+    xidot = -(dvx * nx + dvy * ny)
+    fn = sh * (0.5 * h + A * 0.375 * xidot)
+    if clip:
+        fn = max(fn, 0.0)
+    # tangent t = z × n = (-ny, nx); contact point at r/2 from both centres
+    vt = dvy * nx - dvx * ny - 0.5 * r * (w[i] + w[j])
+    ft = -math.copysign(min(beta * abs(vt), mu * abs(fn)), vt)
+    return fn * nx - ft * ny, fn * ny + ft * nx, -0.5 * r * ft, 1
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _pairs_of(i, x, v, w, hstart, hidx, pf, A, beta, mu, clip):
+    """Pass 1: the forces of i's half-list pairs into ``pf`` (pairs, 3); returns contacts."""
+    k = 0
+    for q in range(hstart[i], hstart[i + 1]):
+        fx, fy, t, c = _pair(i, hidx[q], x, v, w, A, beta, mu, clip)
+        pf[q, 0] = fx
+        pf[q, 1] = fy
+        pf[q, 2] = t
+        k += c
+    return k
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _gather(i, start, pid, sgn, pf):
+    """Pass 2: total contact force and torque on i, summed in its full-list order."""
     fx = 0.0
     fy = 0.0
     tq = 0.0
-    nc = 0
     for m in range(start[i], start[i + 1]):
-        j = idx[m]
-        dx = xi - x[j, 0]
-        dy = yi - x[j, 1]
-        r2 = dx * dx + dy * dy
-        if r2 >= 4.0 or r2 == 0.0:
-            continue
-        r = math.sqrt(r2)
-        inv = 1.0 / r
-        nx = dx * inv
-        ny = dy * inv
-        h = 1.0 - 0.5 * r  # ξ/2
-        sh = math.sqrt(h)
-        dvx = vxi - v[j, 0]
-        dvy = vyi - v[j, 1]
-        xidot = -(dvx * nx + dvy * ny)
-        fn = sh * (0.5 * h + A * 0.375 * xidot)
-        if clip:
-            fn = max(fn, 0.0)
-        vt = dvy * nx - dvx * ny - 0.5 * r * (wi + w[j])
-        ft = -math.copysign(min(beta * abs(vt), mu * abs(fn)), vt)
-        fx += fn * nx - ft * ny
-        fy += fn * ny + ft * nx
-        tq -= 0.5 * r * ft
-        nc += 1
-    return fx, fy, tq, nc
+        q = pid[m]
+        s = sgn[m]
+        fx += s * pf[q, 0]
+        fy += s * pf[q, 1]
+        tq += pf[q, 2]
+    return fx, fy, tq
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -212,20 +263,23 @@ def _advance_one(i, dt, x, v, w, f, tq, xo, vho, who, vpo, wpo, walls, W, H):
 
 
 @njit(parallel=True, cache=True, error_model="numpy")
-def compute_forces(x, v, w, start, idx, A, beta, mu, clip, walls, W, H, rw, ra, gx, gy):
+def compute_forces(x, v, w, start, idx, hstart, hidx, pid, sgn, A, beta, mu, clip, walls, W, H,
+                   rw, ra, gx, gy):  # fmt: skip
     """Forces (N, 2), torques (N,) and the number of contacts (pairs) at one instant."""
     n = x.shape[0]
     f = np.empty((n, 2))
     tq = np.empty(n)
     nc = np.empty(n, np.int64)
+    pf = np.empty((hidx.size, 3))
     for i in prange(n):
-        fx, fy, t, k = _force_on(i, x, v, w, start, idx, A, beta, mu, clip)
+        nc[i] = _pairs_of(i, x, v, w, hstart, hidx, pf, A, beta, mu, clip)
+    for i in prange(n):
+        fx, fy, t = _gather(i, start, pid, sgn, pf)
         ax, ay = _external(x[i, 0], x[i, 1], walls, W, H, rw, ra, gx, gy)
         f[i, 0] = fx + ax
         f[i, 1] = fy + ay
         tq[i] = t
-        nc[i] = k
-    return f, tq, nc.sum() // 2
+    return f, tq, nc.sum()
 
 
 @njit(parallel=True, cache=True, error_model="numpy")
@@ -241,15 +295,15 @@ def _max_disp2(x, xref):
 
 @njit(parallel=True, cache=True, error_model="numpy")
 def run_block(
-    nsteps, dt, x, xb, v, vp, vpb, w, wp, wpb, f, tq, xref, start, idx, skin,
-    A, beta, mu, clip, walls, W, H, rw, ra, gx, gy,
+    nsteps, dt, x, xb, v, vp, vpb, w, wp, wpb, f, tq, xref, start, idx, hstart, hidx, pid, sgn,
+    skin, A, beta, mu, clip, walls, W, H, rw, ra, gx, gy,
 ):  # fmt: skip
     """Advance a synchronized state by ``nsteps`` steps of velocity Verlet.
 
     On entry and exit ``x, v, w`` are positions, velocities and angular velocities at the
     same instant and ``f, tq`` the forces and torques there.  ``xb, vp, vpb, wp, wpb`` are
     work buffers.  Returns the arrays now holding (x, xb, vp, vpb, wp, wpb), the neighbour
-    list (start, idx), the number of rebuilds and the number of contacts at the end.
+    lists, the number of rebuilds and the number of contacts at the end.
     """
     n = x.shape[0]
     c = 0.5 * dt
@@ -259,6 +313,7 @@ def run_block(
     flag = np.zeros(1, np.int64)
     nc = np.zeros(n, np.int64)
     nrebuild = 0
+    pf = np.empty((hidx.size, 3))
     for i in prange(n):
         _advance_one(i, dt, x, v, w, f, tq, xb, v, w, vpb, wpb, walls, W, H)
         dx = xb[i, 0] - xref[i, 0]
@@ -270,20 +325,22 @@ def run_block(
     wp, wpb = wpb, wp
     for s in range(nsteps):
         if flag[0] != 0:
-            start, idx = build_neighbours(x, rc)
+            start, idx, hstart, hidx, pid, sgn = build_neighbours(x, rc)
+            pf = np.empty((hidx.size, 3))
             xref[:, :] = x
             nrebuild += 1
         flag[0] = 0
         last = s == nsteps - 1
         for i in prange(n):
-            fx, fy, t, k = _force_on(i, x, vp, wp, start, idx, A, beta, mu, clip)
+            nc[i] = _pairs_of(i, x, vp, wp, hstart, hidx, pf, A, beta, mu, clip)
+        for i in prange(n):
+            fx, fy, t = _gather(i, start, pid, sgn, pf)
             ax, ay = _external(x[i, 0], x[i, 1], walls, W, H, rw, ra, gx, gy)
             fx += ax
             fy += ay
             f[i, 0] = fx
             f[i, 1] = fy
             tq[i] = t
-            nc[i] = k
             # closing half kick: v(t+dt)
             v[i, 0] = v[i, 0] + c * fx
             v[i, 1] = v[i, 1] + c * fy
@@ -298,13 +355,15 @@ def run_block(
             x, xb = xb, x
             vp, vpb = vpb, vp
             wp, wpb = wpb, wp
-    return x, xb, vp, vpb, wp, wpb, start, idx, nrebuild, nc.sum() // 2
+    return (x, xb, vp, vpb, wp, wpb, start, idx, hstart, hidx, pid, sgn, nrebuild,
+            nc.sum())  # fmt: skip
 
 
 @njit(cache=True, error_model="numpy")
 def probe(
-    h, x, v, w, f, tq, xref, start, idx, skin, A, beta, mu, clip, walls, W, H, rw, ra, gx, gy
-):
+    h, x, v, w, f, tq, xref, start, idx, hstart, hidx, pid, sgn, skin, A, beta, mu, clip, walls,
+    W, H, rw, ra, gx, gy,
+):  # fmt: skip
     """State a time ``h`` (0 < h ≤ dt) after the synchronized one, without changing it.
 
     One velocity-Verlet step of length h; the neighbour list is rebuilt for the probe alone
@@ -320,9 +379,9 @@ def probe(
     for i in range(n):
         _advance_one(i, h, x, v, w, f, tq, xs, vs, ws, vps, wps, walls, W, H)
     if _max_disp2(xs, xref) > (0.5 * skin) ** 2:
-        start, idx = build_neighbours(xs, 2.0 + skin)
-    fs, ts, ncont = compute_forces(xs, vps, wps, start, idx, A, beta, mu, clip, walls, W, H,
-                                   rw, ra, gx, gy)  # fmt: skip
+        start, idx, hstart, hidx, pid, sgn = build_neighbours(xs, 2.0 + skin)
+    fs, ts, ncont = compute_forces(xs, vps, wps, start, idx, hstart, hidx, pid, sgn, A, beta, mu,
+                                   clip, walls, W, H, rw, ra, gx, gy)  # fmt: skip
     c = 0.5 * h
     for i in range(n):
         vs[i, 0] += c * fs[i, 0]

@@ -210,7 +210,7 @@ def min_distance(positions: np.ndarray) -> float:
     """Smallest centre distance (σ) among disks closer than 2.5 (inf if none); O(N)."""
     from granpiv.md import _kernels as K
 
-    start, idx = K.build_neighbours(np.ascontiguousarray(positions, dtype=np.float64), 2.5)
+    start, idx = K.build_neighbours(np.ascontiguousarray(positions, dtype=np.float64), 2.5)[:2]
     best = math.inf
     for i in range(len(positions)):
         js = idx[start[i] : start[i + 1]]

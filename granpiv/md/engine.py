@@ -178,9 +178,9 @@ def contact_forces(
     from granpiv.md import _kernels as K
 
     model = ContactModel() if model is None else model
-    start, idx = K.build_neighbours(state.positions, 2.0 + SKIN)
+    lists = K.build_neighbours(state.positions, 2.0 + SKIN)
     f, tq, nc = K.compute_forces(
-        state.positions, state.velocities, state.omega, start, idx,
+        state.positions, state.velocities, state.omega, *lists,
         *_model_args(model), *_box_args(box),
     )  # fmt: skip
     return f, tq, int(nc)
@@ -191,7 +191,7 @@ def elastic_energy(positions: np.ndarray) -> float:
     from granpiv.md import _kernels as K
 
     x = np.ascontiguousarray(positions, dtype=np.float64)
-    start, idx = K.build_neighbours(x, 2.0)
+    start, idx = K.build_neighbours(x, 2.0)[:2]
     i = np.repeat(np.arange(len(x)), np.diff(start))
     d = x[i] - x[idx]
     xi = 2.0 - np.hypot(d[:, 0], d[:, 1])
@@ -321,8 +321,8 @@ def simulate(
     if threads is None and n < PARALLEL_MIN_N:
         threads = 1
     with _numba_threads(threads):
-        start, idx = K.build_neighbours(x, 2.0 + skin)
-        f, tq, nc = K.compute_forces(x, v, w, start, idx, *margs, *bargs)
+        lists = K.build_neighbours(x, 2.0 + skin)
+        f, tq, nc = K.compute_forces(x, v, w, *lists, *margs, *bargs)
         step = 0
         block = max(1, BLOCK_PARTICLE_STEPS // n)
         for k, t_s in enumerate(ts):
@@ -333,8 +333,8 @@ def simulate(
                 frac = 0.0
             while step < k_s:
                 m = min(block, k_s - step)
-                x, xb, vp, vpb, wp, wpb, start, idx, _, nc = K.run_block(
-                    m, dt, x, xb, v, vp, vpb, w, wp, wpb, f, tq, xref, start, idx, skin,
+                x, xb, vp, vpb, wp, wpb, *lists, _, nc = K.run_block(
+                    m, dt, x, xb, v, vp, vpb, w, wp, wpb, f, tq, xref, *lists, skin,
                     *margs, *bargs,
                 )  # fmt: skip
                 step += m
@@ -342,7 +342,7 @@ def simulate(
                     progress(step * dt, float(t_end), step)
             h = t_s - step * dt
             if h > GRID_SNAP_TOL * dt:
-                xs, vs, ws, ncs = K.probe(h, x, v, w, f, tq, xref, start, idx, skin, *margs, *bargs)
+                xs, vs, ws, ncs = K.probe(h, x, v, w, f, tq, xref, *lists, skin, *margs, *bargs)
                 record(k, t_s, xs, vs, ws, ncs)
             else:
                 record(k, t_s, x, v, w, nc)
