@@ -43,6 +43,9 @@ FIGURES: dict[str, tuple[str, tuple[str, ...]]] = {
     "distributions": ("fig8_distributions.png", ("experiments",)),
 }
 
+#: Start (s after t_jam) of the late-decay fit drawn in Fig. 7.
+DECAY_FIT_START = 0.5
+
 #: Below this many disks an MD run uses one thread (thread overhead dominates).
 PARALLEL_MIN_DISKS = 4000
 
@@ -372,10 +375,27 @@ def decay_data(exps: list[dict], n_grid: int = 40) -> dict:
     ok = np.isfinite(mean) & (mean > 0)
     dt = float(np.median(np.diff(exps[0]["result"]["energy"]["time"])))
     tj_mean = float(np.mean([float(e["result"]["jamming"]["attrs"]["t_jam"]) for e in exps]))
-    fit = late_decay(grid[ok] + tj_mean, mean[ok], t_jam=tj_mean, dt=dt)
+    # the paper's regime II starts when the spreading cluster meets the walls (≈ 1 s after
+    # contact), not at t_jam: fit the mean from DECAY_FIT_START on (automatic if too short)
+    rng = (DECAY_FIT_START, float(grid[ok].max()))
+    fit = late_decay(
+        grid[ok] + tj_mean, mean[ok], t_jam=tj_mean, dt=dt,
+        fit_range=rng if rng[1] > 3 * rng[0] else None,
+    )  # fmt: skip
+    sim_fit = None
+    if lo is not None:
+        smid = 0.5 * (lo + hi)
+        sok = np.isfinite(smid) & (smid > 0)
+        try:
+            sim_fit = late_decay(
+                grid[sok] + tj_mean, smid[sok], t_jam=tj_mean, dt=dt,
+                fit_range=rng if rng[1] > 3 * rng[0] else None,
+            )  # fmt: skip
+        except InputError:
+            sim_fit = None
     return {
         "t": grid, "mean": mean, "sd": sd, "count": cnt, "sim_lo": lo, "sim_hi": hi,
-        "fit": fit, "gamma_each": np.array(gam), "gamma_sim": np.array(sgam),
+        "fit": fit, "sim_fit": sim_fit, "gamma_each": np.array(gam), "gamma_sim": np.array(sgam),
     }  # fmt: skip
 
 
@@ -389,8 +409,8 @@ def fig_decay(exps: list[dict]):
         ok = np.isfinite(d["sim_lo"]) & (d["sim_hi"] > 0)
         ax.fill_between(t[ok], np.maximum(d["sim_lo"][ok], 1e-5), d["sim_hi"][ok],
                         color="tab:red", alpha=0.4, lw=0,
-                        label="simulations (min–max), γ = "
-                              + ", ".join(f"{g:.2f}" for g in d["gamma_sim"]))  # fmt: skip
+                        label="simulations (min–max)" + (
+                            f", γ = {d['sim_fit'].gamma:.2f}" if d["sim_fit"] else ""))  # fmt: skip
     ok = np.isfinite(d["mean"]) & (d["mean"] > 0)
     ax.errorbar(t[ok], d["mean"][ok], yerr=np.nan_to_num(d["sd"][ok]), fmt="o", ms=3,
                 color="k", capsize=2, lw=0.8, label="experiments (mean ± sd)")  # fmt: skip
@@ -629,7 +649,10 @@ def figure_summary(data: dict) -> dict:
             dd = decay_data(ex)
             s["gamma_experiments_mean"] = _num(dd["fit"].gamma)
             s["gamma_experiments_mean_ci"] = [_num(v) for v in dd["fit"].gamma_ci]
-            s["gamma_simulations"] = [_num(g) for g in dd["gamma_sim"]]
+            s["gamma_simulations_band"] = _num(dd["sim_fit"].gamma) if dd["sim_fit"] else None
+            s["gamma_fit_range_s_after_t_jam"] = [_num(v) for v in dd["fit"].fit_range]
+            s["gamma_experiments_each_automatic"] = [_num(g) for g in dd["gamma_each"]]
+            s["gamma_simulations_each_automatic"] = [_num(g) for g in dd["gamma_sim"]]
         except InputError as exc:
             s["decay_note"] = str(exc)
     if "ellipses" in data:
