@@ -94,10 +94,11 @@ def _scan(i, x, rc2, ncx, ncy, cstart, order, cid, out, off, write):
 def build_neighbours(x, rc):
     """Verlet lists of pairs closer than ``rc``.
 
-    Returns ``(start, idx, hstart, hidx, pid, sgn)``: the full list in CSR form (each pair in
-    both particles' lists, in a deterministic order), the half list (pairs j > i, in the
-    same order) and, for every full-list entry, the half-list pair it is and the sign (+1
-    when the particle is the pair's first member, −1 otherwise).
+    Returns ``(start, idx, hstart, hidx, hown, pid, sgn)``: the full list in CSR form (each
+    pair in both particles' lists, in a deterministic order), the half list (pairs i < j in
+    the same order: ``hown[q] = i``, ``hidx[q] = j``, grouped by i from ``hstart``) and, for
+    every full-list entry, the half-list pair it is and the sign (+1 when the particle is
+    the pair's first member, −1 otherwise).
     """
     n = x.shape[0]
     ncx, ncy, cstart, order, cid = _cell_grid(x, rc)
@@ -124,7 +125,9 @@ def build_neighbours(x, rc):
     hstart[0] = 0
     for i in range(n):
         hstart[i + 1] = hstart[i] + hcnt[i]
-    hidx = np.empty(hstart[n], np.int64)
+    # uint32 pair members: indexing with unsigned ints skips numba's negative-index wrap
+    hidx = np.empty(hstart[n], np.uint32)
+    hown = np.empty(hstart[n], np.uint32)
     pid = np.empty(start[n], np.int64)
     sgn = np.empty(start[n], np.float64)
     for i in prange(n):
@@ -133,6 +136,7 @@ def build_neighbours(x, rc):
             j = idx[m]
             if j > i:
                 hidx[q] = j
+                hown[q] = i
                 pid[m] = q
                 sgn[m] = 1.0
                 q += 1
@@ -145,23 +149,25 @@ def build_neighbours(x, rc):
                         pid[m] = q
                         sgn[m] = -1.0
                         break
-    return start, idx, hstart, hidx, pid, sgn
+    return start, idx, hstart, hidx, hown, pid, sgn
 
 
 # --------------------------------------------------------------------------- forces
 @njit(cache=True, inline="always", error_model="numpy")
 def _pair(i, j, x, v, w, A, beta, mu, clip):
-    """Force (fx, fy) on i from j, the torque on either (the same number) and 1 if touching."""
+    """Force (fx, fy) on i from j, the torque on either (the same number) and 1 if touching.
+
+    Branch-free: a pair that does not touch (r ≥ 2) gets h = 0 and so exactly zero force.
+    """
     dx = x[i, 0] - x[j, 0]
     dy = x[i, 1] - x[j, 1]
     r2 = dx * dx + dy * dy
-    if r2 >= 4.0 or r2 == 0.0:
-        return 0.0, 0.0, 0.0, 0
-    r = math.sqrt(r2)
+    touch = r2 < 4.0
+    r = math.sqrt(min(max(r2, 1e-300), 4.0))
     inv = 1.0 / r
     nx = dx * inv
     ny = dy * inv
-    h = 1.0 - 0.5 * r  # ξ/2
+    h = 1.0 - 0.5 * r  # ξ/2 (0 when not touching)
     sh = math.sqrt(h)
     dvx = v[i, 0] - v[j, 0]
     dvy = v[i, 1] - v[j, 1]
@@ -172,20 +178,27 @@ def _pair(i, j, x, v, w, A, beta, mu, clip):
     # tangent t = z × n = (-ny, nx); contact point at r/2 from both centres
     vt = dvy * nx - dvx * ny - 0.5 * r * (w[i] + w[j])
     ft = -math.copysign(min(beta * abs(vt), mu * abs(fn)), vt)
-    return fn * nx - ft * ny, fn * ny + ft * nx, -0.5 * r * ft, 1
+    return fn * nx - ft * ny, fn * ny + ft * nx, -0.5 * r * ft, touch
 
 
-@njit(cache=True, inline="always", error_model="numpy")
-def _pairs_of(i, x, v, w, hstart, hidx, pf, A, beta, mu, clip):
-    """Pass 1: the forces of i's half-list pairs into ``pf`` (pairs, 3); returns contacts."""
+@njit(cache=True, error_model="numpy")
+def _count(pc):
+    """Number of True flags (a plain loop: see run_block on parfor reductions)."""
     k = 0
-    for q in range(hstart[i], hstart[i + 1]):
-        fx, fy, t, c = _pair(i, hidx[q], x, v, w, A, beta, mu, clip)
+    for q in range(pc.size):
+        k += pc[q]
+    return k
+
+
+@njit(parallel=True, cache=True, error_model="numpy")
+def _pair_pass(hown, hidx, x, v, w, pf, pc, A, beta, mu, clip):
+    """Pass 1: every half-list pair's force into ``pf`` (pairs, 3), contact flag into ``pc``."""
+    for q in prange(hidx.size):
+        fx, fy, t, c = _pair(hown[q], hidx[q], x, v, w, A, beta, mu, clip)
         pf[q, 0] = fx
         pf[q, 1] = fy
         pf[q, 2] = t
-        k += c
-    return k
+        pc[q] = c
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -263,23 +276,22 @@ def _advance_one(i, dt, x, v, w, f, tq, xo, vho, who, vpo, wpo, walls, W, H):
 
 
 @njit(parallel=True, cache=True, error_model="numpy")
-def compute_forces(x, v, w, start, idx, hstart, hidx, pid, sgn, A, beta, mu, clip, walls, W, H,
-                   rw, ra, gx, gy):  # fmt: skip
+def compute_forces(x, v, w, start, idx, hstart, hidx, hown, pid, sgn, A, beta, mu, clip, walls,
+                   W, H, rw, ra, gx, gy):  # fmt: skip
     """Forces (N, 2), torques (N,) and the number of contacts (pairs) at one instant."""
     n = x.shape[0]
     f = np.empty((n, 2))
     tq = np.empty(n)
-    nc = np.empty(n, np.int64)
     pf = np.empty((hidx.size, 3))
-    for i in prange(n):
-        nc[i] = _pairs_of(i, x, v, w, hstart, hidx, pf, A, beta, mu, clip)
+    pc = np.empty(hidx.size, np.bool_)
+    _pair_pass(hown, hidx, x, v, w, pf, pc, A, beta, mu, clip)
     for i in prange(n):
         fx, fy, t = _gather(i, start, pid, sgn, pf)
         ax, ay = _external(x[i, 0], x[i, 1], walls, W, H, rw, ra, gx, gy)
         f[i, 0] = fx + ax
         f[i, 1] = fy + ay
         tq[i] = t
-    return f, tq, nc.sum()
+    return f, tq, _count(pc)
 
 
 @njit(parallel=True, cache=True, error_model="numpy")
@@ -295,8 +307,8 @@ def _max_disp2(x, xref):
 
 @njit(parallel=True, cache=True, error_model="numpy")
 def run_block(
-    nsteps, dt, x, xb, v, vp, vpb, w, wp, wpb, f, tq, xref, start, idx, hstart, hidx, pid, sgn,
-    skin, A, beta, mu, clip, walls, W, H, rw, ra, gx, gy,
+    nsteps, dt, x, xb, v, vp, vpb, w, wp, wpb, f, tq, xref, start, idx, hstart, hidx, hown, pid,
+    sgn, skin, A, beta, mu, clip, walls, W, H, rw, ra, gx, gy,
 ):  # fmt: skip
     """Advance a synchronized state by ``nsteps`` steps of velocity Verlet.
 
@@ -311,9 +323,9 @@ def run_block(
     rc = 2.0 + skin
     lim2 = (0.5 * skin) ** 2
     flag = np.zeros(1, np.int64)
-    nc = np.zeros(n, np.int64)
     nrebuild = 0
     pf = np.empty((hidx.size, 3))
+    pc = np.empty(hidx.size, np.bool_)
     for i in prange(n):
         _advance_one(i, dt, x, v, w, f, tq, xb, v, w, vpb, wpb, walls, W, H)
         dx = xb[i, 0] - xref[i, 0]
@@ -325,14 +337,14 @@ def run_block(
     wp, wpb = wpb, wp
     for s in range(nsteps):
         if flag[0] != 0:
-            start, idx, hstart, hidx, pid, sgn = build_neighbours(x, rc)
+            start, idx, hstart, hidx, hown, pid, sgn = build_neighbours(x, rc)
             pf = np.empty((hidx.size, 3))
+            pc = np.empty(hidx.size, np.bool_)
             xref[:, :] = x
             nrebuild += 1
         flag[0] = 0
         last = s == nsteps - 1
-        for i in prange(n):
-            nc[i] = _pairs_of(i, x, vp, wp, hstart, hidx, pf, A, beta, mu, clip)
+        _pair_pass(hown, hidx, x, vp, wp, pf, pc, A, beta, mu, clip)
         for i in prange(n):
             fx, fy, t = _gather(i, start, pid, sgn, pf)
             ax, ay = _external(x[i, 0], x[i, 1], walls, W, H, rw, ra, gx, gy)
@@ -355,14 +367,15 @@ def run_block(
             x, xb = xb, x
             vp, vpb = vpb, vp
             wp, wpb = wpb, wp
-    return (x, xb, vp, vpb, wp, wpb, start, idx, hstart, hidx, pid, sgn, nrebuild,
-            nc.sum())  # fmt: skip
+    # (a parfor reduction ``pc.sum()`` here read a stale array after pc was reallocated)
+    return (x, xb, vp, vpb, wp, wpb, start, idx, hstart, hidx, hown, pid, sgn, nrebuild,
+            _count(pc))  # fmt: skip
 
 
 @njit(cache=True, error_model="numpy")
 def probe(
-    h, x, v, w, f, tq, xref, start, idx, hstart, hidx, pid, sgn, skin, A, beta, mu, clip, walls,
-    W, H, rw, ra, gx, gy,
+    h, x, v, w, f, tq, xref, start, idx, hstart, hidx, hown, pid, sgn, skin, A, beta, mu, clip,
+    walls, W, H, rw, ra, gx, gy,
 ):  # fmt: skip
     """State a time ``h`` (0 < h ≤ dt) after the synchronized one, without changing it.
 
@@ -379,9 +392,9 @@ def probe(
     for i in range(n):
         _advance_one(i, h, x, v, w, f, tq, xs, vs, ws, vps, wps, walls, W, H)
     if _max_disp2(xs, xref) > (0.5 * skin) ** 2:
-        start, idx, hstart, hidx, pid, sgn = build_neighbours(xs, 2.0 + skin)
-    fs, ts, ncont = compute_forces(xs, vps, wps, start, idx, hstart, hidx, pid, sgn, A, beta, mu,
-                                   clip, walls, W, H, rw, ra, gx, gy)  # fmt: skip
+        start, idx, hstart, hidx, hown, pid, sgn = build_neighbours(xs, 2.0 + skin)
+    fs, ts, ncont = compute_forces(xs, vps, wps, start, idx, hstart, hidx, hown, pid, sgn, A, beta,
+                                   mu, clip, walls, W, H, rw, ra, gx, gy)  # fmt: skip
     c = 0.5 * h
     for i in range(n):
         vs[i, 0] += c * fs[i, 0]
