@@ -190,15 +190,38 @@ def _count(pc):
     return k
 
 
+#: Fewer pairs than this are computed by one thread: a second parallel region per step would
+#: cost more than the work (the gas phase of a collision has almost no listed pairs).
+PAIR_PARALLEL_MIN = 4096
+
+
 @njit(parallel=True, cache=True, error_model="numpy")
-def _pair_pass(hown, hidx, x, v, w, pf, pc, A, beta, mu, clip):
-    """Pass 1: every half-list pair's force into ``pf`` (pairs, 3), contact flag into ``pc``."""
+def _pair_pass_parallel(hown, hidx, x, v, w, pf, pc, A, beta, mu, clip):
     for q in prange(hidx.size):
         fx, fy, t, c = _pair(hown[q], hidx[q], x, v, w, A, beta, mu, clip)
         pf[q, 0] = fx
         pf[q, 1] = fy
         pf[q, 2] = t
         pc[q] = c
+
+
+@njit(cache=True, error_model="numpy")
+def _pair_pass_serial(hown, hidx, x, v, w, pf, pc, A, beta, mu, clip):
+    for q in range(hidx.size):
+        fx, fy, t, c = _pair(hown[q], hidx[q], x, v, w, A, beta, mu, clip)
+        pf[q, 0] = fx
+        pf[q, 1] = fy
+        pf[q, 2] = t
+        pc[q] = c
+
+
+@njit(cache=True, error_model="numpy")
+def _pair_pass(hown, hidx, x, v, w, pf, pc, A, beta, mu, clip):
+    """Pass 1: every half-list pair's force into ``pf`` (pairs, 3), contact flag into ``pc``."""
+    if hidx.size < PAIR_PARALLEL_MIN:
+        _pair_pass_serial(hown, hidx, x, v, w, pf, pc, A, beta, mu, clip)
+    else:
+        _pair_pass_parallel(hown, hidx, x, v, w, pf, pc, A, beta, mu, clip)
 
 
 @njit(cache=True, inline="always", error_model="numpy")
