@@ -8,7 +8,8 @@ Design, for speed and determinism on a few cores:
   its pairs' forces with the right sign in the order of its full list.  Each thread writes
   only what it owns: no atomics, no races, and results that do not depend on the number of
   threads.  Newton's third law holds bit for bit (momentum is conserved to round-off).
-* Two parallel loops per time step: the pair forces at x(t+dt), then per particle the sum,
+* Two parallel loops per time step (the pair pass runs on one thread below
+  PAIR_PARALLEL_MIN pairs): the pair forces at x(t+dt), then per particle the sum,
   the closing half kick and the opening half kick and drift of the next step (fused);
   positions and predicted velocities are double-buffered because neighbours read them.
 * The velocity-dependent forces (viscous normal, friction) are evaluated with the predicted

@@ -99,3 +99,26 @@ def test_physical_config_converts_units():
     assert setup.box.width == pytest.approx(61.0 / 0.8)
     assert np.abs(setup.state.velocities[:, 0]).max() == pytest.approx(50 / 3e5)
     assert setup.t_end == pytest.approx(0.1 / (0.8 / 3e5))
+
+
+@pytest.mark.parametrize(
+    ("name", "n", "a_sigma", "v0"),
+    [("paper-ellipse-5-2", 10000, 52.7, 1.6e-4), ("paper-ellipse-1-1", 10000, 83.7, 1.6e-4),
+     ("paper-ellipse-2-5", 10000, 131.8, 1.6e-4), ("paper-experiment", 200, None, 50 / 3e5)],
+)  # fmt: skip
+def test_paper_configs_build_the_paper_runs(name, n, a_sigma, v0):
+    from conftest import REPO
+
+    from granpiv.md.clusters import min_distance
+    from granpiv.simconfig import load_simulation
+
+    setup = load_simulation(REPO / "configs" / f"{name}.toml")
+    x = setup.state.positions
+    assert setup.state.n == n and min_distance(x) >= 2.0
+    np.testing.assert_allclose(np.abs(setup.state.velocities[:, 0]), v0, rtol=1e-12)
+    assert setup.model == ContactModel(A=10.0, beta=1.0, mu=0.5)
+    if a_sigma is not None:
+        left = x[: n // 2, 0]
+        assert (left.max() - left.min() + 2) / 2 == pytest.approx(a_sigma, rel=0.03)
+    else:
+        assert setup.box.width == pytest.approx(61.0 / 0.8)  # the plate, in σ

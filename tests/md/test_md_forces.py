@@ -39,8 +39,8 @@ def _random_config(rng, n, side):
 
 
 @pytest.mark.parametrize("clip", [False, True], ids=["literal", "clipped"])
-@pytest.mark.parametrize(("n", "side"), [(400, 30.0), (300, 60.0), (500, 200.0)],
-                         ids=["dense-overlapping", "liquid", "gas"])  # fmt: skip
+@pytest.mark.parametrize(("n", "side"), [(400, 30.0), (300, 60.0), (500, 200.0), (1200, 31.0)],
+                         ids=["dense-overlapping", "liquid", "gas", "many-pairs"])  # fmt: skip
 def test_neighbour_lists_give_the_all_pairs_forces(rng, n, side, clip):
     state = _random_config(rng, n, side)
     model = ContactModel(A=10.0, beta=1.0, mu=0.5, clip_attractive=clip)
@@ -61,3 +61,24 @@ def test_pair_forces_conserve_momentum_and_angular_momentum(rng):
     x = state.positions
     torque_total = np.sum(x[:, 0] * f[:, 1] - x[:, 1] * f[:, 0]) + tq.sum()
     assert abs(torque_total) < 1e-12 * scale * 30.0
+
+
+def test_parallel_and_serial_pair_passes_agree_bit_for_bit(rng):
+    import numba
+
+    from granpiv.md import _kernels as K
+
+    state = _random_config(rng, 1200, 31.0)
+    lists = K.build_neighbours(state.positions, 2.1)
+    assert lists[3].size > K.PAIR_PARALLEL_MIN  # the parallel branch is the one used
+    args = (state.positions, state.velocities, state.omega)
+    out = []
+    for threads in (1, 2):
+        numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
+        pf = np.empty((lists[3].size, 3))
+        pc = np.empty(lists[3].size, np.bool_)
+        K._pair_pass_parallel(lists[4], lists[3], *args, pf, pc, 10.0, 1.0, 0.5, False)
+        out.append(pf.copy())
+    pf = np.empty_like(out[0])
+    K._pair_pass_serial(lists[4], lists[3], *args, pf, pc, 10.0, 1.0, 0.5, False)
+    assert out[0].tobytes() == out[1].tobytes() == pf.tobytes()
