@@ -218,7 +218,7 @@ def simulate(
     *,
     box: Box | None = None,
     model: ContactModel | None = None,
-    t_end: float,
+    t_end: float | None = None,
     dt: float | None = None,
     snapshot_times=None,
     threads: int | None = None,
@@ -237,8 +237,8 @@ def simulate(
         Walls (specular), ramps and tilt.  None: unbounded, no external force.
     model : ContactModel, optional
         Pair forces; default the paper's ``ContactModel()``.
-    t_end : float
-        End time, σ/c.
+    t_end : float, optional
+        End time, σ/c.  Default: the last of ``snapshot_times`` (one of the two is needed).
     dt : float, optional
         Time step (σ/c).  Default :func:`granpiv.md.model.auto_dt`: ``t_c/50`` at the
         initial fastest relative speed (bounded by twice the fastest disk).
@@ -268,6 +268,11 @@ def simulate(
     if not isinstance(state, State):
         raise InputError("state must be a granpiv.md.State")
     model = ContactModel() if model is None else model
+    if t_end is None:
+        if snapshot_times is None:
+            raise InputError("give t_end or snapshot_times")
+        ts_given = np.asarray(snapshot_times, dtype=np.float64).ravel()
+        t_end = float(ts_given.max()) if ts_given.size else 0.0
     if not (isinstance(t_end, int | float) and math.isfinite(t_end) and t_end >= 0):
         raise InputError(f"t_end must be a finite number ≥ 0, got {t_end!r}")
     _check_inside(state, box)

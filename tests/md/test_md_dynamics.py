@@ -152,6 +152,8 @@ def test_snapshots_land_exactly_and_match_a_run_that_ends_there():
     a = simulate(st, t_end=1500.0, snapshot_times=[t_s], **kw)
     b = simulate(st, t_end=t_s, snapshot_times=[t_s], **kw)
     assert a.time[0] == t_s
+    e = simulate(st, snapshot_times=[t_s], **kw)  # t_end defaults to the last snapshot
+    np.testing.assert_array_equal(e.positions[0], b.positions[0])
     np.testing.assert_array_equal(a.positions[0], b.positions[0])
     # and it lies between the grid states around it, consistently with the velocities
     c = simulate(st, t_end=1500.0, snapshot_times=[999.9, 1000.2], **kw)
@@ -162,7 +164,7 @@ def test_snapshots_land_exactly_and_match_a_run_that_ends_there():
 @pytest.mark.parametrize(
     "kwargs",
     [dict(t_end=-1.0), dict(t_end=10.0, dt=0.0), dict(t_end=10.0, snapshot_times=[5.0, 1.0]),
-     dict(t_end=10.0, snapshot_times=[20.0]), dict(t_end=10.0, threads=0)],
+     dict(t_end=10.0, snapshot_times=[20.0]), dict(t_end=10.0, threads=0), dict()],
 )  # fmt: skip
 def test_bad_arguments_raise_input_error(kwargs):
     st = State([[5.0, 5.0]], [[0.1, 0.0]])
