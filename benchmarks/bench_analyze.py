@@ -148,6 +148,25 @@ def bare_piv(cine: Path, n_pairs: int) -> float:
     return n_pairs / (time.perf_counter() - t0)
 
 
+def video_piv(cine: Path, n_pairs: int) -> float:
+    """Pairs/s of the pipeline's PIV alone in one process: each frame read and prepared once,
+    the previous pair's field as the predictor (granpiv.pipeline._piv_block)."""
+    from granpiv.io import open_frames
+    from granpiv.pipeline import _binarize_options, _piv_block, load_config
+
+    cfg = load_config()[0]
+    src = open_frames(cine)
+    bin_opts = _binarize_options(cfg)
+    _piv_block(src, [0, 1, 2], dict(cfg["piv"]), bin_opts)  # compile
+    t0 = time.perf_counter()
+    chunk = int(cfg["pipeline"]["chunk_pairs"])
+    for s in range(0, n_pairs, chunk):
+        frames = list(range(s, min(s + chunk, n_pairs) + 1))
+        _piv_block(src, frames, dict(cfg["piv"]), bin_opts)
+    src.close()
+    return n_pairs / (time.perf_counter() - t0)
+
+
 def pipeline_inprocess(cine: Path, n_pairs: int, out: Path) -> float:
     """Pairs/s of analyze_video in this process (jobs=1) over the first n_pairs pairs."""
     from granpiv.pipeline import analyze_video
@@ -198,9 +217,14 @@ def main() -> None:
     k = min(args.bare_pairs, args.frames - 1)
     bare = bare_piv(cine, k)
     inproc = pipeline_inprocess(cine, k, tmp / "inprocess.h5")
+    vid = video_piv(cine, k)
     bare2 = bare_piv(cine, k)  # again, to bracket the load of the shared machine
     main_rate = (args.frames - 1) / rows[0][1]["wall"]
     print(f"peer: bare piv_pair loop, 1 process: {bare:.1f} / {bare2:.1f} pairs/s (before/after)")
+    print(
+        f"pipeline PIV blocks alone (frames prepared once, warm start), 1 process: {vid:.1f} "
+        f"pairs/s = {vid / (0.5 * (bare + bare2)):.2f} x bare piv_pair"
+    )
     print(
         f"pipeline in this process, jobs=1, {k} pairs (contact scan, PIV, stages, HDF5, "
         f"montage): {inproc:.1f} pairs/s = {inproc / (0.5 * (bare + bare2)):.2f} x bare"
@@ -216,6 +240,11 @@ def main() -> None:
             f"{hi[1]['peak_tree'] / lo[1]['peak_tree']:.2f} (tree), "
             f"{hi[1]['peak_private'] / lo[1]['peak_private']:.2f} (private)"
         )
+    print(
+        f"pairs/s over a video: {main_rate:.1f} (granpiv analyze end to end, {args.frames} "
+        f"frames of {SIZE} x {SIZE}, jobs={args.jobs}; load average now "
+        f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs)"
+    )
     print(
         f"target >= 100 pairs/s: {'met' if main_rate >= 100 else 'NOT met'}; "
         f"<= 1 GiB: {'met' if max(r['peak_tree'] for _, r in rows) <= 2**30 else 'NOT met'}"

@@ -207,8 +207,13 @@ class _MemorySource:
         self.src = Src()
 
 
-def run_video(scene_rng, n_frames, workers):
-    """Throughput of piv_video on a drifting paper-like scene, and the CPU time per pair."""
+def run_video(scene_rng, n_frames, workers, warm=True):
+    """Throughput of piv_video on a drifting paper-like scene, and the CPU time per pair.
+
+    Returns pairs/s of ``piv_video`` (wall, including the worker start-up), and the median
+    single-thread CPU time of one pair as a worker does it (each frame prepared once): cold
+    (coarse correlation every pair) and warm (the previous pair's field as the predictor).
+    """
     from granpiv.piv import piv_video
     from granpiv.piv.passes import PIVSettings, frame_level, piv_prepared, prepare_frame
     from granpiv.synth import render_disks
@@ -220,23 +225,35 @@ def run_video(scene_rng, n_frames, workers):
         img = render_disks(sc.centers + k * sc.disp, _scenes.RADIUS, (h, w))
         frames[k] = np.round(img * 255)
     src = _MemorySource(frames).src
-    # single-thread CPU time of one pair as piv_video does it (each frame prepared once)
     st = PIVSettings()
     level = frame_level(frames[0])
+    cpu = {"cold": [], "warm": [], "prepare": []}
     prev = prepare_frame(frames[0], st, None, level)
-    cpu = []
+    field = None
     for k in range(1, min(n_frames, 12)):
         t = time.process_time()
         cur = prepare_frame(frames[k], st, None, level)
-        piv_prepared(prev, cur, st)
-        cpu.append(time.process_time() - t)
+        cpu["prepare"].append(time.process_time() - t)
+        t = time.process_time()
+        cold = piv_prepared(prev, cur, st)
+        cpu["cold"].append(time.process_time() - t)
+        if field is not None:
+            t = time.process_time()
+            piv_prepared(prev, cur, st, (field.u, field.v))
+            cpu["warm"].append(time.process_time() - t)
+        field = cold
         prev = cur
-    cpu_pair = float(np.median(cpu[1:]))
-    cfg = {"piv": {"window": WINDOW, "step": 16}, "run": {"workers": workers, "chunk": 16}}
-    t = time.perf_counter()
-    run = piv_video(src, cfg)
-    dt = time.perf_counter() - t
-    return (n_frames - 1) / dt, cpu_pair, run
+    cpu = {k: float(np.median(v[1:])) for k, v in cpu.items()}
+    rates = {}
+    for nw in sorted({1, workers}):
+        cfg = {
+            "piv": {"window": WINDOW, "step": 16},
+            "run": {"workers": nw, "chunk": 16, "warm_start": warm},
+        }
+        t = time.perf_counter()
+        run = piv_video(src, cfg)
+        rates[nw] = (n_frames - 1) / (time.perf_counter() - t)
+    return rates, cpu, run
 
 
 def main(argv=None):
@@ -290,15 +307,22 @@ def main(argv=None):
                 f"RMS ratio {ours[1] / rms:5.2f}   outlier ratio {ours[2] / max(out, 1e-9):5.2f}"
             )
     if args.video_frames > 1:
-        rate, cpu_pair, _ = run_video(np.random.default_rng(7), args.video_frames, args.workers)
+        rates, cpu, _ = run_video(np.random.default_rng(7), args.video_frames, args.workers)
+        cold = cpu["prepare"] + cpu["cold"]
+        warm = cpu["prepare"] + cpu["warm"]
         print(
-            f"piv_video: {args.video_frames} frames of 1200 x 1200 on {args.workers} "
-            f"process(es): {rate:.1f} pairs/s wall (including the worker start-up)"
+            f"CPU per 1200 x 1200 pair in one worker (each frame prepared once: "
+            f"{cpu['prepare'] * 1e3:.1f} ms): cold {cold * 1e3:.1f} ms, warm start "
+            f"{warm * 1e3:.1f} ms (x{cold / warm:.2f}) -> {args.workers / warm:.0f} pairs/s "
+            f"on {args.workers} idle cores"
         )
-        print(
-            f"  CPU time per pair in one worker (frame prepared once): {cpu_pair * 1e3:.1f} ms"
-            f" -> {args.workers / cpu_pair:.0f} pairs/s on {args.workers} idle cores"
-        )
+        for nw, rate in rates.items():
+            print(
+                f"pairs/s over a video: {rate:.1f} (piv_video, {args.video_frames} frames of "
+                f"1200 x 1200, {nw} worker process(es), wall incl. start-up; "
+                f"x{rate / rates[min(rates)]:.2f} vs 1 worker)"
+            )
+        print(f"  load average during the run: {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs")
 
 
 if __name__ == "__main__":

@@ -200,20 +200,34 @@ def _open_block_source(path: str, options: dict):
     return open_frames(path, **options)
 
 
-def _piv_block(src, frames: list[int], piv_opts: dict, bin_opts: dict) -> dict:
-    """PIV of consecutive pairs (frames[i], frames[i+1]) in pixel units."""
-    from granpiv.piv.passes import piv_pair
+def _piv_block(src, frames: list[int], piv_opts: dict, bin_opts: dict, times=None) -> dict:
+    """PIV of consecutive pairs (frames[i], frames[i+1]) in pixel units.
 
+    Each frame is read and prepared once (binarized at its own level, as ``piv_pair`` does
+    for frame a); every pair after the block's first starts from the previous pair's field
+    scaled by the ratio of the time steps (``times``, s, of ``frames``; equal steps when
+    None), see :func:`granpiv.piv.passes.piv_prepared`.
+    """
+    from granpiv.piv.passes import PIVSettings, piv_prepared, prepare_frame
+
+    st = PIVSettings(**piv_opts)
     out: dict[str, list] = {k: [] for k in ("u", "v", "mass", "weight", "valid", "peak_ratio")}
-    a = src.read(frames[0])
+    prev = prepare_frame(src.read(frames[0]), st, bin_opts)
     x = y = None
-    for i in frames[1:]:
-        b = src.read(i)
-        f = piv_pair(a, b, binarize_options=bin_opts, **piv_opts)
+    f = None
+    for k in range(1, len(frames)):
+        cur = prepare_frame(src.read(frames[k]), st, bin_opts, need_binary=k < len(frames) - 1)
+        predictor = None
+        if f is not None:
+            ratio = 1.0
+            if times is not None:
+                ratio = (times[k] - times[k - 1]) / (times[k - 1] - times[k - 2])
+            predictor = (f.u * ratio, f.v * ratio)
+        f = piv_prepared(prev, cur, st, predictor)
         x, y = f.x, f.y
-        for k in out:
-            out[k].append(getattr(f, k))
-        a = b
+        for key in out:
+            out[key].append(getattr(f, key))
+        prev = cur
     res = {k: np.stack(v) for k, v in out.items()}
     res["x"], res["y"] = x, y
     return res
@@ -234,18 +248,18 @@ def _warm_piv(piv_opts: dict, bin_opts: dict) -> None:
 
 
 def _piv_block_worker(
-    path: str, options: dict, frames: list[int], piv_opts: dict, bin_opts: dict
+    path: str, options: dict, frames: list[int], piv_opts: dict, bin_opts: dict, times=None
 ) -> dict:
     _limit_threads()
-    return _piv_block_path(path, options, frames, piv_opts, bin_opts)
+    return _piv_block_path(path, options, frames, piv_opts, bin_opts, times)
 
 
 def _piv_block_path(
-    path: str, options: dict, frames: list[int], piv_opts: dict, bin_opts: dict
+    path: str, options: dict, frames: list[int], piv_opts: dict, bin_opts: dict, times=None
 ) -> dict:
     src = _open_block_source(path, options)
     try:
-        return _piv_block(src, frames, piv_opts, bin_opts)
+        return _piv_block(src, frames, piv_opts, bin_opts, times)
     finally:
         src.close()
 
@@ -546,7 +560,13 @@ def _run_piv(src, path, open_options, writer, a, b, times, scale, cfg, jobs, pro
 
     if path is None:  # an in-memory FrameSource: this process only
         for s, e in blocks:
-            store(s, e, _piv_block(src, list(range(a + s, a + e + 1)), piv_opts, bin_opts))
+            store(
+                s,
+                e,
+                _piv_block(
+                    src, list(range(a + s, a + e + 1)), piv_opts, bin_opts, times[s : e + 1]
+                ),
+            )
         return
     if jobs == 1:
         for s, e in blocks:
@@ -554,7 +574,12 @@ def _run_piv(src, path, open_options, writer, a, b, times, scale, cfg, jobs, pro
                 s,
                 e,
                 _piv_block_path(
-                    path, open_options, list(range(a + s, a + e + 1)), piv_opts, bin_opts
+                    path,
+                    open_options,
+                    list(range(a + s, a + e + 1)),
+                    piv_opts,
+                    bin_opts,
+                    times[s : e + 1],
                 ),
             )
         return
@@ -578,6 +603,7 @@ def _run_piv(src, path, open_options, writer, a, b, times, scale, cfg, jobs, pro
                         list(range(a + s, a + e + 1)),
                         piv_opts,
                         bin_opts,
+                        times[s : e + 1],
                     )
                     pending[fut] = i
                 if not pending and not ready:

@@ -69,8 +69,10 @@ def lk_refine(a, b, gra, gca, grb, gcb, r0, c0, win, dr, dc, n_iter, margin, out
     estimate ``d = (dr[k], dc[k])``.  The residual ``e`` (|e| <= 1/2 at convergence) solves
     ``G e = -sum g (B' - A')`` with ``g`` the mean gradient of both windows; pixels where either
     sample is within ``margin`` px of the image border (where the blur and the derivative
-    filters see beyond the image) are left out.  ``out[k] = (dr, dc, lambda_min, n_used)``, where
-    ``lambda_min`` is the smaller eigenvalue of ``G`` per used pixel (NaN when singular).
+    filters see beyond the image) are left out.  ``out[k] = (dr, dc, lambda_min, n_used,
+    converged)``, where ``lambda_min`` is the smaller eigenvalue of ``G`` per used pixel (NaN when
+    singular) and ``converged`` is 1 when the last residual was within 1 px, else 0 (``out``
+    has shape (n, 5)).
     """
     h, w = a.shape
     n = r0.shape[0]
@@ -79,6 +81,7 @@ def lk_refine(a, b, gra, gca, grb, gcb, r0, c0, win, dr, dc, n_iter, margin, out
         ec = dc[k]
         lam = np.nan
         used = 0.0
+        conv = 0.0
         for _ in range(n_iter):
             ir = int(math.floor(er + 0.5))
             ic = int(math.floor(ec + 0.5))
@@ -137,12 +140,16 @@ def lk_refine(a, b, gra, gca, grb, gcb, r0, c0, win, dr, dc, n_iter, margin, out
             e_c = min(max(e_c, -2.0), 2.0)
             er = ir + e_r
             ec = ic + e_c
+            # converged: within the fit's linear range (a residual near 1/2 px may alternate
+            # between two neighbouring offsets until n_iter)
+            conv = 1.0 if abs(e_r) <= 1.0 and abs(e_c) <= 1.0 else 0.0
             if abs(e_r) <= 0.5 and abs(e_c) <= 0.5:
                 break
         out[k, 0] = er
         out[k, 1] = ec
         out[k, 2] = lam
         out[k, 3] = used
+        out[k, 4] = conv
     return out
 
 
@@ -224,9 +231,61 @@ def _median(buf, n):
     return 0.5 * (buf[n // 2 - 1] + buf[n // 2])
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _sort2(a, b):
+    return min(a, b), max(a, b)
+
+
+@njit(cache=True, nogil=True)
+def _median8(x0, x1, x2, x3, x4, x5, x6, x7):
+    """Median of 8 numbers (mean of the 4th and 5th smallest): a branch-free sorting network
+    (Batcher's odd-even merge sort, 19 compare-exchanges)."""
+    x0, x1 = _sort2(x0, x1)
+    x2, x3 = _sort2(x2, x3)
+    x4, x5 = _sort2(x4, x5)
+    x6, x7 = _sort2(x6, x7)
+    x0, x2 = _sort2(x0, x2)
+    x1, x3 = _sort2(x1, x3)
+    x4, x6 = _sort2(x4, x6)
+    x5, x7 = _sort2(x5, x7)
+    x1, x2 = _sort2(x1, x2)
+    x5, x6 = _sort2(x5, x6)
+    x0, x4 = _sort2(x0, x4)
+    x1, x5 = _sort2(x1, x5)
+    x2, x6 = _sort2(x2, x6)
+    x3, x7 = _sort2(x3, x7)
+    x2, x4 = _sort2(x2, x4)
+    x3, x5 = _sort2(x3, x5)
+    x1, x2 = _sort2(x1, x2)
+    x3, x4 = _sort2(x3, x4)
+    x5, x6 = _sort2(x5, x6)
+    return 0.5 * (x3 + x4)
+
+
+@njit(cache=True, nogil=True)
+def _residual8(b, f, eps):
+    """|f - median(b)| / (median(|b - median(b)|) + eps) for the 8 values of ``b``."""
+    med = _median8(b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7])
+    fl = _median8(
+        abs(b[0] - med),
+        abs(b[1] - med),
+        abs(b[2] - med),
+        abs(b[3] - med),
+        abs(b[4] - med),
+        abs(b[5] - med),
+        abs(b[6] - med),
+        abs(b[7] - med),
+    )
+    return abs(f - med) / (fl + eps)
+
+
 @njit(cache=True, nogil=True)
 def median_test(u, v, threshold, eps, out):
-    """Normalized median test on the 3 x 3 neighbourhood (see granpiv.piv.validate)."""
+    """Normalized median test on the 3 x 3 neighbourhood (see granpiv.piv.validate).
+
+    A point with all 8 neighbours finite (the common case) goes through a branch-free
+    sorting network; the others through an insertion sort of their finite neighbours.
+    """
     ny, nx = u.shape
     bu = np.empty(8)
     bv = np.empty(8)
@@ -252,6 +311,11 @@ def median_test(u, v, threshold, eps, out):
                             n += 1
             if n < 2:
                 out[i, j] = True
+                continue
+            if n == 8:
+                ru = _residual8(bu, u[i, j], eps)
+                rv = _residual8(bv, v[i, j], eps)
+                out[i, j] = math.sqrt(ru * ru + rv * rv) <= threshold
                 continue
             r2 = 0.0
             for comp in range(2):
@@ -403,6 +467,7 @@ def lk_refine_blocks(
         ec = dc[k]
         lam = np.nan
         used = 0.0
+        conv = 0.0
         p0 = (r0[k] - org_r) // g
         q0 = (c0[k] - org_c) // g
         for _ in range(n_iter):
@@ -466,10 +531,14 @@ def lk_refine_blocks(
             e_c = min(max(e_c, -2.0), 2.0)
             er = ir + e_r
             ec = ic + e_c
+            # converged: within the fit's linear range (a residual near 1/2 px may alternate
+            # between two neighbouring offsets until n_iter)
+            conv = 1.0 if abs(e_r) <= 1.0 and abs(e_c) <= 1.0 else 0.0
             if abs(e_r) <= 0.5 and abs(e_c) <= 0.5:
                 break
         out[k, 0] = er
         out[k, 1] = ec
         out[k, 2] = lam
         out[k, 3] = used
+        out[k, 4] = conv
     return out

@@ -35,7 +35,9 @@ def coverage_count(grid: Grid) -> tuple[np.ndarray, np.ndarray]:
     return count(grid.r0, h), count(grid.c0, w)
 
 
-def window_weights(binary: np.ndarray, grid: Grid) -> np.ndarray:
+def window_weights(
+    binary: np.ndarray, grid: Grid, integral: np.ndarray | None = None
+) -> np.ndarray:
     """Mass share of each window, white pixels, shape (ny, nx) (module docstring).
 
     Exact: the window edges cut the image into cells of constant coverage count; the white
@@ -46,6 +48,8 @@ def window_weights(binary: np.ndarray, grid: Grid) -> np.ndarray:
     binary : ndarray of shape (h, w), bool
         Binary frame a.
     grid : Grid
+    integral : ndarray of shape (h + 1, w + 1), optional
+        The integral image of ``binary != 0`` (``cv2.integral``), when already computed.
     """
     import cv2
 
@@ -56,7 +60,10 @@ def window_weights(binary: np.ndarray, grid: Grid) -> np.ndarray:
     nr, nc = coverage_count(grid)
     br = np.unique(np.r_[0, grid.r0, grid.r0 + grid.window, h])
     bc = np.unique(np.r_[0, grid.c0, grid.c0 + grid.window, w])
-    integ = cv2.integral(np.ascontiguousarray(b != 0, dtype=np.uint8), sdepth=cv2.CV_32S)
+    if integral is not None and integral.shape == (h + 1, w + 1):
+        integ = integral
+    else:
+        integ = cv2.integral(np.ascontiguousarray(b != 0, dtype=np.uint8), sdepth=cv2.CV_32S)
     corner = integ[br][:, bc].astype(np.float64)
     cells = corner[1:, 1:] - corner[:-1, 1:] - corner[1:, :-1] + corner[:-1, :-1]
     cnt = nr[br[:-1]][:, None] * nc[bc[:-1]][None, :]

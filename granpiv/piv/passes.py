@@ -91,9 +91,9 @@ def _integral(img: np.ndarray) -> np.ndarray:
     return cv2.integral(np.ascontiguousarray(src, np.float64), sdepth=cv2.CV_64F)
 
 
-def _window_sums(img: np.ndarray, grid: Grid) -> np.ndarray:
+def _window_sums(img: np.ndarray, grid: Grid, integral: np.ndarray | None = None) -> np.ndarray:
     """Sum of ``img`` over every window of the grid, shape (ny, nx), float64."""
-    cs = _integral(img)
+    cs = _integral(img) if integral is None else integral
     r = grid.r0[:, None]
     c = grid.c0[None, :]
     w = grid.window
@@ -153,22 +153,43 @@ class PreparedFrame:
         Particles True (mass).
     soft : ndarray of shape (h, w), float32
         Background 0, binarization level 1/2, bright particles 1 (see :func:`soft_image`).
-    coarse : ndarray of shape (h // f, w // f), float32
-        ``soft`` reduced ``downsample`` times by area averaging.
     smooth, grad_r, grad_c : ndarray of shape (h, w), float32
         ``soft`` blurred, and its central differences along rows and columns.
+    downsample : int
+        Reduction factor of :attr:`coarse`.
+
+    The coarse image (``soft`` reduced ``downsample`` times by area averaging, shape
+    (h // f, w // f)) is made on first use: a warm-started pair does not need it.
     """
 
     binary: np.ndarray
     soft: np.ndarray
-    coarse: np.ndarray
     smooth: np.ndarray
     grad_r: np.ndarray
     grad_c: np.ndarray
+    downsample: int = 1
+    _coarse: np.ndarray | None = None
 
     @property
     def shape(self) -> tuple[int, int]:
         return self.soft.shape
+
+    @property
+    def coarse(self) -> np.ndarray:
+        if self._coarse is None:
+            self._coarse = _reduce(self.soft, self.downsample)
+        return self._coarse
+
+
+def _reduce(soft: np.ndarray, f: int) -> np.ndarray:
+    """``soft`` reduced ``f`` times by area averaging (the incomplete last rows/columns cut)."""
+    import cv2
+
+    h, w = soft.shape
+    hc, wc = h // f, w // f
+    if f > 1 and hc > 0 and wc > 0:
+        return cv2.resize(soft[: hc * f, : wc * f], (wc, hc), interpolation=cv2.INTER_AREA)
+    return soft
 
 
 def _check_float(name, value, lo, hi, open_lo=False):
@@ -246,26 +267,22 @@ def prepare_frame(
             binary = binarize(raw, **clean)
         else:
             binary = np.zeros(arr.shape, bool)
-    f = st.downsample
-    h, w = soft.shape
-    hc, wc = h // f, w // f
-    if f > 1 and hc > 0 and wc > 0:
-        coarse = cv2.resize(soft[: hc * f, : wc * f], (wc, hc), interpolation=cv2.INTER_AREA)
-    else:
-        coarse = soft
     if st.blur > 0:
         k = 2 * int(math.ceil(3 * st.blur)) + 1
         smooth = cv2.GaussianBlur(soft, (k, k), st.blur, borderType=cv2.BORDER_CONSTANT)
     else:
         smooth = soft
     gr, gc = _gradients(smooth)
-    return PreparedFrame(binary, soft, coarse, smooth, gr, gc)
+    return PreparedFrame(binary, soft, smooth, gr, gc, st.downsample)
 
 
 def _coarse(pa: PreparedFrame, pb: PreparedFrame, grid: Grid, st: PIVSettings):
     """Predictor on every third grid point: (dr, dc) in full-res px, and peak ratios."""
     factor = st.downsample
-    ca, cb = pa.coarse, pb.coarse
+    if pa.downsample == factor and pb.downsample == factor:
+        ca, cb = pa.coarse, pb.coarse
+    else:  # frames prepared with other settings
+        ca, cb = _reduce(pa.soft, factor), _reduce(pb.soft, factor)
     cwin = max(8, int(round(2 * grid.window / factor)))
     radius = int(math.ceil(st.max_displacement / factor))
     k = _COARSE_STRIDE
@@ -319,9 +336,9 @@ def _lk(pa: PreparedFrame, pb: PreparedFrame, r0, c0, window, dr, dc, n_iter, ma
     c0 = np.ascontiguousarray(c0, np.int64)
     dr = np.ascontiguousarray(dr, np.float64)
     dc = np.ascontiguousarray(dc, np.float64)
-    out = np.empty((r0.size, 4), np.float64)
+    out = np.empty((r0.size, 5), np.float64)
     if r0.size == 0:
-        return out[:, 0], out[:, 1], out[:, 2]
+        return out[:, 0], out[:, 1], out[:, 2], out[:, 4] > 0
     imgs = (pa.smooth, pb.smooth, pa.grad_r, pa.grad_c, pb.grad_r, pb.grad_c)
     g = math.gcd(int(window), int(step)) if step else 0
     if g >= 8:
@@ -332,11 +349,71 @@ def _lk(pa: PreparedFrame, pb: PreparedFrame, r0, c0, window, dr, dc, n_iter, ma
         )
     else:
         _kernels.lk_refine(*imgs, r0, c0, int(window), dr, dc, int(n_iter), int(margin), out)
-    return out[:, 0], out[:, 1], out[:, 2]
+    return out[:, 0], out[:, 1], out[:, 2], out[:, 4] > 0
 
 
-def piv_prepared(pa: PreparedFrame, pb: PreparedFrame, settings: PIVSettings) -> VelocityField:
-    """:func:`piv_pair` on two prepared frames (see :func:`prepare_frame`)."""
+#: a predictor (e.g. the previous pair's field) is accepted when at most this share of the
+#: windows with mass fail validation after the fit started from it; otherwise the pair is
+#: done from the coarse correlation (a cold start) as without a predictor
+WARM_MAX_REJECTED = 0.05
+
+
+def _fill_predictor(u: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Predictor (u, v) with NaN windows filled by the median of their neighbours (else 0)."""
+    u = np.asarray(u, np.float64)
+    v = np.asarray(v, np.float64)
+    hole = ~(np.isfinite(u) & np.isfinite(v))
+    if hole.any():
+        u, v = _replace(u, v, hole, max_radius=3)
+        hole = ~(np.isfinite(u) & np.isfinite(v))
+        if hole.any():
+            u = np.where(hole, 0.0, u)
+            v = np.where(hole, 0.0, v)
+    return u, v
+
+
+def _validate(u, v, lam, ratio, st):
+    """Windows whose fit is regular, whose peak ratio passes and that pass the median test."""
+    fit_ok = np.isfinite(u) & (np.nan_to_num(lam) >= MIN_GRADIENT_EIGEN)
+    valid = fit_ok & (ratio >= st.min_peak_ratio) if ratio is not None else fit_ok
+    valid &= normalized_median_test(
+        np.where(valid, u, np.nan),
+        np.where(valid, v, np.nan),
+        threshold=st.median_threshold,
+        eps=st.median_eps,
+    )
+    return valid
+
+
+def piv_prepared(
+    pa: PreparedFrame,
+    pb: PreparedFrame,
+    settings: PIVSettings,
+    predictor: tuple[np.ndarray, np.ndarray] | None = None,
+    *,
+    stats: dict | None = None,
+) -> VelocityField:
+    """:func:`piv_pair` on two prepared frames (see :func:`prepare_frame`).
+
+    Parameters
+    ----------
+    pa, pb : PreparedFrame
+        Frames a and b (frame b needs no binary image).
+    settings : PIVSettings
+    predictor : (u, v) of ndarrays of shape (ny, nx), px per frame, optional
+        A field expected to be close to this pair's, e.g. the previous pair's field of a video
+        scaled by the ratio of the time steps (``u`` right, ``v`` up, NaN allowed: filled from
+        the neighbours).  The fine fit then starts from it and the coarse correlation is
+        skipped, if the result validates: at most :data:`WARM_MAX_REJECTED` of the windows
+        with mass fail the checks (they get the usual second chance from their neighbours).
+        Otherwise the pair is done as without a predictor.  Ignored when
+        ``min_peak_ratio > 1`` (that test needs the coarse correlation).  A field from an
+        accepted predictor has ``peak_ratio`` NaN (no correlation was computed).
+    stats : dict, optional
+        Receives ``"warm"`` (True when the predictor was accepted), ``"rejected"`` (share of
+        the windows with mass that failed the first validation of the path taken) and, with a
+        predictor, ``"rejected_predictor"`` (that share for the fit from the predictor).
+    """
     from granpiv.piv.energy import window_weights
 
     st = settings
@@ -344,37 +421,64 @@ def piv_prepared(pa: PreparedFrame, pb: PreparedFrame, settings: PIVSettings) ->
         raise InputError(f"frames differ in shape: {pa.shape} and {pb.shape}")
     grid = make_grid(pa.shape, st.window, st.step)
     ny, nx = grid.n
-    mass = _window_sums(pa.binary, grid)
-    weight = window_weights(pa.binary, grid)
-
-    dr_c, dc_c, ratio_c = _coarse(pa, pb, grid, st)
-    dr0 = _to_fine(dr_c, (ny, nx)).ravel()
-    dc0 = _to_fine(dc_c, (ny, nx)).ravel()
-    k = _COARSE_STRIDE
-    ratio = ratio_c[np.minimum(np.arange(ny) // k, ratio_c.shape[0] - 1)][
-        :, np.minimum(np.arange(nx) // k, ratio_c.shape[1] - 1)
-    ]
-
+    integ = _integral(pa.binary)  # one integral image for the mass and the weights
+    mass = _window_sums(pa.binary, grid, integ)
+    weight = window_weights(pa.binary, grid, integ if pa.binary.dtype == bool else None)
+    has_mass = mass > 0
+    n_mass = max(int(has_mass.sum()), 1)
     r0 = np.repeat(grid.r0, nx)
     c0 = np.tile(grid.c0, ny)
     # pixels this close to the border see the blur's and derivative's zero/replicated outside
     margin = int(math.ceil(3 * st.blur)) + 2
-    dr, dc, lam = _lk(pa, pb, r0, c0, st.window, dr0, dc0, st.n_iter, margin, st.step)
-    dr = dr.reshape(ny, nx)
-    dc = dc.reshape(ny, nx)
-    lam = lam.reshape(ny, nx)
 
-    has_mass = mass > 0
-    u = np.where(has_mass, dc, np.nan)
-    v = np.where(has_mass, -dr, np.nan)
-    fit_ok = np.isfinite(u) & (np.nan_to_num(lam) >= MIN_GRADIENT_EIGEN)
-    valid = fit_ok & (ratio >= st.min_peak_ratio)
-    valid &= normalized_median_test(
-        np.where(valid, u, np.nan),
-        np.where(valid, v, np.nan),
-        threshold=st.median_threshold,
-        eps=st.median_eps,
-    )
+    # only windows with mass are fitted: the others get no vector anyway
+    sel = np.flatnonzero(has_mass.ravel())
+
+    def fit(dr0, dc0):
+        dr, dc, lam, conv = _lk(
+            pa, pb, r0[sel], c0[sel], st.window, dr0[sel], dc0[sel], st.n_iter, margin, st.step
+        )
+        u = np.full(ny * nx, np.nan)
+        v = np.full(ny * nx, np.nan)
+        lam_all = np.full(ny * nx, np.nan)
+        conv_all = np.zeros(ny * nx, bool)
+        u[sel] = dc
+        v[sel] = -dr
+        lam_all[sel] = lam
+        conv_all[sel] = conv
+        shape = (ny, nx)
+        return u.reshape(shape), v.reshape(shape), lam_all.reshape(shape), conv_all.reshape(shape)
+
+    warm = False
+    if predictor is not None and st.min_peak_ratio <= 1.0:
+        pu, pv = (np.asarray(f) for f in predictor)
+        if pu.shape != (ny, nx) or pv.shape != (ny, nx):
+            raise InputError(f"predictor must have the grid's shape {(ny, nx)}, got {pu.shape}")
+        pu, pv = _fill_predictor(pu, pv)
+        u, v, lam, conv = fit(-pv.ravel(), pu.ravel())
+        ratio = np.full((ny, nx), np.nan)
+        # a fit that did not converge from the predictor is not trusted (a uniformly wrong
+        # predictor would give a uniformly wrong field that passes the median test)
+        valid = _validate(np.where(conv, u, np.nan), v, lam, None, st)
+        rejected = float((has_mass & ~valid).sum()) / n_mass
+        warm = rejected <= WARM_MAX_REJECTED
+        if stats is not None:
+            stats["rejected_predictor"] = rejected
+    if not warm:
+        dr_c, dc_c, ratio_c = _coarse(pa, pb, grid, st)
+        dr0 = _to_fine(dr_c, (ny, nx)).ravel()
+        dc0 = _to_fine(dc_c, (ny, nx)).ravel()
+        k = _COARSE_STRIDE
+        ratio = ratio_c[np.minimum(np.arange(ny) // k, ratio_c.shape[0] - 1)][
+            :, np.minimum(np.arange(nx) // k, ratio_c.shape[1] - 1)
+        ]
+        u, v, lam, _ = fit(dr0, dc0)
+        valid = _validate(u, v, lam, ratio, st)
+        rejected = float((has_mass & ~valid).sum()) / n_mass
+    if stats is not None:
+        stats["warm"] = warm
+        stats["rejected"] = rejected
+    ratio_ok = np.ones((ny, nx), bool) if warm else ratio >= st.min_peak_ratio
     bad = has_mass & ~valid
     if bad.any():
         # second chance: re-fit the rejected windows from the median of their good neighbours
@@ -382,7 +486,7 @@ def piv_prepared(pa: PreparedFrame, pb: PreparedFrame, settings: PIVSettings) ->
         idx = np.flatnonzero(bad & np.isfinite(ru))
         seed_r = -rv.ravel()[idx]
         seed_c = ru.ravel()[idx]
-        dr2, dc2, lam2 = _lk(
+        dr2, dc2, lam2, _ = _lk(
             pa, pb, r0[idx], c0[idx], st.window, seed_r, seed_c, st.n_iter, margin, st.step
         )
         u2 = u.copy().ravel()
@@ -400,7 +504,7 @@ def piv_prepared(pa: PreparedFrame, pb: PreparedFrame, settings: PIVSettings) ->
             threshold=st.median_threshold,
             eps=st.median_eps,
         )
-        rescued = bad & ok2 & (ratio >= st.min_peak_ratio)
+        rescued = bad & ok2 & ratio_ok
         u = np.where(rescued, u2, u)
         v = np.where(rescued, v2, v)
         valid |= rescued

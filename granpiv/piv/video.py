@@ -56,7 +56,7 @@ PIV_SCHEMA: dict[str, Any] = {
         "level_frames": 9,
     },
     "roi": {"rectangle": [], "circle": [], "polygon": []},
-    "run": {"workers": 0, "chunk": 16, "start": 0, "stop": -1},
+    "run": {"workers": 0, "chunk": 16, "start": 0, "stop": -1, "warm_start": True},
 }
 
 
@@ -151,13 +151,28 @@ def _worker_init() -> None:
         pass
 
 
-def _process_chunk(frames: np.ndarray, st: PIVSettings, opts: dict, level) -> list[VelocityField]:
-    """Fields of the pairs (frames[k], frames[k+1]) of one chunk."""
+def _process_chunk(
+    frames: np.ndarray, st: PIVSettings, opts: dict, level, times=None, warm: bool = True
+) -> list[VelocityField]:
+    """Fields of the pairs (frames[k], frames[k+1]) of one chunk.
+
+    Each frame is prepared once.  With ``warm`` (the default), every pair after the chunk's
+    first starts from the previous pair's field scaled by the ratio of the time steps
+    (``times``, s; equal steps when None): see :func:`granpiv.piv.passes.piv_prepared`.
+    """
     out = []
     prev = prepare_frame(frames[0], st, opts, level)
+    field = None
     for k in range(1, len(frames)):
         cur = prepare_frame(frames[k], st, opts, level, need_binary=k < len(frames) - 1)
-        out.append(piv_prepared(prev, cur, st))
+        predictor = None
+        if warm and field is not None:
+            ratio = 1.0
+            if times is not None:
+                ratio = (times[k] - times[k - 1]) / (times[k - 1] - times[k - 2])
+            predictor = (field.u * ratio, field.v * ratio)
+        field = piv_prepared(prev, cur, st, predictor)
+        out.append(field)
         prev = cur
     return out
 
@@ -210,11 +225,11 @@ def _plan(source, cfg: dict, roi_mask):
     level = _video_level(source, sample_indices(stop - start, bcfg["level_frames"]) + start, opts)
 
     bounds = [(a, min(a + chunk, stop - 1)) for a in range(start, stop - 1, chunk)]
-    return st, opts, level, bounds, times, workers
+    return st, opts, level, bounds, times, workers, bool(run["warm_start"])
 
 
 def _stream(source, plan) -> Iterator[tuple[int, float, float, VelocityField]]:
-    st, opts, level, bounds, times, workers = plan
+    st, opts, level, bounds, times, workers, warm = plan
 
     def emit(a: int, fields: list[VelocityField]):
         for k, f in enumerate(fields):
@@ -223,7 +238,12 @@ def _stream(source, plan) -> Iterator[tuple[int, float, float, VelocityField]]:
 
     if workers == 1 or len(bounds) == 1:
         for a, b in bounds:
-            yield from emit(a, _process_chunk(source.read_range(a, b + 1), st, opts, level))
+            yield from emit(
+                a,
+                _process_chunk(
+                    source.read_range(a, b + 1), st, opts, level, times[a : b + 1], warm
+                ),
+            )
         return
 
     import multiprocessing as mp
@@ -238,7 +258,18 @@ def _stream(source, plan) -> Iterator[tuple[int, float, float, VelocityField]]:
         it = iter(bounds)
         for a, b in it:
             pending.append(
-                (a, ex.submit(_process_chunk, source.read_range(a, b + 1), st, opts, level))
+                (
+                    a,
+                    ex.submit(
+                        _process_chunk,
+                        source.read_range(a, b + 1),
+                        st,
+                        opts,
+                        level,
+                        times[a : b + 1],
+                        warm,
+                    ),
+                )
             )
             if len(pending) >= 2 * workers:
                 break
@@ -250,7 +281,13 @@ def _stream(source, plan) -> Iterator[tuple[int, float, float, VelocityField]]:
                     (
                         nxt[0],
                         ex.submit(
-                            _process_chunk, source.read_range(nxt[0], nxt[1] + 1), st, opts, level
+                            _process_chunk,
+                            source.read_range(nxt[0], nxt[1] + 1),
+                            st,
+                            opts,
+                            level,
+                            times[nxt[0] : nxt[1] + 1],
+                            warm,
                         ),
                     )
                 )
@@ -284,7 +321,10 @@ def piv_video(source, config: dict | None = None, *, roi_mask=None) -> PIVRun:
         the global level is the median of the levels of that many sampled frames, then fixed
         for the whole video), ``[roi]`` (rectangle, circle or polygon in px) and ``[run]``
         (``workers``: processes, 0 = all cores; ``chunk``: pairs per task; ``start``/``stop``
-        frame range, ``stop = -1`` for the end).  Defaults in :data:`PIV_SCHEMA`.
+        frame range, ``stop = -1`` for the end; ``warm_start``: every pair of a chunk after
+        the first starts from the previous pair's field and skips the coarse correlation
+        when that validates, see :func:`granpiv.piv.passes.piv_prepared`).
+        Defaults in :data:`PIV_SCHEMA`.
     roi_mask : ndarray of shape (h, w), optional
         A region-of-interest mask image (read by :func:`granpiv.io.mask.read_mask`).
 

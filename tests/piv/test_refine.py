@@ -65,9 +65,9 @@ def test_kernels_match_the_reference(frames):
     r0 = r0[: c0.size]
     rng = np.random.default_rng(1)
     d0 = np.c_[1.3 + rng.uniform(-1, 1, r0.size), 2.6 + rng.uniform(-1, 1, r0.size)]
-    out = np.empty((r0.size, 4))
+    out = np.empty((r0.size, 5))
     _kernels.lk_refine(*imgs, r0, c0, 32, d0[:, 0].copy(), d0[:, 1].copy(), 6, 5, out)
-    blk = np.empty((r0.size, 4))
+    blk = np.empty((r0.size, 5))
     _kernels.lk_refine_blocks(
         *imgs, r0, c0, 32, 16, 0, 0, d0[:, 0].copy(), d0[:, 1].copy(), 6, 5, blk
     )
@@ -75,5 +75,9 @@ def test_kernels_match_the_reference(frames):
         want = reference_refine(*imgs, r0[k], c0[k], 32, d0[k], 6, 5)
         np.testing.assert_allclose(out[k, :2], want, atol=TOL, equal_nan=True)
         np.testing.assert_allclose(blk[k, :2], want, atol=TOL, equal_nan=True)
+    # predictors within a pixel: every fit with a gradient converges (last residual within 1 px)
+    fitted = np.isfinite(out[:, 0])
+    assert fitted.mean() > 0.5
+    assert np.all(out[fitted, 4] == 1.0) and np.all(blk[fitted, 4] == 1.0)
     # frame b is frame a moved right 2.6 px and down 1.3 px: rows +1.3, columns +2.6
     assert np.allclose(np.nanmedian(out[:, :2], axis=0), [1.3, 2.6], atol=0.05)
