@@ -279,7 +279,7 @@ def fig_sigma(exps: list[dict], ellipses: list[dict]):
     (b) Σ vs t of the three ellipse runs with the prediction, density factor^1 and ^(3/2)."""
     from granpiv.analysis.jamming import sigma_prediction
 
-    fig = _figure(10.0, 4.0)
+    fig = _figure(13.0, 4.2)
     a, b = fig.subplots(1, 2)
     sd = sigma_data(exps)
     if sd["sim_lo"] is not None:
@@ -325,7 +325,7 @@ def fig_sigma(exps: list[dict], ellipses: list[dict]):
     b.set_ylim(1e-3, 1.5)
     b.set_xlabel(r"t ($\sigma/c$)")
     b.set_ylabel(r"$\Sigma$")
-    b.legend(frameon=False, fontsize=6.5, loc="lower right")
+    b.legend(frameon=False, fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     _label(b, "(b)")
     ins = b.inset_axes([0.03, 0.55, 0.25, 0.33])
     for i, d in enumerate(ellipses):
