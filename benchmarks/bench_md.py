@@ -201,7 +201,7 @@ def main() -> None:
         secs = state.n * nsteps / ours[th]
         print(f"full collision until the front has crossed (t = {t_cross:.3g}, dt = {dt:.3g}):"
               f" {nsteps:.3g} steps, ≈ {secs:.0f} s at the {th}-thread rate of this"
-              " early-collision workload")  # fmt: skip
+              " early-collision workload (an underestimate: later, more pairs touch)")  # fmt: skip
     print("note: run on a 2-core machine shared with other jobs; rates are best-of-N.")
 
 
