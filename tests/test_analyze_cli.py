@@ -13,9 +13,10 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
-from conftest import REPO
 
 from granpiv.cli import main
+
+REPO = Path(__file__).resolve().parents[1]
 
 SAMPLE = REPO / "sample_frames"
 PLOTS = {

@@ -1,12 +1,14 @@
 """configs/default.toml is the schema, documented; configs/paper.toml is valid."""
 
 import tomllib
+from pathlib import Path
 
 import pytest
-from conftest import REPO
 
 from granpiv.errors import ConfigError
 from granpiv.pipeline import SCHEMA, load_config
+
+REPO = Path(__file__).resolve().parents[2]
 
 
 def test_default_toml_is_exactly_the_schema_and_every_key_is_commented():

@@ -9,12 +9,15 @@ clusters overlap or touch, and t_jam the first time the jammed share of particle
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
-from conftest import REPO
 
 from granpiv.analysis.fits import power_law_fit
 from granpiv.analysis.jamming import jammed_share, jamming_time
+
+REPO = Path(__file__).resolve().parents[2]
 
 SAMPLE = REPO / "sample_frames"
 ENERGY_TOL = 0.05  # |E_T/E0 - truth| at every pair

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import h5py
 import numpy as np
 import pytest
@@ -107,7 +109,7 @@ def test_physical_config_converts_units():
      ("paper-ellipse-2-5", 10000, 131.8, 1.6e-4), ("paper-experiment", 200, None, 50 / 3e5)],
 )  # fmt: skip
 def test_paper_configs_build_the_paper_runs(name, n, a_sigma, v0):
-    from conftest import REPO
+    REPO = Path(__file__).resolve().parents[2]
 
     from granpiv.md.clusters import min_distance
     from granpiv.simconfig import load_simulation
