@@ -44,6 +44,10 @@ SCHEMA = {
         "tilt": [0.0, 0.0],
     },
     "run": {"t_end": 1e5, "dt": 0.0, "snapshots": 101, "threads": 0},
+    # Tables used only with ``granpiv simulate --video``; checked by granpiv.synth
+    # (camera_from_config, get_realism), which owns their keys.
+    "camera": None,
+    "realism": None,
 }
 
 
@@ -61,6 +65,8 @@ class SimulationSetup:
     units: Units
     seed: int
     config_text: str
+    camera: dict | None = None
+    realism: dict | None = None
 
 
 def setup_from_dict(data: dict, text: str = "") -> SimulationSetup:
@@ -129,7 +135,16 @@ def setup_from_dict(data: dict, text: str = "") -> SimulationSetup:
         units=units,
         seed=cfg["seed"],
         config_text=text,
+        camera=_table(cfg, "camera"),
+        realism=_table(cfg, "realism"),
     )
+
+
+def _table(cfg: dict, key: str) -> dict | None:
+    value = cfg.get(key)
+    if value is not None and not isinstance(value, dict):
+        raise ConfigError(f"config key '{key}' must be a table [{key}]")
+    return value
 
 
 def load_simulation(path) -> SimulationSetup:
