@@ -1,10 +1,10 @@
 """Regenerate sample_frames/: a short MD collision of two clusters, rendered as PNG frames.
 
-Two hexagonal clusters of 55 dry-ice-like disks (σ = 0.8 cm, area fraction 0.80, slightly
-disordered) meet head-on at ±50 cm/s in a 48 σ × 32 σ box (38.4 cm × 25.6 cm) with specular walls,
+Two hexagonal clusters of 55 dry-ice-like disks (σ = 0.8 cm, area fraction 0.75, slightly
+disordered) meet head-on at ±50 cm/s in a 56 σ × 32 σ box (44.8 cm × 25.6 cm) with specular walls,
 simulated by granpiv.md with the paper's contact model (A = 10, β = 1, μ = 0.5), and filmed
 at the paper's scale (12.5 px/cm, so a disk is 10 px in radius) and frame rate (100 frames/s):
-80 frames of 480 × 320 px, 8-bit, with the ``paper`` realism except sensor noise (noise does not
+80 frames of 560 × 320 px, 8-bit, with the ``paper`` realism except sensor noise (noise does not
 compress and would take the folder from ~4 MB to ~9 MB).  Beside the frames: ``granpiv.toml``
 (fps, px_per_cm), ``truth.h5`` (per-frame ground truth, granpiv.io.truth layout) and
 ``SHA256SUMS`` (of the frames and granpiv.toml).
@@ -29,11 +29,11 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 
 N_PER_CLUSTER = 55
-PHI0 = 0.80
+PHI0 = 0.75
 DISORDER = 0.3
-GAP_SIGMA = 4.0  # edge-to-edge gap at t = 0: first contact after 0.032 s (frame 3.2)
+GAP_SIGMA = 8.0  # edge-to-edge gap at t = 0: first contact after 0.064 s (frame 6.4)
 V0_CM_S = 50.0
-BOX_SIGMA = (48.0, 32.0)
+BOX_SIGMA = (56.0, 32.0)
 N_FRAMES = 80
 MD_SEED = 7
 RENDER_SEED = 2026
@@ -58,7 +58,7 @@ def build(out: Path, quiet: bool = False) -> None:
         rng=np.random.default_rng(MD_SEED),
         center=(w / 2, h / 2),
     )
-    camera = Camera.centered_on(w, h, width=480, height=320, px_per_cm=12.5, fps=100.0)
+    camera = Camera.centered_on(w, h, width=560, height=320, px_per_cm=12.5, fps=100.0)
     times = camera.md_snapshot_times(N_FRAMES, units)
     model = ContactModel()
     box = Box(w, h)
