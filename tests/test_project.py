@@ -31,3 +31,13 @@ def test_readme_opens_with_the_two_commands_and_ci_runs_the_test_one():
     pattern = re.search(r'grep -m1 -E "(.+?)" README.md', ci).group(1)
     matches = [ln for ln in text.splitlines() if re.search(pattern, ln)]
     assert matches[0] == cmds[1], "CI must run exactly README's test command"
+
+
+def test_test_modules_have_unique_basenames():
+    """pytest's rootdir import mode would import two same-named test files as one module."""
+    names: dict[str, Path] = {}
+    for f in (REPO / "tests").rglob("test_*.py"):
+        if (f.parent / "__init__.py").exists():
+            continue  # inside a test package: imported under the package's name
+        assert f.name not in names, f"{f} and {names[f.name]} share a module name"
+        names[f.name] = f
