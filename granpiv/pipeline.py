@@ -583,12 +583,18 @@ def _run_piv(src, path, open_options, writer, a, b, times, scale, cfg, jobs, pro
                 ),
             )
         return
-    _warm_piv(piv_opts, bin_opts)  # compiled kernels are inherited by forked workers
+    # spawned, not forked: a forked child inherits OpenCV's thread pool in whatever state it
+    # was (a lock held) and can hang on its first cv2 call (seen in the jobs=2 test).  The
+    # warm-up compiles the numba kernels here or loads them, so that the workers only load
+    # numba's on-disk cache instead of each compiling them.
+    _warm_piv(piv_opts, bin_opts)
+    import multiprocessing as mp
+
     pending: dict = {}
     ready: dict = {}
     nxt = 0  # index of the next block to store
     it = iter(enumerate(blocks))
-    with ProcessPoolExecutor(max_workers=jobs) as pool:
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn")) as pool:
         try:
             while True:
                 while len(pending) + len(ready) < 2 * jobs:

@@ -358,14 +358,15 @@ def _lk(pa: PreparedFrame, pb: PreparedFrame, r0, c0, window, dr, dc, n_iter, ma
 WARM_MAX_REJECTED = 0.05
 
 
-def _fill_predictor(u: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Predictor (u, v) with NaN windows filled by the median of their neighbours (else 0)."""
+def _fill_predictor(u: np.ndarray, v: np.ndarray, need: np.ndarray):
+    """Predictor (u, v) with its NaN windows among ``need`` filled by the median of their
+    neighbours (else 0); the other windows are not fitted and may stay NaN."""
     u = np.asarray(u, np.float64)
     v = np.asarray(v, np.float64)
-    hole = ~(np.isfinite(u) & np.isfinite(v))
+    hole = need & ~(np.isfinite(u) & np.isfinite(v))
     if hole.any():
         u, v = _replace(u, v, hole, max_radius=3)
-        hole = ~(np.isfinite(u) & np.isfinite(v))
+        hole = need & ~(np.isfinite(u) & np.isfinite(v))
         if hole.any():
             u = np.where(hole, 0.0, u)
             v = np.where(hole, 0.0, v)
@@ -454,7 +455,7 @@ def piv_prepared(
         pu, pv = (np.asarray(f) for f in predictor)
         if pu.shape != (ny, nx) or pv.shape != (ny, nx):
             raise InputError(f"predictor must have the grid's shape {(ny, nx)}, got {pu.shape}")
-        pu, pv = _fill_predictor(pu, pv)
+        pu, pv = _fill_predictor(pu, pv, has_mass)
         u, v, lam, conv = fit(-pv.ravel(), pu.ravel())
         ratio = np.full((ny, nx), np.nan)
         # a fit that did not converge from the predictor is not trusted (a uniformly wrong

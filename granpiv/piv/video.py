@@ -151,6 +151,24 @@ def _worker_init() -> None:
         pass
 
 
+def _warm_kernels(st: PIVSettings) -> None:
+    """Compile the numba kernels (or load them from numba's on-disk cache) in this process
+    before spawning workers: with a stale cache every worker would compile them (~10 s) at
+    once; after this they only load the cached machine code (~1 s)."""
+    from granpiv.errors import GranpivError
+
+    yy, xx = np.mgrid[0:96, 0:96]
+    a = (((xx - 40.0) ** 2 + (yy - 48.0) ** 2) < 100).astype(np.uint8) * 200 + 20
+    b = np.roll(a, 2, axis=1)
+    try:
+        small = PIVSettings(**{**st.__dict__, "window": 32, "step": 16})
+        pa, pb = prepare_frame(a, small), prepare_frame(b, small)
+        f = piv_prepared(pa, pb, small)
+        piv_prepared(pa, pb, small, (f.u, f.v))
+    except GranpivError:  # settings that do not suit a tiny frame: the workers will compile
+        pass
+
+
 def _process_chunk(
     frames: np.ndarray, st: PIVSettings, opts: dict, level, times=None, warm: bool = True
 ) -> list[VelocityField]:
@@ -253,6 +271,7 @@ def _stream(source, plan) -> Iterator[tuple[int, float, float, VelocityField]]:
     # spawn, not fork: a forked child inherits OpenCV's and numba's thread pools in whatever
     # state they were (locks held) and can hang on its first cv2 call
     ctx = mp.get_context("spawn")
+    _warm_kernels(st)
     with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_init) as ex:
         pending: deque = deque()
         it = iter(bounds)
