@@ -14,7 +14,14 @@ import numpy as np
 from numba import njit
 
 
-@njit(cache=True, nogil=True, fastmath=True)
+# fastmath without "reassoc" (all kernels here): LLVM may not reorder float sums, so results
+# do not depend on how the arrays happen to be aligned in memory (with reassociation the vectorized
+# loop's peeling changed the last bit of peak ratios from one process to the next, and a
+# resumed analysis differed from an uninterrupted one).
+_DETERMINISTIC_FASTMATH = {"nnan", "ninf", "nsz", "arcp", "contract", "afn"}
+
+
+@njit(cache=True, nogil=True, fastmath=_DETERMINISTIC_FASTMATH)
 def corr_planes(a, b, r0, c0, oar, oac, obr, obc, win, radius, pad, out):
     """Normalized direct cross-correlation planes on zero-padded frames.
 
@@ -60,7 +67,7 @@ def corr_planes(a, b, r0, c0, oar, oac, obr, obc, win, radius, pad, out):
     return out
 
 
-@njit(cache=True, nogil=True, fastmath=True)
+@njit(cache=True, nogil=True, fastmath=_DETERMINISTIC_FASTMATH)
 def lk_refine(a, b, gra, gca, grb, gcb, r0, c0, win, dr, dc, n_iter, margin, out):
     """Symmetric gradient (Lucas-Kanade) refinement with integer window offsets.
 
@@ -367,7 +374,7 @@ def replace_median(u, v, bad, max_radius, ou, ov):
     return ou, ov
 
 
-@njit(cache=True, nogil=True, fastmath=True)
+@njit(cache=True, nogil=True, fastmath=_DETERMINISTIC_FASTMATH)
 def _block_sums(af, bf, graf, gcaf, grbf, gcbf, h, w, r, c, g, ir, ic, margin, s):
     """Gradient-fit sums of the g x g block at (r, c) for the integer displacement (ir, ic).
 
