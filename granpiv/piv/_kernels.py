@@ -13,7 +13,6 @@ import math
 import numpy as np
 from numba import njit
 
-
 # fastmath without "reassoc" (all kernels here): LLVM may not reorder float sums, so results
 # do not depend on how the arrays happen to be aligned in memory (with reassociation the vectorized
 # loop's peeling changed the last bit of peak ratios from one process to the next, and a
