@@ -44,7 +44,7 @@ SCHEMA: dict[str, dict[str, Any]] = {
         "block_size": 51,
         "offset": -1.0,
         "opening_radius": 0,
-        "fill_holes": True,
+        "fill_holes": False,
         "min_area": 0,
     },
     "roi": {"rectangle": [], "circle": [], "polygon": []},
