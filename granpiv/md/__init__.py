@@ -11,11 +11,14 @@ Imports only numpy and numba (numba lazily, on the first run)::
 
 import os
 
-# Set before numba's OpenMP pool starts.  Every time step ends at a barrier; with the default
-# (active) policy the waiting thread spins and steals the core from the thread it waits for
-# whenever the machine is shared.  Measured on this project's 2-core box under load: 4.5 ->
-# 69 M particle-steps/s on 2 threads.  An explicit user setting wins.
-os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+# Set before numba's OpenMP pool starts.  Every time step ends at a barrier.  A bounded spin
+# there (GOMP_SPINCOUNT, then sleep) gives the idle-machine speed of spinning -- 2 threads on
+# the paper's 10 000-disk collision: 105 M particle-steps/s, against 45 M with
+# OMP_WAIT_POLICY=PASSIVE, which pays a futex wake-up per barrier -- while a waiting thread on
+# a shared machine gives its core back after a few microseconds.  On a busy machine one thread
+# is fastest anyway (threads=1).  An explicit user setting of either variable wins.
+if "OMP_WAIT_POLICY" not in os.environ:
+    os.environ.setdefault("GOMP_SPINCOUNT", "10000")
 
 from granpiv.md.engine import Snapshot, Trajectory, contact_forces, elastic_energy, simulate
 from granpiv.md.model import Box, ContactModel, State, Units, auto_dt, contact_time
