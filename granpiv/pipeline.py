@@ -22,6 +22,7 @@ a run that was killed and resumed writes the same numbers as one that was not.
 
 from __future__ import annotations
 
+import copy
 import json
 import math
 import os
@@ -34,6 +35,7 @@ from typing import Any
 import numpy as np
 
 from granpiv.errors import ConfigError, InputError
+from granpiv.piv.video import PIV_SCHEMA
 
 #: the analyze configuration: section -> key -> default (configs/default.toml documents each)
 SCHEMA: dict[str, dict[str, Any]] = {
@@ -48,18 +50,7 @@ SCHEMA: dict[str, dict[str, Any]] = {
         "min_area": 0,
     },
     "roi": {"rectangle": [], "circle": [], "polygon": []},
-    "piv": {
-        "window": 32,
-        "step": 16,
-        "max_displacement": 10.0,
-        "engine": "direct",
-        "downsample": 4,
-        "blur": 1.0,
-        "n_iter": 6,
-        "median_threshold": 2.0,
-        "median_eps": 0.1,
-        "min_peak_ratio": 1.0,
-    },
+    "piv": copy.deepcopy(PIV_SCHEMA["piv"]),  # the [piv] keys are granpiv.piv's
     "pipeline": {"chunk_pairs": 16, "jobs": 1},
     "contact": {
         "smooth_px": 0,
