@@ -66,6 +66,31 @@ def corr_planes(a, b, r0, c0, oar, oac, obr, obc, win, radius, pad, out):
     return out
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _lk_step(srr, src, scc, srt, sct, cnt, ir, ic, conv):
+    """One Lucas-Kanade step from a window's gradient sums at integer offset (ir, ic).
+
+    Returns ``(er, ec, lam, conv, done)``: the new estimate, the smaller eigenvalue of G per
+    used pixel, 1.0 when the residual was within 1 px, and whether to stop iterating (the
+    residual is within 1/2 px, or G is singular: then er, ec, lam are NaN and ``conv`` is
+    returned as it was).
+    """
+    det = srr * scc - src * src
+    if cnt == 0 or det <= 1e-12 * (srr + scc) ** 2 or srr + scc <= 0.0:
+        return np.nan, np.nan, np.nan, conv, True
+    e_r = -(scc * srt - src * sct) / det
+    e_c = -(-src * srt + srr * sct) / det
+    tr = 0.5 * (srr + scc)
+    lam = (tr - math.sqrt(max(tr * tr - det, 0.0))) / cnt
+    # a step larger than 2 px is not trusted: move at most 2 px and look again
+    e_r = min(max(e_r, -2.0), 2.0)
+    e_c = min(max(e_c, -2.0), 2.0)
+    # converged: within the fit's linear range (a residual near 1/2 px may alternate
+    # between two neighbouring offsets until n_iter)
+    conv = 1.0 if abs(e_r) <= 1.0 and abs(e_c) <= 1.0 else 0.0
+    return ir + e_r, ic + e_c, lam, conv, abs(e_r) <= 0.5 and abs(e_c) <= 0.5
+
+
 @njit(cache=True, nogil=True, fastmath=_DETERMINISTIC_FASTMATH)
 def lk_refine(a, b, gra, gca, grb, gcb, r0, c0, win, dr, dc, n_iter, margin, out):
     """Symmetric gradient (Lucas-Kanade) refinement with integer window offsets.
@@ -130,26 +155,9 @@ def lk_refine(a, b, gra, gca, grb, gcb, r0, c0, win, dr, dc, n_iter, margin, out
                 srt += prt
                 sct += pct
                 cnt += max(jhi - jlo, 0)
-            det = srr * scc - src * src
             used = cnt
-            if cnt == 0 or det <= 1e-12 * (srr + scc) ** 2 or srr + scc <= 0.0:
-                er = np.nan
-                ec = np.nan
-                lam = np.nan
-                break
-            e_r = -(scc * srt - src * sct) / det
-            e_c = -(-src * srt + srr * sct) / det
-            tr = 0.5 * (srr + scc)
-            lam = (tr - math.sqrt(max(tr * tr - det, 0.0))) / cnt
-            # a step larger than 2 px is not trusted: move at most 2 px and look again
-            e_r = min(max(e_r, -2.0), 2.0)
-            e_c = min(max(e_c, -2.0), 2.0)
-            er = ir + e_r
-            ec = ic + e_c
-            # converged: within the fit's linear range (a residual near 1/2 px may alternate
-            # between two neighbouring offsets until n_iter)
-            conv = 1.0 if abs(e_r) <= 1.0 and abs(e_c) <= 1.0 else 0.0
-            if abs(e_r) <= 0.5 and abs(e_c) <= 0.5:
+            er, ec, lam, conv, done = _lk_step(srr, src, scc, srt, sct, cnt, ir, ic, conv)
+            if done:
                 break
         out[k, 0] = er
         out[k, 1] = ec
@@ -522,25 +530,9 @@ def lk_refine_blocks(
                     srt += val[p, q, e, 3]
                     sct += val[p, q, e, 4]
                     cnt += val[p, q, e, 5]
-            det = srr * scc - src * src
             used = cnt
-            if cnt == 0 or det <= 1e-12 * (srr + scc) ** 2 or srr + scc <= 0.0:
-                er = np.nan
-                ec = np.nan
-                lam = np.nan
-                break
-            e_r = -(scc * srt - src * sct) / det
-            e_c = -(-src * srt + srr * sct) / det
-            tr = 0.5 * (srr + scc)
-            lam = (tr - math.sqrt(max(tr * tr - det, 0.0))) / cnt
-            e_r = min(max(e_r, -2.0), 2.0)
-            e_c = min(max(e_c, -2.0), 2.0)
-            er = ir + e_r
-            ec = ic + e_c
-            # converged: within the fit's linear range (a residual near 1/2 px may alternate
-            # between two neighbouring offsets until n_iter)
-            conv = 1.0 if abs(e_r) <= 1.0 and abs(e_c) <= 1.0 else 0.0
-            if abs(e_r) <= 0.5 and abs(e_c) <= 0.5:
+            er, ec, lam, conv, done = _lk_step(srr, src, scc, srt, sct, cnt, ir, ic, conv)
+            if done:
                 break
         out[k, 0] = er
         out[k, 1] = ec
