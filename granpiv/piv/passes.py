@@ -5,9 +5,9 @@ Where the sub-pixel estimate comes from (DESIGN section 4 asks to decide it deli
 1. **Mass** comes from the binary frames: a window's mass is its count of white pixels in
    frame a, as in the paper.
 2. **Coarse pass**: both frames are reduced ``downsample`` times (area average) and correlated
-   over windows twice the final size (normalized direct or FFT correlation, ``engine=``), on
-   every third grid point; a 3-point Gaussian peak fit, the normalized median test and
-   replacement give a predictor good to about a pixel, robust to large displacements.
+   over windows twice the final size but at least 64 px (normalized direct or FFT
+   correlation, ``engine=``) on a coarser grid (windows ~3/4 of their size apart); a 3-point
+   Gaussian peak fit, the normalized median test and replacement give a predictor good to about a pixel, robust to large displacements.
 3. **Fine pass**: on the full-resolution *soft* images (the grey frame mapped so that the
    background is 0, the binarization level 1/2 and bright particles 1; for boolean inputs the
    binary frame itself), lightly Gaussian-blurred, a symmetric Lucas-Kanade fit with integer
@@ -35,9 +35,22 @@ from granpiv.piv.grid import Grid, make_grid
 from granpiv.piv.validate import MEDIAN_EPS, MEDIAN_THRESHOLD, normalized_median_test
 from granpiv.piv.validate import replace_outliers as _replace
 
-#: the coarse pass runs on every _COARSE_STRIDE-th grid point in each direction (its 2x larger
-#: windows then still overlap; every 2nd costs 25 % more time for the same accuracy)
-_COARSE_STRIDE = 3
+#: the coarse pass correlates windows twice the final size but at least this large (px, full
+#: resolution): a smaller window over a close-packed lattice of disks (period ~ one diameter)
+#: has several near-equal correlation peaks and aliases to a neighbouring lattice site
+COARSE_MIN_WINDOW = 64
+
+
+def _coarse_window(window: int) -> int:
+    """Full-resolution size of the coarse pass's windows (px)."""
+    return max(2 * int(window), COARSE_MIN_WINDOW)
+
+
+def _coarse_stride(window: int, step: int) -> int:
+    """The coarse pass runs on every k-th grid point in each direction, k such that its
+    windows are ~3/4 of their size apart (they still overlap; closer costs more time for the
+    same accuracy): k = 3 for 32-px windows on a 16-px grid, 6 for 16 on 8."""
+    return max(1, int(round(0.75 * _coarse_window(window) / step)))
 
 #: smallest eigenvalue of the gradient matrix per pixel below which a window's fit is singular
 MIN_GRADIENT_EIGEN = 1e-5
@@ -277,15 +290,15 @@ def prepare_frame(
 
 
 def _coarse(pa: PreparedFrame, pb: PreparedFrame, grid: Grid, st: PIVSettings):
-    """Predictor on every third grid point: (dr, dc) in full-res px, and peak ratios."""
+    """Predictor on every k-th grid point: (dr, dc) in full-res px, and peak ratios."""
     factor = st.downsample
     if pa.downsample == factor and pb.downsample == factor:
         ca, cb = pa.coarse, pb.coarse
     else:  # frames prepared with other settings
         ca, cb = _reduce(pa.soft, factor), _reduce(pb.soft, factor)
-    cwin = max(8, int(round(2 * grid.window / factor)))
+    cwin = max(8, int(round(_coarse_window(grid.window) / factor)))
     radius = int(math.ceil(st.max_displacement / factor))
-    k = _COARSE_STRIDE
+    k = _coarse_stride(grid.window, grid.step)
     rows = grid.r0[::k] + grid.window / 2.0
     cols = grid.c0[::k] + grid.window / 2.0
     rr = np.round(rows / factor - cwin / 2.0).astype(np.int64)
@@ -308,11 +321,11 @@ def _coarse(pa: PreparedFrame, pb: PreparedFrame, grid: Grid, st: PIVSettings):
     return dr, dc, ratio
 
 
-def _to_fine(f: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
-    """Bilinear interpolation of a field on every third grid point to the full grid."""
+def _to_fine(f: np.ndarray, shape: tuple[int, int], k: int) -> np.ndarray:
+    """Bilinear interpolation of a field on every k-th grid point to the full grid."""
     ny, nx = shape
-    iy = np.minimum(np.arange(ny) / _COARSE_STRIDE, f.shape[0] - 1)
-    ix = np.minimum(np.arange(nx) / _COARSE_STRIDE, f.shape[1] - 1)
+    iy = np.minimum(np.arange(ny) / k, f.shape[0] - 1)
+    ix = np.minimum(np.arange(nx) / k, f.shape[1] - 1)
     y0 = np.floor(iy).astype(int)
     x0 = np.floor(ix).astype(int)
     y1 = np.minimum(y0 + 1, f.shape[0] - 1)
@@ -467,9 +480,9 @@ def piv_prepared(
             stats["rejected_predictor"] = rejected
     if not warm:
         dr_c, dc_c, ratio_c = _coarse(pa, pb, grid, st)
-        dr0 = _to_fine(dr_c, (ny, nx)).ravel()
-        dc0 = _to_fine(dc_c, (ny, nx)).ravel()
-        k = _COARSE_STRIDE
+        k = _coarse_stride(grid.window, grid.step)
+        dr0 = _to_fine(dr_c, (ny, nx), k).ravel()
+        dc0 = _to_fine(dc_c, (ny, nx), k).ravel()
         ratio = ratio_c[np.minimum(np.arange(ny) // k, ratio_c.shape[0] - 1)][
             :, np.minimum(np.arange(nx) // k, ratio_c.shape[1] - 1)
         ]

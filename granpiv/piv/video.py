@@ -31,8 +31,8 @@ from granpiv.piv.passes import (
 #: configuration schema (defaults) of :func:`piv_video`; see docs/architecture.md
 PIV_SCHEMA: dict[str, Any] = {
     "piv": {
-        "window": 32,
-        "step": 16,
+        "window": 16,
+        "step": 8,
         "max_displacement": 10.0,
         "engine": "direct",
         "downsample": 4,

@@ -83,30 +83,12 @@ def test_energy_ratio_follows_the_truth_at_every_pair(analysed):
     assert np.max(np.abs(res["e_norm"] - e_truth)) < ENERGY_TOL
 
 
-T_JAM_REGRESSION_FRAMES = 4  # what the current 32-px PIV achieves on this sample (see below)
-
-
-@pytest.mark.xfail(
-    strict=False,
-    reason="known shortfall: the last ~5 % of the mass are a few particles squeezed out along y "
-    "at 0.55-0.7 v0, just above the 0.5 v0 threshold; 32-px windows average them with slower "
-    "neighbours, so PIV calls them jammed early and t_jam comes ~3 frames early on the "
-    "regenerated sample (1.5 frames on the first one)",
-)
 def test_jamming_time_is_within_two_frames(analysed):
     truth, res = analysed
     _, t0, share, tm = _truth_pairs(truth)
     t_jam_truth = jamming_time(tm - t0, share, 0.95)
     dt = float(np.median(np.diff(truth["time"])))
     assert abs(res["t_jam"] - t_jam_truth) <= T_JAM_TOL_FRAMES * dt
-
-
-def test_jamming_time_is_within_the_regression_bound(analysed):
-    truth, res = analysed
-    _, t0, share, tm = _truth_pairs(truth)
-    t_jam_truth = jamming_time(tm - t0, share, 0.95)
-    dt = float(np.median(np.diff(truth["time"])))
-    assert abs(res["t_jam"] - t_jam_truth) <= T_JAM_REGRESSION_FRAMES * dt
 
 
 def test_sigma_exponent_matches_the_truth(analysed):

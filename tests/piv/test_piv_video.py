@@ -15,7 +15,7 @@ from _scenes import random_disks, render  # noqa: E402
 from granpiv.errors import ConfigError, InputError
 from granpiv.io.base import FrameSource
 from granpiv.piv import piv_pair
-from granpiv.piv.video import iter_piv_video, piv_video
+from granpiv.piv.video import PIV_SCHEMA, iter_piv_video, piv_video
 
 VEL = np.array([180.0, -75.0])  # px/s, x right / y up
 TOL = 0.03  # relative error of the median velocity
@@ -84,7 +84,11 @@ def test_stream_matches_piv_pair_at_the_video_level(video):
     assert [g[0] for g in got] == [2, 3]
     level = 0.5 * (20 + 240)  # roughly: the fields must agree where both see mass
     f = piv_pair(
-        video.read(2), video.read(3), binarize_options={"method": "fixed", "threshold": level}
+        video.read(2),
+        video.read(3),
+        window=PIV_SCHEMA["piv"]["window"],
+        step=PIV_SCHEMA["piv"]["step"],
+        binarize_options={"method": "fixed", "threshold": level},
     )
     m = (f.mass > 0) & (got[0][3].mass > 0)
     assert np.nanmedian(np.abs(got[0][3].u[m] - f.u[m])) < 0.05
