@@ -7,7 +7,8 @@ Where the sub-pixel estimate comes from (DESIGN section 4 asks to decide it deli
 2. **Coarse pass**: both frames are reduced ``downsample`` times (area average) and correlated
    over windows twice the final size but at least 64 px (normalized direct or FFT
    correlation, ``engine=``) on a coarser grid (windows ~3/4 of their size apart); a 3-point
-   Gaussian peak fit, the normalized median test and replacement give a predictor good to about a pixel, robust to large displacements.
+   Gaussian peak fit, the normalized median test and replacement give a predictor good to
+   about a pixel, robust to large displacements.
 3. **Fine pass**: on the full-resolution *soft* images (the grey frame mapped so that the
    background is 0, the binarization level 1/2 and bright particles 1; for boolean inputs the
    binary frame itself), lightly Gaussian-blurred, a symmetric Lucas-Kanade fit with integer
