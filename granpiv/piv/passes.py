@@ -53,6 +53,7 @@ def _coarse_stride(window: int, step: int) -> int:
     same accuracy): k = 3 for 32-px windows on a 16-px grid, 6 for 16 on 8."""
     return max(1, int(round(0.75 * _coarse_window(window) / step)))
 
+
 #: smallest eigenvalue of the gradient matrix per pixel below which a window's fit is singular
 MIN_GRADIENT_EIGEN = 1e-5
 
