@@ -16,11 +16,14 @@ collisions"):
 * *before contact*: every pair whose two frames both precede k0 (pairs 0 .. k0 - 2);
 * *after contact*: every pair from the one that ends on k0 (the contact happens inside it) while
   the collision is in progress, i.e. up to the pair before E_T(truth) first falls below
-  ``END_FRACTION`` = 2 % of E0.  For sample_frames/ that is 29 pairs, t - t0 up to 0.29 s,
-  ~2.7 t_jam (truth t_jam = 0.106 s).  Below a few per cent of E0 the clusters are jammed and
-  the remaining energy is a few rattling particles (one particle at v0 carries E0 / 110 =
-  0.9 % of E0 here), so a relative error measures single particles, not the method.  (The
-  bounds do hold to the video's last pair too, at E_T = 0.009 E0: see the docs section.)
+  ``END_FRACTION`` = 2 % of E0.  For sample_frames/ that is pairs 6-35 (30 pairs), t - t0 up
+  to 0.285 s, ~2.7 t_jam (truth t_jam = 0.106 s).  Below a few per cent of E0 the clusters
+  are jammed and the remaining energy is a few rattling particles (one particle at v0 carries
+  E0 / 110 = 0.9 % of E0 here), so a relative error measures single particles, not the
+  method.  (The bounds do hold to the video's last pair too, at E_T = 0.009 E0: see the docs.)
+
+The paper preset is run with the sample's render seed and with another one (other particle
+brightnesses, transparencies and outlines, other plate and noise).
 """
 
 from __future__ import annotations
@@ -38,6 +41,7 @@ from _collision_truth import MemorySource, pair_truth, read_truth  # noqa: E402
 REPO = Path(__file__).resolve().parents[2]
 SAMPLE = REPO / "sample_frames"
 RENDER_SEED = 2026  # scripts/make_sample_frames.py: the sample's particles and plate
+OTHER_SEED = 3  # other particles (brightness, transparency, outlines) and plate: the worst of 1-3
 BEFORE_TOL = 0.05  # |E_T(PIV) / E_T(truth) - 1| before contact (both presets)
 AFTER_TOL = {"ideal": 0.15, "paper": 0.25}  # ... after contact
 END_FRACTION = 0.02  # "after contact" ends when E_T(truth) first falls below this x E0
@@ -56,27 +60,32 @@ def pairs(truth):
     return pair_truth(truth)
 
 
-def _render(truth, realism, frames=None):
+def _render(truth, realism, frames=None, seed=RENDER_SEED):
     from granpiv.synth import Camera, Renderer
 
     camera = Camera(**truth["camera"])
     pos, ang = truth["positions_px"], truth["angle"]
     ks = range(len(pos)) if frames is None else frames
-    rd = Renderer(camera.shape, truth["radius_px"], pos.shape[1], realism, seed=RENDER_SEED)
+    rd = Renderer(camera.shape, truth["radius_px"], pos.shape[1], realism, seed=seed)
     return np.stack([camera.to_counts(rd.render(pos[k], ang[k], frame_index=k)) for k in ks])
 
 
-@pytest.fixture(scope="module", params=["ideal", "paper"])
+@pytest.fixture(
+    scope="module",
+    params=[("ideal", RENDER_SEED), ("paper", RENDER_SEED), ("paper", OTHER_SEED)],
+    ids=["ideal", "paper", f"paper-seed{OTHER_SEED}"],
+)
 def ratio(request, truth, pairs):
-    """(preset, E_T(PIV) / E_T(truth) per pair)."""
+    """(preset, E_T(PIV) / E_T(truth) per pair), PIV with the PIV_SCHEMA defaults."""
     from granpiv.piv import piv_video
     from granpiv.piv.energy import translational_energy
 
-    frames = _render(truth, request.param)
+    preset, seed = request.param
+    frames = _render(truth, preset, seed=seed)
     run = piv_video(MemorySource(frames, truth["time"]), {"run": {"workers": 1}})
     ppc = truth["px_per_cm"]
     e_piv = translational_energy(run.weight, run.u / ppc, run.v / ppc)
-    return request.param, e_piv / pairs.energy
+    return preset, e_piv / pairs.energy
 
 
 def _windows(pairs):
