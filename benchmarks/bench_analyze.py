@@ -132,37 +132,41 @@ def run_analyze(cine: Path, out: Path, jobs: int) -> dict:
 
 
 def bare_piv(cine: Path, n_pairs: int) -> float:
-    """Pairs/s of a plain piv_pair loop over the first pairs (one process)."""
+    """Pairs/s of a plain piv_pair loop over the first pairs (one thread, the analyze
+    defaults' windows; each frame prepared twice, no warm start)."""
     from granpiv.io import open_frames
+    from granpiv.pipeline import load_config
     from granpiv.piv.passes import piv_pair
 
+    opts = dict(load_config()[0]["piv"])
     src = open_frames(cine)
     a = src.read(0)
-    piv_pair(a, src.read(1))  # compile
+    piv_pair(a, src.read(1), **opts)  # compile
     t0 = time.perf_counter()
     for i in range(1, n_pairs + 1):
         b = src.read(i)
-        piv_pair(a, b)
+        piv_pair(a, b, **opts)
         a = b
     src.close()
     return n_pairs / (time.perf_counter() - t0)
 
 
-def video_piv(cine: Path, n_pairs: int) -> float:
-    """Pairs/s of the pipeline's PIV alone in one process: each frame read and prepared once,
-    the previous pair's field as the predictor (granpiv.pipeline._piv_block)."""
+def video_piv(cine: Path, n_pairs: int, workers: int = 1) -> float:
+    """Pairs/s of the pipeline's PIV alone (granpiv.piv.iter_piv_video, as analyze runs it:
+    each frame read and prepared once, the previous pair's field as the predictor)."""
     from granpiv.io import open_frames
-    from granpiv.pipeline import _binarize_options, _piv_block, load_config
+    from granpiv.pipeline import load_config
+    from granpiv.piv.video import iter_piv_video
 
     cfg = load_config()[0]
+    run = {"workers": workers, "chunk": int(cfg["pipeline"]["chunk_pairs"]), "stop": 3}
     src = open_frames(cine)
-    bin_opts = _binarize_options(cfg)
-    _piv_block(src, [0, 1, 2], dict(cfg["piv"]), bin_opts)  # compile
+    for _ in iter_piv_video(src, {"piv": cfg["piv"], "run": run}):  # compile
+        pass
+    run["stop"] = n_pairs + 1
     t0 = time.perf_counter()
-    chunk = int(cfg["pipeline"]["chunk_pairs"])
-    for s in range(0, n_pairs, chunk):
-        frames = list(range(s, min(s + chunk, n_pairs) + 1))
-        _piv_block(src, frames, dict(cfg["piv"]), bin_opts)
+    for _ in iter_piv_video(src, {"piv": cfg["piv"], "run": run}):
+        pass
     src.close()
     return n_pairs / (time.perf_counter() - t0)
 
@@ -185,7 +189,7 @@ def main() -> None:
         help="comma-separated video lengths for the memory check ('' = skip)",
     )
     ap.add_argument("--jobs", type=int, default=2)
-    ap.add_argument("--bare-pairs", type=int, default=40)
+    ap.add_argument("--bare-pairs", type=int, default=64)
     ap.add_argument("--keep", default=None, help="folder for the videos (default: temporary)")
     args = ap.parse_args()
     tmp = Path(args.keep or tempfile.mkdtemp(prefix="bench_analyze_"))
@@ -214,19 +218,21 @@ def main() -> None:
         if cine.exists() and args.keep is None and n != args.frames:
             cine.unlink()
     cine = tmp / f"collision_{args.frames}.cine"
-    k = min(args.bare_pairs, args.frames - 1)
+    k = min(args.bare_pairs, (args.frames - 1) // 2)
     bare = bare_piv(cine, k)
-    inproc = pipeline_inprocess(cine, k, tmp / "inprocess.h5")
+    inproc = pipeline_inprocess(cine, 2 * k, tmp / "inprocess.h5")
     vid = video_piv(cine, k)
+    vid2 = video_piv(cine, 2 * k, workers=args.jobs)
     bare2 = bare_piv(cine, k)  # again, to bracket the load of the shared machine
     main_rate = (args.frames - 1) / rows[0][1]["wall"]
-    print(f"peer: bare piv_pair loop, 1 process: {bare:.1f} / {bare2:.1f} pairs/s (before/after)")
+    print(f"peer: bare piv_pair loop, 1 thread: {bare:.1f} / {bare2:.1f} pairs/s (before/after)")
     print(
-        f"pipeline PIV blocks alone (frames prepared once, warm start), 1 process: {vid:.1f} "
-        f"pairs/s = {vid / (0.5 * (bare + bare2)):.2f} x bare piv_pair"
+        f"pipeline PIV alone (iter_piv_video: frames prepared once, warm start), 1 thread: "
+        f"{vid:.1f} pairs/s = {vid / (0.5 * (bare + bare2)):.2f} x bare piv_pair; "
+        f"{args.jobs} threads: {vid2:.1f} pairs/s = x{vid2 / vid:.2f} of 1 thread"
     )
     print(
-        f"pipeline in this process, jobs=1, {k} pairs (contact scan, PIV, stages, HDF5, "
+        f"pipeline in this process, jobs=1, {2 * k} pairs (contact scan, PIV, stages, HDF5, "
         f"montage): {inproc:.1f} pairs/s = {inproc / (0.5 * (bare + bare2)):.2f} x bare"
     )
     print(

@@ -6,8 +6,9 @@ The run, for one video:
    and follow the two clusters (:class:`granpiv.analysis.geometry.ContactTracker`)
    until they touch.  That frame defines t0; the frame before it gives the
    clusters' geometry (phi0, a, b).
-2. **PIV** over every consecutive pair, in blocks of ``[pipeline] chunk_pairs``
-   pairs (one frame of overlap), in a process pool when ``jobs > 1``.  Blocks
+2. **PIV** over every consecutive pair (:func:`granpiv.piv.video.iter_piv_video`:
+   blocks of ``[pipeline] chunk_pairs`` pairs, one frame of overlap, on ``jobs``
+   threads, every frame binarized at one level for the whole range).  Blocks
    are appended to the result's ``.partial`` file in order as they finish; the
    number of blocks in flight is bounded, so memory does not grow with the
    video's length.  ``resume=True`` skips the pairs already stored.
@@ -25,10 +26,8 @@ from __future__ import annotations
 import copy
 import json
 import math
-import os
 import time as _time
 from collections.abc import Callable
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from pathlib import Path
 from typing import Any
 
@@ -40,18 +39,11 @@ from granpiv.piv.video import PIV_SCHEMA
 #: the analyze configuration: section -> key -> default (configs/default.toml documents each)
 SCHEMA: dict[str, dict[str, Any]] = {
     "scale": {"px_per_cm": 0.0, "fps": 0.0},
-    "binarize": {
-        "method": "otsu",
-        "threshold": 0.0,
-        "block_size": 51,
-        "offset": -1.0,
-        "opening_radius": 0,
-        "fill_holes": False,
-        "min_area": 0,
-    },
-    "roi": {"rectangle": [], "circle": [], "polygon": []},
-    "piv": copy.deepcopy(PIV_SCHEMA["piv"]),  # the [piv] keys are granpiv.piv's
-    "pipeline": {"chunk_pairs": 16, "jobs": 1},
+    # the [binarize], [roi] and [piv] keys are granpiv.piv.video's
+    "binarize": copy.deepcopy(PIV_SCHEMA["binarize"]),
+    "roi": copy.deepcopy(PIV_SCHEMA["roi"]),
+    "piv": copy.deepcopy(PIV_SCHEMA["piv"]),
+    "pipeline": {"chunk_pairs": 32, "jobs": 0},
     "contact": {
         "smooth_px": 0,
         "density_threshold": 0.3,
@@ -112,7 +104,6 @@ def check_config(cfg: dict) -> dict:
         ("piv", "window"),
         ("piv", "step"),
         ("pipeline", "chunk_pairs"),
-        ("pipeline", "jobs"),
         ("distributions", "bins"),
         ("distributions", "v_max"),
         ("contact", "density_threshold"),
@@ -120,6 +111,7 @@ def check_config(cfg: dict) -> dict:
     ):
         _positive(cfg, s, k)
     for s, k in (
+        ("pipeline", "jobs"),
         ("scale", "px_per_cm"),
         ("scale", "fps"),
         ("contact", "touch_px"),
@@ -142,117 +134,23 @@ def load_config(path: str | Path | None = None, overrides: dict | None = None) -
     if overrides:
         cfg = merge(cfg, overrides)
     check_config(cfg)
-    _binarize_options(cfg)  # the ROI's shape is checked here, before any work
+    from granpiv.piv.video import binarize_options
+
+    binarize_options(cfg)  # the threshold and the ROI's shape are checked here, before any work
     return cfg, text
 
 
-def _binarize_options(cfg: dict) -> dict:
-    from granpiv.image import roi_from_config
+def _binarizer(opts: dict, level: float | None):
+    """frame -> binary frame, at the video's level (as the PIV sees the frames)."""
+    from granpiv.image import binarize
 
-    b = dict(cfg["binarize"])
-    roi = roi_from_config({k: v for k, v in cfg["roi"].items() if v})
-    if roi is not None:
-        b["roi"] = roi
-    if b["method"] != "fixed":
-        b.pop("threshold")
-    if b["offset"] < 0:
-        b.pop("offset")
-    return b
+    if level is not None:
+        opts = {**opts, "method": "fixed", "threshold": level}
+    return lambda frame: binarize(frame, **opts)
 
 
 def _piv_options(cfg: dict) -> dict:
     return dict(cfg["piv"])
-
-
-# --------------------------------------------------------------------------- PIV blocks
-
-
-def _limit_threads() -> None:
-    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
-        os.environ[var] = "1"
-    try:
-        import cv2
-
-        cv2.setNumThreads(1)
-    except Exception:  # pragma: no cover - cv2 is a dependency, but threads are only a hint
-        pass
-
-
-def _open_block_source(path: str, options: dict):
-    """A fresh reader for one block of pairs.
-
-    Readers may memory-map the whole file (the .cine reader does); pages a process has read
-    stay in its resident set until the mapping goes, so a reader kept for the whole video
-    would make each worker's RSS grow with the video's length.  One reader per block keeps
-    it bounded by the block.
-    """
-    from granpiv.io import open_frames
-
-    return open_frames(path, **options)
-
-
-def _piv_block(src, frames: list[int], piv_opts: dict, bin_opts: dict, times=None) -> dict:
-    """PIV of consecutive pairs (frames[i], frames[i+1]) in pixel units.
-
-    Each frame is read and prepared once (binarized at its own level, as ``piv_pair`` does
-    for frame a); every pair after the block's first starts from the previous pair's field
-    scaled by the ratio of the time steps (``times``, s, of ``frames``; equal steps when
-    None), see :func:`granpiv.piv.passes.piv_prepared`.
-    """
-    from granpiv.piv.passes import PIVSettings, piv_prepared, prepare_frame
-
-    st = PIVSettings(**piv_opts)
-    out: dict[str, list] = {k: [] for k in ("u", "v", "mass", "weight", "valid", "peak_ratio")}
-    prev = prepare_frame(src.read(frames[0]), st, bin_opts)
-    x = y = None
-    f = None
-    for k in range(1, len(frames)):
-        cur = prepare_frame(src.read(frames[k]), st, bin_opts, need_binary=k < len(frames) - 1)
-        predictor = None
-        if f is not None:
-            ratio = 1.0
-            if times is not None:
-                ratio = (times[k] - times[k - 1]) / (times[k - 1] - times[k - 2])
-            predictor = (f.u * ratio, f.v * ratio)
-        f = piv_prepared(prev, cur, st, predictor)
-        x, y = f.x, f.y
-        for key in out:
-            out[key].append(getattr(f, key))
-        prev = cur
-    res = {k: np.stack(v) for k, v in out.items()}
-    res["x"], res["y"] = x, y
-    return res
-
-
-def _warm_piv(piv_opts: dict, bin_opts: dict) -> None:
-    """Compile (or load from numba's cache) the PIV kernels once, on a tiny pair."""
-    from granpiv.errors import GranpivError
-    from granpiv.piv.passes import piv_pair
-
-    yy, xx = np.mgrid[0:96, 0:96]
-    a = (((xx - 40.0) ** 2 + (yy - 48.0) ** 2) < 100).astype(np.uint8) * 200 + 20
-    b = np.roll(a, 2, axis=1)
-    try:
-        piv_pair(a, b, binarize_options=bin_opts, **piv_opts)
-    except GranpivError:  # options that do not suit a tiny frame: the workers will compile
-        pass
-
-
-def _piv_block_worker(
-    path: str, options: dict, frames: list[int], piv_opts: dict, bin_opts: dict, times=None
-) -> dict:
-    _limit_threads()
-    return _piv_block_path(path, options, frames, piv_opts, bin_opts, times)
-
-
-def _piv_block_path(
-    path: str, options: dict, frames: list[int], piv_opts: dict, bin_opts: dict, times=None
-) -> dict:
-    src = _open_block_source(path, options)
-    try:
-        return _piv_block(src, frames, piv_opts, bin_opts, times)
-    finally:
-        src.close()
 
 
 # --------------------------------------------------------------------------- contact scan
@@ -269,10 +167,9 @@ def scan_contact(
     particle area.
     """
     from granpiv.analysis.geometry import ContactTracker, cluster_geometry
-    from granpiv.image import binarize
+    from granpiv.piv.video import binarize_options
 
-    opts = _binarize_options(cfg)
-    binarize_fn = binarize_fn or (lambda fr: binarize(fr, **opts))
+    binarize_fn = binarize_fn or _binarizer(binarize_options(cfg), None)
     c = cfg["contact"]
     prev = binarize_fn(src.read(first))
     tracker = ContactTracker(
@@ -398,8 +295,7 @@ def analyze_video(
     Parameters
     ----------
     video : path or FrameSource
-        What :func:`granpiv.io.open_frames` opens (a FrameSource object only runs
-        in this process, ``jobs`` is then ignored).
+        What :func:`granpiv.io.open_frames` opens, or an open reader.
     out : path
         Result file (HDF5).  Written to ``out.partial`` and moved into place at
         the end; an existing ``out`` is untouched unless the run completes.
@@ -414,7 +310,7 @@ def analyze_video(
     fps : float, optional
         Overrides the frame times: ``t = index / fps``.
     jobs : int, optional
-        Worker processes for PIV (default: ``[pipeline] jobs``).
+        Threads for PIV, 0 = all cores (default: ``[pipeline] jobs``).
     resume : bool
         Continue ``out.partial`` from an interrupted run with the same settings.
     progress : callable (done, total), optional
@@ -451,11 +347,17 @@ def analyze_video(
             times = np.asarray(src.times, dtype=np.float64)
         times = times[a:b]
         scale = _resolve_scale(px_per_cm, cfg, getattr(src, "meta", {}) or {})
-        jobs = int(jobs or cfg["pipeline"]["jobs"])
-        if jobs < 1:
-            raise InputError(f"--jobs must be at least 1, got {jobs}")
+        jobs = int(cfg["pipeline"]["jobs"] if jobs is None else jobs)
+        if jobs < 0:
+            raise InputError(f"--jobs must be 0 (all cores) or more, got {jobs}")
+        full_times = np.array(src.times, dtype=np.float64)
+        full_times[a:b] = times
 
-        contact = scan_contact(src, a, b, times - times[0], cfg, scale)
+        from granpiv.piv.video import video_binarization
+
+        opts, level = video_binarization(src, cfg, a, b)
+        binarize_fn = _binarizer(opts, level)
+        contact = scan_contact(src, a, b, times - times[0], cfg, scale, binarize_fn)
         k0 = contact["frame"]
         t0 = float(times[k0 - a])
 
@@ -498,8 +400,8 @@ def analyze_video(
                     "bit_depth": int(getattr(src, "bit_depth", 0)),
                 },
             )
-            _run_piv(src, path, open_options, writer, a, b, times, scale, cfg, jobs, progress)
-            _run_stages(src, writer, a, times, t0, k0, contact, scale, cfg)
+            _run_piv(src, writer, a, b, full_times, scale, cfg, jobs, progress)
+            _run_stages(src, writer, a, times, t0, k0, contact, scale, cfg, binarize_fn)
         except BaseException:
             writer.close()
             raise
@@ -513,111 +415,69 @@ def analyze_video(
         return summary(f)
 
 
-def _run_piv(src, path, open_options, writer, a, b, times, scale, cfg, jobs, progress):
+def _run_piv(src, writer, a, b, times, scale, cfg, jobs, progress):
+    """PIV of the pairs (i, i + 1), a <= i < b - 1, appended to ``writer`` in blocks.
+
+    ``times`` (s) holds every frame of the source (those of ``a:b`` used).  Blocks are
+    ``[pipeline] chunk_pairs`` pairs counted from ``a``; a resumed run starts at the first
+    block not stored, with the level and chunking of the whole range, so it repeats the
+    uninterrupted run's numbers.
+    """
+    from granpiv.analysis.energy import translational_energy
+    from granpiv.piv.video import iter_piv_video
+
     total = b - a - 1
     done = writer.pairs_done
     chunk = int(cfg["pipeline"]["chunk_pairs"])
-    blocks = [(s, min(s + chunk, total)) for s in range(done, total, chunk)]
-    piv_opts = _piv_options(cfg)
-    bin_opts = _binarize_options(cfg)
     if progress:
         progress(done, total)
+    if done >= total:
+        return
+    if done % chunk:
+        raise InputError(
+            f"{writer.tmp}: {done} pairs stored, not a whole number of {chunk}-pair blocks"
+        )
 
-    def store(s: int, e: int, res: dict) -> None:
+    def store(s: int, fields: list) -> None:
+        e = s + len(fields)
         if "piv" not in writer.file:
-            writer.init_piv(res["x"] / scale, res["y"] / scale)
-        t_a, t_b = times[s:e], times[s + 1 : e + 1]
+            writer.init_piv(fields[0].x / scale, fields[0].y / scale)
+        t_a, t_b = times[a + s : a + e], times[a + s + 1 : a + e + 1]
         dt = t_b - t_a
         conv = (1.0 / (scale * dt))[:, None, None]
-        u = res["u"] * conv
-        v = res["v"] * conv
-        from granpiv.analysis.energy import translational_energy
-
+        u = np.stack([f.u for f in fields]) * conv
+        v = np.stack([f.v for f in fields]) * conv
+        weight = np.stack([f.weight for f in fields])
         writer.append_pairs(
             {
                 "u": u,
                 "v": v,
-                "mass": res["mass"],
-                "weight": res["weight"],
-                "valid": res["valid"],
-                "peak_ratio": res["peak_ratio"],
+                "mass": np.stack([f.mass for f in fields]),
+                "weight": weight,
+                "valid": np.stack([f.valid for f in fields]),
+                "peak_ratio": np.stack([f.peak_ratio for f in fields]),
                 "time": 0.5 * (t_a + t_b),
                 "dt": dt,
-                "E_T": translational_energy(u, v, res["weight"]),
+                "E_T": translational_energy(u, v, weight),
             }
         )
         if progress:
             progress(writer.pairs_done, total)
 
-    if path is None:  # an in-memory FrameSource: this process only
-        for s, e in blocks:
-            store(
-                s,
-                e,
-                _piv_block(
-                    src, list(range(a + s, a + e + 1)), piv_opts, bin_opts, times[s : e + 1]
-                ),
-            )
-        return
-    if jobs == 1:
-        for s, e in blocks:
-            store(
-                s,
-                e,
-                _piv_block_path(
-                    path,
-                    open_options,
-                    list(range(a + s, a + e + 1)),
-                    piv_opts,
-                    bin_opts,
-                    times[s : e + 1],
-                ),
-            )
-        return
-    # spawned, not forked: a forked child inherits OpenCV's thread pool in whatever state it
-    # was (a lock held) and can hang on its first cv2 call (seen in the jobs=2 test).  The
-    # warm-up compiles the numba kernels here or loads them, so that the workers only load
-    # numba's on-disk cache instead of each compiling them.
-    _warm_piv(piv_opts, bin_opts)
-    import multiprocessing as mp
-
-    pending: dict = {}
-    ready: dict = {}
-    nxt = 0  # index of the next block to store
-    it = iter(enumerate(blocks))
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn")) as pool:
-        try:
-            while True:
-                while len(pending) + len(ready) < 2 * jobs:
-                    try:
-                        i, (s, e) = next(it)
-                    except StopIteration:
-                        break
-                    fut = pool.submit(
-                        _piv_block_worker,
-                        path,
-                        open_options,
-                        list(range(a + s, a + e + 1)),
-                        piv_opts,
-                        bin_opts,
-                        times[s : e + 1],
-                    )
-                    pending[fut] = i
-                if not pending and not ready:
-                    break
-                if pending:
-                    finished, _ = wait(list(pending), return_when=FIRST_COMPLETED)
-                    for fut in finished:
-                        ready[pending.pop(fut)] = fut.result()
-                while nxt in ready:
-                    s, e = blocks[nxt]
-                    store(s, e, ready.pop(nxt))
-                    nxt += 1
-        except BaseException:
-            for fut in pending:
-                fut.cancel()
-            pool.shutdown(wait=False, cancel_futures=True)
-            raise
+    piv_cfg = {
+        "piv": cfg["piv"],
+        "binarize": cfg["binarize"],
+        "roi": cfg["roi"],
+        "run": {"workers": jobs, "chunk": chunk, "start": a, "stop": b, "warm_start": True},
+    }
+    block: list = []
+    first = done
+    for i, _, _, field in iter_piv_video(src, piv_cfg, times=times, skip_pairs=done):
+        block.append(field)
+        if len(block) == chunk or i == b - 2:
+            store(first, block)
+            first += len(block)
+            block = []
 
 
 def _read_blocks(g, names, block=64):
@@ -627,7 +487,7 @@ def _read_blocks(g, names, block=64):
         yield s, e, {k: g[k][s:e] for k in names}
 
 
-def _run_stages(src, writer, a, times, t0, k0, contact, scale, cfg):
+def _run_stages(src, writer, a, times, t0, k0, contact, scale, cfg, binarize_fn):
     from granpiv.analysis.decay import late_decay
     from granpiv.analysis.distributions import (
         nearest_indices,
@@ -813,10 +673,7 @@ def _run_stages(src, writer, a, times, t0, k0, contact, scale, cfg):
     # ---- montage frames (binary, bit-packed) for the Fig. 5-like plot
     panels = int(cfg["montage"]["panels"])
     mon_idx = _montage_pairs(t, t_jam, panels)
-    from granpiv.image import binarize
-
-    bopts = _binarize_options(cfg)
-    packed = np.stack([np.packbits(binarize(src.read(a + k), **bopts), axis=1) for k in mon_idx])
+    packed = np.stack([np.packbits(binarize_fn(src.read(a + k)), axis=1) for k in mon_idx])
 
     # ---- write
     nan2 = (float("nan"), float("nan"))

@@ -80,7 +80,13 @@ class _Progress:
     default=None,
     help="Frame rate; overrides the frame timestamps (t = index / fps).",
 )
-@click.option("--jobs", "jobs", type=int, default=None, help="PIV worker processes.")
+@click.option(
+    "--jobs",
+    "jobs",
+    type=int,
+    default=None,
+    help="PIV threads (0 = all cores; default [pipeline] jobs).",
+)
 @click.option("--resume", is_flag=True, help="Continue an interrupted run (RESULT.partial).")
 def command(video, config_path, out, plots, frames, px_per_cm, fps, jobs, resume) -> None:
     """Analyse VIDEO (a .cine, a video file, or a folder of images).

@@ -112,6 +112,15 @@ class FrameSource(abc.ABC):
     # worker process: a pickled reader is just "reopen this path with these options".
     _reopen_args: tuple[tuple, dict] | None = None
 
+    def reopen(self) -> FrameSource | None:
+        """A new reader of the same video with its own file handles, maps and decoder (for a
+        thread of its own, or to drop the pages a memory map has gathered), or None when
+        this reader cannot be reopened (e.g. frames held in memory)."""
+        if self._reopen_args is None:
+            return None
+        args, kwargs = self._reopen_args
+        return type(self)(*args, **kwargs)
+
     def __reduce__(self):
         if self._reopen_args is None:
             raise TypeError(f"{type(self).__name__} cannot be pickled")

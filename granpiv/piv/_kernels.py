@@ -294,8 +294,9 @@ def _residual8(b, f, eps):
 
 
 @njit(cache=True, nogil=True)
-def median_test(u, v, threshold, eps, out):
-    """Normalized median test on the 3 x 3 neighbourhood (see granpiv.piv.validate).
+def median_test(u, v, threshold, eps, where, out):
+    """Normalized median test on the 3 x 3 neighbourhood (see granpiv.piv.validate), at the
+    points where ``where`` is True (``out`` True elsewhere).
 
     A point with all 8 neighbours finite (the common case) goes through a branch-free
     sorting network; the others through an insertion sort of their finite neighbours.
@@ -306,6 +307,9 @@ def median_test(u, v, threshold, eps, out):
     res = np.empty(8)
     for i in range(ny):
         for j in range(nx):
+            if not where[i, j]:
+                out[i, j] = True
+                continue
             if not (np.isfinite(u[i, j]) and np.isfinite(v[i, j])):
                 out[i, j] = False
                 continue
@@ -417,6 +421,16 @@ def _block_sums(af, bf, graf, gcaf, grbf, gcbf, h, w, r, c, g, ir, ic, margin, s
         if jlo == 0 and jhi == 16:
             # literal trip count: unrolled and vectorized (a runtime 16 is not)
             for j in range(16):
+                gr = np.float32(0.5) * (graf[pa + j] + grbf[pb + j])
+                gc = np.float32(0.5) * (gcaf[pa + j] + gcbf[pb + j])
+                it = bf[pb + j] - af[pa + j]
+                prr += gr * gr
+                prc += gr * gc
+                pcc += gc * gc
+                prt += gr * it
+                pct += gc * it
+        elif jlo == 0 and jhi == 8:  # the blocks of 16-px windows on an 8-px grid
+            for j in range(8):
                 gr = np.float32(0.5) * (graf[pa + j] + grbf[pb + j])
                 gc = np.float32(0.5) * (gcaf[pa + j] + gcbf[pb + j])
                 it = bf[pb + j] - af[pa + j]

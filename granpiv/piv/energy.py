@@ -77,6 +77,56 @@ def window_weights(
     return cs[i1, j1] - cs[i0, j1] - cs[i1, j0] + cs[i0, j0]
 
 
+def mass_and_weights(binary: np.ndarray, grid: Grid) -> tuple[np.ndarray, np.ndarray]:
+    """White pixels of each window and its mass share (:func:`window_weights`), (ny, nx) each.
+
+    From one integral image.  When the window and the step share a divisor g >= 4, the image
+    is cut into g x g blocks aligned with the grid: every pixel of a block lies in the same
+    windows, so the blocks' white counts give both, exactly, with little work.
+    """
+    import math
+
+    import cv2
+
+    b = np.asarray(binary)
+    if b.shape != tuple(grid.shape):
+        raise InputError(f"binary frame {b.shape} does not match the grid {grid.shape}")
+    u8 = np.ascontiguousarray(b).view(np.uint8) if b.dtype == bool else (b != 0).view(np.uint8)
+    integ = cv2.integral(u8, sdepth=cv2.CV_32S)
+    g = math.gcd(int(grid.window), int(grid.step))
+    if g < 4:
+        r = grid.r0[:, None]
+        c = grid.c0[None, :]
+        w = grid.window
+        mass = (integ[r + w, c + w] - integ[r, c + w] - integ[r + w, c] + integ[r, c]).astype(
+            np.float64
+        )
+        return mass, window_weights(b, grid, integ)
+    nb, sb = grid.window // g, grid.step // g
+    ny, nx = grid.n
+    shape = ((ny - 1) * sb + nb, (nx - 1) * sb + nb)
+    rows = grid.r0[0] + g * np.arange(shape[0] + 1)
+    cols = grid.c0[0] + g * np.arange(shape[1] + 1)
+    corner = integ[rows][:, cols].astype(np.float64)
+    blocks = corner[1:, 1:] - corner[:-1, 1:] - corner[1:, :-1] + corner[:-1, :-1]
+    cover_r = np.zeros(shape[0])
+    cover_c = np.zeros(shape[1])
+    for k in range(nb):
+        cover_r[k + sb * np.arange(ny)] += 1
+        cover_c[k + sb * np.arange(nx)] += 1
+    cover = cover_r[:, None] * cover_c[None, :]  # 0 between windows when step > window
+    share = np.where(cover > 0, blocks / np.maximum(cover, 1.0), 0.0)
+
+    def window_sum(f):  # window (i, j) holds blocks (i sb + p, j sb + q), 0 <= p, q < nb
+        out = np.zeros((ny, nx))
+        for p in range(nb):
+            for q in range(nb):
+                out += f[p : p + sb * (ny - 1) + 1 : sb, q : q + sb * (nx - 1) + 1 : sb]
+        return out
+
+    return window_sum(blocks), window_sum(share)
+
+
 def translational_energy(weight, u, v) -> float:
     """``E_T = sum_w 1/2 m_w (u_w^2 + v_w^2)``, skipping windows with NaN velocity.
 

@@ -58,15 +58,17 @@ def _coarse_stride(window: int, step: int) -> int:
 MIN_GRADIENT_EIGEN = 1e-5
 
 
-def soft_image(frame: np.ndarray, level: float, background=None) -> np.ndarray:
+def soft_image(frame: np.ndarray, level: float, background=None, out=None) -> np.ndarray:
     """Grey frame -> float32 image with the background at 0, ``level`` at 1/2, bright at 1.
 
     The background grey value is the frame's 1st percentile (after subtracting ``background``
     when given); pixels above ``2 level - background`` saturate at 1, so unevenly bright
     particles look alike while their anti-aliased edges keep their sub-pixel profile.
-    8- and 16-bit frames go through a lookup table (one pass).
+    8- and 16-bit frames go through a lookup table (one pass).  ``out`` (float32, the frame's
+    shape), when given, receives the result.
     """
     arr = np.asarray(frame)
+    out = _buffer(out, arr.shape)
     if background is None and arr.dtype in (np.uint8, np.uint16):
         import cv2
 
@@ -83,36 +85,27 @@ def soft_image(frame: np.ndarray, level: float, background=None) -> np.ndarray:
         else:
             lut = (levels > level).astype(np.float32)
         if arr.dtype == np.uint8:
-            return cv2.LUT(arr, lut.reshape(1, 256)).astype(np.float32, copy=False)
-        return lut[arr]
-    img = arr.astype(np.float32)
+            return cv2.LUT(arr, lut.reshape(1, 256), dst=out)
+        return np.take(lut, arr, out=out)
+    img = np.subtract(arr, 0.0, out=out, dtype=np.float32, casting="unsafe")
     if background is not None:
-        img = img - np.asarray(background, dtype=np.float32)
+        img -= np.asarray(background, dtype=np.float32)
     lo = float(np.percentile(img[::4, ::4], 1.0))
     span = 2.0 * (float(level) - lo)
     if not span > 0:
-        return (img > level).astype(np.float32)
-    out = (img - np.float32(lo)) * np.float32(1.0 / span)
-    np.clip(out, 0.0, 1.0, out=out)
-    return out
+        np.greater(img, level, out=img, dtype=np.float32, casting="unsafe")
+        return img
+    img -= np.float32(lo)
+    img *= np.float32(1.0 / span)
+    np.clip(img, 0.0, 1.0, out=img)
+    return img
 
 
-def _integral(img: np.ndarray) -> np.ndarray:
-    import cv2
-
-    src = img.view(np.uint8) if img.dtype == bool else img
-    if src.dtype == np.uint8:
-        return cv2.integral(src, sdepth=cv2.CV_32S)
-    return cv2.integral(np.ascontiguousarray(src, np.float64), sdepth=cv2.CV_64F)
-
-
-def _window_sums(img: np.ndarray, grid: Grid, integral: np.ndarray | None = None) -> np.ndarray:
-    """Sum of ``img`` over every window of the grid, shape (ny, nx), float64."""
-    cs = _integral(img) if integral is None else integral
-    r = grid.r0[:, None]
-    c = grid.c0[None, :]
-    w = grid.window
-    return (cs[r + w, c + w] - cs[r, c + w] - cs[r + w, c] + cs[r, c]).astype(np.float64)
+def _buffer(out, shape) -> np.ndarray:
+    """``out`` when it is a float32 array of ``shape`` to reuse, else a new one."""
+    if out is not None and out.shape == tuple(shape) and out.dtype == np.float32:
+        return out
+    return np.empty(shape, np.float32)
 
 
 #: fourth-order central difference: the 3-point one underestimates the slope of a blurred
@@ -120,12 +113,14 @@ def _window_sums(img: np.ndarray, grid: Grid, integral: np.ndarray | None = None
 _DERIV = np.array([[1.0, -8.0, 0.0, 8.0, -1.0]], np.float32) / 12.0
 
 
-def _gradients(img: np.ndarray):
+def _gradients(img: np.ndarray, out_r=None, out_c=None):
     """Derivatives along rows and columns (4th-order central differences), float32."""
     import cv2
 
-    gc = cv2.filter2D(img, cv2.CV_32F, _DERIV, borderType=cv2.BORDER_REPLICATE)
-    gr = cv2.filter2D(img, cv2.CV_32F, _DERIV.T, borderType=cv2.BORDER_REPLICATE)
+    gc = _buffer(out_c, img.shape)
+    gr = _buffer(out_r, img.shape)
+    cv2.filter2D(img, cv2.CV_32F, _DERIV, dst=gc, borderType=cv2.BORDER_REPLICATE)
+    cv2.filter2D(img, cv2.CV_32F, _DERIV.T, dst=gr, borderType=cv2.BORDER_REPLICATE)
     return gr, gc
 
 
@@ -244,6 +239,7 @@ def prepare_frame(
     binarize_options: dict | None = None,
     level: float | None = None,
     need_binary: bool = True,
+    reuse: PreparedFrame | None = None,
 ) -> PreparedFrame:
     """Binary, soft, coarse and smoothed images of one frame, as used by :func:`piv_pair`.
 
@@ -251,6 +247,8 @@ def prepare_frame(
     :func:`granpiv.image.binarize` (``binarize_options`` passed on) at ``level`` (default: the
     method's level for this frame, :func:`frame_level`) and mapped by :func:`soft_image`
     around that level.  ``need_binary=False`` skips the binary clean-up (frame b of a pair).
+    ``reuse``: a prepared frame no longer needed, whose image buffers are overwritten (a video
+    loop recycles them: fresh 6 MB arrays cost their page faults, ~2 ms a 1200 x 1200 frame).
     """
     import cv2
 
@@ -272,7 +270,7 @@ def prepare_frame(
         if level is None:
             level = frame_level(arr, opts)
         bg = opts.get("background")
-        soft = soft_image(arr, level, bg)
+        soft = soft_image(arr, level, bg, out=reuse.soft if reuse is not None else None)
         if roi is not None:
             soft *= roi_mask(roi, arr.shape)
         if need_binary:
@@ -284,10 +282,16 @@ def prepare_frame(
             binary = np.zeros(arr.shape, bool)
     if st.blur > 0:
         k = 2 * int(math.ceil(3 * st.blur)) + 1
-        smooth = cv2.GaussianBlur(soft, (k, k), st.blur, borderType=cv2.BORDER_CONSTANT)
+        smooth = _buffer(reuse.smooth if reuse is not None else None, arr.shape)
+        if smooth is soft:  # the recycled frame had no blur
+            smooth = np.empty_like(soft)
+        cv2.GaussianBlur(soft, (k, k), st.blur, dst=smooth, borderType=cv2.BORDER_CONSTANT)
     else:
         smooth = soft
-    gr, gc = _gradients(smooth)
+    if reuse is not None:
+        gr, gc = _gradients(smooth, reuse.grad_r, reuse.grad_c)
+    else:
+        gr, gc = _gradients(smooth)
     return PreparedFrame(binary, soft, smooth, gr, gc, st.downsample)
 
 
@@ -368,8 +372,9 @@ def _lk(pa: PreparedFrame, pb: PreparedFrame, r0, c0, window, dr, dc, n_iter, ma
 
 
 #: a predictor (e.g. the previous pair's field) is accepted when at most this share of the
-#: windows with mass fail validation after the fit started from it; otherwise the pair is
-#: done from the coarse correlation (a cold start) as without a predictor
+#: windows with mass fail validation after the fit started from it, beyond the share that
+#: fails anyway (``expected_rejected``); otherwise the pair is done from the coarse
+#: correlation (a cold start) as without a predictor
 WARM_MAX_REJECTED = 0.05
 
 
@@ -408,6 +413,7 @@ def piv_prepared(
     predictor: tuple[np.ndarray, np.ndarray] | None = None,
     *,
     stats: dict | None = None,
+    expected_rejected: float = 0.0,
 ) -> VelocityField:
     """:func:`piv_pair` on two prepared frames (see :func:`prepare_frame`).
 
@@ -420,26 +426,29 @@ def piv_prepared(
         A field expected to be close to this pair's, e.g. the previous pair's field of a video
         scaled by the ratio of the time steps (``u`` right, ``v`` up, NaN allowed: filled from
         the neighbours).  The fine fit then starts from it and the coarse correlation is
-        skipped, if the result validates: at most :data:`WARM_MAX_REJECTED` of the windows
-        with mass fail the checks (they get the usual second chance from their neighbours).
-        Otherwise the pair is done as without a predictor.  Ignored when
+        skipped, if the result validates: at most :data:`WARM_MAX_REJECTED` more than
+        ``expected_rejected`` of the windows with mass fail the checks (they get the usual
+        second chance from their neighbours).  Otherwise the pair is done as without a
+        predictor.  Ignored when
         ``min_peak_ratio > 1`` (that test needs the coarse correlation).  A field from an
         accepted predictor has ``peak_ratio`` NaN (no correlation was computed).
     stats : dict, optional
         Receives ``"warm"`` (True when the predictor was accepted), ``"rejected"`` (share of
         the windows with mass that failed the first validation of the path taken) and, with a
         predictor, ``"rejected_predictor"`` (that share for the fit from the predictor).
+    expected_rejected : float
+        The share of windows that fail validation whatever the start (noise, windows at the
+        edges of particles), e.g. ``stats["rejected"]`` of the video's last cold pair: a
+        predictor is not blamed for them.
     """
-    from granpiv.piv.energy import window_weights
+    from granpiv.piv.energy import mass_and_weights
 
     st = settings
     if pa.shape != pb.shape:
         raise InputError(f"frames differ in shape: {pa.shape} and {pb.shape}")
     grid = make_grid(pa.shape, st.window, st.step)
     ny, nx = grid.n
-    integ = _integral(pa.binary)  # one integral image for the mass and the weights
-    mass = _window_sums(pa.binary, grid, integ)
-    weight = window_weights(pa.binary, grid, integ if pa.binary.dtype == bool else None)
+    mass, weight = mass_and_weights(pa.binary, grid)
     has_mass = mass > 0
     n_mass = max(int(has_mass.sum()), 1)
     r0 = np.repeat(grid.r0, nx)
@@ -477,7 +486,7 @@ def piv_prepared(
         # predictor would give a uniformly wrong field that passes the median test)
         valid = _validate(np.where(conv, u, np.nan), v, lam, None, st)
         rejected = float((has_mass & ~valid).sum()) / n_mass
-        warm = rejected <= WARM_MAX_REJECTED
+        warm = rejected <= WARM_MAX_REJECTED + max(float(expected_rejected), 0.0)
         if stats is not None:
             stats["rejected_predictor"] = rejected
     if not warm:
@@ -514,11 +523,12 @@ def piv_prepared(
         ok2 = ok2.reshape(ny, nx) | valid
         u2 = u2.reshape(ny, nx)
         v2 = v2.reshape(ny, nx)
-        ok2 &= normalized_median_test(
+        ok2 &= normalized_median_test(  # only the re-fitted windows' verdicts are used
             np.where(ok2, u2, np.nan),
             np.where(ok2, v2, np.nan),
             threshold=st.median_threshold,
             eps=st.median_eps,
+            where=bad,
         )
         rescued = bad & ok2 & ratio_ok
         u = np.where(rescued, u2, u)

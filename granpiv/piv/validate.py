@@ -30,6 +30,7 @@ def normalized_median_test_reference(
     *,
     threshold: float = MEDIAN_THRESHOLD,
     eps: float = MEDIAN_EPS,
+    where: np.ndarray | None = None,
 ) -> np.ndarray:
     """Normalized median test (Westerweel & Scarano 2005) on the 3 x 3 neighbourhood.
 
@@ -42,6 +43,8 @@ def normalized_median_test_reference(
     u, v : ndarray of shape (ny, nx), px
     threshold : float
     eps : float, px
+    where : ndarray of shape (ny, nx), bool, optional
+        Test only these vectors (the others are reported as passing).
 
     Returns
     -------
@@ -102,6 +105,7 @@ def normalized_median_test(
     *,
     threshold: float = MEDIAN_THRESHOLD,
     eps: float = MEDIAN_EPS,
+    where: np.ndarray | None = None,
 ) -> np.ndarray:
     """Normalized median test (Westerweel & Scarano 2005) on the 3 x 3 neighbourhood.
 
@@ -114,6 +118,8 @@ def normalized_median_test(
     u, v : ndarray of shape (ny, nx), px
     threshold : float
     eps : float, px
+    where : ndarray of shape (ny, nx), bool, optional
+        Test only these vectors (the others are reported as passing).
 
     Returns
     -------
@@ -127,8 +133,11 @@ def normalized_median_test(
         raise InputError(f"u and v must be 2-D of equal shape, got {uu.shape}, {vv.shape}")
     if not (threshold > 0 and eps >= 0):
         raise InputError("median test needs threshold > 0 and eps >= 0")
+    mask = np.ones(uu.shape, bool) if where is None else np.asarray(where, dtype=bool)
+    if mask.shape != uu.shape:
+        raise InputError(f"where must have the shape {uu.shape} of u and v, got {mask.shape}")
     out = np.empty(uu.shape, bool)
-    _kernels.median_test(uu, vv, float(threshold), float(eps), out)
+    _kernels.median_test(uu, vv, float(threshold), float(eps), np.ascontiguousarray(mask), out)
     return out
 
 

@@ -1,9 +1,11 @@
-"""PIV of a whole video, pair by pair, in chunks of frames processed in parallel processes.
+"""PIV of a whole video, pair by pair, in chunks of frames processed in parallel threads.
 
-Memory stays bounded: the main process reads one chunk of frames at a time (with one frame of
-overlap, so that every pair is inside a chunk), at most ``2 x workers`` chunks are in flight,
-and results come back in order.  Each worker runs one thread (numba, OpenCV, BLAS) and prepares
-each frame once for the two pairs it belongs to.
+Memory stays bounded: each chunk task reads its frames one at a time (through its own reopened
+reader when the source can be reopened, else through the shared one under a lock), at most
+``workers + 1`` chunks are in flight, and results come back in order.  Threads, not processes:
+the numba kernels release the GIL, as do OpenCV and NumPy's large-array operations, so two
+threads keep two cores busy without pickling frames or starting interpreters (~1.5 s each).
+Each frame is prepared once for the two pairs it belongs to, into recycled buffers.
 
 Velocities use each pair's own time step from the frame timestamps:
 ``u = displacement / (t[i+1] - t[i])`` in px/s, and the pair's time is the midpoint.
@@ -12,6 +14,7 @@ Velocities use each pair's own time step from the frame timestamps:
 from __future__ import annotations
 
 import os
+import threading
 from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
@@ -44,9 +47,9 @@ PIV_SCHEMA: dict[str, Any] = {
     },
     "binarize": {
         "method": "otsu",
-        "threshold": None,
+        "threshold": 0.0,
         "block_size": 51,
-        "offset": None,
+        "offset": -1.0,
         "opening_radius": 0,
         "fill_holes": False,
         "max_hole_area": -1,
@@ -56,7 +59,7 @@ PIV_SCHEMA: dict[str, Any] = {
         "level_frames": 9,
     },
     "roi": {"rectangle": [], "circle": [], "polygon": []},
-    "run": {"workers": 0, "chunk": 16, "start": 0, "stop": -1, "warm_start": True},
+    "run": {"workers": 0, "chunk": 32, "start": 0, "stop": -1, "warm_start": True},
 }
 
 
@@ -106,7 +109,11 @@ def _settings(cfg: dict) -> PIVSettings:
         raise ConfigError(f"[piv] {exc}") from None
 
 
-def _binarize_options(cfg: dict, roi_mask, background) -> dict:
+def binarize_options(cfg: dict, roi_mask=None, background=None) -> dict:
+    """Keyword arguments of :func:`granpiv.image.binarize` from the ``[binarize]`` and
+    ``[roi]`` sections (``threshold`` is used by the ``fixed`` method only and must then be
+    > 0; a negative ``offset`` or ``max_hole_area`` means the method's default), with a mask
+    image ``roi_mask`` (intersected with a configured shape) and a ``background`` frame."""
     from granpiv.image import roi_from_config
     from granpiv.image import roi_mask as make_roi
 
@@ -115,9 +122,14 @@ def _binarize_options(cfg: dict, roi_mask, background) -> dict:
     opts = {k: b[k] for k in keys}
     if b["max_hole_area"] >= 0:
         opts["max_hole_area"] = b["max_hole_area"]
-    if b["threshold"] is not None:
+    if b["method"] == "fixed":
+        if not b["threshold"] > 0:
+            raise ConfigError(
+                "[binarize] method 'fixed' needs a threshold > 0 (grey level), "
+                f"got {b['threshold']!r}"
+            )
         opts["threshold"] = float(b["threshold"])
-    if b["offset"] is not None:
+    if b["offset"] >= 0:
         opts["offset"] = float(b["offset"])
     roi_cfg = {k: v for k, v in cfg["roi"].items() if v}
     shape_roi = roi_from_config(roi_cfg)
@@ -134,97 +146,24 @@ def _binarize_options(cfg: dict, roi_mask, background) -> dict:
     return opts
 
 
-def _worker_init() -> None:
-    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-        os.environ[var] = "1"
-    try:
-        import cv2
+def video_binarization(
+    source, cfg: dict, start: int, stop: int, roi_mask=None
+) -> tuple[dict, float | None]:
+    """Binarization options and the one level used for every frame of ``start:stop``.
 
-        cv2.setNumThreads(1)
-    except ImportError:  # pragma: no cover
-        pass
-    try:
-        import numba
-
-        numba.set_num_threads(1)
-    except (ImportError, ValueError):  # pragma: no cover
-        pass
-
-
-def _warm_kernels(st: PIVSettings) -> None:
-    """Compile the numba kernels (or load them from numba's on-disk cache) in this process
-    before spawning workers: with a stale cache every worker would compile them (~10 s) at
-    once; after this they only load the cached machine code (~1 s)."""
-    from granpiv.errors import GranpivError
-
-    yy, xx = np.mgrid[0:96, 0:96]
-    a = (((xx - 40.0) ** 2 + (yy - 48.0) ** 2) < 100).astype(np.uint8) * 200 + 20
-    b = np.roll(a, 2, axis=1)
-    try:
-        small = PIVSettings(**{**st.__dict__, "window": 32, "step": 16})
-        pa, pb = prepare_frame(a, small), prepare_frame(b, small)
-        f = piv_prepared(pa, pb, small)
-        piv_prepared(pa, pb, small, (f.u, f.v))
-    except GranpivError:  # settings that do not suit a tiny frame: the workers will compile
-        pass
-
-
-def _process_chunk(
-    frames: np.ndarray, st: PIVSettings, opts: dict, level, times=None, warm: bool = True
-) -> list[VelocityField]:
-    """Fields of the pairs (frames[k], frames[k+1]) of one chunk.
-
-    Each frame is prepared once.  With ``warm`` (the default), every pair after the chunk's
-    first starts from the previous pair's field scaled by the ratio of the time steps
-    (``times``, s; equal steps when None): see :func:`granpiv.piv.passes.piv_prepared`.
+    The ``[binarize]`` background (none/median/mean/min of ``background_frames`` sampled
+    frames) is estimated here, a configured ROI shape becomes its mask, and the level is the
+    median of the levels of ``level_frames`` sampled frames (None for boolean frames or the
+    adaptive method).  A fixed level keeps every frame's mass comparable and costs no
+    threshold search per frame.
     """
-    out = []
-    prev = prepare_frame(frames[0], st, opts, level)
-    field = None
-    for k in range(1, len(frames)):
-        cur = prepare_frame(frames[k], st, opts, level, need_binary=k < len(frames) - 1)
-        predictor = None
-        if warm and field is not None:
-            ratio = 1.0
-            if times is not None:
-                ratio = (times[k] - times[k - 1]) / (times[k - 1] - times[k - 2])
-            predictor = (field.u * ratio, field.v * ratio)
-        field = piv_prepared(prev, cur, st, predictor)
-        out.append(field)
-        prev = cur
-    return out
-
-
-def _video_level(source, idx, opts) -> float | None:
-    levels = [frame_level(source.read(int(i)), opts) for i in idx]
-    if any(lv is None for lv in levels):
-        return None
-    return float(np.median(levels))
-
-
-def _plan(source, cfg: dict, roi_mask):
-    """Checked settings, binarization options, level, chunk bounds, times, workers."""
+    from granpiv.image import METHODS
+    from granpiv.image import roi_mask as make_roi
     from granpiv.image.background import estimate_background, sample_indices
 
-    st = _settings(cfg)
-    n = len(source)
-    run = cfg["run"]
-    start = run["start"]
-    stop = n if run["stop"] < 0 else min(run["stop"], n)
-    if not 0 <= start < stop or stop - start < 2:
-        raise ConfigError(f"[run] start/stop select fewer than 2 of the {n} frames")
-    chunk = run["chunk"]
-    if chunk < 1:
-        raise ConfigError("[run] chunk must be >= 1 pair")
-    workers = run["workers"] or max(1, min(os.cpu_count() or 1, 8))
-    times = np.asarray(source.times, dtype=np.float64)
-    if times.shape != (n,):
-        raise InputError(f"the source has {n} frames but {times.shape} timestamps")
-    dts = np.diff(times[start:stop])
-    if np.any(~np.isfinite(dts)) or np.any(dts <= 0):
-        raise InputError("frame times must be finite and strictly increasing")
-
     bcfg = cfg["binarize"]
+    if bcfg["method"] not in METHODS:
+        raise ConfigError(f"[binarize] method must be one of {METHODS}, got {bcfg['method']!r}")
     if bcfg["background"] not in ("none", "median", "mean", "min"):
         raise ConfigError(
             f"[binarize] background must be none, median, mean or min, got {bcfg['background']!r}"
@@ -235,18 +174,97 @@ def _plan(source, cfg: dict, roi_mask):
         background = estimate_background(
             np.stack([source.read(int(i)) for i in idx]), bcfg["background"]
         )
-    opts = _binarize_options(cfg, roi_mask, background)
-    from granpiv.image import METHODS
+    opts = binarize_options(cfg, roi_mask, background)
+    if "roi" in opts:  # a shape becomes its mask once, not once a frame
+        opts["roi"] = make_roi(opts["roi"], tuple(source.shape[:2]))
+    idx = sample_indices(stop - start, bcfg["level_frames"]) + start
+    levels = [frame_level(source.read(int(i)), opts) for i in idx]
+    if any(lv is None for lv in levels):
+        return opts, None
+    return opts, float(np.median(levels))
 
-    if opts["method"] not in METHODS:
-        raise ConfigError(f"[binarize] method must be one of {METHODS}, got {opts['method']!r}")
-    level = _video_level(source, sample_indices(stop - start, bcfg["level_frames"]) + start, opts)
 
+def _process_chunk(
+    read, a: int, b: int, st: PIVSettings, opts: dict, level, times, warm: bool = True
+) -> list[VelocityField]:
+    """Fields of the pairs (i, i + 1) for i in a .. b - 1; ``read(i)`` gives frame i.
+
+    Each frame is prepared once (three prepared frames' buffers are recycled).  With
+    ``warm`` (the default), every pair after the chunk's first starts from the previous
+    pair's field scaled by the ratio of the time steps (``times``, s, indexed by frame):
+    see :func:`granpiv.piv.passes.piv_prepared`.
+    """
+    out = []
+    prev = prepare_frame(read(a), st, opts, level)
+    spare = None
+    field = None
+    stats: dict = {}
+    baseline = 0.0  # share of windows the last cold pair rejected: the video's noise floor
+    for i in range(a + 1, b + 1):
+        cur = prepare_frame(read(i), st, opts, level, need_binary=i < b, reuse=spare)
+        predictor = None
+        if warm and field is not None:
+            ratio = (times[i] - times[i - 1]) / (times[i - 1] - times[i - 2])
+            predictor = (field.u * ratio, field.v * ratio)
+        field = piv_prepared(prev, cur, st, predictor, stats=stats, expected_rejected=baseline)
+        if not stats["warm"]:
+            baseline = stats["rejected"]
+        out.append(field)
+        spare, prev = prev, cur
+    return out
+
+
+def _chunk_task(source, lock, a, b, st, opts, level, times, warm) -> list[VelocityField]:
+    """:func:`_process_chunk` on a reader of its own (dropped at the end, with whatever
+    pages its memory map gathered), or on the shared source under ``lock``."""
+    own = source.reopen()
+    if own is None:
+
+        def read(i):
+            with lock:
+                return np.array(source.read(i))
+
+        return _process_chunk(read, a, b, st, opts, level, times, warm)
+    try:
+        return _process_chunk(own.read, a, b, st, opts, level, times, warm)
+    finally:
+        own.close()
+
+
+def _plan(source, cfg: dict, roi_mask, times=None, skip_pairs: int = 0):
+    """Checked settings, binarization options, level, chunk bounds, times, workers."""
+    st = _settings(cfg)
+    n = len(source)
+    run = cfg["run"]
+    start = run["start"]
+    stop = n if run["stop"] < 0 else min(run["stop"], n)
+    if not 0 <= start < stop or stop - start < 2:
+        raise ConfigError(f"[run] start/stop select fewer than 2 of the {n} frames")
+    chunk = run["chunk"]
+    if chunk < 1:
+        raise ConfigError("[run] chunk must be >= 1 pair")
+    if run["workers"] < 0:
+        raise ConfigError(f"[run] workers must be >= 0 (0 = all cores), got {run['workers']}")
+    workers = run["workers"] or max(1, min(os.cpu_count() or 1, 8))
+    times = np.asarray(source.times if times is None else times, dtype=np.float64)
+    if times.shape != (n,):
+        raise InputError(f"the source has {n} frames but {times.shape} timestamps")
+    dts = np.diff(times[start:stop])
+    if np.any(~np.isfinite(dts)) or np.any(dts <= 0):
+        raise InputError("frame times must be finite and strictly increasing")
+
+    opts, level = video_binarization(source, cfg, start, stop, roi_mask)
+
+    # chunks are aligned to ``start`` whatever is skipped, so a resumed run repeats the cold
+    # and warm-started pairs of an uninterrupted one exactly
     bounds = [(a, min(a + chunk, stop - 1)) for a in range(start, stop - 1, chunk)]
+    bounds = [(a, b) for a, b in bounds if a >= start + skip_pairs]
     return st, opts, level, bounds, times, workers, bool(run["warm_start"])
 
 
 def _stream(source, plan) -> Iterator[tuple[int, float, float, VelocityField]]:
+    from concurrent.futures import ThreadPoolExecutor
+
     st, opts, level, bounds, times, workers, warm = plan
 
     def emit(a: int, fields: list[VelocityField]):
@@ -254,75 +272,59 @@ def _stream(source, plan) -> Iterator[tuple[int, float, float, VelocityField]]:
             i = a + k
             yield i, 0.5 * (times[i] + times[i + 1]), times[i + 1] - times[i], f
 
+    import cv2
+
+    lock = threading.Lock()
+    args = (st, opts, level, times, warm)
+    threads = cv2.getNumThreads()
+    cv2.setNumThreads(1)  # the chunks are the parallelism; OpenCV's own pool would compete
     if workers == 1 or len(bounds) == 1:
-        for a, b in bounds:
-            yield from emit(
-                a,
-                _process_chunk(
-                    source.read_range(a, b + 1), st, opts, level, times[a : b + 1], warm
-                ),
-            )
+        try:
+            for a, b in bounds:
+                yield from emit(a, _chunk_task(source, lock, a, b, *args))
+        finally:
+            cv2.setNumThreads(threads)
         return
-
-    import multiprocessing as mp
-    from collections import deque
-    from concurrent.futures import ProcessPoolExecutor
-
-    # spawn, not fork: a forked child inherits OpenCV's and numba's thread pools in whatever
-    # state they were (locks held) and can hang on its first cv2 call
-    ctx = mp.get_context("spawn")
-    _warm_kernels(st)
-    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_init) as ex:
-        pending: deque = deque()
+    ex = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="granpiv-piv")
+    pending: list = []
+    try:
         it = iter(bounds)
         for a, b in it:
-            pending.append(
-                (
-                    a,
-                    ex.submit(
-                        _process_chunk,
-                        source.read_range(a, b + 1),
-                        st,
-                        opts,
-                        level,
-                        times[a : b + 1],
-                        warm,
-                    ),
-                )
-            )
-            if len(pending) >= 2 * workers:
+            pending.append((a, ex.submit(_chunk_task, source, lock, a, b, *args)))
+            if len(pending) > workers:
                 break
         while pending:
-            a, fut = pending.popleft()
+            a, fut = pending.pop(0)
+            fields = fut.result()
             nxt = next(it, None)
             if nxt is not None:
-                pending.append(
-                    (
-                        nxt[0],
-                        ex.submit(
-                            _process_chunk,
-                            source.read_range(nxt[0], nxt[1] + 1),
-                            st,
-                            opts,
-                            level,
-                            times[nxt[0] : nxt[1] + 1],
-                            warm,
-                        ),
-                    )
-                )
-            yield from emit(a, fut.result())
+                pending.append((nxt[0], ex.submit(_chunk_task, source, lock, *nxt, *args)))
+            yield from emit(a, fields)
+    finally:
+        for _, fut in pending:
+            fut.cancel()
+        ex.shutdown(wait=True, cancel_futures=True)
+        cv2.setNumThreads(threads)
 
 
 def iter_piv_video(
-    source, config: dict | None = None, *, roi_mask=None
+    source, config: dict | None = None, *, roi_mask=None, times=None, skip_pairs: int = 0
 ) -> Iterator[tuple[int, float, float, VelocityField]]:
     """Stream the PIV of a video: yields ``(i, time, dt, field)`` for pairs (i, i+1) in order.
 
     ``field`` is in px per frame (as :func:`piv_pair` returns it); divide by ``dt`` (s) for
     px/s.  The configuration is checked (and the background and level estimated) before the
-    first pair.  Arguments as :func:`piv_video`.
+    first pair.  Arguments as :func:`piv_video`, and:
+
+    times : ndarray of shape (len(source),), s, optional
+        Frame times to use instead of ``source.times`` (e.g. from a given frame rate).
+    skip_pairs : int
+        Leave out the first chunks of the run's range holding this many pairs (to resume
+        work already done: a multiple of ``[run] chunk``).  The binarization level, the
+        background and the chunks are still those of the whole range, so the pairs that
+        follow are the same as in an uninterrupted run.
     """
-    plan = _plan(source, merge(PIV_SCHEMA, config or {}), roi_mask)
+    plan = _plan(source, merge(PIV_SCHEMA, config or {}), roi_mask, times, skip_pairs)
     return _stream(source, plan)
 
 
@@ -339,7 +341,7 @@ def piv_video(source, config: dict | None = None, *, roi_mask=None) -> PIVRun:
         none/median/mean/min over ``background_frames`` sampled frames, and ``level_frames``:
         the global level is the median of the levels of that many sampled frames, then fixed
         for the whole video), ``[roi]`` (rectangle, circle or polygon in px) and ``[run]``
-        (``workers``: processes, 0 = all cores; ``chunk``: pairs per task; ``start``/``stop``
+        (``workers``: threads, 0 = all cores; ``chunk``: pairs per task; ``start``/``stop``
         frame range, ``stop = -1`` for the end; ``warm_start``: every pair of a chunk after
         the first starts from the previous pair's field and skips the coarse correlation
         when that validates, see :func:`granpiv.piv.passes.piv_prepared`).
@@ -354,9 +356,8 @@ def piv_video(source, config: dict | None = None, *, roi_mask=None) -> PIVRun:
 
     Notes
     -----
-    With ``workers > 1`` the worker processes are *spawned* (a forked child can hang in OpenCV),
-    so a script that calls this must guard its entry point with
-    ``if __name__ == "__main__":``, as Python's multiprocessing requires for spawn.
+    The result holds every pair's fields in memory; for long videos use
+    :func:`iter_piv_video`, which streams them.
     """
     cfg = merge(PIV_SCHEMA, config or {})
     rows: dict[str, list] = {

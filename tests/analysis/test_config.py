@@ -41,11 +41,13 @@ def test_bad_values_name_their_key(override, key):
 
 def test_roi_is_passed_to_binarization_and_bad_shapes_are_config_errors():
     from granpiv.image import Rectangle
-    from granpiv.pipeline import _binarize_options
+    from granpiv.piv.video import binarize_options
 
     cfg, _ = load_config(overrides={"roi": {"rectangle": [10, 20, 300, 200]}})
-    assert isinstance(_binarize_options(cfg)["roi"], Rectangle)
+    assert isinstance(binarize_options(cfg)["roi"], Rectangle)
     with pytest.raises(ConfigError):
         load_config(overrides={"roi": {"circle": [1, 2]}})
     with pytest.raises(ConfigError):
         load_config(overrides={"roi": {"rectangle": [0, 0, 9, 9], "circle": [5, 5, 2]}})
+    with pytest.raises(ConfigError, match="threshold"):
+        load_config(overrides={"binarize": {"method": "fixed"}})

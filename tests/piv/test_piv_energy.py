@@ -14,7 +14,7 @@ from _scenes import translation_pair  # noqa: E402
 
 from granpiv.errors import InputError
 from granpiv.piv import make_grid, piv_pair, translational_energy, window_weights
-from granpiv.piv.energy import field_energy
+from granpiv.piv.energy import field_energy, mass_and_weights
 
 REL = 1e-9
 
@@ -46,6 +46,23 @@ def test_weights_match_reference_and_count_each_white_pixel_once(rng, shape, win
     want, count = reference_weights(binary, g)
     np.testing.assert_allclose(got, want, rtol=REL, atol=1e-9)
     assert got.sum() == pytest.approx(np.count_nonzero(binary & (count > 0)), rel=REL)
+
+
+@pytest.mark.parametrize(
+    "shape,window,step",
+    [((97, 131), 32, 16), ((150, 163), 16, 8), ((88, 90), 24, 8), ((61, 70), 16, 32)],
+)
+def test_block_mass_and_weights_match_the_pixel_reference(rng, shape, window, step):
+    """The g x g block path (g = gcd(window, step) >= 4) against the per-pixel reference."""
+    binary = rng.random(shape) < 0.4
+    g = make_grid(shape, window, step)
+    mass, weight = mass_and_weights(binary, g)
+    want, _ = reference_weights(binary, g)
+    np.testing.assert_allclose(weight, want, rtol=REL, atol=1e-9)
+    ref_mass = np.array(
+        [[binary[r : r + window, c : c + window].sum() for c in g.c0] for r in g.r0]
+    )
+    np.testing.assert_array_equal(mass, ref_mass)
 
 
 def test_uniform_translation_energy_is_half_mass_speed_squared():

@@ -32,17 +32,14 @@ class MemorySource(FrameSource):
         self.times = np.asarray(times, float)
         self.fps = 1.0 / np.median(np.diff(self.times))
         self.meta = {}
-        self.max_range = 0
+        self.reads: list[int] = []
 
     def __len__(self):
         return len(self.frames)
 
     def _read(self, i):
+        self.reads.append(i)
         return self.frames[i]
-
-    def read_range(self, a, b):
-        self.max_range = max(self.max_range, b - a)
-        return super().read_range(a, b)
 
 
 @pytest.fixture(scope="module")
@@ -67,10 +64,24 @@ def test_velocities_use_each_pairs_time_step(video):
     med_v = np.nanmedian(run.v[:, 1:-1, 1:-1], axis=(1, 2))
     np.testing.assert_allclose(med_u, VEL[0], rtol=TOL)
     np.testing.assert_allclose(med_v, VEL[1], rtol=TOL)
-    assert video.max_range <= 4  # chunk of 3 pairs + one frame of overlap: memory bounded
+    # frames are read one at a time as the chunks need them (a chunk's last frame is the next
+    # chunk's first), never as a whole video: memory does not grow with its length
+    n = len(video)
+    piv_reads = video.reads[-(n + (n - 2) // 3) :]  # after the level's sampled frames
+    counts = np.bincount(piv_reads, minlength=n)
+    assert counts.min() == 1 and counts.max() == 2
+    assert all(counts[a] == 2 for a in (3, 6))  # only the frames shared by two chunks
 
 
-def test_processes_give_the_same_result_as_one(video):
+def test_memory_source_is_read_under_a_lock_by_two_threads(video):
+    """In-memory sources cannot be reopened: both threads share them under a lock."""
+    assert video.reopen() is None
+    one = piv_video(video, {"run": {"workers": 1, "chunk": 2}})
+    two = piv_video(video, {"run": {"workers": 2, "chunk": 2}})
+    np.testing.assert_array_equal(one.u, two.u)
+
+
+def test_threads_give_the_same_result_as_one(video):
     one = piv_video(video, {"run": {"workers": 1, "chunk": 2}})
     two = piv_video(video, {"run": {"workers": 2, "chunk": 2}})
     np.testing.assert_array_equal(one.valid, two.valid)

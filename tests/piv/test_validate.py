@@ -30,6 +30,17 @@ def test_median_test_matches_reference(rng):
         )
 
 
+def test_median_test_where_tests_only_the_chosen_vectors(rng):
+    u, v = _field(rng)
+    spikes = rng.random(u.shape) < 0.1
+    u[spikes] += rng.uniform(-5, 5, spikes.sum())
+    where = rng.random(u.shape) < 0.3
+    full = normalized_median_test(u, v)
+    part = normalized_median_test(u, v, where=where)
+    np.testing.assert_array_equal(part[where], full[where])
+    assert part[~where].all() and not full[where].all()
+
+
 def test_planted_outliers_are_found_and_good_vectors_kept(rng):
     u, v = _field(rng)
     u[~np.isfinite(u)] = 2.0
