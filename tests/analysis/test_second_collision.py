@@ -173,5 +173,7 @@ def test_sigma_exponent_when_the_gap_before_contact_is_sub_2px(tmp_path_factory)
     truth, res = _analyse(MARGINAL, tmp_path_factory.mktemp("marginal"))
     pt = pair_truth(truth)
     assert 0.5 < _edge_gaps(truth)[pt.contact_frame - 1] < CLEAR_GAP_PX  # the premise
+    # the cause first (t0 a frame early, whatever PIV does), then the criterion
+    assert res["t0"] == pytest.approx(pt.t0, abs=1e-6)
     fit = _truth_exponent(pt, res["fit_tau"])
     assert abs(res["exponent"] - fit.exponent) < SIGMA_EXPONENT_TOL
