@@ -1,7 +1,7 @@
 """E_T from video PIV against the truth on a rendered MD collision (issue 5's accuracy point).
 
 The MD trajectory behind sample_frames/ (sample_frames/truth.h5: positions and angles per frame)
-is rendered in memory twice, with the ``ideal`` preset and with the full ``paper`` realism
+is rendered in memory with the ``ideal`` preset and with the full ``paper`` realism
 *including* its sensor noise (sample_frames/ itself omits the noise), and run through
 :func:`granpiv.piv.piv_video` with the default PIV_SCHEMA settings (16 px windows, 8 px grid).
 E_T(PIV) of each pair is compared with the truth's ``1/2 m |dx/dt|^2`` over the particles.
