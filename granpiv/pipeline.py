@@ -48,7 +48,7 @@ SCHEMA: dict[str, dict[str, Any]] = {
         "smooth_px": 0,
         "density_threshold": 0.3,
         "min_cluster_fraction": 0.2,
-        "touch_px": 1.0,
+        "touch_px": 0.5,
     },
     "energy": {"plateau_pairs": 10, "onset_sigmas": 3.0},
     "geometry": {"fill_radius_px": 0.0, "v0_pairs": 3},

@@ -16,12 +16,12 @@ tests/analysis/test_synthetic_collision.py (see tests/_collision_truth.py).
 t0 and the Sigma exponent: at t_jam ~ 20 frames a one-frame shift of t0 moves the exponent over
 tau in [0.2, 0.8] by 0.15-0.2 (docs/architecture.md, "accuracy on synthetic collisions").  t0
 is a frame: the truth's is the first frame with an edge gap <= 0.5 px, the pipeline's the first
-with at most ``[contact] touch_px`` = 1 px of black between white pixels (true gap ~ 1 +- 1 px).
+with at most ``[contact] touch_px`` = 0.5 px of black between white pixels (none).
 The main collision is built so that the contact frame is unambiguous (the gap is >= 2 px in the
 frame before it and ~0 in it).  ``test_sigma_exponent_when_the_gap_before_contact_is_sub_2px``
-runs the same collision 0.3 sigma closer, where the frame before contact has a 1.6 px gap: the
-pipeline then calls contact one frame early and the exponent is off by 0.18 (xfail, strict:
-with ``touch_px = 0.5`` it passes, and the marker must go).
+runs the same collision 0.3 sigma closer, where the frame before contact has a 1.6 px gap: with
+the old default ``touch_px = 1`` the pipeline called contact one frame early there and the
+exponent was off by 0.18.
 """
 
 from __future__ import annotations
@@ -164,11 +164,6 @@ def test_sigma_exponent_matches_the_truth(second):
     )
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="[contact] touch_px = 1 calls contact a frame before the truth's 0.5 px convention "
-    "when the frame before contact has a 0.5-2 px gap; passes with touch_px = 0.5",
-)
 def test_sigma_exponent_when_the_gap_before_contact_is_sub_2px(tmp_path_factory):
     truth, res = _analyse(MARGINAL, tmp_path_factory.mktemp("marginal"))
     pt = pair_truth(truth)

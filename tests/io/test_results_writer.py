@@ -1,0 +1,43 @@
+"""ResultWriter: appended PIV blocks read back exactly, whatever the chunk alignment."""
+
+from __future__ import annotations
+
+import h5py
+import numpy as np
+import pytest
+
+from granpiv.io.results import PAIR_CHUNK, PIV_DATASETS, SERIES, ResultWriter
+
+
+def _block(rng, k, ny, nx):
+    out = {}
+    for name, (dtype, _) in PIV_DATASETS.items():
+        if dtype == np.bool_:
+            out[name] = rng.random((k, ny, nx)) > 0.5
+        else:
+            a = rng.normal(size=(k, ny, nx)).astype(dtype)
+            a[:, 0] = np.nan  # empty windows
+            out[name] = a
+    out.update({name: rng.random(k) for name in SERIES})
+    return out
+
+
+@pytest.mark.parametrize("sizes", [(2 * PAIR_CHUNK, 2 * PAIR_CHUNK, 5), (7, PAIR_CHUNK, 40)])
+def test_appended_blocks_read_back_exactly(tmp_path, sizes):
+    """Whole chunks are compressed by granpiv (shuffle + deflate, written directly), the
+    rest by HDF5's filters; a reader sees the same numbers either way."""
+    rng = np.random.default_rng(3)
+    ny, nx = 7, 9
+    w = ResultWriter(tmp_path / "r.h5", fingerprint="t", resume=False, root_attrs={})
+    w.init_piv(np.arange(nx, dtype=float), np.arange(ny, dtype=float))
+    blocks = [_block(rng, k, ny, nx) for k in sizes]
+    for b in blocks:
+        w.append_pairs(b)
+    w.close()
+    with h5py.File(tmp_path / "r.h5.partial", "r") as f:
+        assert f.attrs["pairs_done"] == sum(sizes)
+        for name in PIV_DATASETS:
+            d = f["piv"][name]
+            assert d.compression == "gzip" and d.shuffle
+            want = np.concatenate([b[name] for b in blocks])
+            np.testing.assert_array_equal(d[:], want)
