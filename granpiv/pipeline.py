@@ -355,7 +355,7 @@ def analyze_video(
 
         from granpiv.piv.video import video_binarization
 
-        opts, level = video_binarization(src, cfg, a, b)
+        opts, level, _ = video_binarization(src, cfg, a, b)
         binarize_fn = _binarizer(opts, level)
         contact = scan_contact(src, a, b, times - times[0], cfg, scale, binarize_fn)
         k0 = contact["frame"]

@@ -91,22 +91,49 @@ def _lk_step(srr, src, scc, srt, sct, cnt, ir, ic, conv):
     return ir + e_r, ic + e_c, lam, conv, abs(e_r) <= 0.5 and abs(e_c) <= 0.5
 
 
+@njit(cache=True, nogil=True, inline="always", fastmath=_DETERMINISTIC_FASTMATH)
+def _pixel_terms(af, bf, qa, qb, w):
+    """At flat index ``qa`` of frame a and ``qb`` of frame b (row stride ``w``): the mean of
+    both frames' derivatives along rows and columns, ``(f[-2] - 8 f[-1] + 8 f[1] - f[2]) / 12``
+    (4th-order central differences: the 3-point one underestimates the slope of a blurred edge
+    by ~5 %, which would inflate every sub-pixel residual by as much), and ``b - a``.  Computed
+    here rather than stored: two images read instead of six."""
+    c8 = np.float32(8.0)
+    k = np.float32(1.0 / 24.0)  # 1/12 of the difference, 1/2 of the mean of both frames
+    w2 = 2 * w
+    gc = (
+        (af[qa - 2] - af[qa + 2])
+        + c8 * (af[qa + 1] - af[qa - 1])
+        + (bf[qb - 2] - bf[qb + 2])
+        + c8 * (bf[qb + 1] - bf[qb - 1])
+    ) * k
+    gr = (
+        (af[qa - w2] - af[qa + w2])
+        + c8 * (af[qa + w] - af[qa - w])
+        + (bf[qb - w2] - bf[qb + w2])
+        + c8 * (bf[qb + w] - bf[qb - w])
+    ) * k
+    return gr, gc, bf[qb] - af[qa]
+
+
 @njit(cache=True, nogil=True, fastmath=_DETERMINISTIC_FASTMATH)
-def lk_refine(a, b, gra, gca, grb, gcb, r0, c0, win, dr, dc, n_iter, margin, out):
+def lk_refine(a, b, r0, c0, win, dr, dc, n_iter, margin, out):
     """Symmetric gradient (Lucas-Kanade) refinement with integer window offsets.
 
     Window k of frame a is taken at ``(r0, c0) - lo`` and of frame b at ``(r0, c0) + hi`` with
     ``lo = floor(D / 2)``, ``hi = D - lo`` and ``D = round(d)`` the integer part of the current
     estimate ``d = (dr[k], dc[k])``.  The residual ``e`` (|e| <= 1/2 at convergence) solves
-    ``G e = -sum g (B' - A')`` with ``g`` the mean gradient of both windows; pixels where either
-    sample is within ``margin`` px of the image border (where the blur and the derivative
-    filters see beyond the image) are left out.  ``out[k] = (dr, dc, lambda_min, n_used,
-    converged)``, where ``lambda_min`` is the smaller eigenvalue of ``G`` per used pixel (NaN when
-    singular) and ``converged`` is 1 when the last residual was within 1 px, else 0 (``out``
-    has shape (n, 5)).
+    ``G e = -sum g (B' - A')`` with ``g`` the mean gradient of both windows (see
+    :func:`_pixel_terms`); pixels where either sample is within ``margin`` (>= 2) px of the
+    image border (where the blur and the derivative see beyond the image) are left out.
+    ``out[k] = (dr, dc, lambda_min, n_used, converged)``, where ``lambda_min`` is the smaller
+    eigenvalue of ``G`` per used pixel (NaN when singular) and ``converged`` is 1 when the
+    last residual was within 1 px, else 0 (``out`` has shape (n, 5)).
     """
     h, w = a.shape
     n = r0.shape[0]
+    af = a.reshape(-1)
+    bf = b.reshape(-1)
     for k in range(n):
         er = dr[k]
         ec = dc[k]
@@ -138,12 +165,10 @@ def lk_refine(a, b, gra, gca, grb, gcb, r0, c0, win, dr, dc, n_iter, margin, out
                 pcc = np.float32(0.0)
                 prt = np.float32(0.0)
                 pct = np.float32(0.0)
-                xa0 = c0[k] - lc
-                xb0 = c0[k] + hc
+                pa = ya * w + c0[k] - lc
+                pb = yb * w + c0[k] + hc
                 for j in range(jlo, jhi):
-                    gr = np.float32(0.5) * (gra[ya, xa0 + j] + grb[yb, xb0 + j])
-                    gc = np.float32(0.5) * (gca[ya, xa0 + j] + gcb[yb, xb0 + j])
-                    it = b[yb, xb0 + j] - a[ya, xa0 + j]
+                    gr, gc, it = _pixel_terms(af, bf, pa + j, pb + j, w)
                     prr += gr * gr
                     prc += gr * gc
                     pcc += gc * gc
@@ -386,10 +411,10 @@ def replace_median(u, v, bad, max_radius, ou, ov):
 
 
 @njit(cache=True, nogil=True, fastmath=_DETERMINISTIC_FASTMATH)
-def _block_sums(af, bf, graf, gcaf, grbf, gcbf, h, w, r, c, g, ir, ic, margin, s):
+def _block_sums(af, bf, h, w, r, c, g, ir, ic, margin, s):
     """Gradient-fit sums of the g x g block at (r, c) for the integer displacement (ir, ic).
 
-    The six images are flat views of (h, w) arrays (2-D indexing in the inner loop is ~5x
+    The two images are flat views of (h, w) arrays (2-D indexing in the inner loop is ~5x
     slower); ``s`` receives (srr, src, scc, srt, sct, pixel count).
     """
     lr = ir // 2
@@ -421,9 +446,7 @@ def _block_sums(af, bf, graf, gcaf, grbf, gcbf, h, w, r, c, g, ir, ic, margin, s
         if jlo == 0 and jhi == 16:
             # literal trip count: unrolled and vectorized (a runtime 16 is not)
             for j in range(16):
-                gr = np.float32(0.5) * (graf[pa + j] + grbf[pb + j])
-                gc = np.float32(0.5) * (gcaf[pa + j] + gcbf[pb + j])
-                it = bf[pb + j] - af[pa + j]
+                gr, gc, it = _pixel_terms(af, bf, pa + j, pb + j, w)
                 prr += gr * gr
                 prc += gr * gc
                 pcc += gc * gc
@@ -431,9 +454,7 @@ def _block_sums(af, bf, graf, gcaf, grbf, gcbf, h, w, r, c, g, ir, ic, margin, s
                 pct += gc * it
         elif jlo == 0 and jhi == 8:  # the blocks of 16-px windows on an 8-px grid
             for j in range(8):
-                gr = np.float32(0.5) * (graf[pa + j] + grbf[pb + j])
-                gc = np.float32(0.5) * (gcaf[pa + j] + gcbf[pb + j])
-                it = bf[pb + j] - af[pa + j]
+                gr, gc, it = _pixel_terms(af, bf, pa + j, pb + j, w)
                 prr += gr * gr
                 prc += gr * gc
                 pcc += gc * gc
@@ -441,9 +462,7 @@ def _block_sums(af, bf, graf, gcaf, grbf, gcbf, h, w, r, c, g, ir, ic, margin, s
                 pct += gc * it
         else:
             for j in range(jlo, jhi):
-                gr = np.float32(0.5) * (graf[pa + j] + grbf[pb + j])
-                gc = np.float32(0.5) * (gcaf[pa + j] + gcbf[pb + j])
-                it = bf[pb + j] - af[pa + j]
+                gr, gc, it = _pixel_terms(af, bf, pa + j, pb + j, w)
                 prr += gr * gr
                 prc += gr * gc
                 pcc += gc * gc
@@ -464,9 +483,7 @@ def _block_sums(af, bf, graf, gcaf, grbf, gcbf, h, w, r, c, g, ir, ic, margin, s
 
 
 @njit(cache=True, nogil=True)
-def lk_refine_blocks(
-    a, b, gra, gca, grb, gcb, r0, c0, win, g, org_r, org_c, dr, dc, n_iter, margin, out
-):
+def lk_refine_blocks(a, b, r0, c0, win, g, org_r, org_c, dr, dc, n_iter, margin, out):
     """:func:`lk_refine` with the window sums assembled from g x g blocks.
 
     Overlapping windows share blocks; a block's sums for one integer displacement are computed
@@ -486,10 +503,6 @@ def lk_refine_blocks(
     tmp = np.zeros(6)
     af = a.reshape(-1)
     bf = b.reshape(-1)
-    graf = gra.reshape(-1)
-    gcaf = gca.reshape(-1)
-    grbf = grb.reshape(-1)
-    gcbf = gcb.reshape(-1)
     for k in range(n):
         er = dr[k]
         ec = dc[k]
@@ -520,10 +533,6 @@ def lk_refine_blocks(
                         _block_sums(
                             af,
                             bf,
-                            graf,
-                            gcaf,
-                            grbf,
-                            gcbf,
                             h,
                             w,
                             org_r + p * g,

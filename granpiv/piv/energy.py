@@ -77,12 +77,15 @@ def window_weights(
     return cs[i1, j1] - cs[i0, j1] - cs[i1, j0] + cs[i0, j0]
 
 
-def mass_and_weights(binary: np.ndarray, grid: Grid) -> tuple[np.ndarray, np.ndarray]:
+def mass_and_weights(
+    binary: np.ndarray, grid: Grid, integral: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """White pixels of each window and its mass share (:func:`window_weights`), (ny, nx) each.
 
-    From one integral image.  When the window and the step share a divisor g >= 4, the image
-    is cut into g x g blocks aligned with the grid: every pixel of a block lies in the same
-    windows, so the blocks' white counts give both, exactly, with little work.
+    From one integral image (``integral``, that of ``binary != 0``, when already made).  When
+    the window and the step share a divisor g >= 4, the image is cut into g x g blocks aligned
+    with the grid: every pixel of a block lies in the same windows, so the blocks' white
+    counts give both, exactly, with little work.
     """
     import math
 
@@ -91,8 +94,11 @@ def mass_and_weights(binary: np.ndarray, grid: Grid) -> tuple[np.ndarray, np.nda
     b = np.asarray(binary)
     if b.shape != tuple(grid.shape):
         raise InputError(f"binary frame {b.shape} does not match the grid {grid.shape}")
-    u8 = np.ascontiguousarray(b).view(np.uint8) if b.dtype == bool else (b != 0).view(np.uint8)
-    integ = cv2.integral(u8, sdepth=cv2.CV_32S)
+    if integral is not None and integral.shape == (b.shape[0] + 1, b.shape[1] + 1):
+        integ = integral
+    else:
+        u8 = np.ascontiguousarray(b).view(np.uint8) if b.dtype == bool else (b != 0).view(np.uint8)
+        integ = cv2.integral(u8, sdepth=cv2.CV_32S)
     g = math.gcd(int(grid.window), int(grid.step))
     if g < 4:
         r = grid.r0[:, None]

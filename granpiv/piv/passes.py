@@ -24,6 +24,7 @@ Where the sub-pixel estimate comes from (DESIGN section 4 asks to decide it deli
 from __future__ import annotations
 
 import math
+import threading
 from dataclasses import dataclass
 from typing import Any
 
@@ -58,28 +59,39 @@ def _coarse_stride(window: int, step: int) -> int:
 MIN_GRADIENT_EIGEN = 1e-5
 
 
-def soft_image(frame: np.ndarray, level: float, background=None, out=None) -> np.ndarray:
+def soft_floor(frame: np.ndarray, background=None) -> float:
+    """The plate's grey value in a frame: its 1st percentile (every 4th pixel each way), after
+    subtracting ``background`` when given."""
+    arr = np.asarray(frame)
+    sample = arr[::4, ::4]
+    if background is None and arr.dtype in (np.uint8, np.uint16):
+        hist = np.bincount(sample.ravel(), minlength=256)
+        return float(np.searchsorted(np.cumsum(hist), 0.01 * sample.size))
+    img = sample.astype(np.float32)
+    if background is not None:
+        img -= np.asarray(background, dtype=np.float32)[::4, ::4]
+    return float(np.percentile(img, 1.0))
+
+
+def soft_image(
+    frame: np.ndarray, level: float, background=None, out=None, floor: float | None = None
+) -> np.ndarray:
     """Grey frame -> float32 image with the background at 0, ``level`` at 1/2, bright at 1.
 
-    The background grey value is the frame's 1st percentile (after subtracting ``background``
-    when given); pixels above ``2 level - background`` saturate at 1, so unevenly bright
-    particles look alike while their anti-aliased edges keep their sub-pixel profile.
-    8- and 16-bit frames go through a lookup table (one pass).  ``out`` (float32, the frame's
-    shape), when given, receives the result.
+    The background grey value ``floor`` (default: :func:`soft_floor` of this frame) maps to 0;
+    pixels above ``2 level - floor`` saturate at 1, so unevenly bright particles look alike
+    while their anti-aliased edges keep their sub-pixel profile.  ``background`` (a frame) is
+    subtracted first.  8- and 16-bit frames go through a lookup table (one pass).  ``out``
+    (float32, the frame's shape), when given, receives the result.
     """
     arr = np.asarray(frame)
     out = _buffer(out, arr.shape)
+    lo = soft_floor(arr, background) if floor is None else float(floor)
+    span = 2.0 * (float(level) - lo)
     if background is None and arr.dtype in (np.uint8, np.uint16):
         import cv2
 
-        sample = arr[::4, ::4]
-        if arr.dtype == np.uint8:
-            hist = np.bincount(sample.ravel(), minlength=256)
-        else:
-            hist = np.bincount(sample.ravel())
-        lo = float(np.searchsorted(np.cumsum(hist), 0.01 * sample.size))
-        span = 2.0 * (float(level) - lo)
-        levels = np.arange(hist.size if arr.dtype == np.uint8 else 65536, dtype=np.float32)
+        levels = np.arange(256 if arr.dtype == np.uint8 else 65536, dtype=np.float32)
         if span > 0:
             lut = np.clip((levels - np.float32(lo)) * np.float32(1.0 / span), 0.0, 1.0)
         else:
@@ -90,8 +102,6 @@ def soft_image(frame: np.ndarray, level: float, background=None, out=None) -> np
     img = np.subtract(arr, 0.0, out=out, dtype=np.float32, casting="unsafe")
     if background is not None:
         img -= np.asarray(background, dtype=np.float32)
-    lo = float(np.percentile(img[::4, ::4], 1.0))
-    span = 2.0 * (float(level) - lo)
     if not span > 0:
         np.greater(img, level, out=img, dtype=np.float32, casting="unsafe")
         return img
@@ -106,22 +116,6 @@ def _buffer(out, shape) -> np.ndarray:
     if out is not None and out.shape == tuple(shape) and out.dtype == np.float32:
         return out
     return np.empty(shape, np.float32)
-
-
-#: fourth-order central difference: the 3-point one underestimates the slope of a blurred
-#: edge by ~5 %, which would inflate every sub-pixel residual by as much
-_DERIV = np.array([[1.0, -8.0, 0.0, 8.0, -1.0]], np.float32) / 12.0
-
-
-def _gradients(img: np.ndarray, out_r=None, out_c=None):
-    """Derivatives along rows and columns (4th-order central differences), float32."""
-    import cv2
-
-    gc = _buffer(out_c, img.shape)
-    gr = _buffer(out_r, img.shape)
-    cv2.filter2D(img, cv2.CV_32F, _DERIV, dst=gc, borderType=cv2.BORDER_REPLICATE)
-    cv2.filter2D(img, cv2.CV_32F, _DERIV.T, dst=gr, borderType=cv2.BORDER_REPLICATE)
-    return gr, gc
 
 
 @dataclass(frozen=True)
@@ -163,8 +157,8 @@ class PreparedFrame:
         Particles True (mass).
     soft : ndarray of shape (h, w), float32
         Background 0, binarization level 1/2, bright particles 1 (see :func:`soft_image`).
-    smooth, grad_r, grad_c : ndarray of shape (h, w), float32
-        ``soft`` blurred, and its central differences along rows and columns.
+    smooth : ndarray of shape (h, w), float32
+        ``soft`` blurred (the fine fit takes its derivatives as it goes).
     downsample : int
         Reduction factor of :attr:`coarse`.
 
@@ -175,10 +169,13 @@ class PreparedFrame:
     binary: np.ndarray
     soft: np.ndarray
     smooth: np.ndarray
-    grad_r: np.ndarray
-    grad_c: np.ndarray
     downsample: int = 1
     _coarse: np.ndarray | None = None
+    #: rows (r0, r1, c0, c1) of the regions where ``soft`` and ``smooth`` were computed (zero
+    #: elsewhere), shape (m, 4); None: over the whole frame
+    spans: np.ndarray | None = None
+    #: the integral image of ``binary`` (``cv2.integral``), when it was made on the way
+    integral: np.ndarray | None = None
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -240,6 +237,7 @@ def prepare_frame(
     level: float | None = None,
     need_binary: bool = True,
     reuse: PreparedFrame | None = None,
+    floor: float | None = None,
 ) -> PreparedFrame:
     """Binary, soft, coarse and smoothed images of one frame, as used by :func:`piv_pair`.
 
@@ -249,6 +247,7 @@ def prepare_frame(
     around that level.  ``need_binary=False`` skips the binary clean-up (frame b of a pair).
     ``reuse``: a prepared frame no longer needed, whose image buffers are overwritten (a video
     loop recycles them: fresh 6 MB arrays cost their page faults, ~2 ms a 1200 x 1200 frame).
+    ``floor``: the plate's grey value for :func:`soft_image` (default: this frame's).
     """
     import cv2
 
@@ -266,11 +265,20 @@ def prepare_frame(
     elif opts.get("method", "otsu") == "adaptive":
         binary = binarize(arr, **opts)
         soft = binary.astype(np.float32)
+    elif (
+        arr.dtype in (np.uint8, np.uint16)
+        and opts.get("background") is None
+        and st.blur > 0
+        and level is not None
+        and floor is not None
+    ):
+        return _prepare_active(arr, st, opts, level, floor, need_binary, reuse)
     else:
         if level is None:
             level = frame_level(arr, opts)
         bg = opts.get("background")
-        soft = soft_image(arr, level, bg, out=reuse.soft if reuse is not None else None)
+        out = reuse.soft if reuse is not None else None
+        soft = soft_image(arr, level, bg, out=out, floor=floor)
         if roi is not None:
             soft *= roi_mask(roi, arr.shape)
         if need_binary:
@@ -288,11 +296,157 @@ def prepare_frame(
         cv2.GaussianBlur(soft, (k, k), st.blur, dst=smooth, borderType=cv2.BORDER_CONSTANT)
     else:
         smooth = soft
-    if reuse is not None:
-        gr, gc = _gradients(smooth, reuse.grad_r, reuse.grad_c)
+    return PreparedFrame(binary, soft, smooth, st.downsample)
+
+
+#: tile size (px) of the active-region bookkeeping of :func:`_prepare_active`
+ACTIVE_TILE = 32
+
+
+def _active_spans(integ: np.ndarray, radius: int) -> np.ndarray:
+    """Columns ``[c0, c1)`` within ``radius`` px (rounded up to whole tiles) of a white pixel,
+    one span per row of :data:`ACTIVE_TILE` px tiles, shape (rows of tiles, 2), int64
+    (``c0 == c1``: nothing there); ``integ`` is the integral image of the white pixels."""
+    import cv2
+
+    h, w = integ.shape[0] - 1, integ.shape[1] - 1
+    t = ACTIVE_TILE
+    rows = np.minimum(np.arange(-(-h // t) + 1) * t, h)
+    cols = np.minimum(np.arange(-(-w // t) + 1) * t, w)
+    c = integ[rows][:, cols]
+    tiles = (c[1:, 1:] - c[:-1, 1:] - c[1:, :-1] + c[:-1, :-1]) > 0
+    k = -(-int(radius) // t)
+    if k > 0 and tiles.any():
+        kernel = np.ones((2 * k + 1, 2 * k + 1), np.uint8)
+        tiles = cv2.dilate(tiles.view(np.uint8), kernel, borderType=cv2.BORDER_CONSTANT) > 0
+    spans = np.zeros((tiles.shape[0], 2), np.int64)
+    for i in np.flatnonzero(tiles.any(axis=1)):
+        on = np.flatnonzero(tiles[i])
+        spans[i] = cols[on[0]], cols[on[-1] + 1]
+    return spans
+
+
+def _rectangles(spans: np.ndarray, h: int, slack: float = 1.3) -> list[tuple[int, int, int, int]]:
+    """Consecutive rows of tiles merged into rectangles (r0, r1, c0, c1) spanning the union of
+    their columns while that adds at most ``slack`` - 1 of area (fewer, larger filter calls).
+    Every span lies inside one rectangle."""
+    t = ACTIVE_TILE
+    out = []
+    i, n = 0, spans.shape[0]
+    while i < n:
+        if spans[i, 1] <= spans[i, 0]:
+            i += 1
+            continue
+        j, c0, c1, area = i + 1, spans[i, 0], spans[i, 1], spans[i, 1] - spans[i, 0]
+        while j < n and spans[j, 1] > spans[j, 0]:
+            u0, u1 = min(c0, spans[j, 0]), max(c1, spans[j, 1])
+            a = area + spans[j, 1] - spans[j, 0]
+            if (u1 - u0) * (j + 1 - i) > slack * a:
+                break
+            c0, c1, area, j = u0, u1, a, j + 1
+        out.append((i * t, min(j * t, h), int(c0), int(c1)))
+        i = j
+    return out
+
+
+_SCRATCH = threading.local()
+
+
+def _scratch(shape: tuple[int, int]) -> np.ndarray:
+    """A float32 work image of ``shape`` for this thread (kept between calls)."""
+    buf = getattr(_SCRATCH, "buf", None)
+    if buf is None or buf.shape != shape:
+        buf = _SCRATCH.buf = np.empty(shape, np.float32)
+    return buf
+
+
+def _soft_lut(dtype, level: float, floor: float) -> np.ndarray:
+    """The lookup table of :func:`soft_image` for 8- or 16-bit frames (float32)."""
+    levels = np.arange(256 if dtype == np.uint8 else 65536, dtype=np.float32)
+    span = 2.0 * (float(level) - float(floor))
+    if span > 0:
+        return np.clip((levels - np.float32(floor)) * np.float32(1.0 / span), 0.0, 1.0)
+    return (levels > level).astype(np.float32)
+
+
+def _prepare_active(arr, st, opts, level, floor, need_binary, reuse) -> PreparedFrame:
+    """:func:`prepare_frame` for 8/16-bit frames at a known level and floor, computing the soft
+    and smoothed images only near white pixels (:func:`_active_spans`; zero elsewhere): in a
+    frame of two clusters on a dark plate that is a few tenths of it.
+
+    The radius covers everything a fit of a window with mass reads: the window, the largest
+    displacement, the blur and the derivative; so the fields equal those of full frames.
+    """
+    import cv2
+
+    from granpiv.image import binarize, roi_mask
+
+    h, w = arr.shape
+    arr = np.ascontiguousarray(arr)  # (bottom-up .cine frames are views with negative strides)
+    roi = opts.get("roi")
+    if arr.dtype == np.uint8:  # x > level; OpenCV compares with floor(level) for 8-bit data
+        white = cv2.threshold(arr, float(level), 1, cv2.THRESH_BINARY)[1].view(bool)
     else:
-        gr, gc = _gradients(smooth)
-    return PreparedFrame(binary, soft, smooth, gr, gc, st.downsample)
+        white = arr > level
+    if roi is not None:
+        roi = roi_mask(roi, arr.shape)
+        white &= roi
+    kr = int(math.ceil(3 * st.blur))
+    radius = st.window + 2 * int(math.ceil(st.max_displacement)) + kr + 4
+    integ = cv2.integral(white.view(np.uint8), sdepth=cv2.CV_32S)
+    rects = _rectangles(_active_spans(integ, radius), h)
+    # each rectangle with a halo of the blur's radius: the soft image is computed there
+    halo = np.array(
+        [
+            (max(r0 - kr, 0), min(r1 + kr, h), max(c0 - kr, 0), min(c1 + kr, w))
+            for r0, r1, c0, c1 in rects
+        ],
+        dtype=np.int64,
+    ).reshape(-1, 4)
+    if reuse is not None and reuse.soft.shape == (h, w) and reuse.smooth is not reuse.soft:
+        soft, smooth = reuse.soft, reuse.smooth
+        old = reuse.spans
+        if old is None:
+            soft.fill(0.0)
+            smooth.fill(0.0)
+        elif not np.array_equal(old, halo):  # clear what the recycled frame wrote
+            for r0, r1, c0, c1 in old:
+                soft[r0:r1, c0:c1] = 0.0
+                smooth[r0:r1, c0:c1] = 0.0
+    else:
+        soft = np.zeros((h, w), np.float32)
+        smooth = np.zeros((h, w), np.float32)
+    lut = _soft_lut(arr.dtype, level, floor)
+    for r0, r1, c0, c1 in halo:  # overlapping halos get the same exact values
+        if arr.dtype == np.uint8:
+            cv2.LUT(arr[r0:r1, c0:c1], lut.reshape(1, 256), dst=soft[r0:r1, c0:c1])
+        else:
+            np.take(lut, arr[r0:r1, c0:c1], out=soft[r0:r1, c0:c1])
+        if roi is not None:
+            soft[r0:r1, c0:c1] *= roi[r0:r1, c0:c1]
+    k = 2 * kr + 1
+    scratch = _scratch((h, w))
+    for (r0, r1, c0, c1), (hr0, hr1, hc0, hc1) in zip(rects, halo, strict=True):
+        # blurred with zeros beyond the halo (as beyond the image): exact inside the rectangle
+        tmp = scratch[: hr1 - hr0, : hc1 - hc0]
+        cv2.GaussianBlur(
+            soft[hr0:hr1, hc0:hc1], (k, k), st.blur, dst=tmp, borderType=cv2.BORDER_CONSTANT
+        )
+        smooth[r0:r1, c0:c1] = tmp[r0 - hr0 : r1 - hr0, c0 - hc0 : c1 - hc0]
+    if need_binary:
+        keys = ("opening_radius", "fill_holes", "max_hole_area", "min_area")
+        clean = {k: opts[k] for k in keys if k in opts}
+        binary = binarize(white, **clean) if clean else white
+    else:
+        binary = white
+    return PreparedFrame(
+        binary,
+        soft,
+        smooth,
+        st.downsample,
+        spans=halo,
+        integral=integ if binary is white else None,
+    )
 
 
 def _coarse(pa: PreparedFrame, pb: PreparedFrame, grid: Grid, st: PIVSettings):
@@ -358,7 +512,7 @@ def _lk(pa: PreparedFrame, pb: PreparedFrame, r0, c0, window, dr, dc, n_iter, ma
     out = np.empty((r0.size, 5), np.float64)
     if r0.size == 0:
         return out[:, 0], out[:, 1], out[:, 2], out[:, 4] > 0
-    imgs = (pa.smooth, pb.smooth, pa.grad_r, pa.grad_c, pb.grad_r, pb.grad_c)
+    imgs = (pa.smooth, pb.smooth)
     g = math.gcd(int(window), int(step)) if step else 0
     if g >= 8:
         org_r = int(r0[0] % g)
@@ -448,7 +602,7 @@ def piv_prepared(
         raise InputError(f"frames differ in shape: {pa.shape} and {pb.shape}")
     grid = make_grid(pa.shape, st.window, st.step)
     ny, nx = grid.n
-    mass, weight = mass_and_weights(pa.binary, grid)
+    mass, weight = mass_and_weights(pa.binary, grid, pa.integral)
     has_mass = mass > 0
     n_mass = max(int(has_mass.sum()), 1)
     r0 = np.repeat(grid.r0, nx)

@@ -29,6 +29,7 @@ from granpiv.piv.passes import (
     frame_level,
     piv_prepared,
     prepare_frame,
+    soft_floor,
 )
 
 #: configuration schema (defaults) of :func:`piv_video`; see docs/architecture.md
@@ -148,14 +149,15 @@ def binarize_options(cfg: dict, roi_mask=None, background=None) -> dict:
 
 def video_binarization(
     source, cfg: dict, start: int, stop: int, roi_mask=None
-) -> tuple[dict, float | None]:
-    """Binarization options and the one level used for every frame of ``start:stop``.
+) -> tuple[dict, float | None, float | None]:
+    """Binarization options, and the one level and plate grey value (``floor``, see
+    :func:`granpiv.piv.passes.soft_image`) used for every frame of ``start:stop``.
 
     The ``[binarize]`` background (none/median/mean/min of ``background_frames`` sampled
-    frames) is estimated here, a configured ROI shape becomes its mask, and the level is the
-    median of the levels of ``level_frames`` sampled frames (None for boolean frames or the
-    adaptive method).  A fixed level keeps every frame's mass comparable and costs no
-    threshold search per frame.
+    frames) is estimated here, a configured ROI shape becomes its mask, and the level and
+    the floor are the medians over ``level_frames`` sampled frames (None for boolean frames
+    or the adaptive method).  Fixed values keep every frame's mass comparable and cost no
+    threshold search or histogram per frame.
     """
     from granpiv.image import METHODS
     from granpiv.image import roi_mask as make_roi
@@ -178,14 +180,15 @@ def video_binarization(
     if "roi" in opts:  # a shape becomes its mask once, not once a frame
         opts["roi"] = make_roi(opts["roi"], tuple(source.shape[:2]))
     idx = sample_indices(stop - start, bcfg["level_frames"]) + start
-    levels = [frame_level(source.read(int(i)), opts) for i in idx]
-    if any(lv is None for lv in levels):
-        return opts, None
-    return opts, float(np.median(levels))
+    frames = (source.read(int(i)) for i in idx)
+    pairs = [(frame_level(f, opts), soft_floor(f, background)) for f in frames]
+    if any(lv is None for lv, _ in pairs):
+        return opts, None, None
+    return opts, float(np.median([p[0] for p in pairs])), float(np.median([p[1] for p in pairs]))
 
 
 def _process_chunk(
-    read, a: int, b: int, st: PIVSettings, opts: dict, level, times, warm: bool = True
+    read, a: int, b: int, st: PIVSettings, opts: dict, level, floor, times, warm: bool = True
 ) -> list[VelocityField]:
     """Fields of the pairs (i, i + 1) for i in a .. b - 1; ``read(i)`` gives frame i.
 
@@ -195,13 +198,13 @@ def _process_chunk(
     see :func:`granpiv.piv.passes.piv_prepared`.
     """
     out = []
-    prev = prepare_frame(read(a), st, opts, level)
+    prev = prepare_frame(read(a), st, opts, level, floor=floor)
     spare = None
     field = None
     stats: dict = {}
     baseline = 0.0  # share of windows the last cold pair rejected: the video's noise floor
     for i in range(a + 1, b + 1):
-        cur = prepare_frame(read(i), st, opts, level, need_binary=i < b, reuse=spare)
+        cur = prepare_frame(read(i), st, opts, level, i < b, reuse=spare, floor=floor)
         predictor = None
         if warm and field is not None:
             ratio = (times[i] - times[i - 1]) / (times[i - 1] - times[i - 2])
@@ -214,7 +217,7 @@ def _process_chunk(
     return out
 
 
-def _chunk_task(source, lock, a, b, st, opts, level, times, warm) -> list[VelocityField]:
+def _chunk_task(source, lock, a, b, *args) -> list[VelocityField]:
     """:func:`_process_chunk` on a reader of its own (dropped at the end, with whatever
     pages its memory map gathered), or on the shared source under ``lock``."""
     own = source.reopen()
@@ -224,9 +227,9 @@ def _chunk_task(source, lock, a, b, st, opts, level, times, warm) -> list[Veloci
             with lock:
                 return np.array(source.read(i))
 
-        return _process_chunk(read, a, b, st, opts, level, times, warm)
+        return _process_chunk(read, a, b, *args)
     try:
-        return _process_chunk(own.read, a, b, st, opts, level, times, warm)
+        return _process_chunk(own.read, a, b, *args)
     finally:
         own.close()
 
@@ -253,19 +256,19 @@ def _plan(source, cfg: dict, roi_mask, times=None, skip_pairs: int = 0):
     if np.any(~np.isfinite(dts)) or np.any(dts <= 0):
         raise InputError("frame times must be finite and strictly increasing")
 
-    opts, level = video_binarization(source, cfg, start, stop, roi_mask)
+    opts, level, floor = video_binarization(source, cfg, start, stop, roi_mask)
 
     # chunks are aligned to ``start`` whatever is skipped, so a resumed run repeats the cold
     # and warm-started pairs of an uninterrupted one exactly
     bounds = [(a, min(a + chunk, stop - 1)) for a in range(start, stop - 1, chunk)]
     bounds = [(a, b) for a, b in bounds if a >= start + skip_pairs]
-    return st, opts, level, bounds, times, workers, bool(run["warm_start"])
+    return st, opts, level, floor, bounds, times, workers, bool(run["warm_start"])
 
 
 def _stream(source, plan) -> Iterator[tuple[int, float, float, VelocityField]]:
     from concurrent.futures import ThreadPoolExecutor
 
-    st, opts, level, bounds, times, workers, warm = plan
+    st, opts, level, floor, bounds, times, workers, warm = plan
 
     def emit(a: int, fields: list[VelocityField]):
         for k, f in enumerate(fields):
@@ -275,7 +278,7 @@ def _stream(source, plan) -> Iterator[tuple[int, float, float, VelocityField]]:
     import cv2
 
     lock = threading.Lock()
-    args = (st, opts, level, times, warm)
+    args = (st, opts, level, floor, times, warm)
     threads = cv2.getNumThreads()
     cv2.setNumThreads(1)  # the chunks are the parallelism; OpenCV's own pool would compete
     if workers == 1 or len(bounds) == 1:

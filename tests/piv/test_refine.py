@@ -18,8 +18,18 @@ from granpiv.piv.passes import PIVSettings, prepare_frame
 TOL = 1e-4  # px: float32 sums in the kernels, float64 in the reference
 
 
-def reference_refine(a, b, gra, gca, grb, gcb, r0, c0, win, d0, n_iter, margin):
+def gradients(img):
+    """4th-order central differences along rows and columns, NumPy, float64 (edges replicated)."""
+    f = np.pad(img.astype(float), 2, mode="edge")
+    d_r = (f[:-4, 2:-2] - 8 * f[1:-3, 2:-2] + 8 * f[3:-1, 2:-2] - f[4:, 2:-2]) / 12
+    d_c = (f[2:-2, :-4] - 8 * f[2:-2, 1:-3] + 8 * f[2:-2, 3:-1] - f[2:-2, 4:]) / 12
+    return d_r, d_c
+
+
+def reference_refine(a, b, r0, c0, win, d0, n_iter, margin):
     """Symmetric Lucas-Kanade with integer window offsets, one window at a time, in NumPy."""
+    gra, gca = gradients(a)
+    grb, gcb = gradients(b)
     h, w = a.shape
     est = np.array(d0, float)
     for _ in range(n_iter):
@@ -59,7 +69,7 @@ def frames():
 
 def test_kernels_match_the_reference(frames):
     pa, pb = frames
-    imgs = (pa.smooth, pb.smooth, pa.grad_r, pa.grad_c, pb.grad_r, pb.grad_c)
+    imgs = (pa.smooth, pb.smooth)
     r0 = np.repeat(np.arange(0, 112 - 31, 16), 7)
     c0 = np.tile(np.arange(0, 144 - 31, 16), 6)[: r0.size]
     r0 = r0[: c0.size]

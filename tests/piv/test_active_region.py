@@ -1,0 +1,55 @@
+"""prepare_frame's active-region path (video frames: a level and a floor known) against
+full frames: the soft and smoothed images only near white pixels give the same fields."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import numpy as np
+from _scenes import render  # noqa: E402
+
+from granpiv.piv.passes import PIVSettings, frame_level, piv_prepared, prepare_frame, soft_floor
+
+SHAPE = (256, 384)
+
+
+def _frames(n=6):
+    """Two small hexagonal clusters approaching each other on a dark plate (sparse frame)."""
+    d = 21.0
+    pts = np.array([(x * d + (y % 2) * d / 2, y * d * 0.87) for y in range(4) for x in range(3)])
+    left = pts + (40.0, 60.0)
+    right = pts + (280.0, 130.0)
+    frames = []
+    for k in range(n):
+        c = np.concatenate([left + (3.4 * k, 0.6 * k), right + (-2.7 * k, -0.4 * k)])
+        frames.append(np.round(20 + 200 * render(c, 10.0, SHAPE)).astype(np.uint8))
+    return frames
+
+
+def test_active_region_fields_equal_full_frame_fields():
+    frames = _frames()
+    st = PIVSettings(window=16, step=8)
+    level, floor = frame_level(frames[0]), soft_floor(frames[0])
+    prev_fast = prepare_frame(frames[0], st, None, level, floor=floor)
+    prev_full = prepare_frame(frames[0], st, None, level)
+    spare = None
+    for k in range(1, len(frames)):
+        fast = prepare_frame(frames[k], st, None, level, reuse=spare, floor=floor)
+        full = prepare_frame(frames[k], st, None, level)
+        assert full.spans is None and fast.spans is not None
+        covered = np.zeros(SHAPE, bool)
+        for r0, r1, c0, c1 in fast.spans:
+            covered[r0:r1, c0:c1] = True
+        assert covered.mean() < 0.9  # the frame is sparse: the path skips part of it
+        assert not fast.smooth[~covered].any()  # recycled buffers were cleared
+        np.testing.assert_array_equal(fast.binary, full.binary)
+        f_fast = piv_prepared(prev_fast, fast, st)
+        f_full = piv_prepared(prev_full, full, st)
+        np.testing.assert_array_equal(f_fast.mass, f_full.mass)
+        np.testing.assert_array_equal(f_fast.valid, f_full.valid)
+        np.testing.assert_allclose(f_fast.u, f_full.u, atol=1e-6, equal_nan=True)
+        np.testing.assert_allclose(f_fast.v, f_full.v, atol=1e-6, equal_nan=True)
+        spare, prev_fast, prev_full = prev_fast, fast, full
