@@ -64,7 +64,7 @@ def window_weights(
         integ = integral
     else:
         integ = cv2.integral(np.ascontiguousarray(b != 0, dtype=np.uint8), sdepth=cv2.CV_32S)
-    corner = integ[br][:, bc].astype(np.float64)
+    corner = integ[np.ix_(br, bc)].astype(np.float64)
     cells = corner[1:, 1:] - corner[:-1, 1:] - corner[1:, :-1] + corner[:-1, :-1]
     cnt = nr[br[:-1]][:, None] * nc[bc[:-1]][None, :]
     share = np.where(cnt > 0, cells / np.maximum(cnt, 1), 0.0)
@@ -113,7 +113,7 @@ def mass_and_weights(
     shape = ((ny - 1) * sb + nb, (nx - 1) * sb + nb)
     rows = grid.r0[0] + g * np.arange(shape[0] + 1)
     cols = grid.c0[0] + g * np.arange(shape[1] + 1)
-    corner = integ[rows][:, cols].astype(np.float64)
+    corner = integ[np.ix_(rows, cols)].astype(np.float64)
     blocks = corner[1:, 1:] - corner[:-1, 1:] - corner[1:, :-1] + corner[:-1, :-1]
     cover_r = np.zeros(shape[0])
     cover_c = np.zeros(shape[1])

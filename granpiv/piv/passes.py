@@ -313,7 +313,7 @@ def _active_spans(integ: np.ndarray, radius: int) -> np.ndarray:
     t = ACTIVE_TILE
     rows = np.minimum(np.arange(-(-h // t) + 1) * t, h)
     cols = np.minimum(np.arange(-(-w // t) + 1) * t, w)
-    c = integ[rows][:, cols]
+    c = integ[np.ix_(rows, cols)]
     tiles = (c[1:, 1:] - c[:-1, 1:] - c[1:, :-1] + c[:-1, :-1]) > 0
     k = -(-int(radius) // t)
     if k > 0 and tiles.any():
@@ -347,6 +347,11 @@ def _rectangles(spans: np.ndarray, h: int, slack: float = 1.3) -> list[tuple[int
         out.append((i * t, min(j * t, h), int(c0), int(c1)))
         i = j
     return out
+
+
+def _cleans(opts: dict) -> bool:
+    """Whether the binarization options ask for any clean-up of the thresholded frame."""
+    return bool(opts.get("opening_radius") or opts.get("fill_holes") or opts.get("min_area"))
 
 
 _SCRATCH = threading.local()
@@ -433,12 +438,10 @@ def _prepare_active(arr, st, opts, level, floor, need_binary, reuse) -> Prepared
             soft[hr0:hr1, hc0:hc1], (k, k), st.blur, dst=tmp, borderType=cv2.BORDER_CONSTANT
         )
         smooth[r0:r1, c0:c1] = tmp[r0 - hr0 : r1 - hr0, c0 - hc0 : c1 - hc0]
-    if need_binary:
+    binary = white
+    if need_binary and _cleans(opts):
         keys = ("opening_radius", "fill_holes", "max_hole_area", "min_area")
-        clean = {k: opts[k] for k in keys if k in opts}
-        binary = binarize(white, **clean) if clean else white
-    else:
-        binary = white
+        binary = binarize(white, **{k: opts[k] for k in keys if k in opts})
     return PreparedFrame(
         binary,
         soft,
