@@ -7,7 +7,8 @@ set to 1.  Reported: milliseconds per pair (best of ``--repeat``), inlier RMS er
 fraction against the known truth (the coverage-weighted mean displacement of each 32 px window
 holding at least MIN_COVERAGE px of particle; an outlier is an error above ``--outlier`` px; a
 missing vector counts as zero displacement), and the ratios to fluidimage's two-pass.
-Then the throughput of ``piv_video`` over a short 1200 x 1200 video on ``--workers`` processes.
+Then the throughput of ``piv_video`` over a short 1200 x 1200 video of this scene drifting, on
+1 and ``--workers`` threads, at 32/16 and at the analyze defaults 16/8.
 
 Run:  python benchmarks/bench_piv.py [--repeat 3] [--video-frames 161] [--workers 2]
 The peers are in the ``bench`` extra: pip install 'openpiv==0.26.*' 'fluidimage==0.5.*'.
@@ -207,7 +208,7 @@ class _MemorySource:
         self.src = Src()
 
 
-def run_video(scene_rng, n_frames, workers, warm=True):
+def run_video(scene_rng, n_frames, workers, warm=True, window=WINDOW, step=16):
     """Throughput of piv_video on a drifting paper-like scene, and the CPU time per pair.
 
     Returns pairs/s of ``piv_video`` (wall, including the worker start-up), and the median
@@ -215,7 +216,13 @@ def run_video(scene_rng, n_frames, workers, warm=True):
     (coarse correlation every pair) and warm (the previous pair's field as the predictor).
     """
     from granpiv.piv import piv_video
-    from granpiv.piv.passes import PIVSettings, frame_level, piv_prepared, prepare_frame
+    from granpiv.piv.passes import (
+        PIVSettings,
+        frame_level,
+        piv_prepared,
+        prepare_frame,
+        soft_floor,
+    )
     from granpiv.synth import render_disks
 
     sc = _scenes.paper_scene(scene_rng)
@@ -225,14 +232,16 @@ def run_video(scene_rng, n_frames, workers, warm=True):
         img = render_disks(sc.centers + k * sc.disp, _scenes.RADIUS, (h, w))
         frames[k] = np.round(img * 255)
     src = _MemorySource(frames).src
-    st = PIVSettings()
+    st = PIVSettings(window=window, step=step)
     level = frame_level(frames[0])
     cpu = {"cold": [], "warm": [], "prepare": []}
-    prev = prepare_frame(frames[0], st, None, level)
+    floor = soft_floor(frames[0])  # as piv_video: one level and floor per video
+    prev = prepare_frame(frames[0], st, None, level, floor=floor)
+    spare = None
     field = None
     for k in range(1, min(n_frames, 12)):
         t = time.process_time()
-        cur = prepare_frame(frames[k], st, None, level)
+        cur = prepare_frame(frames[k], st, None, level, reuse=spare, floor=floor)
         cpu["prepare"].append(time.process_time() - t)
         t = time.process_time()
         cold = piv_prepared(prev, cur, st)
@@ -242,13 +251,13 @@ def run_video(scene_rng, n_frames, workers, warm=True):
             piv_prepared(prev, cur, st, (field.u, field.v))
             cpu["warm"].append(time.process_time() - t)
         field = cold
-        prev = cur
+        spare, prev = prev, cur
     cpu = {k: float(np.median(v[1:])) for k, v in cpu.items()}
     rates = {}
     for nw in sorted({1, workers}):
         cfg = {
-            "piv": {"window": WINDOW, "step": 16},
-            "run": {"workers": nw, "chunk": 16, "warm_start": warm},
+            "piv": {"window": window, "step": step},
+            "run": {"workers": nw, "warm_start": warm},
         }
         t = time.perf_counter()
         run = piv_video(src, cfg)
@@ -306,21 +315,27 @@ def main(argv=None):
                 f"  vs {name:34s} speed x{t / ours[0]:6.1f} wall, x{cpu / ours[3]:6.1f} CPU   "
                 f"RMS ratio {ours[1] / rms:5.2f}   outlier ratio {ours[2] / max(out, 1e-9):5.2f}"
             )
-    if args.video_frames > 1:
-        rates, cpu, _ = run_video(np.random.default_rng(7), args.video_frames, args.workers)
+    # the video: this dense scene drifting (942 disks over the whole frame, every window
+    # fitted: the worst case; a real collision of two clusters on a dark plate leaves most
+    # of the frame empty, see bench_analyze.py), at the issue's 32/16 grid and at the
+    # analyze defaults (16/8)
+    for window, step in ((WINDOW, 16), (16, 8)) if args.video_frames > 1 else ():
+        rates, cpu, _ = run_video(
+            np.random.default_rng(7), args.video_frames, args.workers, window=window, step=step
+        )
         cold = cpu["prepare"] + cpu["cold"]
         warm = cpu["prepare"] + cpu["warm"]
         print(
-            f"CPU per 1200 x 1200 pair in one worker (each frame prepared once: "
-            f"{cpu['prepare'] * 1e3:.1f} ms): cold {cold * 1e3:.1f} ms, warm start "
+            f"{window}/{step}: CPU per 1200 x 1200 pair in one thread (each frame prepared "
+            f"once: {cpu['prepare'] * 1e3:.1f} ms): cold {cold * 1e3:.1f} ms, warm start "
             f"{warm * 1e3:.1f} ms (x{cold / warm:.2f}) -> {args.workers / warm:.0f} pairs/s "
             f"on {args.workers} idle cores"
         )
         for nw, rate in rates.items():
             print(
-                f"pairs/s over a video: {rate:.1f} (piv_video, {args.video_frames} frames of "
-                f"1200 x 1200, {nw} worker process(es), wall incl. start-up; "
-                f"x{rate / rates[min(rates)]:.2f} vs 1 worker)"
+                f"{window}/{step}: pairs/s over a video: {rate:.1f} (piv_video, "
+                f"{args.video_frames} frames of 1200 x 1200, {nw} thread(s), wall; "
+                f"x{rate / rates[min(rates)]:.2f} vs 1 thread)"
             )
         print(f"  load average during the run: {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs")
 

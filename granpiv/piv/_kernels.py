@@ -100,20 +100,27 @@ def _pixel_terms(af, bf, qa, qb, w):
     here rather than stored: two images read instead of six."""
     c8 = np.float32(8.0)
     k = np.float32(1.0 / 24.0)  # 1/12 of the difference, 1/2 of the mean of both frames
-    w2 = 2 * w
+    # unsigned indices (all are >= 0 here): numba then skips its negative-index wrap-around
+    # test on each of the 18 loads, which otherwise costs several times the arithmetic
+    a0 = np.uint64(qa)
+    b0 = np.uint64(qb)
+    u1 = np.uint64(1)
+    u2 = np.uint64(2)
+    uw = np.uint64(w)
+    uw2 = np.uint64(2 * w)
     gc = (
-        (af[qa - 2] - af[qa + 2])
-        + c8 * (af[qa + 1] - af[qa - 1])
-        + (bf[qb - 2] - bf[qb + 2])
-        + c8 * (bf[qb + 1] - bf[qb - 1])
+        (af[a0 - u2] - af[a0 + u2])
+        + c8 * (af[a0 + u1] - af[a0 - u1])
+        + (bf[b0 - u2] - bf[b0 + u2])
+        + c8 * (bf[b0 + u1] - bf[b0 - u1])
     ) * k
     gr = (
-        (af[qa - w2] - af[qa + w2])
-        + c8 * (af[qa + w] - af[qa - w])
-        + (bf[qb - w2] - bf[qb + w2])
-        + c8 * (bf[qb + w] - bf[qb - w])
+        (af[a0 - uw2] - af[a0 + uw2])
+        + c8 * (af[a0 + uw] - af[a0 - uw])
+        + (bf[b0 - uw2] - bf[b0 + uw2])
+        + c8 * (bf[b0 + uw] - bf[b0 - uw])
     ) * k
-    return gr, gc, bf[qb] - af[qa]
+    return gr, gc, bf[b0] - af[a0]
 
 
 @njit(cache=True, nogil=True, fastmath=_DETERMINISTIC_FASTMATH)
