@@ -64,22 +64,15 @@ class JammingState:
     front_right: float
 
 
-def _front(xs: np.ndarray, jam: np.ndarray, mass: np.ndarray, outward: int) -> float:
-    """Outermost column, walking away from the contact plane, that is mostly jammed."""
-    if xs.size == 0:
-        return float("nan")
-    cols = np.unique(xs)  # ascending
-    idx = np.searchsorted(cols, xs)
-    mt = np.bincount(idx, weights=mass, minlength=cols.size)
-    mj = np.bincount(idx, weights=mass * jam, minlength=cols.size)
-    if outward < 0:  # walk from the contact plane toward smaller x
-        cols, mt, mj = cols[::-1], mt[::-1], mj[::-1]
+def _front(xs: np.ndarray, jammed: np.ndarray, total: np.ndarray) -> float:
+    """Outermost column, walking away from the contact plane (the order given), that is
+    mostly jammed; columns without mass are passed over."""
     front = float("nan")
-    for k in range(cols.size):
-        if mt[k] <= 0:
+    for k in range(xs.size):
+        if total[k] <= 0:
             continue
-        if mj[k] / mt[k] >= 0.5:
-            front = float(cols[k])
+        if jammed[k] / total[k] >= 0.5:
+            front = float(xs[k])
         else:
             break
     return front
@@ -123,19 +116,21 @@ def jamming_state(
     m = np.asarray(mass, dtype=np.float64)
     if u.shape != m.shape or u.shape[-1] != np.size(x):
         raise InputError(f"u {u.shape}, mass {m.shape} and x ({np.size(x)},) do not match")
-    xx = np.broadcast_to(np.asarray(x, dtype=np.float64)[None, :], u.shape)
-    left = xx < x_contact
+    xs = np.asarray(x, dtype=np.float64)
+    left = xs < x_contact  # per column: every window of a column is on the same side
     d = np.where(left, directions[0], directions[1])
-    along = (u - u_cm) * d
+    along = (u - u_cm) * d[None, :]
     ok = (m > 0) & np.isfinite(along)
     if in_cluster is not None:
         ok &= np.asarray(in_cluster, dtype=bool)
-    share = jammed_share(np.where(ok, along, np.nan), np.where(ok, m, 0.0), v0, velocity_fraction)
-    jam = (along < velocity_fraction * v0).astype(np.float64)
-    sl = ok & left
-    sr = ok & ~left
-    fl = _front(xx[sl], jam[sl], m[sl], outward=-1)
-    fr = _front(xx[sr], jam[sr], m[sr], outward=+1)
+    mo = np.where(ok, m, 0.0)
+    mt = mo.sum(axis=0)  # per column: the mass, and the jammed mass
+    mj = np.where(along < velocity_fraction * v0, mo, 0.0).sum(axis=0)
+    total = mt.sum()
+    share = float(mj.sum() / total) if total > 0 else float("nan")
+    sl, sr = np.flatnonzero(left), np.flatnonzero(~left)
+    fl = _front(xs[sl[::-1]], mj[sl[::-1]], mt[sl[::-1]])
+    fr = _front(xs[sr], mj[sr], mt[sr])
     return JammingState(share=share, front_left=fl, front_right=fr)
 
 
