@@ -23,6 +23,7 @@ a run that was killed and resumed writes the same numbers as one that was not.
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import json
 import math
@@ -71,6 +72,10 @@ SCHEMA: dict[str, dict[str, Any]] = {
 }
 
 ProgressFn = Callable[[int, int], None]
+
+#: bumped when the same input and config would give other stored numbers (a .partial from an
+#: older revision is then not resumed): 2 = one binarization level and floor per video
+PIPELINE_REVISION = 2
 
 
 def _positive(cfg: dict, section: str, key: str, *, allow_zero: bool = False) -> None:
@@ -147,10 +152,6 @@ def _binarizer(opts: dict, level: float | None):
     if level is not None:
         opts = {**opts, "method": "fixed", "threshold": level}
     return lambda frame: binarize(frame, **opts)
-
-
-def _piv_options(cfg: dict) -> dict:
-    return dict(cfg["piv"])
 
 
 # --------------------------------------------------------------------------- contact scan
@@ -355,8 +356,8 @@ def analyze_video(
 
         from granpiv.piv.video import video_binarization
 
-        opts, level, _ = video_binarization(src, cfg, a, b)
-        binarize_fn = _binarizer(opts, level)
+        binarization = video_binarization(src, cfg, a, b)
+        binarize_fn = _binarizer(*binarization[:2])
         contact = scan_contact(src, a, b, times - times[0], cfg, scale, binarize_fn)
         k0 = contact["frame"]
         t0 = float(times[k0 - a])
@@ -367,7 +368,10 @@ def analyze_video(
                 "frames": [a, b],
                 "px_per_cm": scale,
                 "fps": fps_eff,
-                "config": cfg,
+                # what shapes the stored numbers; [pipeline] jobs does not
+                "config": {k: v for k, v in cfg.items() if k != "pipeline"},
+                "chunk_pairs": cfg["pipeline"]["chunk_pairs"],
+                "method": PIPELINE_REVISION,
                 "n": n,
                 "shape": list(src.shape),
             },
@@ -400,7 +404,7 @@ def analyze_video(
                     "bit_depth": int(getattr(src, "bit_depth", 0)),
                 },
             )
-            _run_piv(src, writer, a, b, full_times, scale, cfg, jobs, progress)
+            _run_piv(src, writer, a, b, full_times, scale, cfg, jobs, progress, binarization)
             _run_stages(src, writer, a, times, t0, k0, contact, scale, cfg, binarize_fn)
         except BaseException:
             writer.close()
@@ -415,7 +419,7 @@ def analyze_video(
         return summary(f)
 
 
-def _run_piv(src, writer, a, b, times, scale, cfg, jobs, progress):
+def _run_piv(src, writer, a, b, times, scale, cfg, jobs, progress, binarization):
     """PIV of the pairs (i, i + 1), a <= i < b - 1, appended to ``writer`` in blocks.
 
     ``times`` (s) holds every frame of the source (those of ``a:b`` used).  Blocks are
@@ -472,12 +476,14 @@ def _run_piv(src, writer, a, b, times, scale, cfg, jobs, progress):
     }
     block: list = []
     first = done
-    for i, _, _, field in iter_piv_video(src, piv_cfg, times=times, skip_pairs=done):
-        block.append(field)
-        if len(block) == chunk or i == b - 2:
-            store(first, block)
-            first += len(block)
-            block = []
+    stream = iter_piv_video(src, piv_cfg, times=times, skip_pairs=done, binarization=binarization)
+    with contextlib.closing(stream):  # its threads stop even if storing fails
+        for i, _, _, field in stream:
+            block.append(field)
+            if len(block) == chunk or i == b - 2:
+                store(first, block)
+                first += len(block)
+                block = []
 
 
 def _read_blocks(g, names, block=64):

@@ -192,7 +192,7 @@ class ContactTracker:
         smooth_px: int = 0,
         density_threshold: float = 0.3,
         min_fraction: float = 0.2,
-        touch_px: float = 1.0,
+        touch_px: float = 0.5,
     ) -> None:
         from scipy import ndimage
 

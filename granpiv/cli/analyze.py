@@ -85,7 +85,7 @@ class _Progress:
     "jobs",
     type=int,
     default=None,
-    help="PIV threads (0 = all cores; default [pipeline] jobs).",
+    help="PIV threads (0 = all cores, up to 8; default [pipeline] jobs).",
 )
 @click.option("--resume", is_flag=True, help="Continue an interrupted run (RESULT.partial).")
 def command(video, config_path, out, plots, frames, px_per_cm, fps, jobs, resume) -> None:

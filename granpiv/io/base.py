@@ -36,6 +36,9 @@ class FrameSource(abc.ABC):
     """
 
     format_name: str = "frames"
+    #: readers that memory-map their file set this: a video streamed in chunks reopens them
+    #: for each chunk, so the pages the map gathers do not add up over a long video
+    reopen_per_chunk: bool = False
     packing: str | None = None
     first_image_number: int = 0
     shape: tuple[int, int]

@@ -279,6 +279,7 @@ class CineReader(FrameSource):
     """
 
     format_name = "cine"
+    reopen_per_chunk = True  # frames are views of a memory map of the whole file
 
     def __init__(self, path, *, linearize: bool = False, bayer: str = "mosaic") -> None:
         self.path = Path(path)

@@ -360,8 +360,9 @@ def _write_whole_chunks(d, a: np.ndarray, n: int) -> int:
 
     c = d.chunks[0]
     first = -(-n // c) * c  # the first chunk boundary at or after n
-    if first != n:
-        return n
+    plain = d.compression == "gzip" and d.shuffle and not d.fletcher32 and not d.scaleoffset
+    if first != n or not plain or d.chunks[1:] != d.shape[1:]:
+        return n  # not a layout this writes (e.g. a file of another version): h5py's filters
     arr = np.ascontiguousarray(a, dtype=d.dtype)
     size = arr.dtype.itemsize
     while n + c <= first + len(arr):

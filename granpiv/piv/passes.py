@@ -91,11 +91,7 @@ def soft_image(
     if background is None and arr.dtype in (np.uint8, np.uint16):
         import cv2
 
-        levels = np.arange(256 if arr.dtype == np.uint8 else 65536, dtype=np.float32)
-        if span > 0:
-            lut = np.clip((levels - np.float32(lo)) * np.float32(1.0 / span), 0.0, 1.0)
-        else:
-            lut = (levels > level).astype(np.float32)
+        lut = _soft_lut(arr.dtype, level, lo)
         if arr.dtype == np.uint8:
             return cv2.LUT(arr, lut.reshape(1, 256), dst=out)
         return np.take(lut, arr, out=out)
@@ -171,11 +167,13 @@ class PreparedFrame:
     smooth: np.ndarray
     downsample: int = 1
     _coarse: np.ndarray | None = None
-    #: rows (r0, r1, c0, c1) of the regions where ``soft`` and ``smooth`` were computed (zero
-    #: elsewhere), shape (m, 4); None: over the whole frame
+    #: the regions (r0, r1, c0, c1) where ``soft`` was computed, each a rectangle of
+    #: ``smooth`` plus the blur's halo (zero elsewhere), shape (m, 4); None: the whole frame
     spans: np.ndarray | None = None
     #: the integral image of ``binary`` (``cv2.integral``), when it was made on the way
     integral: np.ndarray | None = None
+    #: which ACTIVE_TILE px tiles hold a white pixel (active-region path only)
+    tiles: np.ndarray | None = None
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -238,6 +236,7 @@ def prepare_frame(
     need_binary: bool = True,
     reuse: PreparedFrame | None = None,
     floor: float | None = None,
+    near: PreparedFrame | None = None,
 ) -> PreparedFrame:
     """Binary, soft, coarse and smoothed images of one frame, as used by :func:`piv_pair`.
 
@@ -248,6 +247,10 @@ def prepare_frame(
     ``reuse``: a prepared frame no longer needed, whose image buffers are overwritten (a video
     loop recycles them: fresh 6 MB arrays cost their page faults, ~2 ms a 1200 x 1200 frame).
     ``floor``: the plate's grey value for :func:`soft_image` (default: this frame's).
+
+    With ``level`` and ``floor`` given (a video), an 8/16-bit frame without a background frame
+    gets its soft and smoothed images only near white pixels, of this frame and of ``near``
+    (frame a, when this is frame b of a pair), and zero elsewhere: :func:`_prepare_active`.
     """
     import cv2
 
@@ -272,7 +275,7 @@ def prepare_frame(
         and level is not None
         and floor is not None
     ):
-        return _prepare_active(arr, st, opts, level, floor, need_binary, reuse)
+        return _prepare_active(arr, st, opts, level, floor, need_binary, reuse, near)
     else:
         if level is None:
             level = frame_level(arr, opts)
@@ -303,18 +306,24 @@ def prepare_frame(
 ACTIVE_TILE = 32
 
 
-def _active_spans(integ: np.ndarray, radius: int) -> np.ndarray:
-    """Columns ``[c0, c1)`` within ``radius`` px (rounded up to whole tiles) of a white pixel,
-    one span per row of :data:`ACTIVE_TILE` px tiles, shape (rows of tiles, 2), int64
-    (``c0 == c1``: nothing there); ``integ`` is the integral image of the white pixels."""
-    import cv2
-
+def _white_tiles(integ: np.ndarray) -> np.ndarray:
+    """Which :data:`ACTIVE_TILE` px tiles hold a white pixel, from the integral image of the
+    white pixels; bool, shape (ceil(h / tile), ceil(w / tile))."""
     h, w = integ.shape[0] - 1, integ.shape[1] - 1
     t = ACTIVE_TILE
     rows = np.minimum(np.arange(-(-h // t) + 1) * t, h)
     cols = np.minimum(np.arange(-(-w // t) + 1) * t, w)
     c = integ[np.ix_(rows, cols)]
-    tiles = (c[1:, 1:] - c[:-1, 1:] - c[1:, :-1] + c[:-1, :-1]) > 0
+    return (c[1:, 1:] - c[:-1, 1:] - c[1:, :-1] + c[:-1, :-1]) > 0
+
+
+def _active_spans(tiles: np.ndarray, shape: tuple[int, int], radius: int) -> np.ndarray:
+    """Columns ``[c0, c1)`` within ``radius`` px (rounded up to whole tiles) of a white tile,
+    one span per row of tiles, shape (rows of tiles, 2), int64 (``c0 == c1``: nothing there)."""
+    import cv2
+
+    t = ACTIVE_TILE
+    cols = np.minimum(np.arange(tiles.shape[1] + 1) * t, shape[1])
     k = -(-int(radius) // t)
     if k > 0 and tiles.any():
         kernel = np.ones((2 * k + 1, 2 * k + 1), np.uint8)
@@ -374,13 +383,16 @@ def _soft_lut(dtype, level: float, floor: float) -> np.ndarray:
     return (levels > level).astype(np.float32)
 
 
-def _prepare_active(arr, st, opts, level, floor, need_binary, reuse) -> PreparedFrame:
+def _prepare_active(arr, st, opts, level, floor, need_binary, reuse, near) -> PreparedFrame:
     """:func:`prepare_frame` for 8/16-bit frames at a known level and floor, computing the soft
-    and smoothed images only near white pixels (:func:`_active_spans`; zero elsewhere): in a
-    frame of two clusters on a dark plate that is a few tenths of it.
+    and smoothed images only near white pixels of this frame and of ``near`` (zero elsewhere):
+    in a frame of two clusters on a dark plate that is a few tenths of it.
 
     The radius covers everything a fit of a window with mass reads: the window, the largest
-    displacement, the blur and the derivative; so the fields equal those of full frames.
+    displacement, the blur and the derivative; with frame a's particles in frame b's region
+    too, the fields equal those of full frames even where a particle dims below the level in
+    frame b.  (The coarse correlation, run only on cold pairs, also sees zeros far from any
+    particle, where full frames have the plate's noise: ``peak_ratio`` may differ there.)
     """
     import cv2
 
@@ -399,7 +411,11 @@ def _prepare_active(arr, st, opts, level, floor, need_binary, reuse) -> Prepared
     kr = int(math.ceil(3 * st.blur))
     radius = st.window + 2 * int(math.ceil(st.max_displacement)) + kr + 4
     integ = cv2.integral(white.view(np.uint8), sdepth=cv2.CV_32S)
-    rects = _rectangles(_active_spans(integ, radius), h)
+    tiles = _white_tiles(integ)
+    near_tiles = tiles
+    if near is not None and near.tiles is not None and near.tiles.shape == tiles.shape:
+        near_tiles = tiles | near.tiles  # frame b of a pair is read around frame a's particles
+    rects = _rectangles(_active_spans(near_tiles, (h, w), radius), h)
     # each rectangle with a halo of the blur's radius: the soft image is computed there
     halo = np.array(
         [
@@ -449,6 +465,7 @@ def _prepare_active(arr, st, opts, level, floor, need_binary, reuse) -> Prepared
         st.downsample,
         spans=halo,
         integral=integ if binary is white else None,
+        tiles=tiles,
     )
 
 

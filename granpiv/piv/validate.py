@@ -63,7 +63,8 @@ def normalized_median_test_reference(
             res2 += np.where(np.isfinite(r), r, 0.0) ** 2
     count = np.sum(np.isfinite(_neighbours(u)), axis=-1)
     ok = (np.sqrt(res2) <= threshold) | (count < 2)
-    return ok & np.isfinite(u) & np.isfinite(v)
+    ok &= np.isfinite(u) & np.isfinite(v)
+    return ok if where is None else ok | ~np.asarray(where, dtype=bool)
 
 
 def replace_outliers_reference(u: np.ndarray, v: np.ndarray, bad: np.ndarray, max_radius: int = 3):

@@ -204,7 +204,7 @@ def _process_chunk(
     stats: dict = {}
     baseline = 0.0  # share of windows the last cold pair rejected: the video's noise floor
     for i in range(a + 1, b + 1):
-        cur = prepare_frame(read(i), st, opts, level, i < b, reuse=spare, floor=floor)
+        cur = prepare_frame(read(i), st, opts, level, i < b, spare, floor, near=prev)
         predictor = None
         if warm and field is not None:
             ratio = (times[i] - times[i - 1]) / (times[i - 1] - times[i - 2])
@@ -217,25 +217,85 @@ def _process_chunk(
     return out
 
 
-def _chunk_task(source, lock, a, b, *args) -> list[VelocityField]:
-    """:func:`_process_chunk` on a reader of its own (dropped at the end, with whatever
-    pages its memory map gathered), or on the shared source under ``lock``."""
-    own = source.reopen()
-    if own is None:
+class _Frames:
+    """Frame access for the chunk tasks of one stream.
 
-        def read(i):
-            with lock:
-                return np.array(source.read(i))
+    Readers that memory-map their file (``FrameSource.reopen_per_chunk``) are reopened for
+    each chunk, so the pages a map gathers are dropped with it and the resident set stays
+    bounded whatever the video's length; other readers are opened once per thread (reopening
+    a video file or an image folder re-indexes it); sources that cannot be reopened (frames in
+    memory) are shared under a lock.
+    """
 
+    def __init__(self, source):
+        self.source = source
+        self.lock = threading.Lock()
+        self.local = threading.local()
+        self.opened: list = []
+
+    def _shared_read(self, i):
+        with self.lock:
+            return np.array(self.source.read(i))
+
+    def process(self, a: int, b: int, *args) -> list[VelocityField]:
+        """:func:`_process_chunk` of pairs ``a .. b - 1`` on this thread's reader."""
+        src = self.source
+        if getattr(src, "reopen_per_chunk", False):
+            own = src.reopen()
+            if own is not None:
+                try:
+                    return _process_chunk(own.read, a, b, *args)
+                finally:
+                    own.close()
+        reader = getattr(self.local, "reader", None)
+        if reader is None:
+            reader = src.reopen() or self
+            self.local.reader = reader
+            if reader is not self:
+                with self.lock:
+                    self.opened.append(reader)
+        read = self._shared_read if reader is self else reader.read
         return _process_chunk(read, a, b, *args)
+
+    def close(self) -> None:
+        with self.lock:
+            for r in self.opened:
+                r.close()
+            self.opened.clear()
+
+
+_CV2 = {"lock": threading.Lock(), "streams": 0, "threads": None}
+
+
+def _opencv_single_threaded(enter: bool) -> None:
+    """While any stream runs, OpenCV uses one thread (the chunks are the parallelism); the
+    setting is the process's, so it is saved by the first stream and restored by the last."""
+    import cv2
+
+    with _CV2["lock"]:
+        if enter:
+            if _CV2["streams"] == 0:
+                _CV2["threads"] = cv2.getNumThreads()
+                cv2.setNumThreads(1)
+            _CV2["streams"] += 1
+        else:
+            _CV2["streams"] -= 1
+            if _CV2["streams"] == 0:
+                cv2.setNumThreads(_CV2["threads"])
+
+
+def _cores() -> int:
+    """The cores this process may run on (``workers = 0``), at most 8."""
     try:
-        return _process_chunk(own.read, a, b, *args)
-    finally:
-        own.close()
+        n = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):  # pragma: no cover - not Linux
+        n = os.cpu_count() or 1
+    return max(1, min(n, 8))
 
 
-def _plan(source, cfg: dict, roi_mask, times=None, skip_pairs: int = 0):
-    """Checked settings, binarization options, level, chunk bounds, times, workers."""
+def _plan(source, cfg: dict, roi_mask, times=None, skip_pairs: int = 0, binarization=None):
+    """Checked settings, binarization options, level, floor, chunk bounds, times, workers and
+    the warm-start switch (``binarization``: :func:`video_binarization`'s result, if made)."""
     st = _settings(cfg)
     n = len(source)
     run = cfg["run"]
@@ -248,7 +308,7 @@ def _plan(source, cfg: dict, roi_mask, times=None, skip_pairs: int = 0):
         raise ConfigError("[run] chunk must be >= 1 pair")
     if run["workers"] < 0:
         raise ConfigError(f"[run] workers must be >= 0 (0 = all cores), got {run['workers']}")
-    workers = run["workers"] or max(1, min(os.cpu_count() or 1, 8))
+    workers = run["workers"] or _cores()
     times = np.asarray(source.times if times is None else times, dtype=np.float64)
     if times.shape != (n,):
         raise InputError(f"the source has {n} frames but {times.shape} timestamps")
@@ -256,11 +316,17 @@ def _plan(source, cfg: dict, roi_mask, times=None, skip_pairs: int = 0):
     if np.any(~np.isfinite(dts)) or np.any(dts <= 0):
         raise InputError("frame times must be finite and strictly increasing")
 
-    opts, level, floor = video_binarization(source, cfg, start, stop, roi_mask)
+    if binarization is None:
+        binarization = video_binarization(source, cfg, start, stop, roi_mask)
+    opts, level, floor = binarization
 
     # chunks are aligned to ``start`` whatever is skipped, so a resumed run repeats the cold
     # and warm-started pairs of an uninterrupted one exactly
     bounds = [(a, min(a + chunk, stop - 1)) for a in range(start, stop - 1, chunk)]
+    if not (isinstance(skip_pairs, int) and skip_pairs >= 0 and skip_pairs % chunk == 0):
+        raise InputError(
+            f"skip_pairs must be a whole number of {chunk}-pair chunks, got {skip_pairs!r}"
+        )
     bounds = [(a, b) for a, b in bounds if a >= start + skip_pairs]
     return st, opts, level, floor, bounds, times, workers, bool(run["warm_start"])
 
@@ -275,25 +341,23 @@ def _stream(source, plan) -> Iterator[tuple[int, float, float, VelocityField]]:
             i = a + k
             yield i, 0.5 * (times[i] + times[i + 1]), times[i + 1] - times[i], f
 
-    import cv2
-
-    lock = threading.Lock()
+    frames = _Frames(source)
     args = (st, opts, level, floor, times, warm)
-    threads = cv2.getNumThreads()
-    cv2.setNumThreads(1)  # the chunks are the parallelism; OpenCV's own pool would compete
+    _opencv_single_threaded(True)
     if workers == 1 or len(bounds) == 1:
         try:
             for a, b in bounds:
-                yield from emit(a, _chunk_task(source, lock, a, b, *args))
+                yield from emit(a, frames.process(a, b, *args))
         finally:
-            cv2.setNumThreads(threads)
+            frames.close()
+            _opencv_single_threaded(False)
         return
     ex = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="granpiv-piv")
     pending: list = []
     try:
         it = iter(bounds)
         for a, b in it:
-            pending.append((a, ex.submit(_chunk_task, source, lock, a, b, *args)))
+            pending.append((a, ex.submit(frames.process, a, b, *args)))
             if len(pending) > workers:
                 break
         while pending:
@@ -301,17 +365,24 @@ def _stream(source, plan) -> Iterator[tuple[int, float, float, VelocityField]]:
             fields = fut.result()
             nxt = next(it, None)
             if nxt is not None:
-                pending.append((nxt[0], ex.submit(_chunk_task, source, lock, *nxt, *args)))
+                pending.append((nxt[0], ex.submit(frames.process, *nxt, *args)))
             yield from emit(a, fields)
     finally:
         for _, fut in pending:
             fut.cancel()
         ex.shutdown(wait=True, cancel_futures=True)
-        cv2.setNumThreads(threads)
+        frames.close()
+        _opencv_single_threaded(False)
 
 
 def iter_piv_video(
-    source, config: dict | None = None, *, roi_mask=None, times=None, skip_pairs: int = 0
+    source,
+    config: dict | None = None,
+    *,
+    roi_mask=None,
+    times=None,
+    skip_pairs: int = 0,
+    binarization: tuple | None = None,
 ) -> Iterator[tuple[int, float, float, VelocityField]]:
     """Stream the PIV of a video: yields ``(i, time, dt, field)`` for pairs (i, i+1) in order.
 
@@ -326,8 +397,14 @@ def iter_piv_video(
         work already done: a multiple of ``[run] chunk``).  The binarization level, the
         background and the chunks are still those of the whole range, so the pairs that
         follow are the same as in an uninterrupted run.
+    binarization : (options, level, floor), optional
+        :func:`video_binarization` of this range and config, when the caller made it already.
+
+    The generator holds worker threads until it is exhausted or closed (``close()``, or
+    ``contextlib.closing``).
     """
-    plan = _plan(source, merge(PIV_SCHEMA, config or {}), roi_mask, times, skip_pairs)
+    cfg = merge(PIV_SCHEMA, config or {})
+    plan = _plan(source, cfg, roi_mask, times, skip_pairs, binarization)
     return _stream(source, plan)
 
 
@@ -337,14 +414,14 @@ def piv_video(source, config: dict | None = None, *, roi_mask=None) -> PIVRun:
     Parameters
     ----------
     source : FrameSource
-        ``len``, ``times`` (s), ``read(i)``, ``read_range(a, b)`` (see granpiv.io.base).
+        ``len``, ``times`` (s), ``read(i)`` and ``reopen()`` (see granpiv.io.base).
     config : dict, optional
         Sections ``[piv]`` (the options of :func:`piv_pair`), ``[binarize]`` (method,
         threshold, block_size, offset, opening_radius, fill_holes, min_area, ``background`` =
         none/median/mean/min over ``background_frames`` sampled frames, and ``level_frames``:
         the global level is the median of the levels of that many sampled frames, then fixed
         for the whole video), ``[roi]`` (rectangle, circle or polygon in px) and ``[run]``
-        (``workers``: threads, 0 = all cores; ``chunk``: pairs per task; ``start``/``stop``
+        (``workers``: threads, 0 = all cores up to 8; ``chunk``: pairs per task; ``start``/``stop``
         frame range, ``stop = -1`` for the end; ``warm_start``: every pair of a chunk after
         the first starts from the previous pair's field and skips the coarse correlation
         when that validates, see :func:`granpiv.piv.passes.piv_prepared`).

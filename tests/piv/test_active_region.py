@@ -37,7 +37,7 @@ def test_active_region_fields_equal_full_frame_fields():
     prev_full = prepare_frame(frames[0], st, None, level)
     spare = None
     for k in range(1, len(frames)):
-        fast = prepare_frame(frames[k], st, None, level, reuse=spare, floor=floor)
+        fast = prepare_frame(frames[k], st, None, level, reuse=spare, floor=floor, near=prev_fast)
         full = prepare_frame(frames[k], st, None, level)
         assert full.spans is None and fast.spans is not None
         covered = np.zeros(SHAPE, bool)
@@ -53,3 +53,22 @@ def test_active_region_fields_equal_full_frame_fields():
         np.testing.assert_allclose(f_fast.u, f_full.u, atol=1e-6, equal_nan=True)
         np.testing.assert_allclose(f_fast.v, f_full.v, atol=1e-6, equal_nan=True)
         spare, prev_fast, prev_full = prev_fast, fast, full
+
+
+def test_a_particle_dimmed_below_the_level_in_frame_b_is_still_read():
+    """Frame b's region includes frame a's particles (``near``): a cluster that dims below
+    the binarization level in frame b is fitted as on full frames."""
+    frames = _frames(2)
+    a, b = frames[0], frames[1].astype(float)
+    b[:, SHAPE[1] // 2 :] = 20 + 0.45 * (b[:, SHAPE[1] // 2 :] - 20)  # right cluster dims
+    b = np.round(b).astype(np.uint8)
+    st = PIVSettings(window=16, step=8)
+    level, floor = frame_level(a), soft_floor(a)
+    fa = prepare_frame(a, st, None, level, floor=floor)
+    fb = prepare_frame(b, st, None, level, floor=floor, near=fa)
+    ga, gb = prepare_frame(a, st, None, level), prepare_frame(b, st, None, level)
+    f_fast, f_full = piv_prepared(fa, fb, st), piv_prepared(ga, gb, st)
+    np.testing.assert_array_equal(f_fast.valid, f_full.valid)
+    np.testing.assert_allclose(f_fast.u, f_full.u, atol=1e-6, equal_nan=True)
+    without = piv_prepared(fa, prepare_frame(b, st, None, level, floor=floor), st)
+    assert not np.allclose(without.u, f_full.u, atol=1e-3, equal_nan=True)  # what near fixes

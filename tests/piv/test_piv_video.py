@@ -115,3 +115,52 @@ def test_config_errors_are_one_line(video):
     bad = MemorySource(video.frames[:3], [0.0, 0.02, 0.01])
     with pytest.raises(InputError, match="increasing"):
         piv_video(bad)
+
+
+class CountingSource(MemorySource):
+    """A reopenable in-memory source that counts how often it is opened."""
+
+    opened = 0
+
+    def __init__(self, frames, times, per_chunk=False):
+        super().__init__(frames, times)
+        type(self).opened += 1
+        self.reopen_per_chunk = per_chunk
+        self._reopen_args = ((frames, times), {"per_chunk": per_chunk})
+
+
+@pytest.mark.parametrize("per_chunk", [False, True])
+def test_readers_are_opened_once_a_thread_unless_they_map_the_file(video, per_chunk):
+    """Reopening a video file re-indexes it (once per thread); a memory-mapped reader is
+    reopened per chunk so its pages do not add up (once per chunk)."""
+    src = CountingSource(video.frames, video.times, per_chunk)
+    CountingSource.opened = 0
+    run = piv_video(src, {"run": {"workers": 2, "chunk": 2}})
+    n_chunks = -(-(len(video) - 1) // 2)
+    if per_chunk:
+        assert CountingSource.opened == n_chunks
+    else:
+        assert 1 <= CountingSource.opened <= 2
+    np.testing.assert_array_equal(run.u, piv_video(video, {"run": {"chunk": 2}}).u)
+
+
+def test_skip_pairs_must_be_whole_chunks(video):
+    with pytest.raises(InputError, match="skip_pairs"):
+        list(iter_piv_video(video, {"run": {"chunk": 3}}, skip_pairs=2))
+    got = [i for i, *_ in iter_piv_video(video, {"run": {"chunk": 3}}, skip_pairs=3)]
+    assert got == list(range(3, len(video) - 1))
+
+
+def test_opencv_threads_are_restored_after_overlapping_streams(video):
+    import cv2
+
+    before = cv2.getNumThreads()
+    first = iter_piv_video(video, {"run": {"workers": 1, "chunk": 2}})
+    second = iter_piv_video(video, {"run": {"workers": 1, "chunk": 2}})
+    next(first)
+    next(second)
+    assert cv2.getNumThreads() == 1  # while streams run
+    list(first)
+    assert cv2.getNumThreads() == 1  # the second still runs
+    list(second)
+    assert cv2.getNumThreads() == before

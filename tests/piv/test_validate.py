@@ -39,6 +39,7 @@ def test_median_test_where_tests_only_the_chosen_vectors(rng):
     part = normalized_median_test(u, v, where=where)
     np.testing.assert_array_equal(part[where], full[where])
     assert part[~where].all() and not full[where].all()
+    np.testing.assert_array_equal(part, normalized_median_test_reference(u, v, where=where))
 
 
 def test_planted_outliers_are_found_and_good_vectors_kept(rng):
