@@ -427,7 +427,7 @@ def _run_piv(src, writer, a, b, times, scale, cfg, jobs, progress, binarization)
     block not stored, with the level and chunking of the whole range, so it repeats the
     uninterrupted run's numbers.
     """
-    from granpiv.analysis.energy import translational_energy
+    from granpiv.piv import translational_energy
     from granpiv.piv.video import iter_piv_video
 
     total = b - a - 1
@@ -462,7 +462,7 @@ def _run_piv(src, writer, a, b, times, scale, cfg, jobs, progress, binarization)
                 "peak_ratio": np.stack([f.peak_ratio for f in fields]),
                 "time": 0.5 * (t_a + t_b),
                 "dt": dt,
-                "E_T": translational_energy(u, v, weight),
+                "E_T": translational_energy(weight, u, v),
             }
         )
         if progress:

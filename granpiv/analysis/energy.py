@@ -1,6 +1,7 @@
-"""Translational kinetic energy of mass-weighted PIV fields, E0 and the collision instant.
+"""E0 (the pre-contact plateau of E_T) and the onset of the energy drop.
 
-Mass is counted in white pixels (the same unit as the synthetic ground truth,
+E_T itself is :func:`granpiv.piv.translational_energy` of the fields.  Mass is counted in white
+pixels (the same unit as the synthetic ground truth,
 where each disk's mass is its area in pixels), velocities in cm/s, so energies
 are in ``white px * cm^2 / s^2``.  Only ratios such as ``E_T / E0`` are
 physical; the unit cancels there.
@@ -13,49 +14,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from granpiv.errors import InputError
-
-
-def window_weights(mass: np.ndarray, weight: np.ndarray | None, overlap: float) -> np.ndarray:
-    """The mass share of each window, so that every white pixel counts once.
-
-    Parameters
-    ----------
-    mass : ndarray of shape (..., ny, nx), white px
-        White-pixel count of each window.
-    weight : ndarray of the same shape or None
-        The PIV's own share (``VelocityField.weight``); used when given.
-    overlap : float
-        ``(step / window) ** 2``: the fraction of a window that no other window
-        covers on a regular grid.  Used only when ``weight`` is None.
-    """
-    if weight is not None:
-        return np.asarray(weight, dtype=np.float64)
-    return np.asarray(mass, dtype=np.float64) * float(overlap)
-
-
-def translational_energy(u: np.ndarray, v: np.ndarray, weight: np.ndarray) -> np.ndarray:
-    """``E_T = sum_w 1/2 m_w |v_w|^2`` over the last two axes.
-
-    Parameters
-    ----------
-    u, v : ndarray of shape (..., ny, nx), cm/s
-        Velocity components (NaN where a window has no vector).
-    weight : ndarray of shape (..., ny, nx), white px
-        Mass share of each window (see :func:`window_weights`).
-
-    Returns
-    -------
-    ndarray of shape (...), white px cm^2/s^2
-        Windows with zero weight or NaN velocity contribute nothing.
-    """
-    u = np.asarray(u, dtype=np.float64)
-    v = np.asarray(v, dtype=np.float64)
-    w = np.asarray(weight, dtype=np.float64)
-    if not (u.shape == v.shape == w.shape):
-        raise InputError(f"u, v and weight shapes differ: {u.shape}, {v.shape}, {w.shape}")
-    e = 0.5 * w * (u * u + v * v)
-    e = np.where((w > 0) & np.isfinite(e), e, 0.0)
-    return e.sum(axis=(-2, -1))
 
 
 @dataclass(frozen=True)

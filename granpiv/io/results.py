@@ -95,10 +95,11 @@ class ResultWriter:
         if resume and self.tmp.exists():
             try:
                 f = h5py.File(self.tmp, "r+")
-                _ = int(f.attrs.get("pairs_done", 0))
-            except (OSError, KeyError, ValueError):
-                # a run killed in the middle of a write can leave the partial file damaged;
-                # it holds nothing that cannot be recomputed, so start over
+                _check_readable(f, int(f.attrs.get("pairs_done", 0)))
+            except (OSError, KeyError, ValueError, RuntimeError):
+                # a run killed in the middle of a write can leave the partial file damaged
+                # (HDF5 is not crash-safe: a chunk being rewritten, say); it holds nothing that
+                # cannot be recomputed, so start over
                 if f is not None:
                     f.close()
                 f = None
@@ -373,3 +374,19 @@ def _write_whole_chunks(d, a: np.ndarray, n: int) -> int:
         d.id.write_direct_chunk((n, 0, 0), z.compress(raw.tobytes()) + z.flush())
         n += c
     return n
+
+
+def _check_readable(f, done: int) -> None:
+    """Read back every stored pair of ``/piv`` (chunk by chunk, memory bounded); raises what
+    h5py raises on damaged data."""
+    g = f.get("piv")
+    if g is None or done == 0:
+        return
+    for name in list(PIV_DATASETS) + list(SERIES):
+        d = g[name]
+        if d.shape[0] < done:
+            raise ValueError(f"/piv/{name} holds {d.shape[0]} pairs, {done} recorded")
+        step = d.chunks[0] if d.chunks else done
+        # the chunk holding pair done - 1 may extend past it: it is read whole and rewritten
+        for s in range(0, min(d.shape[0], -(-done // step) * step), step):
+            d[s : min(s + step, d.shape[0])]

@@ -1,15 +1,11 @@
-"""E_T of velocity fields, the E0 plateau and the energy-drop onset."""
+"""E_T of velocity fields (granpiv.piv), the E0 plateau and the energy-drop onset."""
 
 import numpy as np
 import pytest
 
-from granpiv.analysis.energy import (
-    energy_drop_onset,
-    energy_plateau,
-    translational_energy,
-    window_weights,
-)
+from granpiv.analysis.energy import energy_drop_onset, energy_plateau
 from granpiv.errors import InputError
+from granpiv.piv import translational_energy
 
 
 def _reference_energy(u, v, w):
@@ -28,20 +24,15 @@ def test_energy_matches_the_obvious_loop_and_ignores_empty_windows(rng):
     u[1, 1] = np.nan
     v[1, 1] = np.nan
     w[1, 1] = 50  # a massive window with no vector counts nothing
-    assert translational_energy(u, v, w) == pytest.approx(_reference_energy(u, v, w))
+    assert translational_energy(w, u, v) == pytest.approx(_reference_energy(u, v, w))
 
 
 def test_energy_of_a_stack_is_per_pair(rng):
     u, v = rng.normal(size=(2, 3, 4, 5))
     w = rng.uniform(0, 1, (3, 4, 5))
-    e = translational_energy(u, v, w)
+    e = translational_energy(w, u, v)
     assert e.shape == (3,)
     assert e[2] == pytest.approx(_reference_energy(u[2], v[2], w[2]))
-
-
-def test_weights_fall_back_to_the_non_overlapping_share():
-    mass = np.full((2, 2), 400.0)
-    assert np.all(window_weights(mass, None, (16 / 32) ** 2) == 100.0)
 
 
 def test_plateau_averages_the_last_pre_contact_pairs_and_onset_finds_the_drop():

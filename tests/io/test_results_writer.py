@@ -41,3 +41,27 @@ def test_appended_blocks_read_back_exactly(tmp_path, sizes):
             assert d.compression == "gzip" and d.shuffle
             want = np.concatenate([b[name] for b in blocks])
             np.testing.assert_array_equal(d[:], want)
+
+
+def test_a_damaged_partial_file_is_started_over_not_resumed(tmp_path):
+    """HDF5 is not crash-safe: a run killed while a chunk was rewritten can leave one that no
+    longer decompresses. Resuming reads the stored pairs back first and starts over if that
+    fails, instead of dying on the first write into the damaged chunk."""
+    rng = np.random.default_rng(4)
+    ny, nx = 5, 6
+    w = ResultWriter(tmp_path / "r.h5", fingerprint="t", resume=False, root_attrs={})
+    w.init_piv(np.arange(nx, dtype=float), np.arange(ny, dtype=float))
+    w.append_pairs(_block(rng, 5, ny, nx))
+    w.close()
+    with h5py.File(tmp_path / "r.h5.partial", "r+") as f:
+        f["piv/u"].id.write_direct_chunk((0, 0, 0), b"not deflate data")
+    again = ResultWriter(tmp_path / "r.h5", fingerprint="t", resume=True, root_attrs={})
+    assert again.pairs_done == 0
+    again.close()
+    intact = ResultWriter(tmp_path / "s.h5", fingerprint="t", resume=False, root_attrs={})
+    intact.init_piv(np.arange(nx, dtype=float), np.arange(ny, dtype=float))
+    intact.append_pairs(_block(rng, 5, ny, nx))
+    intact.close()
+    resumed = ResultWriter(tmp_path / "s.h5", fingerprint="t", resume=True, root_attrs={})
+    assert resumed.pairs_done == 5
+    resumed.close()
