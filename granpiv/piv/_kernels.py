@@ -38,6 +38,8 @@ def corr_planes(a, b, r0, c0, oar, oac, obr, obc, win, radius, pad, out):
     af = a.reshape(-1)
     bf = b.reshape(-1)
     wa = np.zeros(win * win, np.float32)
+    ls = np.zeros(16, np.float32)
+    lb = np.zeros(16, np.float32)
     for k in range(n):
         ra = r0[k] - oar[k] + pad
         ca = c0[k] - oac[k] + pad
@@ -54,13 +56,30 @@ def corr_planes(a, b, r0, c0, oar, oac, obr, obc, win, radius, pad, out):
                 cb = c0[k] + obc[k] + sj - radius + pad
                 s = np.float32(0.0)
                 sbb = np.float32(0.0)
-                for i in range(win):
-                    pb = (rb + i) * wp + cb
-                    pw = i * win
-                    for j in range(win):
-                        v = bf[pb + j]
-                        s += wa[pw + j] * v
-                        sbb += v * v
+                if win == 16:
+                    # 16 independent per-column sums, added up in a fixed order at the end:
+                    # they vectorize without reassociating any sum
+                    for j in range(16):
+                        ls[j] = 0.0
+                        lb[j] = 0.0
+                    for i in range(16):
+                        pb = (rb + i) * wp + cb
+                        pw = i * 16
+                        for j in range(16):
+                            v = bf[pb + j]
+                            ls[j] += wa[pw + j] * v
+                            lb[j] += v * v
+                    for j in range(16):
+                        s += ls[j]
+                        sbb += lb[j]
+                else:
+                    for i in range(win):
+                        pb = (rb + i) * wp + cb
+                        pw = i * win
+                        for j in range(win):
+                            v = bf[pb + j]
+                            s += wa[pw + j] * v
+                            sbb += v * v
                 den = np.float64(saa) * np.float64(sbb)
                 out[k, si, sj] = s / math.sqrt(den) if den > 1e-20 else 0.0
     return out
