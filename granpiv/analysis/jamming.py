@@ -99,7 +99,7 @@ def jamming_state(
     mass : ndarray of shape (ny, nx)
         Window mass (share); zero-mass windows are ignored.
     x : ndarray of shape (nx,), cm
-        Window-centre x.
+        Window-centre x, ascending (as on a PIV grid).
     x_contact : float, cm
         x of the contact plane at this pair's time.
     directions : (float, float)
@@ -117,6 +117,8 @@ def jamming_state(
     if u.shape != m.shape or u.shape[-1] != np.size(x):
         raise InputError(f"u {u.shape}, mass {m.shape} and x ({np.size(x)},) do not match")
     xs = np.asarray(x, dtype=np.float64)
+    if xs.size > 1 and np.any(np.diff(xs) <= 0):
+        raise InputError("window-centre x must be ascending")
     left = xs < x_contact  # per column: every window of a column is on the same side
     d = np.where(left, directions[0], directions[1])
     along = (u - u_cm) * d[None, :]
