@@ -1,8 +1,9 @@
 """PIV of a whole video, pair by pair, in chunks of frames processed in parallel threads.
 
-Memory stays bounded: each chunk task reads its frames one at a time (through its own reopened
-reader when the source can be reopened, else through the shared one under a lock), at most
-``workers + 1`` chunks are in flight, and results come back in order.  Threads, not processes:
+Memory stays bounded: each chunk task reads its frames one at a time (through its thread's own
+reopened reader, a memory-mapped one reopened per chunk, or the shared source under a lock when
+it cannot be reopened: :class:`_Frames`), at most ``workers + 1`` chunks are in flight, and
+results come back in order.  Threads, not processes:
 the numba kernels release the GIL, as do OpenCV and NumPy's large-array operations, so two
 threads keep two cores busy without pickling frames or starting interpreters (~1.5 s each).
 Each frame is prepared once for the two pairs it belongs to, into recycled buffers.
