@@ -160,6 +160,7 @@ def lk_refine(a, b, r0, c0, win, dr, dc, n_iter, margin, out):
     n = r0.shape[0]
     af = a.reshape(-1)
     bf = b.reshape(-1)
+    tmp = np.zeros(6)
     for k in range(n):
         er = dr[k]
         ec = dc[k]
@@ -169,45 +170,12 @@ def lk_refine(a, b, r0, c0, win, dr, dc, n_iter, margin, out):
         for _ in range(n_iter):
             ir = int(math.floor(er + 0.5))
             ic = int(math.floor(ec + 0.5))
-            lr = ir // 2
-            lc = ic // 2
-            hr = ir - lr
-            hc = ic - lc
-            srr = 0.0
-            src = 0.0
-            scc = 0.0
-            srt = 0.0
-            sct = 0.0
-            cnt = 0
-            for i in range(win):
-                ya = r0[k] + i - lr
-                yb = r0[k] + i + hr
-                if ya < margin or ya >= h - margin or yb < margin or yb >= h - margin:
-                    continue
-                jlo = max(0, max(margin + lc - c0[k], margin - hc - c0[k]))
-                jhi = min(win, min(w - margin - c0[k] + lc, w - margin - c0[k] - hc))
-                prr = np.float32(0.0)
-                prc = np.float32(0.0)
-                pcc = np.float32(0.0)
-                prt = np.float32(0.0)
-                pct = np.float32(0.0)
-                pa = ya * w + c0[k] - lc
-                pb = yb * w + c0[k] + hc
-                for j in range(jlo, jhi):
-                    gr, gc, it = _pixel_terms(af, bf, pa + j, pb + j, w)
-                    prr += gr * gr
-                    prc += gr * gc
-                    pcc += gc * gc
-                    prt += gr * it
-                    pct += gc * it
-                srr += prr
-                src += prc
-                scc += pcc
-                srt += prt
-                sct += pct
-                cnt += max(jhi - jlo, 0)
-            used = cnt
-            er, ec, lam, conv, done = _lk_step(srr, src, scc, srt, sct, cnt, ir, ic, conv)
+            # the window is one block of its own size
+            _block_sums(af, bf, h, w, r0[k], c0[k], win, ir, ic, margin, tmp)
+            used = tmp[5]
+            er, ec, lam, conv, done = _lk_step(
+                tmp[0], tmp[1], tmp[2], tmp[3], tmp[4], tmp[5], ir, ic, conv
+            )
             if done:
                 break
         out[k, 0] = er
