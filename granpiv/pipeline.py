@@ -127,6 +127,20 @@ def check_config(cfg: dict) -> dict:
     return cfg
 
 
+#: configs shipped with granpiv, by name (``-c paper``): the one home of the paper's settings
+PACKAGED_CONFIGS = ("paper",)
+
+
+def resolve_config_path(path: str | Path) -> Path:
+    """A config file's path; a bare packaged name (``"paper"``) is the file shipped in
+    ``granpiv/configs/``."""
+    if str(path) in PACKAGED_CONFIGS and not Path(path).exists():
+        from importlib.resources import files
+
+        return Path(str(files("granpiv.configs") / f"{path}.toml"))
+    return Path(path)
+
+
 def load_config(path: str | Path | None = None, overrides: dict | None = None) -> tuple[dict, str]:
     """The analyze configuration: defaults, a TOML file laid over them, then ``overrides``.
 
@@ -134,7 +148,7 @@ def load_config(path: str | Path | None = None, overrides: dict | None = None) -
     """
     from granpiv.config import merge, read_toml
 
-    data, text = ({}, "") if path is None else read_toml(path)
+    data, text = ({}, "") if path is None else read_toml(resolve_config_path(path))
     cfg = merge(SCHEMA, data)
     if overrides:
         cfg = merge(cfg, overrides)

@@ -54,8 +54,8 @@ FIT_TAU_EARLY = (0.02, 0.2)
 #: Moment of inertia of a disk over m σ².
 INERTIA = 0.5
 
-#: The analysis settings of ``configs/paper.toml`` (what a user analysing the paper's videos
-#: would pass with ``-c configs/paper.toml``); the scale is set from the camera.
+#: The analysis settings of ``granpiv/configs/paper.toml`` (what a user analysing the paper's videos
+#: would pass with ``-c paper``); the scale is set from the camera.
 PAPER_ANALYSIS = {
     "binarize": {"method": "otsu", "fill_holes": True, "min_area": 20},
     "piv": {"window": 32, "step": 16, "max_displacement": 10.0},

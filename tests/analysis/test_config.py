@@ -20,7 +20,7 @@ def test_default_toml_is_exactly_the_schema_and_every_key_is_commented():
 
 
 def test_paper_config_sets_the_paper_scale():
-    cfg, text = load_config(REPO / "configs" / "paper.toml")
+    cfg, text = load_config("paper")
     assert cfg["scale"]["px_per_cm"] == 12.5 and cfg["scale"]["fps"] == 100.0
     assert "px_per_cm" in text
 

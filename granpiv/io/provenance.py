@@ -1,0 +1,82 @@
+"""Where a result came from: the input's content hash and the run's identity.
+
+``input_sha256`` is the content fingerprint used everywhere a result must be matched to its
+input (``--resume``, campaign reruns, ``report``): the SHA-256 of a file's bytes, or of an image
+folder's sorted file names and contents.  ``run_provenance`` names the software, the machine and
+the time of a run.  Both are plain functions of their inputs; nothing here writes files.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import hashlib
+import os
+import socket
+import subprocess
+from pathlib import Path
+from typing import Any
+
+from granpiv._version import __version__
+
+_BLOCK = 1 << 20  # bytes read at a time: memory stays bounded whatever the file's size
+
+
+def _hash_file(h, path: Path) -> None:
+    with open(path, "rb") as f:
+        while chunk := f.read(_BLOCK):
+            h.update(chunk)
+
+
+def input_sha256(path: str | Path, files: list[Path] | None = None) -> str:
+    """SHA-256 (hex) of a video file, or of an image folder's names and contents.
+
+    Parameters
+    ----------
+    path : file or folder
+    files : for a folder or a glob, the frame files in their order (default: every regular
+        file of the folder, sorted by name).  Each contributes ``name``, a NUL byte and its
+        bytes, so renaming or reordering frames changes the hash.
+    """
+    p = Path(path)
+    h = hashlib.sha256()
+    if p.is_file():
+        _hash_file(h, p)
+        return h.hexdigest()
+    if files is None:
+        files = sorted(q for q in p.iterdir() if q.is_file())
+    for q in files:
+        h.update(q.name.encode("utf-8", "surrogateescape") + b"\0")
+        _hash_file(h, q)
+    return h.hexdigest()
+
+
+def utc_now() -> str:
+    """The current time in UTC, ISO 8601 with the zone (``2026-12-20T11:55:03+00:00``)."""
+    return _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
+
+
+def vcs_revision() -> str | None:
+    """The git commit of the granpiv checkout this code runs from, when it is one."""
+    here = Path(__file__).resolve().parents[2]
+    if not (here / ".git").exists():
+        return None
+    try:
+        out = subprocess.run(
+            ["git", "-C", str(here), "rev-parse", "HEAD"],
+            capture_output=True, text=True, timeout=5, check=False,
+        )  # fmt: skip
+    except (OSError, subprocess.SubprocessError):
+        return None
+    rev = out.stdout.strip()
+    return rev if out.returncode == 0 and rev else None
+
+
+def run_provenance() -> dict[str, Any]:
+    """Software, machine and start time of this run (attributes of every result)."""
+    return {
+        "granpiv_version": __version__,
+        "vcs_revision": vcs_revision() or "unknown",
+        "host": socket.gethostname(),
+        "pid": os.getpid(),
+        "started_utc": utc_now(),
+    }

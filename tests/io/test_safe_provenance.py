@@ -1,0 +1,64 @@
+"""Output protection (granpiv.io.safe) and input fingerprints (granpiv.io.provenance)."""
+
+from __future__ import annotations
+
+import hashlib
+
+import pytest
+
+from granpiv.errors import InputError
+from granpiv.io.provenance import input_sha256, run_provenance
+from granpiv.io.safe import atomic_output, check_output
+
+
+def test_an_existing_file_is_refused_without_overwrite_and_kept(tmp_path):
+    out = tmp_path / "r.h5"
+    out.write_bytes(b"old")
+    with pytest.raises(InputError, match="--overwrite"):
+        check_output(out)
+    assert check_output(out, overwrite=True) == out
+    assert out.read_bytes() == b"old"
+
+
+def test_an_output_may_not_be_the_input_or_inside_an_input_folder(tmp_path):
+    video = tmp_path / "in.cine"
+    video.write_bytes(b"x")
+    frames = tmp_path / "frames"
+    frames.mkdir()
+    with pytest.raises(InputError, match="input"):
+        check_output(video, overwrite=True, inputs=[video])
+    with pytest.raises(InputError, match="input"):
+        check_output(frames / "plot.png", overwrite=True, inputs=[frames])
+    with pytest.raises(InputError, match="empty"):
+        check_output("")
+
+
+def test_a_failed_write_leaves_the_old_file_and_no_temporary(tmp_path):
+    out = tmp_path / "r.txt"
+    out.write_text("old")
+    with pytest.raises(RuntimeError), atomic_output(out) as tmp:
+        tmp.write_text("half")
+        raise RuntimeError("disk full")
+    assert out.read_text() == "old"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r.txt"]
+    with atomic_output(out) as tmp:
+        tmp.write_text("new")
+    assert out.read_text() == "new"
+
+
+def test_the_fingerprint_is_the_files_sha256_and_sees_a_renamed_frame(tmp_path):
+    f = tmp_path / "a.bin"
+    f.write_bytes(b"abc" * 1000)
+    assert input_sha256(f) == hashlib.sha256(b"abc" * 1000).hexdigest()
+    d = tmp_path / "frames"
+    d.mkdir()
+    (d / "f_000.png").write_bytes(b"1")
+    (d / "f_001.png").write_bytes(b"2")
+    h0 = input_sha256(d)
+    (d / "f_001.png").rename(d / "f_002.png")
+    assert input_sha256(d) != h0
+
+
+def test_run_provenance_has_a_zoned_utc_time():
+    p = run_provenance()
+    assert p["started_utc"].endswith("+00:00") and p["pid"] > 0 and p["granpiv_version"]
