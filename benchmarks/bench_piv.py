@@ -37,8 +37,8 @@ from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "piv"))
-import _scenes  # noqa: E402
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the repo root: tests.helpers
+from tests.helpers import scenes as _scenes  # noqa: E402
 
 WINDOW = 32
 #: windows are scored where the truth holds at least this much particle coverage (px): a

@@ -45,10 +45,8 @@ JSON_KEYS = {
 
 @pytest.fixture(scope="module")
 def toy_cine(tmp_path_factory):
-    sys.path.insert(0, str(REPO / "tests" / "analysis"))
-    from toy import make_toy
-
     from granpiv.io.cine_writer import write_cine
+    from tests.helpers.toy import make_toy
 
     toy = make_toy(cols=6, front_speed=60.0, n_frames=30)
     path = tmp_path_factory.mktemp("cine") / "toy.cine"

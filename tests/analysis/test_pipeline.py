@@ -5,10 +5,10 @@ from __future__ import annotations
 import h5py
 import numpy as np
 import pytest
-from toy import ArraySource, make_toy
 
 from granpiv.errors import GranpivError, InputError
 from granpiv.pipeline import analyze_video, load_config
+from tests.helpers.toy import ArraySource, make_toy
 
 # The toy stops particles dead in one frame, a harsher velocity step than any real collision;
 # 32-px windows straddling the front blur it, so the energy tolerance is looser than on MD.

@@ -2,12 +2,6 @@
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
-# the private scene helpers live next to the tests (no conftest: its module name is taken)
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
 import numpy as np
 import pytest
 
@@ -149,9 +143,8 @@ def test_roi_from_config_and_its_errors():
 
 
 def test_paper_realism_defaults_recover_the_white_mass():
-    from _scenes_image import disk_field
-
     from granpiv.synth import render_disks
+    from tests.helpers.scenes_image import disk_field
 
     pts = disk_field()
     true = len(pts) * np.pi * 100.0

@@ -2,22 +2,16 @@
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
-# the private scene helpers live next to the tests (no conftest: its module name is taken)
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
 import re
 
 import cv2
 import numpy as np
-from _scenes_image import disk_field  # noqa: E402
 from click.testing import CliRunner
 
 from granpiv.cli import cli, main
 from granpiv.image import binarize, white_mass
 from granpiv.synth import render_disks
+from tests.helpers.scenes_image import disk_field
 
 
 def _write_frames(folder, n=3):

@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import pytest
-from _iohelpers import CINE_VARIANTS, HEIGHT, N_FRAMES, TRIGGER, WIDTH, random_frames
 
 from granpiv.io.cine_writer import write_cine
+from tests.helpers.iohelpers import CINE_VARIANTS, HEIGHT, N_FRAMES, TRIGGER, WIDTH, random_frames
 
 
 @pytest.fixture

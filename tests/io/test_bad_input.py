@@ -7,7 +7,6 @@ import struct
 import cv2
 import numpy as np
 import pytest
-from _iohelpers import N_FRAMES
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -15,6 +14,7 @@ from granpiv.errors import FormatError, GranpivError, InputError, UnsupportedFor
 from granpiv.io import open_frames
 from granpiv.io.cine import CineReader
 from granpiv.io.cine_writer import write_cine
+from tests.helpers.iohelpers import N_FRAMES
 
 
 def _read_all(path, **kw):

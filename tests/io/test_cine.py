@@ -6,7 +6,6 @@ import struct
 
 import numpy as np
 import pytest
-from _iohelpers import CINE_VARIANTS, N_FRAMES, TRIGGER
 
 from granpiv.errors import InputError
 from granpiv.io import open_frames
@@ -20,6 +19,7 @@ from granpiv.io.cine import (
     p10_linearization_table,
 )
 from granpiv.io.cine_writer import CineWriter, write_cine
+from tests.helpers.iohelpers import CINE_VARIANTS, N_FRAMES, TRIGGER
 
 TIME64_STEP = 2.0**-32  # s: resolution of a TIME64 stamp
 TIME_TOL = 4 * TIME64_STEP  # two roundings (trigger, frame) on each of two stamps

@@ -5,10 +5,10 @@ from __future__ import annotations
 import cv2
 import numpy as np
 import pytest
-from _iohelpers import CINE_VARIANTS, N_FRAMES, random_frames
 
 from granpiv.errors import InputError
 from granpiv.io import FrameSource, open_frames
+from tests.helpers.iohelpers import CINE_VARIANTS, N_FRAMES, random_frames
 
 MAX_PICKLE_BYTES = 4096
 REQUIRED_META = ("format", "camera", "exposure_s", "trigger_time", "description")

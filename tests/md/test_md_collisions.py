@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from md_reference import exact_restitution
 
 from granpiv.md import ContactModel, State, contact_time, simulate
+from tests.helpers.md_reference import exact_restitution
 
 RESTITUTION_TOL = 0.005  # issue 3: within 0.005 of the exact two-body solution at dt = t_c/50
 ELASTIC_DRIFT_TOL = 1e-6  # A = 0, μ = 0, dt = t_c/300

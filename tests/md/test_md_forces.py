@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from md_reference import naive_forces
 
 from granpiv.md import ContactModel, State, contact_forces, elastic_energy
+from tests.helpers.md_reference import naive_forces
 
 GRADIENT_TOL = 1e-7  # relative, central differences with h = 1e-4 ξ
 NEIGHBOUR_TOL = 1e-12  # relative to the largest force: same sums, different order

@@ -3,15 +3,10 @@ full frames: the soft and smoothed images only near white pixels give the same f
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
 import numpy as np
-from _scenes import render  # noqa: E402
 
 from granpiv.piv.passes import PIVSettings, frame_level, piv_prepared, prepare_frame, soft_floor
+from tests.helpers.scenes import render
 
 SHAPE = (256, 384)
 

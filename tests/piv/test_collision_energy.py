@@ -28,15 +28,12 @@ brightnesses, transparencies and outlines, other plate and noise).
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # tests/: the shared helper
-
-from _collision_truth import MemorySource, pair_truth, read_truth  # noqa: E402
+from tests.helpers.collision_truth import MemorySource, pair_truth, read_truth
 
 REPO = Path(__file__).resolve().parents[2]
 SAMPLE = REPO / "sample_frames"

@@ -2,19 +2,13 @@
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
-# the private scene helpers live next to the tests (no conftest: its module name is taken)
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
 import numpy as np
 import pytest
-from _scenes import translation_pair  # noqa: E402
 
 from granpiv.errors import InputError
 from granpiv.piv import make_grid, piv_pair, translational_energy, window_weights
 from granpiv.piv.energy import field_energy, mass_and_weights
+from tests.helpers.scenes import translation_pair
 
 REL = 1e-9
 

@@ -2,18 +2,12 @@
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
-# the private scene helpers live next to the tests (no conftest: its module name is taken)
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
 import numpy as np
 import pytest
-from _scenes import paper_scene, random_disks, render, translation_pair, window_truth  # noqa: E402
 
 from granpiv.errors import InputError
 from granpiv.piv import piv_pair
+from tests.helpers.scenes import paper_scene, random_disks, render, translation_pair, window_truth
 
 BIAS_MAX = 0.02  # px, mean error of a uniform translation
 RMS_MAX = 0.10  # px, inlier RMS of a uniform translation

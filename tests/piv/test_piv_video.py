@@ -2,20 +2,14 @@
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
-# the private scene helpers live next to the tests (no conftest: its module name is taken)
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
 import numpy as np
 import pytest
-from _scenes import random_disks, render  # noqa: E402
 
 from granpiv.errors import ConfigError, InputError
 from granpiv.io.base import FrameSource
 from granpiv.piv import piv_pair
 from granpiv.piv.video import PIV_SCHEMA, iter_piv_video, piv_video
+from tests.helpers.scenes import random_disks, render
 
 VEL = np.array([180.0, -75.0])  # px/s, x right / y up
 TOL = 0.03  # relative error of the median velocity

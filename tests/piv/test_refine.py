@@ -2,18 +2,12 @@
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
-# the private scene helpers live next to the tests (no conftest: its module name is taken)
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
 import numpy as np
 import pytest
-from _scenes import translation_pair  # noqa: E402
 
 from granpiv.piv import _kernels
 from granpiv.piv.passes import PIVSettings, prepare_frame
+from tests.helpers.scenes import translation_pair
 
 TOL = 1e-4  # px: float32 sums in the kernels, float64 in the reference
 

@@ -2,20 +2,14 @@
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
-# the private scene helpers live next to the tests (no conftest: its module name is taken)
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
 import numpy as np
 import pytest
-from _scenes import RADIUS, random_disks, render  # noqa: E402
 
 from granpiv.errors import InputError
 from granpiv.io.base import FrameSource
 from granpiv.piv.passes import PIVSettings, frame_level, piv_prepared, prepare_frame
 from granpiv.piv.video import piv_video
+from tests.helpers.scenes import RADIUS, random_disks, render
 
 SHAPE = (192, 224)
 N_FRAMES = 7

@@ -5,8 +5,7 @@ from __future__ import annotations
 import pytest
 
 from granpiv.synth import Camera
-
-from .helpers import straight_line_trajectory
+from tests.helpers.synth import straight_line_trajectory
 
 
 @pytest.fixture

@@ -12,8 +12,7 @@ from granpiv.image import binarize, white_mass
 from granpiv.io import open_frames
 from granpiv.io.truth import read_truth
 from granpiv.synth import Camera, make_video
-
-from .helpers import UNITS
+from tests.helpers.synth import UNITS
 
 ENERGY_RTOL = 1e-12  # the truth's energies are the engine's times m_px c²: rounding only
 MASS_REL_TOL = 0.03  # issue 4

@@ -12,8 +12,7 @@ from granpiv.io import open_frames
 from granpiv.io.truth import FrameStackSource, read_truth
 from granpiv.synth import Camera, Renderer, frame_truth, make_video
 from granpiv.synth.video import SyntheticVideo
-
-from .helpers import UNITS, straight_line_trajectory
+from tests.helpers.synth import UNITS, straight_line_trajectory
 
 ENERGY_RTOL = 1e-12  # truth energies are the engine's, rescaled: only rounding differs
 CENTROID_TOL_PX = 0.05

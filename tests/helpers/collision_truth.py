@@ -1,7 +1,7 @@
 """Ground truth of a synthetic two-cluster collision at what a frame pair can see.
 
-Shared by tests/piv/test_collision_energy.py and tests/analysis/test_second_collision.py (import
-it after putting tests/ on ``sys.path``; it is not a conftest).  Conventions as in
+Shared by tests/piv/test_collision_energy.py and tests/analysis/test_second_collision.py
+(``from tests.helpers.collision_truth import ...``).  Conventions as in
 tests/analysis/test_synthetic_collision.py: a pair's truth velocity of a particle is its
 displacement between the two frames over their interval, E_T(truth) of the pair is
 ``1/2 m |dx/dt|^2`` summed over the particles (m = disk area in px, v in cm/s, so it compares
