@@ -54,6 +54,18 @@ def toy_cine(tmp_path_factory):
     return path
 
 
+@pytest.fixture(scope="module")
+def long_toy_cine(tmp_path_factory):
+    """A longer toy (120 frames): long enough for a run to be interrupted half-way."""
+    from granpiv.io.cine_writer import write_cine
+    from tests.helpers.toy import make_toy
+
+    toy = make_toy(cols=6, front_speed=60.0, n_frames=120)
+    path = tmp_path_factory.mktemp("cine") / "long.cine"
+    write_cine(path, toy.frames, fps=100.0)
+    return path
+
+
 def _one_error_line(capsys) -> str:
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1, err
@@ -133,25 +145,57 @@ def _run(args, **kw):
     )
 
 
-def test_killed_and_resumed_run_equals_an_uninterrupted_one(toy_cine, tmp_path):
+def _pairs_done(partial: Path) -> int:
+    """``pairs_done`` of a ``.partial`` another process is writing (0 while unreadable)."""
+    try:
+        with h5py.File(partial, "r", locking=False) as f:
+            return int(f.attrs.get("pairs_done", 0))
+    except (OSError, KeyError, ValueError, RuntimeError):
+        return 0
+
+
+#: a value PIV never stores as a peak ratio: planted in the .partial before resuming, it shows
+#: in the final result only if the stored pairs were read back rather than recomputed
+SENTINEL = -12345.0
+
+
+def test_killed_and_resumed_run_equals_an_uninterrupted_one(long_toy_cine, tmp_path):
+    """Interrupt (SIGINT, as Ctrl-C) a run once some pairs are stored, then --resume: the
+    stored pairs are read back (a sentinel planted in one of them survives), the run carries
+    on from there, and the result equals an uninterrupted run's number for number."""
     cfg = tmp_path / "c.toml"
     cfg.write_text("[pipeline]\nchunk_pairs = 2\n")
-    common = [str(toy_cine), "-c", str(cfg), "--px-per-cm", "12.5"]
+    common = [str(long_toy_cine), "-c", str(cfg), "--px-per-cm", "12.5"]
     ref = tmp_path / "ref.h5"
     assert _run(["analyze", *common, "--out", str(ref)]).wait(timeout=300) == 0
+    with h5py.File(ref) as f:
+        total = f["piv/time"].shape[0]
     out = tmp_path / "r.h5"
     partial = tmp_path / "r.h5.partial"
     p = _run(["analyze", *common, "--out", str(out)])
-    deadline = time.monotonic() + 120
-    while not partial.exists() and time.monotonic() < deadline and p.poll() is None:
-        time.sleep(0.05)
-    time.sleep(0.5)
-    if p.poll() is None:
-        p.send_signal(signal.SIGKILL)
-    p.wait(timeout=60)
-    killed = p.returncode != 0
-    assert not out.exists() or not killed
+    deadline = time.monotonic() + 240
+    while p.poll() is None and time.monotonic() < deadline and _pairs_done(partial) < 2:
+        time.sleep(0.01)
+    if p.poll() is not None:  # pragma: no cover - the machine was too fast to interrupt it
+        pytest.skip("the first run finished before it could be interrupted")
+    p.send_signal(signal.SIGINT)
+    assert p.wait(timeout=120) == 130  # "granpiv: interrupted"
+    assert not out.exists()
+    with h5py.File(partial, "r") as f:
+        done = int(f.attrs["pairs_done"])
+        assert 2 <= done < total and f["piv/time"].shape[0] == done
+    # resume a copy with a sentinel in a stored pair, then the untouched partial
+    planted = tmp_path / "planted.h5"
+    planted_partial = tmp_path / "planted.h5.partial"
+    planted_partial.write_bytes(partial.read_bytes())
+    with h5py.File(planted_partial, "r+") as f:
+        f["piv/peak_ratio"][0, 0, 0] = SENTINEL
+    assert _run(["analyze", *common, "--out", str(planted), "--resume"]).wait(timeout=300) == 0
+    with h5py.File(planted) as f:
+        assert f["piv/peak_ratio"][0, 0, 0] == SENTINEL  # read back, not recomputed
+        assert f["piv/time"].shape[0] == total
     assert _run(["analyze", *common, "--out", str(out), "--resume"]).wait(timeout=300) == 0
+    assert not partial.exists()
     with h5py.File(ref) as a, h5py.File(out) as b:
         names: list[str] = []
         a.visit(names.append)
@@ -160,7 +204,8 @@ def test_killed_and_resumed_run_equals_an_uninterrupted_one(toy_cine, tmp_path):
                 x, y = a[name][()], b[name][()]
                 nan_ok = np.issubdtype(np.asarray(x).dtype, np.floating)
                 assert np.array_equal(x, y, equal_nan=nan_ok), name
-        assert a["jamming"].attrs["t_jam"] == b["jamming"].attrs["t_jam"]
-    if not killed:  # pragma: no cover - the machine was too fast to interrupt it
-        pytest.skip("the first run finished before it could be killed")
-    assert Path(out).exists()
+        for grp in ("energy", "jamming"):
+            for k, v in a[grp].attrs.items():
+                x, y = np.asarray(v), np.asarray(b[grp].attrs[k])
+                nan_ok = np.issubdtype(x.dtype, np.floating)
+                assert np.array_equal(x, y, equal_nan=nan_ok), (grp, k)

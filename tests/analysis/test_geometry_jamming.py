@@ -130,19 +130,23 @@ def test_jammed_share_and_fronts_follow_an_imposed_front():
             assert np.isnan(st.front_left) and np.isnan(st.front_right)
 
 
-def test_lab_frame_velocities_are_taken_relative_to_the_centre_of_mass():
-    u, mass, x, _ = _front_field(0.0)
-    st = jamming_state(
-        u + 20.0,
-        mass,
-        x,
-        x_contact=0.0,
-        directions=(1.0, -1.0),
-        v0=50.0,
-        velocity_fraction=0.5,
-        u_cm=20.0,
-    )
-    assert st.share == 0.0
+#: a centre-of-mass speed above velocity_fraction * v0 = 25 cm/s: in the lab frame the
+#: stopped left windows (u = u_cm) would look moving and the moving right ones (u = u_cm - 50
+#: = -20 cm/s) stopped, so a test that forgets to subtract u_cm gets another share
+U_CM = 30.0
+
+
+@pytest.mark.parametrize("t", [0.02, 0.05, 0.1])
+def test_lab_frame_velocities_are_taken_relative_to_the_centre_of_mass(t):
+    u, mass, x, share = _front_field(t)
+    kw = {"x_contact": 0.0, "directions": (1.0, -1.0), "v0": 50.0, "velocity_fraction": 0.5}
+    st = jamming_state(u + U_CM, mass, x, u_cm=U_CM, **kw)
+    assert st.share == pytest.approx(share)
+    inside = x[np.abs(x) < 80.0 * t]
+    assert st.front_left == pytest.approx(inside.min())
+    assert st.front_right == pytest.approx(inside.max())
+    # the fixture tells the frames apart: the lab-frame reading is wrong here
+    assert jamming_state(u + U_CM, mass, x, u_cm=0.0, **kw).share != pytest.approx(share)
 
 
 def test_t_jam_interpolates_the_crossing_after_contact():

@@ -109,15 +109,19 @@ def test_paper_like_scene_rms_and_outliers():
 
 def test_signs_right_and_up_are_positive_and_y_counts_from_the_bottom():
     h, w = 96, 128
-    c = np.array([[40.0, 70.0]])  # x right, y up: near the top-left
+    c = np.array([[44.0, 70.0]])  # x right, y up: near the top-left
     a = render(c, 10.0, (h, w))
     b = render(c + [2.0, 1.5], 10.0, (h, w))
     f = piv_pair(a, b, window=32, step=16)
     j, i = np.unravel_index(np.nanargmax(f.mass), f.mass.shape)
     assert f.u[j, i] == pytest.approx(2.0, abs=0.15)
     assert f.v[j, i] == pytest.approx(1.5, abs=0.15)
-    assert abs(f.x[i] - 40.0) <= 16 and abs(f.y[j] - 70.0) <= 16
-    assert f.y[0] > f.y[-1]  # row 0 of the field is the top of the image
+    # DESIGN section 2 by hand: 7 x 5 windows fill 128 x 96 px exactly (c0 = 0, 16, ..., r0 =
+    # 0, 16, ...), centres x = c0 + 16 = 16 .. 112 and y = 96 - r0 - 16 = 80 .. 16.  The only
+    # window holding the whole disk (x 34..54, y 60..80) is centred at (48, 64).
+    np.testing.assert_array_equal(f.x, 16.0 + 16.0 * np.arange(7))
+    np.testing.assert_array_equal(f.y, 80.0 - 16.0 * np.arange(5))
+    assert (f.x[i], f.y[j]) == (48.0, 64.0)
 
 
 def test_empty_windows_have_no_vector_and_mass_is_the_white_count():
@@ -146,13 +150,37 @@ def test_odd_image_sizes_and_boolean_frames():
     assert np.median(np.hypot(eu, ev)) < 0.15
 
 
+#: float32 round-off of a 32 x 32 window's normalized correlation (sums of ~1000 products)
+PLANE_TOL = 1e-5
+
+
 @pytest.mark.parametrize("engine", ["direct", "fft"])
-def test_engines_agree(engine):
+def test_each_engine_is_accurate(engine):
     rng = np.random.default_rng(8)
     a, b = translation_pair(rng, (160, 160), (3.4, 1.2))
     f = piv_pair(a, b, engine=engine)
     eu, ev = _errors(f, (3.4, 1.2))
     assert np.sqrt(np.mean(eu**2 + ev**2)) < RMS_MAX
+
+
+@pytest.mark.parametrize("seed", [8, 9])
+def test_engines_agree(seed):
+    """The direct and FFT correlation planes agree to round-off, and so do the fields (the
+    coarse pass hands the fine fit an integer start: round-off cannot move it)."""
+    from granpiv.piv.correlate import correlation_planes
+
+    rng = np.random.default_rng(seed)
+    a, b = translation_pair(rng, (160, 160), (3.4, 1.2))
+    r0, c0 = np.array([10, 40, 70, 100]), np.array([20, 50, 90, 110])
+    pd = correlation_planes(a, b, r0, c0, 32, 6, engine="direct")
+    pf = correlation_planes(a, b, r0, c0, 32, 6, engine="fft")
+    assert pd.max() > 0.5  # the planes hold a real peak
+    np.testing.assert_allclose(pf, pd, rtol=0, atol=PLANE_TOL)
+    fd = piv_pair(a, b, engine="direct")
+    ff = piv_pair(a, b, engine="fft")
+    np.testing.assert_array_equal(ff.valid, fd.valid)
+    np.testing.assert_allclose(ff.u, fd.u, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(ff.v, fd.v, rtol=0, atol=1e-9)
 
 
 def test_grey_8_bit_frames_are_binarized():

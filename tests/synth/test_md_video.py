@@ -21,7 +21,8 @@ REPO_SAMPLE = __import__("pathlib").Path(__file__).resolve().parents[2] / "sampl
 
 
 def test_truth_energy_equals_the_md_engines(tmp_path):
-    md = pytest.importorskip("granpiv.md")
+    import granpiv.md as md
+
     units = md.Units()
     v0 = float(units.velocity_from_cm_per_s(50.0))
     # two disks meeting off-centre: they bounce and spin (friction), so E_R is not zero
@@ -98,7 +99,7 @@ def test_make_sample_frames_reproduces_the_bundled_frames_exactly():
 
 
 def test_simulate_video_streams_the_same_video_as_make_video(tmp_path):
-    md = pytest.importorskip("granpiv.md")
+    import granpiv.md as md
     from granpiv.io.truth import FrameStackSource
     from granpiv.synth import simulate_video
 
