@@ -94,7 +94,11 @@ class FrameSource(abc.ABC):
             )
         return out
 
-    def __getitem__(self, i: int) -> np.ndarray:
+    def __getitem__(self, i):
+        """``src[i]``: frame ``i`` (an array); ``src[a:b:step]``: a :class:`FrameSlice` (a source
+        of those frames with their own times, read lazily; a positive step only)."""
+        if isinstance(i, slice):
+            return FrameSlice(self, range(len(self))[i])
         return self.read(i)
 
     def __iter__(self):
@@ -133,6 +137,68 @@ class FrameSource(abc.ABC):
     def __repr__(self) -> str:
         h, w = self.shape
         return f"<{type(self).__name__} {len(self)} frames {w}x{h} {self.bit_depth}-bit>"
+
+
+class FrameSlice(FrameSource):
+    """Frames ``indices`` of another source, as a source (what ``src[a:b:step]`` returns).
+
+    Nothing is read until a frame is: ``times`` are the parent's times of those frames, ``fps``
+    the parent's divided by the step, the other attributes the parent's.  A slice of a slice
+    is a slice of the parent.  Closing a slice leaves its parent open.
+    """
+
+    def __init__(self, parent: FrameSource, indices: range, *, owns_parent: bool = False):
+        if not isinstance(indices, range):
+            raise TypeError("FrameSlice indices must be a range")
+        if indices.step < 0:
+            raise InputError("a frame slice must go forward in time (positive step)")
+        if isinstance(parent, FrameSlice):  # compose: parent.indices[indices]
+            indices = parent.indices[indices.start : indices.stop : indices.step]
+            owns_parent = False
+            parent = parent.parent
+        self.parent = parent
+        self.indices = indices
+        self._owns = owns_parent
+        self.shape = parent.shape
+        self.dtype = parent.dtype
+        self.bit_depth = parent.bit_depth
+        self.format_name = parent.format_name
+        self.reopen_per_chunk = parent.reopen_per_chunk
+        self.packing = parent.packing
+        self.times = np.asarray(parent.times, dtype=np.float64)[np.asarray(indices, dtype=np.int64)]
+        self.fps = float(parent.fps) / indices.step
+        self.first_image_number = int(parent.first_image_number) + (
+            indices.start if len(indices) else 0
+        )
+        self.meta = {**parent.meta, "slice": [indices.start, indices.stop, indices.step]}
+
+    def __len__(self) -> int:
+        return len(self.indices)
+
+    def _read(self, i: int) -> np.ndarray:
+        return self.parent._read(self.indices[i])
+
+    def read_range(self, a: int, b: int, out: np.ndarray | None = None) -> np.ndarray:
+        out = self._range_out(a, b, out)
+        if self.indices.step == 1 and b > a:
+            s = self.indices.start
+            return self.parent.read_range(s + a, s + b, out)
+        return super().read_range(a, b, out)
+
+    def reopen(self) -> FrameSource | None:
+        twin = self.parent.reopen()
+        return None if twin is None else FrameSlice(twin, self.indices, owns_parent=True)
+
+    def close(self) -> None:
+        if self._owns:
+            self.parent.close()
+
+    def __reduce__(self):
+        return (FrameSlice, (self.parent, self.indices))
+
+    def __repr__(self) -> str:
+        r = self.indices
+        return f"<FrameSlice [{r.start}:{r.stop}:{r.step}] of {self.parent!r}>"
 
 
 def _reopen(cls, args, kwargs):
