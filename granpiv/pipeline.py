@@ -124,6 +124,10 @@ def check_config(cfg: dict) -> dict:
         ("geometry", "fill_radius_px"),
     ):
         _positive(cfg, s, k, allow_zero=True)
+    from granpiv.analysis.warnings import settings_errors  # issue 10: refuse what cannot work
+
+    for msg in settings_errors(window=cfg["piv"]["window"], step=cfg["piv"]["step"]):
+        raise ConfigError(msg)
     return cfg
 
 
@@ -338,16 +342,20 @@ def analyze_video(
     dict
         The summary (see :func:`granpiv.io.results.summary`).
     """
-    from granpiv.io import FrameSource, open_frames
+    from granpiv.config import merge
+    from granpiv.io.arrays import InvertedFrames, as_frame_source
     from granpiv.io.results import ResultWriter, summary
 
-    cfg = check_config(config if config is not None else load_config()[0])
+    # a partial config (any subset of the sections and keys) takes the defaults for the rest
+    cfg = check_config(merge(SCHEMA, config or {}))
+    from granpiv.piv.video import binarize_options
+
+    binarize_options(cfg)
     open_options = dict(open_options or {})
-    if isinstance(video, FrameSource):
-        src, path = video, None
-    else:
-        path = str(video)
-        src = open_frames(path, **open_options)
+    src, opened = as_frame_source(video, **open_options)
+    path = str(video) if opened else None
+    if cfg["binarize"]["invert"]:  # dark particles on a bright plate
+        src = InvertedFrames(src, owns_parent=opened)
     try:
         n = len(src)
         if n == 0:
@@ -373,6 +381,11 @@ def analyze_video(
         binarization = video_binarization(src, cfg, a, b)
         binarize_fn = _binarizer(*binarization[:2])
         contact = scan_contact(src, a, b, times - times[0], cfg, scale, binarize_fn)
+        from granpiv.analysis.warnings import settings_errors  # issue 10: window vs grains
+
+        diameter = 2.0 * float(contact["particle_radius_px"])
+        for msg in settings_errors(**_window_step(cfg), particle_diameter_px=diameter):
+            raise ConfigError(msg)
         k0 = contact["frame"]
         t0 = float(times[k0 - a])
 
@@ -834,7 +847,29 @@ def _run_stages(src, writer, a, times, t0, k0, contact, scale, cfg, binarize_fn)
     writer.set_root_attrs(
         {"notes": json.dumps(notes), "n_pairs": m, "finished": _time.strftime("%Y-%m-%dT%H:%M:%S")}
     )
+    # ---- warnings (issue 10): what these numbers cannot support, stored as a JSON list
+    from granpiv.analysis.warnings import analysis_warnings
+
+    warnings = analysis_warnings(
+        sigma_exponent=s_exp,
+        sigma_exponent_ci=s_ci,
+        gamma=gamma,
+        gamma_ci=gamma_ci,
+        decay_fit_range=d_range,
+        decay_n=d_n,
+        front_speeds={"front speed left": fs_l, "front speed right": fs_r},
+        requested_times=wanted,
+        pair_times=t,
+        dt=dt_med,
+        tail_times=t[idx],
+        tail_slopes={"vx": stats["exp_vx"], "vy": stats["exp_vy"]},
+    )
+    writer.set_root_attrs({"warnings": json.dumps(warnings)})
     _ = nan2
+
+
+def _window_step(cfg: dict) -> dict:
+    return {"window": cfg["piv"]["window"], "step": cfg["piv"]["step"]}
 
 
 def _montage_pairs(t: np.ndarray, t_jam: float, panels: int) -> list[int]:

@@ -47,6 +47,8 @@ def format_summary(s: dict) -> str:
         )
     for note in s.get("notes", []):
         lines.append(f"note: {note}")
+    for w in s.get("warnings", []):
+        lines.append(f"WARNING: {w}")
     return "\n".join(lines)
 
 
@@ -89,7 +91,8 @@ def command(result: str, plots: str | None, as_json: bool) -> None:
 
     JSON keys: t0 [s, video clock], E0 [white px cm^2/s^2], t_jam [s from t0],
     sigma_exponent, sigma_exponent_ci, gamma, gamma_ci, phi0, a_cm [cm],
-    v0_cm_s [cm/s], n_pairs; plus the details under "details".
+    v0_cm_s [cm/s], n_pairs; "warnings": a list of sentences, each naming a quantity the
+    input cannot support ([] when none); plus the details under "details".
     """
     from granpiv.io.results import open_result, summary
 
@@ -97,7 +100,8 @@ def command(result: str, plots: str | None, as_json: bool) -> None:
         s = summary(f)
     if as_json:
         out = {k: s[k] for k in JSON_KEYS}
-        out["details"] = {k: v for k, v in s.items() if k not in JSON_KEYS}
+        out["warnings"] = list(s.get("warnings", []))
+        out["details"] = {k: v for k, v in s.items() if k not in (*JSON_KEYS, "warnings")}
         click.echo(json.dumps(out, indent=2))
     else:
         click.echo(format_summary(s))

@@ -194,3 +194,95 @@ def from_pims(reader, *, fps=None, times=None, px_per_cm=None, bit_depth=None) -
         Significant bits per pixel (default: the dtype's size).
     """
     return PimsFrames(reader, fps=fps, times=times, px_per_cm=px_per_cm, bit_depth=bit_depth)
+
+
+class InvertedFrames(FrameSource):
+    """Another source's frames with grey levels inverted: ``(2**bit_depth - 1) - frame``.
+
+    Dark particles on a bright plate become bright particles on a dark one, as granpiv's
+    binarization expects (``--invert``, ``[binarize] invert = true``).  Attributes are the
+    parent's; closing this closes the parent only when it was made by :meth:`reopen`.
+    """
+
+    inverted = True
+
+    def __init__(self, parent: FrameSource, *, owns_parent: bool = False) -> None:
+        self.parent = parent
+        self._owns = owns_parent
+        self.shape = parent.shape
+        self.dtype = parent.dtype
+        self.bit_depth = parent.bit_depth
+        self.format_name = parent.format_name
+        self.reopen_per_chunk = parent.reopen_per_chunk
+        self.packing = parent.packing
+        self.first_image_number = parent.first_image_number
+        self.times = np.asarray(parent.times, dtype=np.float64)
+        self.fps = parent.fps
+        self.meta = {**parent.meta, "inverted": True}
+        if np.dtype(self.dtype).kind not in "ui":
+            raise InputError(f"--invert needs integer grey frames, not {self.dtype}")
+        self._top = self.dtype.type((1 << int(self.bit_depth)) - 1)
+
+    def __len__(self) -> int:
+        return len(self.parent)
+
+    def _read(self, i: int) -> np.ndarray:
+        f = self.parent._read(i)
+        return self._top - np.minimum(f, self._top)
+
+    def reopen(self) -> FrameSource | None:
+        twin = self.parent.reopen()
+        return None if twin is None else InvertedFrames(twin, owns_parent=True)
+
+    def close(self) -> None:
+        if self._owns:
+            self.parent.close()
+
+    def __reduce__(self):
+        return (InvertedFrames, (self.parent,))
+
+
+def inverted(source: FrameSource) -> FrameSource:
+    """``source`` with inverted grey levels (itself when it is inverted already)."""
+    return source if getattr(source, "inverted", False) else InvertedFrames(source)
+
+
+def as_frame_source(obj, **options) -> tuple[FrameSource, bool]:
+    """Any frames as a :class:`FrameSource`: ``(source, opened_here)``.
+
+    ``obj`` is a FrameSource (returned as is), a path (opened with
+    :func:`granpiv.io.open_frames`, ``options`` passed on; the caller closes it), a (T, H, W)
+    uint8/uint16 array (:class:`ArrayFrames`) or a pims reader (:func:`from_pims`).
+    """
+    import os
+
+    if isinstance(obj, FrameSource):
+        return obj, False
+    if isinstance(obj, str | os.PathLike):
+        from granpiv.io.open import open_frames
+
+        return open_frames(obj, **options), True
+    if isinstance(obj, np.ndarray):
+        return ArrayFrames(obj, **options), False
+    if hasattr(obj, "__len__") and hasattr(obj, "__getitem__"):
+        return from_pims(obj, **options), False
+    raise InputError(
+        f"cannot read frames from a {type(obj).__name__}: give a path, a FrameSource, "
+        "a (T, H, W) array or a pims reader"
+    )
+
+
+def source_scale(source: FrameSource, *, px_per_cm=0.0, fps=0.0) -> tuple[float | None, np.ndarray]:
+    """The scale (px/cm, None when unknown) and frame times (s) to use for ``source``.
+
+    ``px_per_cm > 0`` wins over the source's ``meta["px_per_cm"]``; ``fps > 0`` gives
+    ``times = index / fps`` instead of the source's own times.
+    """
+    scale = px_per_cm or (source.meta or {}).get("px_per_cm") or None
+    if scale is not None:
+        scale = _positive(scale, "px_per_cm")
+    if fps:
+        times = np.arange(len(source), dtype=np.float64) / _positive(fps, "fps")
+    else:
+        times = np.asarray(source.times, dtype=np.float64)
+    return scale, times

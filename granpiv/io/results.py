@@ -285,8 +285,9 @@ def summary(f) -> dict:
     preferred_density_exponent, prediction_rms_log, gamma, gamma_ci,
     gamma_fit_range, phi0, a_cm, b_cm, v0_cm_s, front_speed_cm_s, n_pairs,
     tails`` (per distribution time: ``time, exp_slope_vx, exp_slope_vy,
-    kurtosis_vx, kurtosis_vy``) and ``notes``.  Times in s (t0 on the video's
-    clock, t0_energy and t_jam from t0), speeds in cm/s, lengths in cm.
+    kurtosis_vx, kurtosis_vy``), ``notes`` and ``warnings`` (a list of sentences).
+    Times in s (t0 on the video's clock, t0_energy and t_jam from t0), speeds in cm/s,
+    lengths in cm.
     """
     import json
 
@@ -325,6 +326,8 @@ def summary(f) -> dict:
         "n_pairs": int(f["piv"]["time"].shape[0]),
         "tails": tails,
         "notes": json.loads(f.attrs.get("notes", "[]")),
+        # issue 10: what the numbers cannot support (a result of an older granpiv has none)
+        "warnings": json.loads(f.attrs.get("warnings", "[]")),
     }
 
 

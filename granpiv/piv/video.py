@@ -59,9 +59,13 @@ PIV_SCHEMA: dict[str, Any] = {
         "background": "none",
         "background_frames": 25,
         "level_frames": 9,
+        "invert": False,
     },
     "roi": {"rectangle": [], "circle": [], "polygon": []},
     "run": {"workers": 0, "chunk": 32, "start": 0, "stop": -1, "warm_start": True},
+    # piv_video only: px_per_cm > 0 gives cm and cm/s (else the source's meta["px_per_cm"]);
+    # fps > 0 replaces the frame times by index / fps
+    "scale": {"px_per_cm": 0.0, "fps": 0.0},
 }
 
 
@@ -87,6 +91,11 @@ class PIVRun:
     peak_ratio : ndarray of shape (m, ny, nx) (float32)
     level : float or None
         The binarization level used for every frame (None: boolean or adaptive).
+    units : str
+        Units of ``u`` and ``v``: "cm/s" when the scale was known (then ``x`` and ``y`` are
+        in cm), else "px/s" (``x``, ``y`` in px).
+    px_per_cm : float or None
+        The scale used (None: unknown).
     """
 
     x: np.ndarray
@@ -101,6 +110,8 @@ class PIVRun:
     valid: np.ndarray
     peak_ratio: np.ndarray
     level: float | None
+    units: str = "px/s"
+    px_per_cm: float | None = None
 
 
 def _settings(cfg: dict) -> PIVSettings:
@@ -405,6 +416,10 @@ def iter_piv_video(
     ``contextlib.closing``).
     """
     cfg = merge(PIV_SCHEMA, config or {})
+    if cfg["binarize"]["invert"]:  # dark particles on a bright plate
+        from granpiv.io.arrays import inverted
+
+        source = inverted(source)
     plan = _plan(source, cfg, roi_mask, times, skip_pairs, binarization)
     return _stream(source, plan)
 
@@ -414,9 +429,11 @@ def piv_video(source, config: dict | None = None, *, roi_mask=None) -> PIVRun:
 
     Parameters
     ----------
-    source : FrameSource
-        ``len``, ``times`` (s), ``read(i)`` and ``reopen()`` (see granpiv.io.base).
+    source : FrameSource, path, (T, H, W) array or pims reader
+        Any granpiv source (``open_frames``, a slice ``src[a:b]``, ``ArrayFrames``,
+        ``from_pims``); a path is opened and closed here, an array or a pims reader wrapped.
     config : dict, optional
+        Any subset of the sections and keys below (the rest take the defaults).
         Sections ``[piv]`` (the options of :func:`piv_pair`), ``[binarize]`` (method,
         threshold, block_size, offset, opening_radius, fill_holes, min_area, ``background`` =
         none/median/mean/min over ``background_frames`` sampled frames, and ``level_frames``:
@@ -426,25 +443,48 @@ def piv_video(source, config: dict | None = None, *, roi_mask=None) -> PIVRun:
         frame range, ``stop = -1`` for the end; ``warm_start``: every pair of a chunk after
         the first starts from the previous pair's field and skips the coarse correlation
         when that validates, see :func:`granpiv.piv.passes.piv_prepared`).
-        Defaults in :data:`PIV_SCHEMA`.
+        ``[binarize] invert = true`` for dark particles on a bright plate; ``[scale]``
+        ``px_per_cm`` (else the source's ``meta["px_per_cm"]``) and ``fps`` (else the frames'
+        own times).  Defaults in :data:`PIV_SCHEMA`.
     roi_mask : ndarray of shape (h, w), optional
         A region-of-interest mask image (read by :func:`granpiv.io.mask.read_mask`).
 
     Returns
     -------
     PIVRun
-        Velocities in px/s using each pair's own time step.
+        Velocities using each pair's own time step: in cm/s (and x, y in cm) when the scale is
+        known, else px/s (px); ``run.units`` says which.
 
     Notes
     -----
     The result holds every pair's fields in memory; for long videos use
     :func:`iter_piv_video`, which streams them.
     """
+    from granpiv.io.arrays import as_frame_source, inverted, source_scale
+
     cfg = merge(PIV_SCHEMA, config or {})
+    source, opened = as_frame_source(source)
+    try:
+        if cfg["binarize"]["invert"]:
+            source = inverted(source)
+        scale, times = source_scale(source, **cfg["scale"])
+        run = _piv_run(source, cfg, roi_mask, times)
+    finally:
+        if opened:
+            source.close()
+    if scale is None:
+        return run
+    k = np.float32(1.0 / scale)
+    run.x, run.y, run.u, run.v = run.x / scale, run.y / scale, run.u * k, run.v * k
+    run.units, run.px_per_cm = "cm/s", scale
+    return run
+
+
+def _piv_run(source, cfg, roi_mask, times) -> PIVRun:
     rows: dict[str, list] = {
         k: [] for k in ("frame", "time", "dt", "u", "v", "mass", "weight", "valid", "peak_ratio")
     }
-    plan = _plan(source, cfg, roi_mask)
+    plan = _plan(source, cfg, roi_mask, times)
     x = y = None
     for i, t, dt, f in _stream(source, plan):
         x, y = f.x, f.y
