@@ -377,8 +377,11 @@ def analyze_video(
         full_times[a:b] = times
 
         from granpiv.piv.video import video_binarization
+        from granpiv.progress import stage  # issue 10: progress of every stage
 
+        stage(progress, "binarization level")
         binarization = video_binarization(src, cfg, a, b)
+        stage(progress, "contact scan")
         binarize_fn = _binarizer(*binarization[:2])
         contact = scan_contact(src, a, b, times - times[0], cfg, scale, binarize_fn)
         from granpiv.analysis.warnings import settings_errors  # issue 10: window vs grains
@@ -431,7 +434,9 @@ def analyze_video(
                     "bit_depth": int(getattr(src, "bit_depth", 0)),
                 },
             )
+            stage(progress, "PIV", total=b - a - 1, unit="pairs")
             _run_piv(src, writer, a, b, full_times, scale, cfg, jobs, progress, binarization)
+            stage(progress, "energy, jamming, decay, distributions")
             _run_stages(src, writer, a, times, t0, k0, contact, scale, cfg, binarize_fn)
         except BaseException:
             writer.close()

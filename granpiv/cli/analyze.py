@@ -3,36 +3,8 @@
 from __future__ import annotations
 
 import sys
-import time
 
 import click
-
-
-class _Progress:
-    """One status line on stderr: pairs done, pairs/s, ETA (redrawn on a terminal)."""
-
-    def __init__(self, stream=None) -> None:
-        self.stream = stream or sys.stderr
-        self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
-        self.t_start = None
-        self.start_done = 0
-        self.last_print = 0.0
-
-    def __call__(self, done: int, total: int) -> None:
-        now = time.monotonic()
-        if self.t_start is None:
-            self.t_start, self.start_done = now, done
-            return
-        rate = (done - self.start_done) / max(now - self.t_start, 1e-9)
-        eta = (total - done) / rate if rate > 0 else float("inf")
-        line = f"PIV {done}/{total} pairs  {rate:.1f} pairs/s  ETA {eta:.0f} s"
-        final = done >= total
-        if self.tty:
-            self.stream.write("\r" + line.ljust(60) + ("\n" if final else ""))
-            self.stream.flush()
-        elif final or now - self.last_print > 5.0:
-            self.stream.write(line + "\n")
-            self.last_print = now
 
 
 @click.command(name="analyze")
@@ -88,7 +60,17 @@ class _Progress:
     help="PIV threads (0 = all cores, up to 8; default [pipeline] jobs).",
 )
 @click.option("--resume", is_flag=True, help="Continue an interrupted run (RESULT.partial).")
-def command(video, config_path, out, plots, frames, px_per_cm, fps, jobs, resume) -> None:
+@click.option("-q", "--quiet", is_flag=True, help="No progress display.")
+@click.option(
+    "--plot-format",
+    type=click.Choice(["png", "pdf", "svg"]),
+    default="png",
+    show_default=True,
+    help="File format of the --plots.",
+)
+def command(
+    video, config_path, out, plots, frames, px_per_cm, fps, jobs, resume, quiet, plot_format
+) -> None:
     """Analyse VIDEO (a .cine, a video file, or a folder of images).
 
     Prints t0, E0, t_jam, the Sigma exponent, gamma, tail slopes, phi0, a and
@@ -104,21 +86,24 @@ def command(video, config_path, out, plots, frames, px_per_cm, fps, jobs, resume
     if out is None:
         p = Path(video.rstrip("/"))
         out = str(p.with_name(p.stem + ".result.h5"))
-    s = analyze_video(
-        video,
-        out=out,
-        config=cfg,
-        config_text=text,
-        frames=frames,
-        px_per_cm=px_per_cm,
-        fps=fps,
-        jobs=jobs,
-        resume=resume,
-        progress=_Progress(),
-        command=" ".join(["granpiv", "analyze", *sys.argv[2:]]),
-    )
+    from granpiv.progress import Progress
+
+    with Progress(quiet=quiet) as progress:
+        s = analyze_video(
+            video,
+            out=out,
+            config=cfg,
+            config_text=text,
+            frames=frames,
+            px_per_cm=px_per_cm,
+            fps=fps,
+            jobs=jobs,
+            resume=resume,
+            progress=progress,
+            command=" ".join(["granpiv", "analyze", *sys.argv[2:]]),
+        )
     click.echo(format_summary(s))
     click.echo(f"result: {out}")
     if plots:
-        paths = write_plots(out, plots)
-        click.echo(f"plots: {len(paths)} PNG files in {plots}")
+        paths = write_plots(out, plots, fmt=plot_format)
+        click.echo(f"plots: {len(paths)} {plot_format.upper()} files in {plots}")

@@ -67,13 +67,18 @@ JSON_KEYS = (
 )
 
 
-def write_plots(path, plots_dir) -> list:
+def write_plots(path, plots_dir, *, fmt: str = "png") -> list:
+    """The plots of result ``path`` into ``plots_dir`` (png, pdf or svg), each naming its run."""
     from granpiv.figures.analysis import write_plots as _write
     from granpiv.io.results import open_result, read_plot_data
 
     with open_result(path) as f:
         data = read_plot_data(f)
-    return _write(data, plots_dir)
+        data["run"] = {
+            "input": str(f.attrs.get("input", path)),
+            "version": str(f.attrs.get("granpiv_version", "?")),
+        }
+    return _write(data, plots_dir, fmt=fmt)
 
 
 @click.command(name="report")
@@ -86,7 +91,14 @@ def write_plots(path, plots_dir) -> list:
     help="Write the PNG plots into this folder.",
 )
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
-def command(result: str, plots: str | None, as_json: bool) -> None:
+@click.option(
+    "--plot-format",
+    type=click.Choice(["png", "pdf", "svg"]),
+    default="png",
+    show_default=True,
+    help="File format of the --plots.",
+)
+def command(result: str, plots: str | None, as_json: bool, plot_format: str) -> None:
     """Summary (and plots) of a finished RESULT.h5, without recomputing.
 
     JSON keys: t0 [s, video clock], E0 [white px cm^2/s^2], t_jam [s from t0],
@@ -106,6 +118,6 @@ def command(result: str, plots: str | None, as_json: bool) -> None:
     else:
         click.echo(format_summary(s))
     if plots:
-        paths = write_plots(result, plots)
+        paths = write_plots(result, plots, fmt=plot_format)
         if not as_json:
-            click.echo(f"plots: {len(paths)} PNG files in {plots}")
+            click.echo(f"plots: {len(paths)} {plot_format.upper()} files in {plots}")

@@ -4,6 +4,10 @@ Every function takes ``ax=None`` (a new figure is made) and returns the
 figure.  Figures are built on :class:`matplotlib.figure.Figure` directly, with
 no pyplot state and no display, so they are safe in batch jobs.  The inputs
 are the dictionaries of :func:`granpiv.io.results.read_plot_data`.
+
+:func:`write_plots` names the run (input file, granpiv version) in a footer of every figure,
+writes PNG, PDF or SVG, and draws the velocity montage with a perceptually uniform colour map
+(viridis), a colour bar in cm/s and a scale bar in cm; every fitted line is in its legend.
 """
 
 from __future__ import annotations
@@ -133,10 +137,11 @@ def plot_distribution(edges, P, times, *, floor=None, component="x", slopes=None
         c = colors[i % len(colors)]
         sel = p > 0
         ax.semilogy(centers[sel], p[sel], "o-", ms=3, lw=0.7, color=c, label=f"t = {t:+.2f} s")
-        if slopes is not None and np.isfinite(slopes[i]) and t > 0:
+        if slopes is not None and np.isfinite(slopes[i]) and t > 0:  # no tail before contact
             peak = p.max()
             xx = np.linspace(0, edges[-1], 10)
-            ax.semilogy(xx, peak * np.exp(slopes[i] * xx), ":", color=c, lw=1)
+            fit_label = f"exp. tail fit, slope {slopes[i]:.2f}"
+            ax.semilogy(xx, peak * np.exp(slopes[i] * xx), ":", color=c, lw=1, label=fit_label)
             ax.semilogy(-xx, peak * np.exp(slopes[i] * xx), ":", color=c, lw=1)
     if floor is not None:
         fl = np.nanmax(np.asarray(floor, dtype=float)) if np.size(floor) else np.nan
@@ -168,8 +173,20 @@ def speed_image(binary, u, v, x_px, y_px, v0):
     return np.where(binary, img, np.nan)
 
 
-def plot_montage(binaries, u, v, x_px, y_px, v0, times, *, vmax=1.2, ax=None):
-    """Frames tiled in a grid, each particle coloured by |v|/v0 (as the paper's Fig. 5).
+def _nice_length(target: float) -> float:
+    """1, 2 or 5 times a power of ten, at most ``target`` (for a scale bar)."""
+    if not (np.isfinite(target) and target > 0):
+        return float("nan")
+    e = 10.0 ** np.floor(np.log10(target))
+    return float(max(m * e for m in (1.0, 2.0, 5.0) if m * e <= target))
+
+
+def plot_montage(binaries, u, v, x_px, y_px, v0, times, *, vmax=1.2, px_per_cm=None, ax=None):
+    """Frames tiled in a grid, each particle coloured by its speed |v| (as the paper's Fig. 5).
+
+    The colour map is viridis (perceptually uniform; the background is black), the colour bar
+    in cm/s from 0 to ``vmax * v0``, and with ``px_per_cm`` a scale bar in cm on the first
+    frame.
 
     Parameters
     ----------
@@ -179,6 +196,10 @@ def plot_montage(binaries, u, v, x_px, y_px, v0, times, *, vmax=1.2, ax=None):
         Window centres, px (y up from the bottom).
     v0 : float, cm/s
     times : ndarray of shape (k,), s from contact
+    vmax : float
+        Top of the colour scale, in units of v0.
+    px_per_cm : float, optional
+        Image scale, for the scale bar.
     """
     k = len(binaries)
     ncol = min(4, max(k, 1))
@@ -192,10 +213,10 @@ def plot_montage(binaries, u, v, x_px, y_px, v0, times, *, vmax=1.2, ax=None):
     mosaic = np.full((nrow * (h + pad), ncol * (w + pad)), np.nan)
     for i in range(k):
         r, c = divmod(i, ncol)
-        img = speed_image(binaries[i], u[i], v[i], x_px, y_px, v0)
+        img = speed_image(binaries[i], u[i], v[i], x_px, y_px, 1.0)  # cm/s
         mosaic[r * (h + pad) : r * (h + pad) + h, c * (w + pad) : c * (w + pad) + w] = img
     cmap = _cmap()
-    im = ax.imshow(mosaic, cmap=cmap, vmin=0, vmax=vmax, interpolation="nearest")
+    im = ax.imshow(mosaic, cmap=cmap, vmin=0, vmax=vmax * v0, interpolation="nearest")
     for i in range(k):
         r, c = divmod(i, ncol)
         ax.text(
@@ -206,19 +227,48 @@ def plot_montage(binaries, u, v, x_px, y_px, v0, times, *, vmax=1.2, ax=None):
             fontsize=7,
             va="top",
         )
+    if px_per_cm:
+        length = _nice_length(0.25 * w / px_per_cm)  # cm, at most a quarter of a frame
+        if np.isfinite(length):
+            bar = length * px_per_cm
+            y0 = h - max(6, h // 20)
+            ax.plot([6, 6 + bar], [y0, y0], color="w", lw=2.5, solid_capstyle="butt")
+            ax.text(6 + bar / 2, y0 - 4, f"{length:g} cm", color="w", fontsize=7,
+                    ha="center", va="bottom")  # fmt: skip
     ax.set_axis_off()
-    fig.colorbar(im, ax=ax, shrink=0.8, label=f"$|v|/v_0$  ($v_0$ = {v0:.1f} cm/s)")
+    fig.colorbar(im, ax=ax, shrink=0.8, label=f"|v| (cm/s);  $v_0$ = {v0:.1f} cm/s")
     return fig
 
 
 def _cmap():
     import matplotlib
 
-    return matplotlib.colormaps["jet"].with_extremes(bad="black")
+    return matplotlib.colormaps["viridis"].with_extremes(bad="black")
 
 
-def write_plots(data: dict, out_dir: str | Path) -> list[Path]:
-    """Write every analysis plot of one result as PNG into ``out_dir``; return the paths."""
+PLOT_FORMATS = ("png", "pdf", "svg")
+
+
+def run_label(input_name: str | None, version: str | None) -> str:
+    """The footer naming a run: input file name and granpiv version."""
+    name = Path(str(input_name)).name if input_name else "unknown input"
+    return f"{name}  ·  granpiv {version or '?'}"
+
+
+def write_plots(
+    data: dict, out_dir: str | Path, *, fmt: str = "png", label: str | None = None
+) -> list[Path]:
+    """Write every analysis plot of one result into ``out_dir``; return the paths.
+
+    ``fmt`` is png, pdf or svg; ``label`` (default: from ``data["run"]``, see
+    :func:`run_label`) is written in the footer of every figure.
+    """
+    if fmt not in PLOT_FORMATS:
+        from granpiv.errors import InputError
+
+        raise InputError(f"plot format must be one of {', '.join(PLOT_FORMATS)}, got {fmt!r}")
+    run = data.get("run", {})
+    label = label or run_label(run.get("input"), run.get("version"))
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     en, jm, di, mo = data["energy"], data["jamming"], data["distributions"], data["montage"]
@@ -275,10 +325,15 @@ def write_plots(data: dict, out_dir: str | Path) -> list[Path]:
         data["piv"]["y"] * scale,
         float(di["attrs"]["v0"]),
         mo["time"],
+        px_per_cm=scale if scale > 0 else None,
     )
+    from granpiv.io.safe import atomic_output
+
     paths = []
     for name, fig in figs.items():
-        p = out / name
-        fig.savefig(p, dpi=110)
+        fig.text(0.995, 0.003, label, ha="right", va="bottom", fontsize=6, color="0.35")
+        p = out / f"{Path(name).stem}.{fmt}"
+        with atomic_output(p) as tmp:  # a plot is complete or the old one stays
+            fig.savefig(tmp, dpi=110, format=fmt)
         paths.append(p)
     return paths

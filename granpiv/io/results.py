@@ -152,8 +152,21 @@ class ResultWriter:
         for k, v in attrs.items():
             g.attrs[k] = _attr(v)
 
-    def init_piv(self, x_cm: np.ndarray, y_cm: np.ndarray) -> None:
-        """Create the appendable ``/piv`` datasets for a grid (no-op when resuming)."""
+    def init_piv(
+        self,
+        x_cm: np.ndarray,
+        y_cm: np.ndarray,
+        *,
+        length_units: str = "cm",
+        velocity_units: str = "cm/s",
+    ) -> None:
+        """Create the appendable ``/piv`` datasets for a grid (no-op when resuming).
+
+        ``time``, ``y`` and ``x`` are HDF5 dimension scales attached to the fields' axes, so
+        netCDF tools (xarray with ``engine="h5netcdf", group="piv"``) see named dimensions.
+        ``granpiv piv`` without a known scale stores px and px/s (``length_units``,
+        ``velocity_units``).
+        """
         f = self._file
         if "piv" in f:
             g = f["piv"]
@@ -163,7 +176,7 @@ class ResultWriter:
         g = f.create_group("piv")
         for name, arr in (("x", x_cm), ("y", y_cm)):
             d = g.create_dataset(name, data=np.asarray(arr, dtype=np.float64))
-            d.attrs["units"] = "cm"
+            d.attrs["units"] = length_units
         ny, nx = np.size(y_cm), np.size(x_cm)
         for name, (dtype, units) in PIV_DATASETS.items():
             d = g.create_dataset(
@@ -176,10 +189,18 @@ class ResultWriter:
                 compression_opts=GZIP_LEVEL,
                 shuffle=True,
             )
-            d.attrs["units"] = units
+            d.attrs["units"] = velocity_units if units == "cm/s" else units
         for name, (dtype, units) in SERIES.items():
             d = g.create_dataset(name, shape=(0,), maxshape=(None,), dtype=dtype, chunks=(256,))
             d.attrs["units"] = units
+        for name in ("time", "y", "x"):  # dimension scales (issue 10)
+            g[name].make_scale(name)
+        for name in PIV_DATASETS:
+            for axis, scale in enumerate(("time", "y", "x")):
+                g[name].dims[axis].attach_scale(g[scale])
+        for name in SERIES:
+            if name != "time":
+                g[name].dims[0].attach_scale(g["time"])
         g["time"].attrs["note"] = "pair time: midpoint of its two frames' times"
         g["E_T"].attrs["note"] = "sum over windows of 1/2 weight |v|^2"
 

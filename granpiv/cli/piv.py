@@ -1,0 +1,81 @@
+"""``granpiv piv VIDEO --out FIELDS``: velocity fields of any granular video, to .h5/.nc/.mat."""
+
+from __future__ import annotations
+
+import sys
+
+import click
+
+
+@click.command(name="piv")
+@click.argument("video", type=click.Path())
+@click.option(
+    "--out",
+    "out",
+    type=click.Path(dir_okay=False),
+    required=True,
+    help="Fields file; its suffix picks the format: .h5 (granpiv), .nc (netCDF4, xarray), "
+    ".mat (MATLAB / PIVlab).",
+)
+@click.option(
+    "-c",
+    "--config",
+    "config_path",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="TOML configuration: its [binarize], [roi], [piv], [scale] keys (as analyze's; "
+    "'paper' for the paper's settings).",
+)
+@click.option("--frames", default=None, metavar="A:B", help="Frames A to B-1 only.")
+@click.option(
+    "--px-per-cm",
+    "px_per_cm",
+    type=float,
+    default=None,
+    help="Image scale, px/cm: fields in cm and cm/s (without any scale: px and px/s).",
+)
+@click.option("--fps", type=float, default=None, help="Frame rate; overrides the frame timestamps.")
+@click.option("--jobs", type=int, default=None, help="PIV threads (0 = all cores, up to 8).")
+@click.option(
+    "--invert", is_flag=True, help="Dark particles on a bright background: invert grey levels."
+)
+@click.option("--overwrite", is_flag=True, help="Replace FIELDS if it exists.")
+@click.option("-q", "--quiet", is_flag=True, help="No progress display.")
+def command(
+    video, out, config_path, frames, px_per_cm, fps, jobs, invert, overwrite, quiet
+) -> None:
+    """Mass-weighted PIV of every frame pair of VIDEO, written to FIELDS.
+
+    Any granular video: no collision needed (one cluster and a wall, a shaken layer...).
+    The binarization (one level for the whole video) and the PIV are analyze's, with the
+    same config keys.  Velocities u (right), v (up) in cm/s when the scale is known
+    (--px-per-cm, [scale] px_per_cm or the video's metadata), else px/s; x, y are window
+    centres in cm (px) from the image's bottom-left corner; time in s (pair midpoints).
+    """
+    from granpiv.pipeline import load_config
+    from granpiv.piv.export import export_fields
+    from granpiv.progress import Progress
+
+    cfg, _ = load_config(config_path)
+    with Progress(quiet=quiet) as prog:
+        prog.stage("PIV", unit="pairs")
+        r = export_fields(
+            video,
+            out,
+            config=cfg,
+            frames=frames,
+            px_per_cm=px_per_cm,
+            fps=fps,
+            jobs=jobs,
+            invert=invert,
+            overwrite=overwrite,
+            progress=prog,
+            command=" ".join(["granpiv", "piv", *sys.argv[2:]]),
+        )
+    ny, nx = r["grid"]
+    scale = "no scale known" if r["px_per_cm"] is None else f"{r['px_per_cm']:g} px/cm"
+    click.echo(
+        f"{r['pairs']} pairs x {ny} x {nx} windows, u and v in {r['units']} ({scale}); "
+        f"median speed of windows with mass {r['median_speed']:.3g} {r['units']}"
+    )
+    click.echo(f"fields: {r['path']} ({r['format']})")
