@@ -44,7 +44,16 @@ _set_numba_cache()
 from granpiv._version import __version__  # noqa: E402
 from granpiv.errors import GranpivError  # noqa: E402
 
-__all__ = ["ArrayFrames", "GranpivError", "__version__", "open_frames", "piv_video"]
+__all__ = [
+    "ArrayFrames",
+    "GranpivError",
+    "__version__",
+    "analyze_video",
+    "from_pims",
+    "load_config",
+    "open_frames",
+    "piv_video",
+]
 
 _LAZY = {
     "open_frames": "granpiv.io.open",
@@ -56,7 +65,14 @@ _LAZY = {
 }
 
 
+_SUBMODULES = ("io", "piv", "image", "analysis", "pipeline", "synth", "md", "figures")
+
+
 def __getattr__(name):
+    if name in _SUBMODULES:  # ``granpiv.io.ArrayFrames`` after a bare ``import granpiv``
+        import importlib
+
+        return importlib.import_module(f"granpiv.{name}")
     if name in _LAZY:
         import importlib
 

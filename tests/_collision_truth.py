@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from granpiv.analysis.jamming import jammed_share, jamming_time
-from granpiv.io.base import FrameSource
+from granpiv.io import ArrayFrames
 
 TOUCH_PX = 0.5  # disks of different clusters within this edge-to-edge gap touch
 VELOCITY_FRACTION = 0.5  # the pipeline's [jamming] defaults
@@ -95,27 +95,6 @@ def pair_truth(truth: dict) -> PairTruth:
     return PairTruth(energy, t_mid, k0, t0, share, e0, t_jam, float(np.median(np.diff(t))))
 
 
-class MemorySource(FrameSource):
-    """A FrameSource over an in-memory (T, H, W) stack of frames."""
-
-    def __init__(self, frames: np.ndarray, times, bit_depth: int = 8, px_per_cm=None):
-        self.frames = frames
-        self.shape = frames.shape[1:]
-        self.dtype = frames.dtype
-        self.bit_depth = bit_depth
-        self.times = np.asarray(times, dtype=np.float64)
-        self.fps = float(1.0 / np.median(np.diff(self.times)))
-        self.meta = {
-            "format": "memory",
-            "camera": None,
-            "exposure_s": None,
-            "trigger_time": None,
-            "description": "synthetic frames rendered in memory",
-            "px_per_cm": px_per_cm,
-        }
-
-    def __len__(self) -> int:
-        return len(self.frames)
-
-    def _read(self, i: int) -> np.ndarray:
-        return self.frames[i]
+def MemorySource(frames: np.ndarray, times, bit_depth: int = 8, px_per_cm=None) -> ArrayFrames:
+    """granpiv's in-memory source over a (T, H, W) stack of rendered frames."""
+    return ArrayFrames(frames, times=times, bit_depth=bit_depth, px_per_cm=px_per_cm)

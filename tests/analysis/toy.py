@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from granpiv.io.base import FrameSource
+from granpiv.io import ArrayFrames
 
 
 @dataclass
@@ -38,25 +38,9 @@ class Toy:
         return 0.5 * m * np.sum(self.velocities**2, axis=(1, 2))
 
 
-class ArraySource(FrameSource):
-    """Frames held in memory (tests only)."""
-
-    format_name = "array"
-
-    def __init__(self, frames: np.ndarray, times: np.ndarray, meta: dict | None = None):
-        self._frames = frames
-        self.shape = frames.shape[1:]
-        self.dtype = frames.dtype
-        self.bit_depth = 8
-        self.times = np.asarray(times, dtype=np.float64)
-        self.fps = float(1.0 / np.median(np.diff(times)))
-        self.meta = dict(meta or {})
-
-    def __len__(self) -> int:
-        return self._frames.shape[0]
-
-    def _read(self, i: int) -> np.ndarray:
-        return self._frames[i]
+def ArraySource(frames: np.ndarray, times: np.ndarray, meta: dict | None = None) -> ArrayFrames:
+    """granpiv's in-memory source over the toy's frames (``meta``: only ``px_per_cm``)."""
+    return ArrayFrames(frames, times=times, px_per_cm=(meta or {}).get("px_per_cm"))
 
 
 def make_toy(

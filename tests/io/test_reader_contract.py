@@ -66,6 +66,39 @@ def _hdf5_stack(tmp_path, rng, make_cine):
     return open_frames(path), frames
 
 
+def _array(bits):
+    def make(tmp_path, rng, make_cine):
+        from granpiv.io import ArrayFrames
+
+        frames = random_frames(rng, bits)
+        return ArrayFrames(frames, fps=60.0), frames
+
+    return make
+
+
+def _pims(tmp_path, rng, make_cine):
+    pims = pytest.importorskip("pims")
+    from granpiv.io import from_pims
+
+    frames = random_frames(rng, 8)
+    for i, f in enumerate(frames):
+        assert cv2.imwrite(str(tmp_path / f"img_{i}.png"), f)
+    return from_pims(pims.ImageSequence(str(tmp_path / "*.png")), fps=30.0), frames
+
+
+def _slice_of_cine(tmp_path, rng, make_cine):
+    path, frames = make_cine("P12L", n=N_FRAMES + 5)
+    return open_frames(path)[2 : 2 + N_FRAMES], frames[2 : 2 + N_FRAMES]
+
+
+def _strided_slice_of_pngs(tmp_path, rng, make_cine):
+    frames = random_frames(rng, 8, n=2 * N_FRAMES + 1)
+    for i, f in enumerate(frames):
+        assert cv2.imwrite(str(tmp_path / f"img_{i:03d}.png"), f)
+    src = open_frames(tmp_path, fps=250.0)
+    return src[1::2][: N_FRAMES + 3][:N_FRAMES], frames[1::2][:N_FRAMES]  # a slice of a slice
+
+
 FACTORIES = {f"cine-{v}": _cine(v) for v in CINE_VARIANTS}
 FACTORIES.update(
     {
@@ -77,6 +110,12 @@ FACTORIES.update(
         "jpeg-8": _sequence(".jpg", 8, lossless=False),
         "video-ffv1": _video,
         "hdf5-stack": _hdf5_stack,
+        # issue 10: in-memory frames, a pims reader, and slices pass the same contract
+        "array-8": _array(8),
+        "array-16": _array(16),
+        "pims-png": _pims,
+        "slice-cine": _slice_of_cine,
+        "slice-png-step-2": _strided_slice_of_pngs,
     }
 )
 

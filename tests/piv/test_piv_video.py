@@ -13,7 +13,7 @@ import pytest
 from _scenes import random_disks, render  # noqa: E402
 
 from granpiv.errors import ConfigError, InputError
-from granpiv.io.base import FrameSource
+from granpiv.io import ArrayFrames
 from granpiv.piv import piv_pair
 from granpiv.piv.video import PIV_SCHEMA, iter_piv_video, piv_video
 
@@ -21,25 +21,16 @@ VEL = np.array([180.0, -75.0])  # px/s, x right / y up
 TOL = 0.03  # relative error of the median velocity
 
 
-class MemorySource(FrameSource):
-    """A FrameSource over an in-memory stack (counts what is read)."""
+class MemorySource(ArrayFrames):
+    """granpiv's in-memory source, counting what is read."""
 
     def __init__(self, frames, times):
-        self.frames = frames
-        self.shape = frames.shape[1:]
-        self.dtype = frames.dtype
-        self.bit_depth = 8
-        self.times = np.asarray(times, float)
-        self.fps = 1.0 / np.median(np.diff(self.times))
-        self.meta = {}
+        super().__init__(frames, times=times)
         self.reads: list[int] = []
-
-    def __len__(self):
-        return len(self.frames)
 
     def _read(self, i):
         self.reads.append(i)
-        return self.frames[i]
+        return super()._read(i)
 
 
 @pytest.fixture(scope="module")
@@ -112,9 +103,10 @@ def test_config_errors_are_one_line(video):
         piv_video(video, {"piv": {"window": 2}})
     with pytest.raises(ConfigError, match="fewer than 2"):
         piv_video(video, {"run": {"start": 5, "stop": 6}})
-    bad = MemorySource(video.frames[:3], [0.0, 0.02, 0.01])
     with pytest.raises(InputError, match="increasing"):
-        piv_video(bad)
+        list(iter_piv_video(video, times=np.r_[0.0, 0.02, 0.01, np.arange(3, len(video))]))
+    with pytest.raises(InputError, match="increasing"):
+        piv_video(ArrayFrames(video.frames[:3], times=[0.0, 0.02, 0.01]))
 
 
 class CountingSource(MemorySource):

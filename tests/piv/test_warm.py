@@ -13,7 +13,7 @@ import pytest
 from _scenes import RADIUS, random_disks, render  # noqa: E402
 
 from granpiv.errors import InputError
-from granpiv.io.base import FrameSource
+from granpiv.io import ArrayFrames
 from granpiv.piv.passes import PIVSettings, frame_level, piv_prepared, prepare_frame
 from granpiv.piv.video import piv_video
 
@@ -118,26 +118,9 @@ def test_a_wrong_predictor_falls_back_to_the_cold_path(video):
         piv_prepared(pa, pb, st, (cold.u[:-1], cold.v[:-1]))
 
 
-class _Source(FrameSource):
-    def __init__(self, frames, fps=100.0):
-        self.frames = frames
-        self.shape = frames.shape[1:]
-        self.dtype = frames.dtype
-        self.bit_depth = 8
-        self.times = np.arange(len(frames)) / fps
-        self.fps = fps
-        self.meta = {}
-
-    def __len__(self):
-        return len(self.frames)
-
-    def _read(self, i):
-        return self.frames[i]
-
-
 def test_piv_video_warm_and_cold_agree(video):
     _, frames = video
-    src = _Source(frames)
+    src = ArrayFrames(frames, fps=100.0)
     cfg = {"run": {"workers": 1, "chunk": 8}}
     warm = piv_video(src, cfg)
     cold = piv_video(src, {"run": {"workers": 1, "chunk": 8, "warm_start": False}})
