@@ -16,15 +16,24 @@ import click
     help="Output PNG.",
 )
 @click.option(
+    "-c",
     "--config",
     "config_path",
     type=click.Path(dir_okay=False),
-    help="TOML file whose [binarize] section sets the defaults below.",
+    help="TOML configuration, as analyze's (its [binarize] and [roi] keys; unknown keys are "
+    "refused; 'paper' for the paper's settings).  The options below override it.",
+)
+@click.option(
+    "--frames",
+    "frames",
+    default=None,
+    metavar="A:B",
+    help="The range analyze will use (--frames there): the level is sampled from it.",
 )
 @click.option(
     "--method",
     type=click.Choice(["otsu", "fixed", "triangle", "adaptive"]),
-    help="Threshold method (default otsu).",
+    help="Threshold method ([binarize] method).",
 )
 @click.option("--threshold", type=float, help="Grey level for --method fixed.")
 @click.option("--block-size", type=int, help="Adaptive local-mean kernel, px (odd).")
@@ -35,10 +44,12 @@ import click
 @click.option("--opening", "opening_radius", type=int, help="Opening radius, px.")
 @click.option(
     "--background",
-    type=click.Choice(["none", "median"]),
-    default="none",
-    show_default=True,
-    help="Subtract the median of 25 sampled frames first.",
+    type=click.Choice(["none", "median", "mean", "min"]),
+    default=None,
+    help="Subtract a background frame first ([binarize] background).",
+)
+@click.option(
+    "--invert/--no-invert", default=None, help="Dark particles on a bright plate (or not)."
 )
 @click.option("--roi-mask", type=click.Path(dir_okay=False), help="Mask image (non-zero in).")
 @click.option("--scale", type=float, default=None, help="Output scale (default: fit 2400 px).")
@@ -47,6 +58,7 @@ def command(
     index,
     out,
     config_path,
+    frames,
     method,
     threshold,
     block_size,
@@ -56,42 +68,30 @@ def command(
     min_area,
     opening_radius,
     background,
+    invert,
     roi_mask,
     scale,
 ) -> None:
-    """Raw | binary | overlay of frame N of VIDEO, with the threshold and white mass."""
+    """Raw | binary | overlay of frame N of VIDEO, binarized exactly as analyze and piv will.
+
+    The same config keys, and the same level: one for the whole video, the median of the
+    levels of [binarize] level_frames frames sampled from the range (--frames), not this
+    frame's own.
+    """
     import numpy as np
 
-    from granpiv.config import read_toml
+    from granpiv import __version__
     from granpiv.errors import ConfigError
     from granpiv.figures.preview import preview_panel, save_png
-    from granpiv.image import binarize, estimate_background, threshold_level, white_mass
-    from granpiv.image.background import sample_indices
+    from granpiv.image import white_mass
     from granpiv.io import open_frames
+    from granpiv.io.arrays import inverted
     from granpiv.io.mask import read_mask
+    from granpiv.pipeline import _binarizer, load_config
+    from granpiv.piv.export import parse_frames
+    from granpiv.piv.video import video_binarization
 
-    opts: dict = {"method": "otsu"}
-    if config_path:
-        data, _ = read_toml(config_path)
-        sect = data.get("binarize", {})
-        if not isinstance(sect, dict):
-            raise ConfigError(f"{config_path}: [binarize] must be a table")
-        known = {
-            "method",
-            "threshold",
-            "block_size",
-            "offset",
-            "opening_radius",
-            "fill_holes",
-            "max_hole_area",
-            "min_area",
-        }
-        opts.update({k: v for k, v in sect.items() if k in known})
-        if opts.get("method") != "fixed":
-            opts.pop("threshold", None)
-        if isinstance(opts.get("offset"), int | float) and opts["offset"] < 0:
-            opts.pop("offset")
-    cli = {
+    flags = {
         "method": method,
         "threshold": threshold,
         "block_size": block_size,
@@ -100,42 +100,36 @@ def command(
         "max_hole_area": max_hole_area,
         "min_area": min_area,
         "opening_radius": opening_radius,
+        "background": background,
+        "invert": invert,
     }
-    opts.update({k: v for k, v in cli.items() if v is not None})
-
-    with open_frames(video) as src:
+    overrides = {"binarize": {k: v for k, v in flags.items() if v is not None}}
+    cfg, _ = load_config(config_path, overrides)  # analyze's keys, checks and defaults
+    b = cfg["binarize"]
+    with open_frames(video) as raw_src:
+        src = inverted(raw_src) if b["invert"] else raw_src
         frame = src.read(index)
         if frame.ndim != 2:
             raise ConfigError("preview needs grey frames (this video is in colour)")
-        bg = None
-        if background == "median":
-            idx = sample_indices(len(src), 25)
-            bg = estimate_background(np.stack([src.read(int(i)) for i in idx]))
-            opts["background"] = bg
-        if roi_mask:
-            opts["roi"] = read_mask(roi_mask, frame.shape)
-        level = threshold_level(
-            frame,
-            opts["method"],
-            threshold=opts.get("threshold"),
-            background=bg,
-            block_size=opts.get("block_size", 51),
-            offset=opts.get("offset"),
-        )
-        binary = binarize(frame, **opts)
+        a, stop = parse_frames(frames, len(src))
+        mask = read_mask(roi_mask, frame.shape) if roi_mask else None
+        opts, level, _ = video_binarization(src, cfg, a, stop, mask)
+        binary = _binarizer(opts, level)(frame)  # what analyze applies to every frame
         mass = white_mass(binary)
         h, w = frame.shape
         lvl = (
-            f"{float(level):.4g}"
-            if np.ndim(level) == 0
-            else f"local mean + offset (median {float(np.median(level)):.4g})"
+            f"{level:.4g} (one level for frames {a}:{stop}, median of {b['level_frames']} sampled)"
+            if level is not None
+            else "adaptive: local mean + offset"
         )
         lines = [
-            f"{video}  frame {index}/{len(src)}  {w} x {h} px",
-            f"method {opts['method']}  threshold {lvl}  background {background}  "
-            f"fill_holes {opts.get('fill_holes', False)}  min_area {opts.get('min_area', 0)}",
+            f"{video}  frame {index}/{len(src)}  {w} x {h} px   granpiv {__version__}",
+            f"method {b['method']}  threshold {lvl}  background {b['background']}  "
+            f"invert {b['invert']}  fill_holes {b['fill_holes']}  min_area {b['min_area']}",
             f"white mass {mass} px ({100.0 * mass / (h * w):.2f} % of the frame)",
         ]
+    if not np.any(binary):
+        lines.append("no white pixels: check the method, the threshold or --invert")
     sc = scale if scale is not None else min(1.0, 2400.0 / (3 * w))
     save_png(out, preview_panel(frame, binary, lines=lines, scale=sc))
     click.echo(f"frame {index}: threshold {lvl}, white mass {mass} px -> {out}")

@@ -16,7 +16,10 @@ from _scenes_image import disk_field  # noqa: E402
 from click.testing import CliRunner
 
 from granpiv.cli import cli, main
-from granpiv.image import binarize, white_mass
+from granpiv.image import white_mass
+from granpiv.io import open_frames
+from granpiv.pipeline import _binarizer, load_config
+from granpiv.piv.video import video_binarization
 from granpiv.synth import render_disks
 
 
@@ -49,9 +52,41 @@ def test_preview_writes_three_panels_and_reports_the_white_mass(tmp_path):
     res = CliRunner().invoke(cli, args)
     assert res.exit_code == 0, res.output
     mass = int(re.search(r"white mass (\d+) px", res.output).group(1))
-    assert mass == white_mass(binarize(frames[1]))
+    # analyze's binarization: one level for the video, from the same sampled frames
+    src = open_frames(str(tmp_path / "frame_*.png"))
+    cfg, _ = load_config()
+    opts, level, _ = video_binarization(src, cfg, 0, len(src))
+    assert mass == white_mass(_binarizer(opts, level)(frames[1]))
+    assert f"threshold {level:.4g} (one level" in res.output
     img = cv2.imread(str(out))
     assert img is not None and img.shape[1] >= 3 * 320 and img.shape[0] > 320
+
+
+def test_preview_uses_the_level_analyze_and_piv_use(tmp_path):
+    """The level preview prints is the one `granpiv piv` stores (the same function makes it)."""
+    import h5py
+
+    _write_frames(tmp_path, 4)
+    (tmp_path / "granpiv.toml").write_text("fps = 100.0\npx_per_cm = 12.5\n")
+    cfg = tmp_path.parent / f"{tmp_path.name}_c.toml"
+    cfg.write_text('[binarize]\nmethod = "triangle"\nlevel_frames = 3\n')
+    out = tmp_path.parent / f"{tmp_path.name}_preview.png"  # not into the frames' folder
+    res = CliRunner().invoke(cli, ["preview", str(tmp_path), "-c", str(cfg), "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    shown = float(re.search(r"threshold ([0-9.e+-]+) \(one level", res.output).group(1))
+    fields = tmp_path.parent / f"{tmp_path.name}_fields.h5"
+    assert main(["piv", str(tmp_path), "-c", str(cfg), "--out", str(fields), "-q"]) == 0
+    with h5py.File(fields) as f:
+        assert f"{f.attrs['binarization_level']:.4g}" == f"{shown:.4g}"
+
+
+def test_preview_refuses_unknown_keys_as_analyze_does(tmp_path, capsys):
+    _write_frames(tmp_path, 2)
+    cfg = tmp_path.parent / f"{tmp_path.name}.toml"
+    cfg.write_text("[binarize]\nmethd = 'otsu'\n")
+    code = main(["preview", str(tmp_path / "frame_*.png"), "-c", str(cfg), "--out", "x.png"])
+    err = capsys.readouterr().err
+    assert code == 1 and "unknown config key 'binarize.methd'" in err and "method" in err
 
 
 def test_preview_errors_are_one_line(tmp_path, capsys):
