@@ -40,13 +40,14 @@ class Progress:
         self._last = -1e9
         self._done = 0
         self._total = None
-        self._t_start = time.monotonic()
+        self._info = ""
 
     # ---- stages
     def stage(self, name: str, *, total: int | None = None, unit: str = "it") -> None:
         """Start stage ``name`` (ending the previous one)."""
         self._end_stage()
         self._name, self._unit, self._total, self._done = name, unit, total, 0
+        self._info = ""
         self._t0 = time.monotonic()
         self._last = self._t0
         if self.quiet:
@@ -61,20 +62,24 @@ class Progress:
         else:
             self._write(f"{name} ...")
 
-    def __call__(self, done: int, total: int | None = None) -> None:
-        """``done`` of ``total`` units of the current stage are finished."""
+    def __call__(self, done: float, total: float | None = None, *, info: str = "") -> None:
+        """``done`` of ``total`` units of the current stage are finished; ``info`` is shown
+        after the counts (e.g. a rate in other units)."""
         if self._name is None:
             self.stage("work")
         if total is not None:
             self._total = total
         self._done = done
+        self._info = info
         if self.quiet:
             return
         if self._bar is not None:
             if total is not None and self._bar.total != total:
                 self._bar.total = total
             self._bar.n = done
-            self._bar.refresh() if total is not None and done >= total else self._bar.update(0)
+            if info:
+                self._bar.set_postfix_str(info, refresh=False)
+            self._bar.refresh()
             return
         now = time.monotonic()
         final = self._total is not None and done >= self._total
@@ -87,7 +92,7 @@ class Progress:
 
         return tqdm.format_meter(
             self._done, self._total, now - self._t0, prefix=self._name, unit=self._unit,
-            ncols=0,
+            postfix=self._info or None,
         )  # fmt: skip
 
     def _end_stage(self) -> None:

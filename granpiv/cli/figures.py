@@ -34,7 +34,8 @@ import click
     show_default=True,
     help="Processes for the experiments, threads for the large MD runs.",
 )
-def command(out, only, quick, jobs) -> None:
+@click.option("-q", "--quiet", is_flag=True, help="No progress lines.")
+def command(out, only, quick, jobs, quiet) -> None:
     """Regenerate the paper's data figures into OUT.
 
     Binary collisions and the ellipse collisions are simulated by the MD engine; the four
@@ -46,7 +47,8 @@ def command(out, only, quick, jobs) -> None:
     from granpiv.figures.paper import make_figures
 
     def log(msg: str) -> None:
-        click.echo(f"granpiv figures: {msg}", err=True)
+        if not quiet:
+            click.echo(f"granpiv figures: {msg}", err=True)
 
     res = make_figures(out, only=only, quick=quick, jobs=jobs, log=log)
     click.echo(f"{len(res['paths'])} figures in {out} ({res['seconds']:.0f} s)")

@@ -22,33 +22,24 @@ def _fmt_s(s: float) -> str:
 
 
 class ProgressLine:
-    """``progress(t, t_end, steps)`` callback that redraws one stderr line (at most 4 Hz)."""
+    """``progress(t, t_end, steps)`` callback of the MD engine, shown by granpiv's one
+    progress display (:class:`granpiv.progress.Progress`): simulated time, ETA and
+    particle-steps per second; ``-q`` silences it."""
 
     def __init__(self, n: int, enabled: bool = True):
+        from granpiv.progress import Progress
+
         self.n = n
-        self.enabled = enabled
         self.t0 = time.perf_counter()
-        self.last = 0.0
+        self.p = Progress(quiet=not enabled)
+        self.p.stage("MD", unit="σ/c")
 
     def __call__(self, t: float, t_end: float, steps: int) -> None:
-        now = time.perf_counter()
-        if not self.enabled or (now - self.last < 0.25 and t < t_end):
-            return
-        self.last = now
-        el = now - self.t0
-        rate = self.n * steps / max(el, 1e-9)
-        frac = t / t_end if t_end > 0 else 1.0
-        eta = el * (1 - frac) / frac if frac > 0 else float("nan")
-        click.echo(
-            f"\rt = {t:.4g} / {t_end:.4g} σ/c ({100 * frac:5.1f}%)  "
-            f"{rate / 1e6:6.2f} M particle-steps/s  ETA {_fmt_s(eta) if frac > 0 else '?'}   ",
-            err=True,
-            nl=False,
-        )
+        rate = self.n * steps / max(time.perf_counter() - self.t0, 1e-9)
+        self.p(float(t), float(t_end), info=f"{rate / 1e6:.2f} M particle-steps/s")
 
     def done(self) -> None:
-        if self.enabled:
-            click.echo("", err=True)
+        self.p.close()
 
 
 @click.command(name="simulate")
