@@ -267,10 +267,25 @@ def write_plots(
         from granpiv.errors import InputError
 
         raise InputError(f"plot format must be one of {', '.join(PLOT_FORMATS)}, got {fmt!r}")
-    run = data.get("run", {})
-    label = label or run_label(run.get("input"), run.get("version"))
+    figs = make_plots(data, label=label)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    from granpiv.io.safe import atomic_output
+
+    paths = []
+    for name, fig in figs.items():
+        p = out / f"{name}.{fmt}"
+        with atomic_output(p) as tmp:  # a plot is complete or the old one stays
+            fig.savefig(tmp, dpi=110, format=fmt)
+        paths.append(p)
+    return paths
+
+
+def make_plots(data: dict, *, label: str | None = None) -> dict:
+    """Every analysis figure of one result, by name (no suffix), each with the run's footer
+    ``label`` (default: from ``data["run"]``, see :func:`run_label`)."""
+    run = data.get("run", {})
+    label = label or run_label(run.get("input"), run.get("version"))
     en, jm, di, mo = data["energy"], data["jamming"], data["distributions"], data["montage"]
     ja, da = jm["attrs"], data["decay"]["attrs"]
     t, e = en["time"], en["E_T_norm"]
@@ -327,13 +342,8 @@ def write_plots(
         mo["time"],
         px_per_cm=scale if scale > 0 else None,
     )
-    from granpiv.io.safe import atomic_output
-
-    paths = []
+    named = {}
     for name, fig in figs.items():
         fig.text(0.995, 0.003, label, ha="right", va="bottom", fontsize=6, color="0.35")
-        p = out / f"{Path(name).stem}.{fmt}"
-        with atomic_output(p) as tmp:  # a plot is complete or the old one stays
-            fig.savefig(tmp, dpi=110, format=fmt)
-        paths.append(p)
-    return paths
+        named[Path(name).stem] = fig
+    return named
