@@ -47,6 +47,8 @@ def format_summary(s: dict) -> str:
         )
     for note in s.get("notes", []):
         lines.append(f"note: {note}")
+    for w in s.get("warnings", []):
+        lines.append(f"WARNING: {w}")
     return "\n".join(lines)
 
 
@@ -65,13 +67,18 @@ JSON_KEYS = (
 )
 
 
-def write_plots(path, plots_dir) -> list:
+def write_plots(path, plots_dir, *, fmt: str = "png") -> list:
+    """The plots of result ``path`` into ``plots_dir`` (png, pdf or svg), each naming its run."""
     from granpiv.figures.analysis import write_plots as _write
     from granpiv.io.results import open_result, read_plot_data
 
     with open_result(path) as f:
         data = read_plot_data(f)
-    return _write(data, plots_dir)
+        data["run"] = {
+            "input": str(f.attrs.get("input", path)),
+            "version": str(f.attrs.get("granpiv_version", "?")),
+        }
+    return _write(data, plots_dir, fmt=fmt)
 
 
 @click.command(name="report")
@@ -84,12 +91,20 @@ def write_plots(path, plots_dir) -> list:
     help="Write the PNG plots into this folder.",
 )
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
-def command(result: str, plots: str | None, as_json: bool) -> None:
+@click.option(
+    "--plot-format",
+    type=click.Choice(["png", "pdf", "svg"]),
+    default="png",
+    show_default=True,
+    help="File format of the --plots.",
+)
+def command(result: str, plots: str | None, as_json: bool, plot_format: str) -> None:
     """Summary (and plots) of a finished RESULT.h5, without recomputing.
 
     JSON keys: t0 [s, video clock], E0 [white px cm^2/s^2], t_jam [s from t0],
     sigma_exponent, sigma_exponent_ci, gamma, gamma_ci, phi0, a_cm [cm],
-    v0_cm_s [cm/s], n_pairs; plus the details under "details".
+    v0_cm_s [cm/s], n_pairs; "warnings": a list of sentences, each naming a quantity the
+    input cannot support ([] when none); plus the details under "details".
     """
     from granpiv.io.results import open_result, summary
 
@@ -97,11 +112,12 @@ def command(result: str, plots: str | None, as_json: bool) -> None:
         s = summary(f)
     if as_json:
         out = {k: s[k] for k in JSON_KEYS}
-        out["details"] = {k: v for k, v in s.items() if k not in JSON_KEYS}
+        out["warnings"] = list(s.get("warnings", []))
+        out["details"] = {k: v for k, v in s.items() if k not in (*JSON_KEYS, "warnings")}
         click.echo(json.dumps(out, indent=2))
     else:
         click.echo(format_summary(s))
     if plots:
-        paths = write_plots(result, plots)
+        paths = write_plots(result, plots, fmt=plot_format)
         if not as_json:
-            click.echo(f"plots: {len(paths)} PNG files in {plots}")
+            click.echo(f"plots: {len(paths)} {plot_format.upper()} files in {plots}")
