@@ -25,3 +25,12 @@ class ConfigError(GranpivError):
 
 class InputError(GranpivError):
     """An argument or array given to a function is unusable (shape, NaNs, range)."""
+
+
+class OutputError(GranpivError):
+    """An output cannot be written: a full disk, a file-size limit, a read-only or vanished
+    folder, or another run writing the same output."""
+
+
+class Interrupted(KeyboardInterrupt):
+    """Ctrl-C, with a note on what was kept (e.g. a resumable ``.partial``)."""

@@ -304,6 +304,7 @@ def analyze_video(
     progress: ProgressFn | None = None,
     command: str = "",
     open_options: dict | None = None,
+    overwrite: bool = True,
 ) -> dict:
     """Analyse one video end to end and write its result file.
 
@@ -332,6 +333,11 @@ def analyze_video(
         Called after each block of pairs is stored.
     open_options : dict, optional
         Passed to :func:`granpiv.io.open_frames`.
+    overwrite : bool
+        May an existing ``out`` be replaced (the CLI's ``--overwrite``; the output may never
+        be the input or inside an input folder).  A second run writing the same ``out`` is
+        refused at once; ``resume`` refuses a ``.partial`` made from an input whose content
+        (SHA-256) has changed.
 
     Returns
     -------
@@ -339,10 +345,15 @@ def analyze_video(
         The summary (see :func:`granpiv.io.results.summary`).
     """
     from granpiv.io import FrameSource, open_frames
-    from granpiv.io.results import ResultWriter, summary
+    from granpiv.io.base import NO_RATE
+    from granpiv.io.provenance import input_sha256
+    from granpiv.io.results import ResultWriter, partial_path, summary
+    from granpiv.io.safe import check_output
 
     cfg = check_config(config if config is not None else load_config()[0])
     open_options = dict(open_options or {})
+    in_path = None if isinstance(video, FrameSource) else video
+    check_output(out, overwrite=overwrite, inputs=[in_path], what="result")
     if isinstance(video, FrameSource):
         src, path = video, None
     else:
@@ -353,7 +364,12 @@ def analyze_video(
         if n == 0:
             raise InputError(f"{video}: no frames")
         a, b = _parse_frames(frames, n)
-        fps_eff = fps or cfg["scale"]["fps"] or None
+        fps_eff = fps if fps is not None else (cfg["scale"]["fps"] or None)
+        if fps_eff is None and (getattr(src, "meta", None) or {}).get("time_source") == NO_RATE:
+            raise InputError(
+                f"{video}: the frame rate is unknown: give --fps, set [scale] fps in the config, "
+                "or put fps = ... in a granpiv.toml beside the frames"
+            )
         if fps_eff is not None:
             if not (math.isfinite(fps_eff) and fps_eff > 0):
                 raise InputError(f"fps must be a positive number, got {fps_eff}")
@@ -392,10 +408,18 @@ def analyze_video(
             sort_keys=True,
             default=str,
         )
+        src_file = getattr(src, "path", None) if path is None else path
+        files = getattr(src, "files", None)
+        if isinstance(src_file, str | Path) and (Path(src_file).is_file() or files):
+            content = input_sha256(src_file, files=files if not Path(src_file).is_file() else None)
+        else:
+            content = None
         writer = ResultWriter(
             out,
             fingerprint=fingerprint,
             resume=resume,
+            input_sha256=content,
+            overwrite=overwrite,
             root_attrs={
                 "command": command,
                 "input": str(path) if path else repr(src),
@@ -420,6 +444,15 @@ def analyze_video(
             )
             _run_piv(src, writer, a, b, full_times, scale, cfg, jobs, progress, binarization)
             _run_stages(src, writer, a, times, t0, k0, contact, scale, cfg, binarize_fn)
+        except KeyboardInterrupt:
+            done = writer.pairs_done if writer.file is not None else 0
+            writer.close()
+            from granpiv.errors import Interrupted
+
+            raise Interrupted(
+                f"{done} of {b - a - 1} pairs kept in {partial_path(out)}; "
+                "rerun with --resume to continue"
+            ) from None
         except BaseException:
             writer.close()
             raise

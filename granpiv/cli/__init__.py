@@ -4,18 +4,26 @@ Thin by design: each subcommand lives in its own module of this package, is
 imported only when it runs (so ``granpiv --help`` stays fast), parses options,
 calls one library function and prints.  Errors a user can cause are
 :class:`~granpiv.errors.GranpivError`: one line ``granpiv: error: ...`` on
-stderr and exit 1; usage errors exit 2; tracebacks only with ``--verbose``.
+stderr and exit 1; usage errors exit 2; Ctrl-C exits 130 with one line;
+tracebacks only with ``--verbose``.
+
+What C libraries print straight to the process's stderr (libpng's "IDAT: CRC error",
+FFmpeg's decoder complaints) is set aside while a command runs, so that the one
+granpiv line is all the user sees; ``--verbose`` lets it through.
 """
 
 from __future__ import annotations
 
+import contextlib
 import importlib
+import os
 import sys
+import tempfile
 
 import click
 
 from granpiv._version import __version__
-from granpiv.errors import GranpivError
+from granpiv.errors import GranpivError, OutputError
 
 # name -> (module, short help).  The module defines a click command called ``command``.
 COMMANDS: dict[str, tuple[str, str]] = {
@@ -61,14 +69,74 @@ def cli(ctx: click.Context, verbose: bool) -> None:
     ctx.obj["verbose"] = verbose
 
 
+@contextlib.contextmanager
+def _c_stderr_aside(enabled: bool):
+    """Point file descriptor 2 (where C libraries write) at a scratch file while Python's own
+    ``sys.stderr`` keeps writing to the real stderr."""
+    if not enabled:
+        yield
+        return
+    try:
+        if sys.stderr.fileno() != 2:  # stderr redirected in Python (a test's capture)
+            raise ValueError
+        sys.stderr.flush()
+        saved = os.dup(2)
+        scratch = tempfile.TemporaryFile()
+        os.dup2(scratch.fileno(), 2)
+    except (OSError, ValueError, AttributeError):  # no real stderr (embedded, some test runners)
+        yield
+        return
+    old = sys.stderr
+    sys.stderr = open(  # noqa: SIM115 - closed below
+        saved, "w", buffering=1, encoding=getattr(old, "encoding", None) or "utf-8",
+        errors="backslashreplace", closefd=False,
+    )  # fmt: skip
+    try:
+        yield
+    finally:
+        with contextlib.suppress(OSError, ValueError):
+            sys.stderr.flush()
+        os.dup2(saved, 2)
+        sys.stderr = old
+        os.close(saved)
+        scratch.close()
+
+
+def _say(line: str) -> None:
+    from granpiv.io.safe import real_stderr
+
+    click.echo(" ".join(line.split()), file=real_stderr())  # one line, whatever the message
+
+
+def _error(msg: str) -> None:
+    _say(f"granpiv: error: {msg}")
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point: run the CLI, turning user errors into one line and exit 1."""
     args = sys.argv[1:] if argv is None else argv
     verbose = any(a in ("-v", "--verbose") for a in args)
+    with _c_stderr_aside(not verbose):
+        code = _main(args, verbose)
+    from granpiv.io.safe import ABANDONED
+
+    if ABANDONED:  # HDF5 files whose writes failed: closing them again can crash the library
+        from granpiv.io.safe import real_stderr
+
+        with contextlib.suppress(OSError, ValueError):
+            sys.stdout.flush()
+            real_stderr().flush()
+        os._exit(code)
+    return code
+
+
+def _main(args: list[str], verbose: bool) -> int:
+    from granpiv.io.safe import write_failure
+
     try:
         cli.main(args=args, prog_name="granpiv", standalone_mode=False)
     except click.exceptions.Abort:
-        click.echo("granpiv: aborted", err=True)
+        _say("granpiv: interrupted")
         return 130
     except click.exceptions.Exit as exc:
         return exc.exit_code
@@ -78,20 +146,33 @@ def main(argv: list[str] | None = None) -> int:
     except GranpivError as exc:
         if verbose:
             raise
-        click.echo(f"granpiv: error: {exc}", err=True)
+        _error(str(exc))
         return 1
-    except KeyboardInterrupt:
-        click.echo("granpiv: interrupted", err=True)
+    except KeyboardInterrupt as exc:
+        note = f" ({exc})" if str(exc) else ""
+        _say(f"granpiv: interrupted{note}")
         return 130
     except BrokenPipeError:
+        return 1
+    except (OSError, RuntimeError) as exc:  # a full disk, a read-only or vanished folder
+        if verbose:
+            raise
+        err = write_failure(exc, getattr(exc, "filename", None) or "an output")
+        if err is None and isinstance(exc, OSError):
+            err = OutputError(f"{exc.filename + ': ' if exc.filename else ''}{exc.strerror or exc}")
+        if err is None:
+            return _internal(exc)
+        _error(str(err))
         return 1
     except Exception as exc:  # a bug: one line unless --verbose
         if verbose:
             raise
-        click.echo(
-            f"granpiv: error: internal error ({type(exc).__name__}: {exc}); "
-            "run again with --verbose for the traceback",
-            err=True,
-        )
-        return 1
+        return _internal(exc)
     return 0
+
+
+def _internal(exc: BaseException) -> int:
+    _error(
+        f"internal error ({type(exc).__name__}: {exc}); run again with --verbose for the traceback"
+    )
+    return 1

@@ -88,7 +88,19 @@ class _Progress:
     help="PIV threads (0 = all cores, up to 8; default [pipeline] jobs).",
 )
 @click.option("--resume", is_flag=True, help="Continue an interrupted run (RESULT.partial).")
-def command(video, config_path, out, plots, frames, px_per_cm, fps, jobs, resume) -> None:
+@click.option(
+    "--overwrite", is_flag=True, help="Replace an existing result file and plots (kept until "
+    "the new ones are complete)."
+)  # fmt: skip
+@click.option(
+    "--allow-gaps",
+    is_flag=True,
+    help="Image sequences: accept missing frame numbers (pairs across a gap use its true "
+    "time step) instead of refusing the sequence.",
+)
+def command(
+    video, config_path, out, plots, frames, px_per_cm, fps, jobs, resume, overwrite, allow_gaps
+) -> None:
     """Analyse VIDEO (a .cine, a video file, or a folder of images).
 
     Prints t0, E0, t_jam, the Sigma exponent, gamma, tail slopes, phi0, a and
@@ -96,14 +108,23 @@ def command(video, config_path, out, plots, frames, px_per_cm, fps, jobs, resume
     """
     from pathlib import Path
 
-    from granpiv.pipeline import analyze_video, load_config
+    from granpiv.io.safe import MAX_CONFIG_BYTES, check_input_file, check_output
+    from granpiv.pipeline import analyze_video, load_config, resolve_config_path
 
-    from .report import format_summary, write_plots
+    from .report import check_plots, format_summary, write_plots
 
+    if config_path is not None:  # a FIFO or /dev/zero would be read forever
+        check_input_file(
+            resolve_config_path(config_path), what="config", max_bytes=MAX_CONFIG_BYTES
+        )
     cfg, text = load_config(config_path)
     if out is None:
         p = Path(video.rstrip("/"))
         out = str(p.with_name(p.stem + ".result.h5"))
+    inputs = [video, config_path if config_path and Path(config_path).exists() else None]
+    check_output(out, overwrite=overwrite, inputs=inputs, what="result")
+    if plots:
+        check_plots(plots, overwrite=overwrite, inputs=[*inputs, out])
     s = analyze_video(
         video,
         out=out,
@@ -116,9 +137,11 @@ def command(video, config_path, out, plots, frames, px_per_cm, fps, jobs, resume
         resume=resume,
         progress=_Progress(),
         command=" ".join(["granpiv", "analyze", *sys.argv[2:]]),
+        overwrite=overwrite,
+        open_options={"allow_gaps": True} if allow_gaps else None,
     )
     click.echo(format_summary(s))
     click.echo(f"result: {out}")
     if plots:
-        paths = write_plots(out, plots)
+        paths = write_plots(out, plots, overwrite=overwrite)
         click.echo(f"plots: {len(paths)} PNG files in {plots}")

@@ -65,13 +65,45 @@ JSON_KEYS = (
 )
 
 
-def write_plots(path, plots_dir) -> list:
+#: the files :func:`granpiv.figures.analysis.write_plots` writes (checked by a test)
+ANALYSIS_PLOTS = (
+    "energy_linear.png",
+    "energy_log.png",
+    "sigma_tau.png",
+    "late_decay.png",
+    "P_vx.png",
+    "P_vy.png",
+    "montage.png",
+)
+
+
+def check_plots(plots_dir, *, overwrite: bool, inputs=()) -> None:
+    """Refuse a plot folder that is (inside) an input or holds plots, unless ``overwrite``."""
+    from granpiv.io.safe import check_folder_output
+
+    check_folder_output(plots_dir, names=ANALYSIS_PLOTS, overwrite=overwrite, inputs=inputs)
+
+
+def write_plots(path, plots_dir, *, overwrite: bool = True) -> list:
+    """Write the analysis plots of result ``path`` into ``plots_dir``, each file atomically
+    (rendered beside, moved into place when all are done); returns the final paths."""
+    from pathlib import Path
+
+    from granpiv.errors import FormatError
     from granpiv.figures.analysis import write_plots as _write
     from granpiv.io.results import open_result, read_plot_data
+    from granpiv.io.safe import atomic_files
 
     with open_result(path) as f:
-        data = read_plot_data(f)
-    return _write(data, plots_dir)
+        try:
+            data = read_plot_data(f)
+        except (KeyError, ValueError, TypeError, OSError) as exc:
+            raise FormatError(
+                f"{path}: damaged result file ({type(exc).__name__}: {exc})"
+            ) from None
+    with atomic_files(plots_dir, overwrite=overwrite) as tmp:
+        names = [p.name for p in _write(data, tmp)]
+    return [Path(plots_dir) / n for n in names]
 
 
 @click.command(name="report")
@@ -84,17 +116,26 @@ def write_plots(path, plots_dir) -> list:
     help="Write the PNG plots into this folder.",
 )
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
-def command(result: str, plots: str | None, as_json: bool) -> None:
+@click.option("--overwrite", is_flag=True, help="Replace plots already in the --plots folder.")
+def command(result: str, plots: str | None, as_json: bool, overwrite: bool) -> None:
     """Summary (and plots) of a finished RESULT.h5, without recomputing.
 
     JSON keys: t0 [s, video clock], E0 [white px cm^2/s^2], t_jam [s from t0],
     sigma_exponent, sigma_exponent_ci, gamma, gamma_ci, phi0, a_cm [cm],
     v0_cm_s [cm/s], n_pairs; plus the details under "details".
     """
+    from granpiv.errors import FormatError
     from granpiv.io.results import open_result, summary
 
+    if plots:
+        check_plots(plots, overwrite=overwrite, inputs=[result])
     with open_result(result) as f:
-        s = summary(f)
+        try:
+            s = summary(f)
+        except (KeyError, ValueError, TypeError, OSError) as exc:  # a damaged or foreign result
+            raise FormatError(
+                f"{result}: damaged result file ({type(exc).__name__}: {exc})"
+            ) from None
     if as_json:
         out = {k: s[k] for k in JSON_KEYS}
         out["details"] = {k: v for k, v in s.items() if k not in JSON_KEYS}
@@ -102,6 +143,6 @@ def command(result: str, plots: str | None, as_json: bool) -> None:
     else:
         click.echo(format_summary(s))
     if plots:
-        paths = write_plots(result, plots)
+        paths = write_plots(result, plots, overwrite=overwrite)
         if not as_json:
             click.echo(f"plots: {len(paths)} PNG files in {plots}")

@@ -139,6 +139,11 @@ def _reopen(cls, args, kwargs):
     return cls(*args, **kwargs)
 
 
+#: ``meta["time_source"]`` of a reader that knows no frame rate (times are frame numbers):
+#: analyses refuse such a source unless given a rate
+NO_RATE = "frame index (no frame rate known: times are frame numbers)"
+
+
 def check_frame_times(times: np.ndarray) -> np.ndarray:
     """Validate frame times: finite and strictly increasing (seconds)."""
     t = np.asarray(times, dtype=np.float64)

@@ -196,6 +196,27 @@ class CineHeader:
                 f"(+{self.frame_bytes} bytes of pixels) lies beyond the end of the file ({size})"
             )
 
+        # each image (an annotation of at least 8 bytes, then its pixels) starts after the
+        # pointer table and after the previous image: a duplicate or backwards pointer would
+        # analyse one frame as another
+        table_end = self.off_image_offsets + n * self.pointer_size
+        if n and self.pointers[0] < table_end:
+            raise FormatError(
+                f"{name}: corrupt image pointer table: image 0 at byte {int(self.pointers[0])} "
+                f"lies inside the header (which ends at byte {table_end})"
+            )
+        step = np.diff(self.pointers)
+        back = np.flatnonzero(step < 8 + self.frame_bytes)
+        if back.size:
+            i = int(back[0])
+            what = "the same byte as" if step[i] == 0 else (
+                "before" if step[i] < 0 else "inside")  # fmt: skip
+            raise FormatError(
+                f"{name}: corrupt image pointer table: image {i + 1} starts at byte "
+                f"{int(self.pointers[i + 1])}, {what} image {i} (at byte "
+                f"{int(self.pointers[i])}, {8 + self.frame_bytes} bytes or more)"
+            )
+
         self.tags = self._read_tags(buf)
 
     def _need(self, offset: int, length: int, what: str) -> None:
@@ -279,6 +300,15 @@ class CineReader(FrameSource):
     """
 
     format_name = "cine"
+    # the reader's declaration for open_frames (granpiv.io.open): suffixes, magic, what it needs
+    suffixes = (".cine", ".cin")
+    why_not = "no 'CI' magic at the start"
+
+    @staticmethod
+    def magic(head: bytes) -> bool:
+        """True for a Phantom .cine's first bytes."""
+        return is_cine(head)
+
     reopen_per_chunk = True  # frames are views of a memory map of the whole file
 
     def __init__(self, path, *, linearize: bool = False, bayer: str = "mosaic") -> None:

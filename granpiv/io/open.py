@@ -1,8 +1,23 @@
-"""``open_frames``: pick the right reader for a path, by content first, then by suffix."""
+"""``open_frames``: pick the right reader for a path, by content first, then by suffix.
+
+Readers declare themselves (the pims way): each reader class carries, in one place,
+
+- ``suffixes``: the file name endings it reads (lower case, with the dot);
+- ``magic(head) -> bool``: a static method recognising a file's first 16 bytes;
+- ``why_not``: why it refused a file, for the message when no reader can open one;
+- ``opens_folders`` (default False): it reads a folder or a glob of files;
+- ``opens_by_suffix`` (default False): the suffix alone is enough to try it;
+- its options: the keyword-only parameters of its ``__init__``.
+
+:data:`READERS` lists them in order of priority (``"module:Class"``, imported only when
+needed); :func:`register_reader` adds one.  Adding a format is one reader module and one line.
+"""
 
 from __future__ import annotations
 
 import importlib
+import inspect
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -10,100 +25,120 @@ import numpy as np
 
 from granpiv.errors import InputError, UnsupportedFormatError
 from granpiv.io.base import FrameSource
+from granpiv.io.safe import check_input_file
 
-IMAGE_SUFFIXES = (".png", ".tif", ".tiff", ".bmp", ".jpg", ".jpeg")
-VIDEO_SUFFIXES = (".avi", ".mp4", ".mov", ".mkv", ".m4v", ".wmv", ".mpg", ".mpeg", ".webm")
-CINE_SUFFIXES = (".cine", ".cin")
-
-# reader name -> (module, class, options it accepts)
-READERS: dict[str, tuple[str, str, tuple[str, ...]]] = {
-    "cine": ("granpiv.io.cine", "CineReader", ("linearize", "bayer")),
-    "image sequence": ("granpiv.io.sequence", "ImageSequence", ("fps", "px_per_cm")),
-    "video": ("granpiv.io.video", "VideoReader", ("fps",)),
-    "hdf5 stack": ("granpiv.io.truth", "FrameStackSource", ()),
+#: the readers, in order of priority: reader name -> "module:Class"
+READERS: dict[str, str] = {
+    "cine": "granpiv.io.cine:CineReader",
+    "image sequence": "granpiv.io.sequence:ImageSequence",
+    "hdf5 stack": "granpiv.io.truth:FrameStackSource",
+    "video": "granpiv.io.video:VideoReader",
 }
+
+
+@dataclass(frozen=True)
+class ReaderInfo:
+    """What a reader class declares (see the module docstring)."""
+
+    name: str
+    cls: type
+    suffixes: tuple[str, ...]
+    options: tuple[str, ...]
+    why_not: str
+    opens_folders: bool
+    opens_by_suffix: bool
+
+    def magic(self, head: bytes) -> bool:
+        test = getattr(self.cls, "magic", None)
+        return bool(test(head)) if test is not None else False
+
+
+def register_reader(name: str, target: str) -> None:
+    """Add a reader (``"module:Class"``) after the built-in ones; replaces one of that name."""
+    if ":" not in target:
+        raise InputError(f"a reader is given as 'module:Class', got {target!r}")
+    READERS[name] = target
+    _INFO.pop(name, None)
+
+
+_INFO: dict[str, ReaderInfo] = {}
+
+
+def reader_info(name: str) -> ReaderInfo:
+    """The declaration of reader ``name`` (imports its module)."""
+    if name not in _INFO:
+        module, cls_name = READERS[name].split(":")
+        cls = getattr(importlib.import_module(module), cls_name)
+        params = inspect.signature(cls.__init__).parameters.values()
+        _INFO[name] = ReaderInfo(
+            name=name,
+            cls=cls,
+            suffixes=tuple(s.lower() for s in getattr(cls, "suffixes", ())),
+            options=tuple(p.name for p in params if p.kind is p.KEYWORD_ONLY),
+            why_not=getattr(cls, "why_not", "not recognised"),
+            opens_folders=bool(getattr(cls, "opens_folders", False)),
+            opens_by_suffix=bool(getattr(cls, "opens_by_suffix", False)),
+        )
+    return _INFO[name]
+
+
+def _readers() -> list[ReaderInfo]:
+    return [reader_info(n) for n in READERS]
 
 
 def sniff(head: bytes) -> str | None:
     """Reader name for a file's first bytes (magic numbers), or None."""
-    if head[:2] == b"CI" and len(head) >= 8:
-        return "cine"
-    if (
-        head.startswith(b"\x89PNG\r\n\x1a\n")
-        or head[:4] in (b"II*\0", b"MM\0*")
-        or head.startswith(b"BM")
-        or head.startswith(b"\xff\xd8\xff")
-    ):
-        return "image sequence"
-    if head.startswith(b"\x89HDF\r\n\x1a\n"):
-        return "hdf5 stack"
-    if head[:4] == b"RIFF" and head[8:12] == b"AVI ":
-        return "video"
-    if head[4:8] == b"ftyp" or head[:4] == b"\x1aE\xdf\xa3":  # MP4/MOV, Matroska/WebM
-        return "video"
+    for r in _readers():
+        if r.magic(head):
+            return r.name
     return None
 
 
 def by_suffix(path: Path) -> str | None:
+    """Reader name for a path's suffix, or None."""
     s = path.suffix.lower()
-    if s in CINE_SUFFIXES:
-        return "cine"
-    if s in IMAGE_SUFFIXES:
-        return "image sequence"
-    if s in VIDEO_SUFFIXES:
-        return "video"
-    if s in (".h5", ".hdf5"):
-        return "hdf5 stack"
+    for r in _readers():
+        if s in r.suffixes:
+            return r.name
     return None
 
 
+def _folder_reader() -> str:
+    for r in _readers():
+        if r.opens_folders:
+            return r.name
+    raise UnsupportedFormatError("no reader reads folders")
+
+
 def _make(name: str, path, options: dict[str, Any]) -> FrameSource:
-    module, cls, accepted = READERS[name]
-    unknown = sorted(set(options) - set(accepted))
+    info = reader_info(name)
+    unknown = sorted(set(options) - set(info.options))
     if unknown:
-        valid = ", ".join(accepted) or "none"
+        valid = ", ".join(info.options) or "none"
         raise InputError(
             f"option {', '.join(map(repr, unknown))} is not understood by the {name} reader "
             f"(its options: {valid})"
         )
-    reader = getattr(importlib.import_module(module), cls)
-    return reader(path, **options)
+    return info.cls(path, **options)
 
 
-def open_frames(path, **options) -> FrameSource:
-    """Open a video, an image file, a folder of images or a glob as a :class:`FrameSource`.
+def choose_reader(path) -> str:
+    """The name of the reader :func:`open_frames` would use for ``path`` (no pixels read).
 
-    The reader is chosen by the file's magic bytes (``CI`` -> Phantom .cine; PNG/TIFF/BMP/JPEG
-    signatures -> image; HDF5 -> a granpiv frame stack; RIFF AVI, ISO ``ftyp``, Matroska ->
-    video through OpenCV), then by the suffix; a folder or a glob pattern (``*``, ``?``,
-    ``[``) is an image sequence.
-
-    Parameters
-    ----------
-    path : str, Path, or a list of image files
-    **options
-        Passed to the reader: ``linearize``, ``bayer`` (cine); ``fps``, ``px_per_cm`` (image
-        sequences); ``fps`` (video, to override the container's rate).
-
-    Raises
-    ------
-    InputError
-        The path does not exist, or an option is not one the chosen reader takes.
-    UnsupportedFormatError
-        No reader can open the path; the message names the readers tried and why.
-    FormatError
-        The file is of a known format but corrupt or truncated.
+    Raises the errors :func:`open_frames` raises for a missing, unreadable, non-regular or
+    unrecognised path.
     """
     if isinstance(path, list | tuple):
-        return _make("image sequence", list(path), options)
+        return _folder_reader()
     p = Path(path)
     text = str(path)
     if p.is_dir():
-        return _make("image sequence", p, options)
+        return _folder_reader()
     if not p.exists():
         if any(c in text for c in "*?["):
-            return _make("image sequence", text, options)
+            return _folder_reader()
         raise InputError(f"{text}: no such file or folder")
+    check_input_file(p, what="video")  # a FIFO or /dev/zero would be read forever
     try:
         with open(p, "rb") as f:
             head = f.read(16)
@@ -113,22 +148,62 @@ def open_frames(path, **options) -> FrameSource:
         raise UnsupportedFormatError(f"{text}: empty file")
     name = sniff(head)
     if name is not None:
-        return _make(name, p, options)
+        return name
     name = by_suffix(p)
-    if name == "video":
-        return _make(name, p, options)
+    if name is not None and reader_info(name).opens_by_suffix:
+        return name
     # Nothing recognised the content: say what each reader wanted.
-    why = {
-        "cine": "no 'CI' magic at the start",
-        "image sequence": "not a PNG, TIFF, BMP or JPEG image (by signature), nor a folder",
-        "hdf5 stack": "no HDF5 signature",
-        "video": f"suffix {p.suffix or '(none)'!r} is not a video type "
-        f"({', '.join(VIDEO_SUFFIXES)}) and no AVI/MP4/Matroska signature",
-    }
+    why = {}
+    for r in _readers():
+        why[r.name] = r.why_not
+        if r.opens_by_suffix:
+            why[r.name] = (
+                f"suffix {p.suffix or '(none)'!r} is not a {r.name} type "
+                f"({', '.join(r.suffixes)}) and {r.why_not}"
+            )
     if name is not None:
         why[name] += f" (although the suffix {p.suffix!r} suggests it)"
     tried = "; ".join(f"{k}: {v}" for k, v in why.items())
     raise UnsupportedFormatError(f"{text}: no reader can open it ({tried})")
+
+
+def reader_options(path) -> tuple[str, ...]:
+    """The options the reader chosen for ``path`` accepts."""
+    return reader_info(choose_reader(path)).options
+
+
+def open_frames(path, **options) -> FrameSource:
+    """Open a video, an image file, a folder of images or a glob as a :class:`FrameSource`.
+
+    The reader is chosen by the file's magic bytes (``CI`` -> Phantom .cine; PNG/TIFF/BMP/JPEG
+    signatures -> image; HDF5 -> a granpiv frame stack; RIFF AVI, ISO ``ftyp``, Matroska ->
+    video through OpenCV), then by the suffix; a folder or a glob pattern (``*``, ``?``,
+    ``[``) is an image sequence.  Pipes, devices and other non-regular files are refused.
+
+    Parameters
+    ----------
+    path : str, Path, or a list of image files
+    **options
+        Passed to the reader: ``linearize``, ``bayer`` (cine); ``fps``, ``px_per_cm``,
+        ``allow_gaps`` (image sequences); ``fps`` (video, to override the container's rate).
+
+    Raises
+    ------
+    InputError
+        The path does not exist or is not a regular file, or an option is not one the chosen
+        reader takes.
+    UnsupportedFormatError
+        No reader can open the path; the message names the readers tried and why.
+    FormatError
+        The file is of a known format but corrupt or truncated.
+    """
+    name = choose_reader(path)
+    target = list(path) if isinstance(path, list | tuple) else path
+    if not isinstance(path, list | tuple) and (Path(path).is_dir() or not Path(path).exists()):
+        target = path if not Path(path).is_dir() else Path(path)
+    elif not isinstance(path, list | tuple):
+        target = Path(path)
+    return _make(name, target, options)
 
 
 def describe(src: FrameSource, *, gap_factor: float = 1.5) -> dict[str, Any]:

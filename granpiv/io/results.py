@@ -7,13 +7,20 @@ is recorded after each append, so an interrupted run keeps what it did and
 moves the file into place (``os.replace``, atomic on one file system): an
 existing result is never damaged by a failed or interrupted run.
 
+A second run writing the same result is refused at once (an ``fcntl.flock`` on
+``.<out>.lock``, see :func:`granpiv.io.safe.output_lock`).  A full disk or a
+file-size limit while writing raises one :class:`~granpiv.errors.OutputError`
+line; the ``.partial`` then holds the pairs of the last complete block (HDF5 is
+flushed after each) and is resumed once space is back.  ``resume=True`` also
+checks that the input is the same (its SHA-256, :func:`granpiv.io.provenance.input_sha256`).
+
 Every dataset carries a ``units`` attribute ("1" for dimensionless).
 """
 
 from __future__ import annotations
 
+import contextlib
 import datetime as _dt
-import os
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -21,7 +28,8 @@ from typing import Any
 import numpy as np
 
 from granpiv._version import __version__
-from granpiv.errors import FormatError, InputError
+from granpiv.errors import FormatError, InputError, OutputError
+from granpiv.io.safe import abandon, check_room, output_lock, publish, write_failure
 
 PAIR_CHUNK = 16  # pairs per HDF5 chunk along the time axis
 GZIP_LEVEL = 1  # the /piv fields compress ~20x even so (mostly empty or smooth windows)
@@ -74,6 +82,12 @@ class ResultWriter:
         Continue an existing ``.partial`` with the same fingerprint.
     root_attrs : mapping
         Stored on ``/`` (granpiv_version and created are added).
+    input_sha256 : str, optional
+        Content hash of the input; a resumed ``.partial`` must hold the same.
+    overwrite : bool
+        May :meth:`finalize` replace an existing ``out`` (default True: the caller has
+        checked with :func:`granpiv.io.safe.check_output`; False never replaces a file that
+        appeared during the run).
     """
 
     def __init__(
@@ -83,19 +97,57 @@ class ResultWriter:
         fingerprint: str,
         resume: bool = False,
         root_attrs: Mapping[str, Any] | None = None,
+        input_sha256: str | None = None,
+        overwrite: bool = True,
     ) -> None:
-        h5py = _h5py()
         self.out = Path(out)
         self.tmp = partial_path(self.out)
         if not self.out.parent.is_dir():
             raise InputError(f"output folder does not exist: {self.out.parent}")
         self._file = None
+        self.overwrite = overwrite
+        self._lock = output_lock(self.out)
+        try:
+            with self._guard():
+                self._open(fingerprint, resume, root_attrs, input_sha256)
+        except BaseException:
+            self._lock.release()
+            raise
+
+    @contextlib.contextmanager
+    def _guard(self):
+        """Turn a failed write (full disk, file-size limit, read-only folder) into one
+        ``OutputError``; the HDF5 file is then abandoned, not closed (see
+        :func:`granpiv.io.safe.abandon`)."""
+        try:
+            yield
+        except OutputError as exc:  # check_room refused before writing: the file is whole
+            if self.tmp.exists() and self._file is not None:
+                raise OutputError(f"{exc}; {self.pairs_done} pairs are kept in {self.tmp}: "
+                                  "free space and rerun with --resume") from None  # fmt: skip
+            raise
+        except (OSError, RuntimeError, ValueError) as exc:
+            err = write_failure(exc, self.tmp)
+            if err is None:
+                raise
+            if self._file is not None:
+                abandon(self._file)
+                self._file = None
+            if self.tmp.exists():
+                err = type(err)(f"{err}; the pairs stored so far are kept in {self.tmp}: free "
+                                "space and rerun with --resume")  # fmt: skip
+            raise err from None
+
+    def _open(self, fingerprint, resume, root_attrs, input_sha256) -> None:
+        h5py = _h5py()
         f = None
         self.resumed_from = 0
         if resume and self.tmp.exists():
             try:
                 f = h5py.File(self.tmp, "r+")
                 _check_readable(f, int(f.attrs.get("pairs_done", 0)))
+                stored = f.attrs.get("input_sha256", None)
+                stored_fp = f.attrs.get("fingerprint", "")
             except (OSError, KeyError, ValueError, RuntimeError):
                 # a run killed in the middle of a write can leave the partial file damaged
                 # (HDF5 is not crash-safe: a chunk being rewritten, say); it holds nothing that
@@ -104,7 +156,13 @@ class ResultWriter:
                     f.close()
                 f = None
         if f is not None:
-            if f.attrs.get("fingerprint", "") != fingerprint:
+            if input_sha256 is not None and stored is not None and stored != input_sha256:
+                f.close()
+                raise InputError(
+                    f"cannot resume: the input changed since {self.tmp} was started (its "
+                    "content hash differs); run without --resume to start again"
+                )
+            if stored_fp != fingerprint:
                 f.close()
                 raise InputError(
                     f"cannot resume: {self.tmp} was made from other input, options or config; "
@@ -125,6 +183,8 @@ class ResultWriter:
                 self.tmp.unlink()
             f = h5py.File(self.tmp, "w")
             f.attrs["fingerprint"] = fingerprint
+            if input_sha256 is not None:
+                f.attrs["input_sha256"] = input_sha256
             f.attrs["pairs_done"] = 0
             f.attrs["granpiv_version"] = __version__
             f.attrs["created"] = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
@@ -143,6 +203,12 @@ class ResultWriter:
 
     def write_frames(self, time: np.ndarray, attrs: Mapping[str, Any]) -> None:
         """``/frames``: the analysed frames' times and the video's attributes."""
+        with self._guard():
+            check_room(self.tmp, np.asarray(time).nbytes)
+            self._write_frames(time, attrs)
+            self._file.flush()
+
+    def _write_frames(self, time, attrs) -> None:
         f = self._file
         if "frames" in f:
             del f["frames"]
@@ -154,6 +220,12 @@ class ResultWriter:
 
     def init_piv(self, x_cm: np.ndarray, y_cm: np.ndarray) -> None:
         """Create the appendable ``/piv`` datasets for a grid (no-op when resuming)."""
+        with self._guard():
+            check_room(self.tmp, 8 * (np.size(x_cm) + np.size(y_cm)))
+            self._init_piv(x_cm, y_cm)
+            self._file.flush()
+
+    def _init_piv(self, x_cm, y_cm) -> None:
         f = self._file
         if "piv" in f:
             g = f["piv"]
@@ -189,6 +261,12 @@ class ResultWriter:
         ``arrays`` holds every name of ``PIV_DATASETS`` (shape (k, ny, nx)) and
         ``SERIES`` (shape (k,)), in the stored units.
         """
+        with self._guard():
+            # uncompressed size: an upper bound of what the block adds
+            check_room(self.tmp, sum(np.asarray(v).nbytes for v in arrays.values()))
+            self._append_pairs(arrays)
+
+    def _append_pairs(self, arrays) -> None:
         g = self._file["piv"]
         k = None
         for name in list(PIV_DATASETS) + list(SERIES):
@@ -211,6 +289,11 @@ class ResultWriter:
         attrs: Mapping[str, Any] | None = None,
     ) -> None:
         """Write a finished group: ``datasets`` maps name -> (array, units)."""
+        with self._guard():
+            check_room(self.tmp, sum(np.asarray(a).nbytes for a, _ in datasets.values()))
+            self._write_group(name, datasets, attrs)
+
+    def _write_group(self, name, datasets, attrs) -> None:
         f = self._file
         if name in f:
             del f[name]
@@ -226,25 +309,35 @@ class ResultWriter:
             g.attrs[k] = _attr(v)
 
     def set_root_attrs(self, attrs: Mapping[str, Any]) -> None:
-        for k, v in attrs.items():
-            self._file.attrs[k] = _attr(v)
+        with self._guard():
+            for k, v in attrs.items():
+                self._file.attrs[k] = _attr(v)
 
     def finalize(self) -> Path:
         """Mark complete, close and move into place; returns the final path."""
-        self._file.attrs["complete"] = True
-        self._file.close()
-        self._file = None
-        os.replace(self.tmp, self.out)
+        try:
+            with self._guard():
+                self._file.attrs["complete"] = True
+                self._file.close()
+                self._file = None
+                publish(self.tmp, self.out, overwrite=self.overwrite)
+        finally:
+            self._lock.release()
         return self.out
 
     def close(self) -> None:
         """Close without finishing (the ``.partial`` stays for ``resume``)."""
-        if self._file is not None:
-            try:
-                self._file.flush()
-            finally:
-                self._file.close()
-                self._file = None
+        try:
+            if self._file is not None:
+                with self._guard():
+                    try:
+                        self._file.flush()
+                    finally:
+                        if self._file is not None:
+                            self._file.close()
+                            self._file = None
+        finally:
+            self._lock.release()
 
 
 def open_result(path: str | Path):

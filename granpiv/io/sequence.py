@@ -8,7 +8,15 @@ one size and dtype (uint8 or uint16): a file that differs is a :class:`FormatErr
 Images carry no time, so frame times come from, in order: the ``fps`` option, or ``fps`` in a
 ``granpiv.toml`` beside the images (top-level keys ``fps``, ``px_per_cm``, ``description``,
 ``bit_depth``; other sections are left to their owners).  With neither, ``times`` are frame
-numbers (``fps = 1``) and ``meta["time_source"]`` says so.
+numbers (``fps = 1``) and ``meta["time_source"]`` is :data:`granpiv.io.base.NO_RATE` (which
+``analyze`` refuses).  ``fps = 0`` or a negative rate is an error.
+
+Missing frames are found from the numbers in the names (``frame_000030.png`` absent between
+29 and 31): when every file's name ends in a number, the smallest step between consecutive
+numbers is one frame, and a larger step is a gap.  A gap is a :class:`FormatError` naming
+the first missing file, unless ``allow_gaps=True``: then the frame times follow the numbers
+(``t = (number - first) / step / fps``), so a pair across a gap has its true time step, and
+``meta["missing_frames"]`` counts the frames absent.
 """
 
 from __future__ import annotations
@@ -22,7 +30,8 @@ import numpy as np
 
 from granpiv.config import merge, read_toml
 from granpiv.errors import ConfigError, FormatError, InputError
-from granpiv.io.base import FrameSource
+from granpiv.io.base import NO_RATE, FrameSource
+from granpiv.io.safe import MAX_CONFIG_BYTES, check_input_file
 
 IMAGE_SUFFIXES = (".png", ".tif", ".tiff", ".bmp", ".jpg", ".jpeg")
 TIFF_SUFFIXES = (".tif", ".tiff")
@@ -68,6 +77,37 @@ def _list_files(path) -> tuple[list[Path], Path]:
     return files, folder
 
 
+_NUMBER = re.compile(r"^(.*?)(\d+)$")
+
+
+def frame_numbers(files: list[Path]) -> np.ndarray | None:
+    """The number at the end of each file's stem (``frame_000030.png`` -> 30), or None when
+    some name has none or the names differ in what precedes the number."""
+    nums, prefixes = [], set()
+    for f in files:
+        m = _NUMBER.match(f.stem)
+        if m is None:
+            return None
+        prefixes.add(m.group(1))
+        nums.append(int(m.group(2)))
+    if len(prefixes) != 1:
+        return None
+    return np.asarray(nums, dtype=np.int64)
+
+
+def _gaps(files: list[Path]) -> tuple[np.ndarray | None, int, list[tuple[int, int]]]:
+    """(numbers, step, [(k, missing)]): after file k, ``missing`` frame numbers are absent."""
+    nums = frame_numbers(files)
+    if nums is None or nums.size < 2:
+        return nums, 1, []
+    d = np.diff(nums)
+    if np.any(d <= 0):  # repeated numbers (frame_1.png, frame_01.png): not a numbering
+        return None, 1, []
+    step = int(d.min())
+    bad = np.flatnonzero(d != step)
+    return nums, step, [(int(k), int(d[k] // step) - 1 or 1) for k in bad]
+
+
 def _is_tiff(f: Path) -> bool:
     if f.suffix.lower() in TIFF_SUFFIXES:
         return True
@@ -100,19 +140,46 @@ class ImageSequence(FrameSource):
     """
 
     format_name = "image sequence"
+    # the reader's declaration for open_frames (granpiv.io.open)
+    suffixes = IMAGE_SUFFIXES
+    why_not = "not a PNG, TIFF, BMP or JPEG image (by signature), nor a folder"
+    opens_folders = True
 
-    def __init__(self, path, *, fps: float | None = None, px_per_cm: float | None = None):
+    @staticmethod
+    def magic(head: bytes) -> bool:
+        """True for a PNG, TIFF, BMP or JPEG signature."""
+        return (
+            head.startswith(b"\x89PNG\r\n\x1a\n")
+            or head[:4] in (b"II*\0", b"MM\0*")
+            or head.startswith(b"BM")
+            or head.startswith(b"\xff\xd8\xff")
+        )
+
+    def __init__(
+        self,
+        path,
+        *,
+        fps: float | None = None,
+        px_per_cm: float | None = None,
+        allow_gaps: bool = False,
+    ):
         import cv2
 
         self._cv2 = cv2
-        self._reopen_args = ((path,), {"fps": fps, "px_per_cm": px_per_cm})
+        self._reopen_args = (
+            (path,),
+            {"fps": fps, "px_per_cm": px_per_cm, "allow_gaps": allow_gaps},
+        )
         self.path = path if isinstance(path, list | tuple) else Path(path)
         files, folder = _list_files(path)
         self.files = files
         meta_file = folder / METADATA_FILE
         md = dict(METADATA_SCHEMA)
-        if meta_file.is_file():
+        fps_in_file = False
+        if meta_file.exists():
+            check_input_file(meta_file, what="metadata file", max_bytes=MAX_CONFIG_BYTES)
             data, _ = read_toml(meta_file)
+            fps_in_file = "fps" in data
             top = {k: v for k, v in data.items() if not isinstance(v, dict)}
             try:
                 md = merge(METADATA_SCHEMA, top)
@@ -126,6 +193,19 @@ class ImageSequence(FrameSource):
             v = md[key]
             if isinstance(v, bool) or not isinstance(v, int | float) or not np.isfinite(v) or v < 0:
                 raise InputError(f"{key} must be a positive number, got {v!r}")
+        if md["fps"] == 0 and (fps is not None or fps_in_file):
+            where = "the fps option" if fps is not None else f"fps in {meta_file}"
+            raise InputError(f"{where} is 0: a frame rate must be a positive number (frames/s)")
+        nums, step, gaps = _gaps(files)
+        if gaps and not allow_gaps:
+            k, missing = gaps[0]
+            first_missing = f"number {int(nums[k]) + step}"
+            raise FormatError(
+                f"{files[k].parent}: frames missing from the sequence: after {files[k].name} "
+                f"the next is {files[k + 1].name} ({first_missing} absent; "
+                f"{sum(m for _, m in gaps)} frame(s) missing in {len(gaps)} gap(s)); "
+                "restore them, or allow gaps (--allow-gaps) to use the true time steps"
+            )
 
         # frame -> (file, page); TIFFs may hold several pages
         counts = []
@@ -161,8 +241,11 @@ class ImageSequence(FrameSource):
             source = "fps option" if fps is not None else f"fps in {METADATA_FILE}"
         else:
             self.fps = 1.0
-            source = "frame index (no fps given: times are frame numbers)"
-        self.times = np.arange(self._n, dtype=np.float64) / self.fps
+            source = NO_RATE
+        ticks = np.arange(self._n, dtype=np.float64)
+        if gaps and self._n == len(files):  # one frame per file: times follow the numbers
+            ticks = (nums - nums[0]).astype(np.float64) / step
+        self.times = ticks / self.fps
         suffixes = sorted({f.suffix.lower().lstrip(".") for f in files})
         self.meta = {
             "format": "image sequence (" + ", ".join(suffixes) + ")",
@@ -175,6 +258,7 @@ class ImageSequence(FrameSource):
             "files": len(files),
             "first_file": str(files[0]),
             "stored_bit_depth": 8 * self.dtype.itemsize,
+            "missing_frames": sum(m for _, m in gaps),
         }
 
     def __len__(self) -> int:

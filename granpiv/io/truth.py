@@ -252,6 +252,14 @@ class FrameStackSource(FrameSource):
     """Reads a granpiv HDF5 frame stack (random access, one frame at a time)."""
 
     format_name = "hdf5-stack"
+    # the reader's declaration for open_frames (granpiv.io.open)
+    suffixes = (".h5", ".hdf5")
+    why_not = "no HDF5 signature"
+
+    @staticmethod
+    def magic(head: bytes) -> bool:
+        """True for an HDF5 file's signature."""
+        return head.startswith(b"\x89HDF\r\n\x1a\n")
 
     def __init__(self, path):
         import h5py

@@ -17,17 +17,24 @@ counts are estimates for many formats) and each frame's presentation time
   decodes each frame once.
 
 Frame times are the container's timestamps when they increase strictly, else ``i / fps``.
+
+A truncated file (the container announces more frames than decode) is read as the shorter
+video it is, minus its last decodable frame (which may be only partly there), and says so:
+``meta["truncated"]`` and a warning naming both counts.  A frame rate must be known: from
+the container, its timestamps or the ``fps`` option; without one, times are frame numbers
+and ``meta["time_source"]`` is :data:`granpiv.io.base.NO_RATE`.
 """
 
 from __future__ import annotations
 
+import warnings
 from collections import OrderedDict
 from pathlib import Path
 
 import numpy as np
 
 from granpiv.errors import FormatError, InputError
-from granpiv.io.base import FrameSource
+from granpiv.io.base import NO_RATE, FrameSource
 
 FORWARD_GRAB = 64
 CACHE_FRAMES = 4
@@ -45,6 +52,18 @@ class VideoReader(FrameSource):
     """
 
     format_name = "video"
+    # the reader's declaration for open_frames (granpiv.io.open); FFmpeg reads many containers
+    # without a signature checked here, so the suffix alone is enough to try it
+    suffixes = (".avi", ".mp4", ".mov", ".mkv", ".m4v", ".wmv", ".mpg", ".mpeg", ".webm")
+    why_not = "no AVI/MP4/Matroska signature"
+    opens_by_suffix = True
+
+    @staticmethod
+    def magic(head: bytes) -> bool:
+        """True for RIFF AVI, ISO ``ftyp`` (MP4, MOV) or Matroska / WebM."""
+        return (head[:4] == b"RIFF" and head[8:12] == b"AVI ") or (
+            head[4:8] == b"ftyp" or head[:4] == b"\x1aE\xdf\xa3"
+        )
 
     def __init__(self, path, *, fps: float | None = None) -> None:
         import cv2
@@ -56,11 +75,25 @@ class VideoReader(FrameSource):
             raise InputError(f"fps must be a positive number, got {fps!r}")
         cap = self._open()
         container_fps = float(cap.get(cv2.CAP_PROP_FPS) or 0.0)
+        if not np.isfinite(container_fps) or container_fps < 0:
+            container_fps = 0.0
         fourcc = int(cap.get(cv2.CAP_PROP_FOURCC) or 0)
+        announced = int(cap.get(cv2.CAP_PROP_FRAME_COUNT) or 0)
         msec = []
         while cap.grab():
             msec.append(float(cap.get(cv2.CAP_PROP_POS_MSEC)))
         cap.release()
+        truncated = None
+        if announced > len(msec) and len(msec) > 1:
+            # the last frame that decoded may be only partly in the file: not used
+            truncated = {"announced": announced, "decoded": len(msec), "used": len(msec) - 1}
+            msec = msec[:-1]
+            warnings.warn(
+                f"{self.path}: truncated video: the container announces {announced} frames, "
+                f"{truncated['decoded']} decode; using the first {truncated['used']} (the last "
+                "decodable one may be incomplete)",
+                stacklevel=2,
+            )
         if not msec:
             raise FormatError(f"{self.path}: OpenCV opened the video but decoded no frames")
         self._n = len(msec)
@@ -83,10 +116,14 @@ class VideoReader(FrameSource):
             self.times = (self._msec - self._msec[0]) / 1000.0
             self.fps = container_fps if container_fps > 0 else float(1.0 / np.median(d / 1000.0))
             source = "container timestamps"
-        else:
-            self.fps = container_fps if container_fps > 0 else 1.0
+        elif container_fps > 0:
+            self.fps = container_fps
             self.times = np.arange(self._n, dtype=np.float64) / self.fps
-            source = "container frame rate" if container_fps > 0 else "frame index"
+            source = "container frame rate"
+        else:  # analyze refuses this unless it is given a rate (see NO_RATE)
+            self.fps = 1.0
+            self.times = np.arange(self._n, dtype=np.float64)
+            source = NO_RATE
         codec = "".join(chr((fourcc >> (8 * k)) & 0xFF) for k in range(4)).strip("\0 ")
         self.meta = {
             "format": f"video ({self.path.suffix.lstrip('.').lower() or '?'}"
@@ -99,6 +136,7 @@ class VideoReader(FrameSource):
             "time_source": source,
             "container_fps": container_fps,
             "stored_bit_depth": 8,
+            "truncated": truncated,
         }
 
     def _open(self):

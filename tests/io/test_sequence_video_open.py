@@ -8,6 +8,7 @@ import pytest
 
 from granpiv.errors import ConfigError, FormatError
 from granpiv.io import open_frames
+from granpiv.io.base import NO_RATE
 from granpiv.io.cine import CineReader
 from granpiv.io.cine_writer import write_cine
 from granpiv.io.sequence import ImageSequence, natural_key
@@ -54,7 +55,7 @@ def test_without_any_fps_times_are_frame_numbers_and_say_so(tmp_path, rng):
     _write_images(tmp_path / "s", frames, [f"{i}.png" for i in range(3)])
     src = open_frames(tmp_path / "s")
     np.testing.assert_array_equal(src.times, [0.0, 1.0, 2.0])
-    assert "no fps" in src.meta["time_source"]
+    assert src.meta["time_source"] == NO_RATE  # analyze refuses this without --fps
 
 
 def test_glob_selects_files_and_a_size_mismatch_names_the_file(tmp_path, rng):
@@ -63,8 +64,8 @@ def test_glob_selects_files_and_a_size_mismatch_names_the_file(tmp_path, rng):
     src = open_frames(str(tmp_path / "a*.png"))
     assert isinstance(src, ImageSequence) and len(src) == 3
     np.testing.assert_array_equal(src.read(2), frames[3])
-    cv2.imwrite(str(tmp_path / "a9.png"), frames[0][:, :4])
-    with pytest.raises(FormatError, match="a9.png: frame of 4 x 5"):
+    cv2.imwrite(str(tmp_path / "a4.png"), frames[0][:, :4])
+    with pytest.raises(FormatError, match="a4.png: frame of 4 x 5"):
         open_frames(str(tmp_path / "a*.png"))  # the last file is checked on open
 
 
