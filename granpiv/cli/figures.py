@@ -34,7 +34,12 @@ import click
     show_default=True,
     help="Processes for the experiments, threads for the large MD runs.",
 )
-def command(out, only, quick, jobs) -> None:
+@click.option(
+    "--overwrite",
+    is_flag=True,
+    help="Replace figures and summary.json already in OUT (the data cache is always reused).",
+)
+def command(out, only, quick, jobs, overwrite) -> None:
     """Regenerate the paper's data figures into OUT.
 
     Binary collisions and the ellipse collisions are simulated by the MD engine; the four
@@ -43,7 +48,11 @@ def command(out, only, quick, jobs) -> None:
     OUT/data, so a rerun (e.g. with --only) only re-plots.  Without --quick the paper's sizes
     are used: expect tens of minutes.
     """
-    from granpiv.figures.paper import make_figures
+    from granpiv.figures.paper import FIGURES, make_figures, parse_only
+    from granpiv.io.safe import check_folder_output
+
+    names = [FIGURES[n][0] for n in parse_only(only)] + ["summary.json"]
+    check_folder_output(out, names=names, overwrite=overwrite, what="figures folder")
 
     def log(msg: str) -> None:
         click.echo(f"granpiv figures: {msg}", err=True)

@@ -1,4 +1,6 @@
-"""``granpiv info PATH [--json]``: describe a video without reading its pixels."""
+"""``granpiv info PATH [--json]``: describe a video from its header, and check that its first
+and last frames can be read (a truncated or damaged file is an error here, not half-way through
+an analysis).  Missing frames of an image sequence are reported, not refused."""
 
 from __future__ import annotations
 
@@ -38,6 +40,17 @@ def format_info(d: dict) -> str:
             ("gaps", f"{flag} (gap > 1.5 x median dt)"),
             ("duration", f"{d['duration']:.6g} s"),
         ]
+    if d.get("missing_frames"):
+        lines.append(("missing", f"{d['missing_frames']} frame number(s) absent from the names"))
+    if d.get("truncated"):
+        tr = d["truncated"]
+        lines.append(
+            (
+                "TRUNCATED",
+                f"the container announces {tr['announced']} frames, {tr['decoded']} decode; "
+                f"the first {tr['used']} are used",
+            )
+        )
     if d.get("colour") and d["colour"] != "mono":
         lines.append(("colour", d["colour"]))
     exposure = d["exposure_s"]
@@ -69,10 +82,19 @@ def command(path: str, as_json: bool, fps: float | None) -> None:
     timestamps where the file has them.
     """
     from granpiv.io import describe, open_frames
+    from granpiv.io.open import reader_options
 
     options = {} if fps is None else {"fps": fps}
+    if "allow_gaps" in reader_options(path):  # info reports gaps instead of refusing them
+        options["allow_gaps"] = True
     with open_frames(path, **options) as src:
         d = describe(src)
+        if len(src):  # the pixels of the first and last frame (annotation, size) are there
+            src.read(0)
+            src.read(len(src) - 1)
+        meta = src.meta or {}
+        d["missing_frames"] = int(meta.get("missing_frames") or 0)
+        d["truncated"] = meta.get("truncated")
     if as_json:
         click.echo(json.dumps(d))
     else:

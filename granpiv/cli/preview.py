@@ -42,6 +42,7 @@ import click
 )
 @click.option("--roi-mask", type=click.Path(dir_okay=False), help="Mask image (non-zero in).")
 @click.option("--scale", type=float, default=None, help="Output scale (default: fit 2400 px).")
+@click.option("--overwrite", is_flag=True, help="Replace an existing --out file.")
 def command(
     video,
     index,
@@ -58,20 +59,33 @@ def command(
     background,
     roi_mask,
     scale,
+    overwrite,
 ) -> None:
     """Raw | binary | overlay of frame N of VIDEO, with the threshold and white mass."""
     import numpy as np
 
     from granpiv.config import read_toml
-    from granpiv.errors import ConfigError
+    from granpiv.errors import ConfigError, InputError
     from granpiv.figures.preview import preview_panel, save_png
     from granpiv.image import binarize, estimate_background, threshold_level, white_mass
     from granpiv.image.background import sample_indices
     from granpiv.io import open_frames
     from granpiv.io.mask import read_mask
+    from granpiv.io.safe import (
+        MAX_CONFIG_BYTES,
+        atomic_output,
+        check_input_file,
+        check_output,
+    )
 
+    check_output(
+        out, overwrite=overwrite, inputs=[video, config_path, roi_mask], what="preview image"
+    )
+    if scale is not None and not (np.isfinite(scale) and 0 < scale <= 16):
+        raise InputError(f"--scale must be in (0, 16], got {scale}")
     opts: dict = {"method": "otsu"}
     if config_path:
+        check_input_file(config_path, what="config", max_bytes=MAX_CONFIG_BYTES)
         data, _ = read_toml(config_path)
         sect = data.get("binarize", {})
         if not isinstance(sect, dict):
@@ -104,6 +118,11 @@ def command(
     opts.update({k: v for k, v in cli.items() if v is not None})
 
     with open_frames(video) as src:
+        if not -len(src) <= index < len(src):
+            raise InputError(
+                f"--frame {index} is past the end: {video} has {len(src)} frames "
+                f"(0 to {len(src) - 1})"
+            )
         frame = src.read(index)
         if frame.ndim != 2:
             raise ConfigError("preview needs grey frames (this video is in colour)")
@@ -137,5 +156,7 @@ def command(
             f"white mass {mass} px ({100.0 * mass / (h * w):.2f} % of the frame)",
         ]
     sc = scale if scale is not None else min(1.0, 2400.0 / (3 * w))
-    save_png(out, preview_panel(frame, binary, lines=lines, scale=sc))
+    panel = preview_panel(frame, binary, lines=lines, scale=sc)
+    with atomic_output(out, overwrite=overwrite) as tmp:
+        save_png(tmp, panel)
     click.echo(f"frame {index}: threshold {lvl}, white mass {mass} px -> {out}")

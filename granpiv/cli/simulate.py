@@ -2,6 +2,13 @@
 
 The run streams its snapshots into the HDF5 file (memory stays O(N)); a progress line on
 stderr shows the simulated time, particle-steps per second and the ETA.
+
+Nothing is lost: every output (``--out``, ``--video``, ``--truth``) is checked before the run
+(an existing one is replaced only with ``--overwrite``; no output may be the config or another
+output), written under a temporary name beside it and renamed when complete.  A time step
+above the stability limit (:data:`STABLE_STEPS_PER_CONTACT` steps per contact) is refused
+unless ``--unsafe-dt``; a run whose disk, memory or compute needs are absurd is refused with
+the estimate.
 """
 
 from __future__ import annotations
@@ -12,6 +19,62 @@ import time
 from pathlib import Path
 
 import click
+
+#: fewest time steps per (fastest) Hertz contact accepted without --unsafe-dt.  Measured on an
+#: elastic head-on pair (A = mu = beta = 0, g = 0.02 c): E_T after/before the contact is
+#: 1.0001 at t_c/50 (the automatic step), 0.996 at t_c/10, 0.970 at t_c/5, 1.07 at t_c/3,
+#: 0.50 at t_c/2 and 131 at t_c: beyond t_c/10 the error is percents, then the run explodes.
+STABLE_STEPS_PER_CONTACT = 10
+#: bytes per particle of the engine's arrays (state, forces, cell lists, contact springs):
+#: an upper bound for the memory check
+BYTES_PER_PARTICLE = 4096
+#: bytes per particle per snapshot in the trajectory file (positions, velocities, spin, ...)
+SNAPSHOT_BYTES_PER_PARTICLE = 7 * 8
+#: particle-steps per second assumed for the time estimate (2-core laptop: 5-20 M/s measured)
+NOMINAL_RATE = 1e7
+#: runs estimated to take longer than this are refused (30 days)
+MAX_SECONDS = 30 * 86400.0
+
+
+def _bytes(n: float) -> str:
+    for unit in ("B", "kB", "MB", "GB", "TB", "PB"):
+        if n < 1000 or unit == "PB":
+            return f"{n:.3g} {unit}"
+        n /= 1000.0
+    return f"{n:.3g} PB"
+
+
+def check_run_size(
+    *, n: int, steps: float, snapshots: int, frames: int, frame_bytes: int, folder: Path
+) -> None:
+    """Refuse a run that cannot fit: memory for ``n`` particles, disk for the snapshots and
+    frames in ``folder``, or more than :data:`MAX_SECONDS` of compute at
+    :data:`NOMINAL_RATE`.  Raises :class:`~granpiv.errors.InputError` with the estimate."""
+    import shutil
+
+    import psutil
+
+    from granpiv.errors import InputError
+
+    mem = n * BYTES_PER_PARTICLE
+    avail = psutil.virtual_memory().available
+    if mem > avail:
+        raise InputError(
+            f"{n} particles need about {_bytes(mem)} of memory, {_bytes(avail)} is available"
+        )
+    disk = snapshots * n * SNAPSHOT_BYTES_PER_PARTICLE + frames * frame_bytes
+    free = shutil.disk_usage(folder).free
+    if disk > free:
+        raise InputError(
+            f"{snapshots} snapshots of {n} particles and {frames} frames need about "
+            f"{_bytes(disk)} on disk, {_bytes(free)} is free in {folder}"
+        )
+    seconds = n * steps / NOMINAL_RATE
+    if seconds > MAX_SECONDS:
+        raise InputError(
+            f"{steps:.3g} steps of {n} particles would take about {seconds / 86400:.3g} days "
+            f"at {NOMINAL_RATE / 1e6:g} M particle-steps/s; shorten run.t_end or raise run.dt"
+        )
 
 
 def _fmt_s(s: float) -> str:
@@ -72,7 +135,14 @@ class ProgressLine:
               help="Ground-truth HDF5 for --video (default: VIDEO stem + .truth.h5).")  # fmt: skip
 @click.option("--threads", type=click.IntRange(min=1), default=None,
               help="Numba threads (default: the config's run.threads, else all).")  # fmt: skip
-@click.option("--overwrite", is_flag=True, help="Replace existing output files.")
+@click.option(
+    "--overwrite",
+    is_flag=True,
+    help="Replace existing output files (kept until the new ones are complete).",
+)
+@click.option("--unsafe-dt", is_flag=True,
+              help="Accept a run.dt above the stability limit (fewer than 10 steps per "
+              "contact: energy errors of percents, then blow-ups).")  # fmt: skip
 @click.option("-q", "--quiet", is_flag=True, help="No progress line.")
 def command(
     config: str,
@@ -82,6 +152,7 @@ def command(
     truth: str | None,
     threads: int | None,
     overwrite: bool,
+    unsafe_dt: bool,
     quiet: bool,
 ) -> None:
     """Run the MD engine on the cluster collision described by CONFIG (TOML).
@@ -95,17 +166,35 @@ def command(
     masses are disk areas in white pixels, so PIV results compare with it directly.
     """
     from granpiv.errors import InputError
+    from granpiv.io.safe import MAX_CONFIG_BYTES, check_input_file
     from granpiv.io.trajectory import TrajectoryWriter
     from granpiv.md import auto_dt, simulate
+    from granpiv.md.model import STEPS_PER_CONTACT
     from granpiv.simconfig import load_simulation
 
     if out is None and video is None:
         raise click.UsageError("give --out (trajectory) and/or --video (synthetic video)")
+    check_input_file(config, what="config", max_bytes=MAX_CONFIG_BYTES)
+    if video is not None and truth is None:
+        vp = Path(video.rstrip("/"))
+        truth = str(vp.parent / (vp.stem + ".truth.h5"))
+    outputs = _check_outputs(config, out, video, truth, overwrite)
     setup = load_simulation(config)
-    dt = setup.dt if setup.dt is not None else auto_dt(setup.state, setup.model, setup.box)
+    safe_dt = auto_dt(setup.state, setup.model, setup.box)
+    dt = setup.dt if setup.dt is not None else safe_dt
+    limit = safe_dt * STEPS_PER_CONTACT / STABLE_STEPS_PER_CONTACT
+    if dt > limit and not unsafe_dt:
+        raise InputError(
+            f"run.dt = {setup.units.time_to_s(dt):.4g} s ({dt:.4g} σ/c) is above the stability "
+            f"limit {setup.units.time_to_s(limit):.4g} s ({limit:.4g} σ/c: "
+            f"{STABLE_STEPS_PER_CONTACT} steps per contact at the fastest impact); lower it, "
+            "set run.dt = 0 for the automatic step, or pass --unsafe-dt"
+        )
     n = setup.state.n
     snapshot_times = setup.snapshot_times
     film = None
+    n_frames = 0
+    frame_bytes = 0
     if video is not None:
         from granpiv.synth import camera_from_config
         from granpiv.synth.realism import get_realism
@@ -117,15 +206,15 @@ def command(
         if realism is not None:
             spec["preset"] = realism
         n_frames = int(round(setup.units.time_to_s(setup.t_end) * cam.fps)) + 1
+        frame_bytes = cam.width * cam.height * cam.dtype.itemsize
+        check_run_size(n=n, steps=setup.t_end / dt, snapshots=n_frames if out else 0,
+                       frames=n_frames, frame_bytes=frame_bytes,
+                       folder=Path(video).resolve().parent)  # fmt: skip
         snapshot_times = cam.md_snapshot_times(n_frames, setup.units)
-        if truth is None:
-            vp = Path(video.rstrip("/"))
-            truth = str(vp.parent / (vp.stem + ".truth.h5"))
-        if Path(video).exists() and not overwrite:
-            raise InputError(f"{video} exists (use --overwrite to replace it)")
-        film = SyntheticVideo(cam, video, n, n_frames=n_frames, realism=get_realism(spec),
-                              truth_path=truth, units=setup.units, seed=setup.seed,
-                              overwrite=overwrite)  # fmt: skip
+        film = (cam, spec, get_realism, SyntheticVideo)
+    else:
+        check_run_size(n=n, steps=setup.t_end / dt, snapshots=len(snapshot_times), frames=0,
+                       frame_bytes=0, folder=Path(out).resolve().parent)  # fmt: skip
     t_end = float(snapshot_times[-1])
     click.echo(
         f"{n} disks, t_end = {t_end:.4g} σ/c ({setup.units.time_to_s(t_end):.4g} s),"
@@ -134,7 +223,12 @@ def command(
     )
     progress = ProgressLine(n, enabled=not quiet)
     with contextlib.ExitStack() as stack:
+        for lock in outputs["locks"]:
+            stack.enter_context(lock)
         sinks = []
+        film_done: list = []
+        if film is not None:
+            film, film_done = _open_film(stack, film, video, truth, n, n_frames, setup, overwrite)
         if out is not None:
             writer = TrajectoryWriter(out, n, model=setup.model, box=setup.box, dt=dt,
                                       units=setup.units, seed=setup.seed,
@@ -143,7 +237,7 @@ def command(
                                       overwrite=overwrite)  # fmt: skip
             sinks.append(stack.enter_context(writer).append)
         if film is not None:
-            sinks.append(stack.enter_context(film).add_snapshot)
+            sinks.append(film.add_snapshot)
 
         def on_snapshot(snap) -> None:
             for sink in sinks:
@@ -153,6 +247,7 @@ def command(
                         snapshot_times=snapshot_times,
                         threads=threads or setup.threads, progress=progress,
                         on_snapshot=on_snapshot, keep_snapshots=False)  # fmt: skip
+        film_done.append(True)
     progress.done()
     el = time.perf_counter() - progress.t0
     wrote = ", ".join(str(p) for p in (out, video, truth if video else None) if p)
@@ -162,3 +257,80 @@ def command(
         " particle-steps/s)",
         err=True,
     )
+
+
+def _check_outputs(config, out, video, truth, overwrite: bool) -> dict:
+    """Check every output before the run: not the config, not one another, not an existing
+    file without ``overwrite``; take each one's lock (a second run is refused at once)."""
+    from granpiv.errors import InputError
+    from granpiv.io.safe import check_output, output_lock
+    from granpiv.synth.video import infer_format
+
+    named = [(w, p) for w, p in (("--out", out), ("--video", video), ("--truth", truth)) if p]
+    for i, (wa, pa) in enumerate(named):
+        for wb, pb in named[i + 1 :]:
+            if Path(pa.rstrip("/")).resolve() == Path(pb.rstrip("/")).resolve():
+                raise InputError(f"{wa} and {wb} are the same file ({pa}): give two names")
+    for what, p in named:
+        if what == "--video" and infer_format(p) in ("png", "tiff"):
+            _check_frame_folder(p, overwrite, config)
+            continue
+        check_output(p, overwrite=overwrite, inputs=[config], what=f"{what} file")
+    return {"locks": [output_lock(Path(p.rstrip("/"))) for _, p in named]}
+
+
+def _check_frame_folder(video: str, overwrite: bool, config) -> None:
+    from granpiv.errors import InputError
+    from granpiv.io.safe import FRAME_FOLDER_EXTRAS
+
+    folder = Path(video.rstrip("/"))
+    if Path(config).resolve().parent == folder.resolve():
+        raise InputError(f"--video {folder} is the folder of the config {config}")
+    if not folder.exists():
+        if not folder.resolve().parent.is_dir():
+            raise InputError(f"the folder of --video does not exist: {folder.resolve().parent}")
+        return
+    if not folder.is_dir():
+        raise InputError(f"--video {folder} exists and is not a folder")
+    names = [q.name for q in folder.iterdir()]
+    if names and not overwrite:
+        raise InputError(f"{folder} exists (use --overwrite to replace it)")
+    other = [m for m in names if not (m.startswith("frame_") or m in FRAME_FOLDER_EXTRAS)]
+    if other:
+        raise InputError(
+            f"{folder} holds files other than frame_* and granpiv.toml ({other[0]}, ...): "
+            "not replaced even with --overwrite; choose another --video"
+        )
+
+
+def _open_film(stack, film, video, truth, n, n_frames, setup, overwrite):
+    """The synthetic video, written under temporary names beside --video and --truth and
+    moved into place when the run completes (the truth file's ``video`` attribute then names
+    the final video)."""
+    from granpiv.io.safe import atomic_folder, atomic_output
+    from granpiv.synth.video import _relative, infer_format
+
+    cam, spec, get_realism, synthetic_video = film
+    fmt = infer_format(video)
+    final_video = Path(video.rstrip("/"))
+    tmp_truth = stack.enter_context(atomic_output(truth, overwrite=overwrite))
+    if fmt in ("png", "tiff"):
+        tmp_video = stack.enter_context(atomic_folder(final_video, overwrite=overwrite))
+    else:
+        tmp_video = stack.enter_context(atomic_output(final_video, overwrite=overwrite))
+    done: list = []  # the caller appends True when the run has finished
+
+    def name_the_final_video() -> None:
+        if not done:  # the run failed: the temporary files are removed, nothing to name
+            return
+        import h5py
+
+        with h5py.File(tmp_truth, "r+") as h:
+            h.attrs["video"] = _relative(final_video, Path(truth).resolve().parent)
+
+    stack.callback(name_the_final_video)
+    writer = synthetic_video(cam, tmp_video, n, n_frames=n_frames, fmt=fmt,
+                             realism=get_realism(spec), truth_path=tmp_truth, units=setup.units,
+                             seed=setup.seed, overwrite=True)  # fmt: skip
+    stack.enter_context(writer)
+    return writer, done
