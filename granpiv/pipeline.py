@@ -273,6 +273,11 @@ def _parse_frames(frames, n: int) -> tuple[int, int]:
     return a, b
 
 
+#: image scales a camera can have, px/cm: a 1 m field on 1000 px is 10, a microscope 1e4;
+#: values beyond are typos (a scale in px/m, or cm/px) and overflow the velocity units
+SCALE_RANGE = (1e-3, 1e5)
+
+
 def _resolve_scale(px_per_cm, cfg, meta) -> float:
     for value, where in (
         (px_per_cm, "--px-per-cm"),
@@ -283,6 +288,11 @@ def _resolve_scale(px_per_cm, cfg, meta) -> float:
             v = float(value)
             if not (math.isfinite(v) and v > 0):
                 raise InputError(f"px_per_cm from {where} must be a positive number, got {value}")
+            if not SCALE_RANGE[0] <= v <= SCALE_RANGE[1]:
+                raise InputError(
+                    f"px_per_cm from {where} is {value}: outside [{SCALE_RANGE[0]:g}, "
+                    f"{SCALE_RANGE[1]:g}] px/cm, not a camera's scale (the paper: 12.5)"
+                )
             return v
     raise InputError(
         "the image scale is unknown: give --px-per-cm, set [scale] px_per_cm in the config, "

@@ -36,8 +36,18 @@ COMMANDS: dict[str, tuple[str, str]] = {
 }
 
 
+class _Interrupt(Exception):  # noqa: N818 - carries a KeyboardInterrupt past click
+    """Ctrl-C in a command, carried past click (which would print a blank line for it)."""
+
+
 class LazyGroup(click.Group):
     """A group whose subcommands are imported on first use."""
+
+    def invoke(self, ctx: click.Context):
+        try:
+            return super().invoke(ctx)
+        except KeyboardInterrupt as exc:
+            raise _Interrupt(str(exc)) from None
 
     def list_commands(self, ctx: click.Context) -> list[str]:
         return sorted(COMMANDS)
@@ -148,7 +158,7 @@ def _main(args: list[str], verbose: bool) -> int:
             raise
         _error(str(exc))
         return 1
-    except KeyboardInterrupt as exc:
+    except (KeyboardInterrupt, _Interrupt) as exc:
         note = f" ({exc})" if str(exc) else ""
         _say(f"granpiv: interrupted{note}")
         return 130

@@ -179,6 +179,7 @@ def command(
         vp = Path(video.rstrip("/"))
         truth = str(vp.parent / (vp.stem + ".truth.h5"))
     outputs = _check_outputs(config, out, video, truth, overwrite)
+    _precheck(config, out or video)
     setup = load_simulation(config)
     safe_dt = auto_dt(setup.state, setup.model, setup.box)
     dt = setup.dt if setup.dt is not None else safe_dt
@@ -334,3 +335,24 @@ def _open_film(stack, film, video, truth, n, n_frames, setup, overwrite):
                              seed=setup.seed, overwrite=True)  # fmt: skip
     stack.enter_context(writer)
     return writer, done
+
+
+def _precheck(config, out) -> None:
+    """The sizes a config asks for, checked before anything is built from it: particle count
+    against memory, snapshots against memory and disk, and the seed's range."""
+    from granpiv.config import read_toml
+    from granpiv.errors import ConfigError
+
+    data, _ = read_toml(config)
+    seed = data.get("seed", 1)
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**63:
+        raise ConfigError(f"seed must be a whole number in [0, 2^63), got {seed!r}")
+    clusters = data.get("clusters", {}) if isinstance(data.get("clusters"), dict) else {}
+    run = data.get("run", {}) if isinstance(data.get("run"), dict) else {}
+    n = clusters.get("n", 0)
+    snaps = run.get("snapshots", 0)
+    if not isinstance(n, int) or not isinstance(snaps, int):
+        return  # load_simulation names the wrong type
+    if n > 0 and snaps > 0:
+        check_run_size(n=2 * n, steps=0, snapshots=snaps, frames=0, frame_bytes=0,
+                       folder=Path(str(out).rstrip("/")).resolve().parent)  # fmt: skip

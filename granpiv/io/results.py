@@ -144,10 +144,17 @@ class ResultWriter:
         self.resumed_from = 0
         if resume and self.tmp.exists():
             try:
-                f = h5py.File(self.tmp, "r+")
-                _check_readable(f, int(f.attrs.get("pairs_done", 0)))
-                stored = f.attrs.get("input_sha256", None)
-                stored_fp = f.attrs.get("fingerprint", "")
+                # checked read-only first: a refused resume leaves the .partial byte-identical
+                with h5py.File(self.tmp, "r") as ro:
+                    _check_readable(ro, int(ro.attrs.get("pairs_done", 0)))
+                    stored = ro.attrs.get("input_sha256", None)
+                    stored_fp = ro.attrs.get("fingerprint", "")
+                if (input_sha256 is None or stored is None or stored == input_sha256) and (
+                    stored_fp == fingerprint
+                ):
+                    f = h5py.File(self.tmp, "r+")
+                else:
+                    f = _Refused()
             except (OSError, KeyError, ValueError, RuntimeError):
                 # a run killed in the middle of a write can leave the partial file damaged
                 # (HDF5 is not crash-safe: a chunk being rewritten, say); it holds nothing that
@@ -157,13 +164,11 @@ class ResultWriter:
                 f = None
         if f is not None:
             if input_sha256 is not None and stored is not None and stored != input_sha256:
-                f.close()
                 raise InputError(
                     f"cannot resume: the input changed since {self.tmp} was started (its "
                     "content hash differs); run without --resume to start again"
                 )
             if stored_fp != fingerprint:
-                f.close()
                 raise InputError(
                     f"cannot resume: {self.tmp} was made from other input, options or config; "
                     "run without --resume to start again"
@@ -338,6 +343,13 @@ class ResultWriter:
                             self._file = None
         finally:
             self._lock.release()
+
+
+class _Refused:
+    """Stands for a ``.partial`` that will not be resumed (never opened for writing)."""
+
+    def close(self) -> None:
+        return None
 
 
 def open_result(path: str | Path):
