@@ -277,6 +277,11 @@ def _parse_frames(frames, n: int) -> tuple[int, int]:
     return a, b
 
 
+#: image scales a camera can have, px/cm: a 1 m field on 1000 px is 10, a microscope 1e4;
+#: values beyond are typos (a scale in px/m, or cm/px) and overflow the velocity units
+SCALE_RANGE = (1e-3, 1e5)
+
+
 def _resolve_scale(px_per_cm, cfg, meta) -> float:
     for value, where in (
         (px_per_cm, "--px-per-cm"),
@@ -287,6 +292,11 @@ def _resolve_scale(px_per_cm, cfg, meta) -> float:
             v = float(value)
             if not (math.isfinite(v) and v > 0):
                 raise InputError(f"px_per_cm from {where} must be a positive number, got {value}")
+            if not SCALE_RANGE[0] <= v <= SCALE_RANGE[1]:
+                raise InputError(
+                    f"px_per_cm from {where} is {value}: outside [{SCALE_RANGE[0]:g}, "
+                    f"{SCALE_RANGE[1]:g}] px/cm, not a camera's scale (the paper: 12.5)"
+                )
             return v
     raise InputError(
         "the image scale is unknown: give --px-per-cm, set [scale] px_per_cm in the config, "
@@ -308,6 +318,7 @@ def analyze_video(
     progress: ProgressFn | None = None,
     command: str = "",
     open_options: dict | None = None,
+    overwrite: bool = True,
 ) -> dict:
     """Analyse one video end to end and write its result file.
 
@@ -336,15 +347,25 @@ def analyze_video(
         Called after each block of pairs is stored.
     open_options : dict, optional
         Passed to :func:`granpiv.io.open_frames`.
+    overwrite : bool
+        May an existing ``out`` be replaced (the CLI's ``--overwrite``; the output may never
+        be the input or inside an input folder).  A second run writing the same ``out`` is
+        refused at once; ``resume`` refuses a ``.partial`` made from an input whose content
+        (SHA-256) has changed.
 
     Returns
     -------
     dict
         The summary (see :func:`granpiv.io.results.summary`).
     """
+    import os
+
     from granpiv.config import merge
     from granpiv.io.arrays import InvertedFrames, as_frame_source
-    from granpiv.io.results import ResultWriter, summary
+    from granpiv.io.base import NO_RATE
+    from granpiv.io.provenance import input_sha256
+    from granpiv.io.results import ResultWriter, partial_path, summary
+    from granpiv.io.safe import check_output
 
     # a partial config (any subset of the sections and keys) takes the defaults for the rest
     cfg = check_config(merge(SCHEMA, config or {}))
@@ -352,6 +373,8 @@ def analyze_video(
 
     binarize_options(cfg)
     open_options = dict(open_options or {})
+    in_path = video if isinstance(video, str | os.PathLike) else None
+    check_output(out, overwrite=overwrite, inputs=[in_path], what="result")
     src, opened = as_frame_source(video, **open_options)
     path = str(video) if opened else None
     if cfg["binarize"]["invert"]:  # dark particles on a bright plate
@@ -361,7 +384,12 @@ def analyze_video(
         if n == 0:
             raise InputError(f"{video}: no frames")
         a, b = _parse_frames(frames, n)
-        fps_eff = fps or cfg["scale"]["fps"] or None
+        fps_eff = fps if fps is not None else (cfg["scale"]["fps"] or None)
+        if fps_eff is None and (getattr(src, "meta", None) or {}).get("time_source") == NO_RATE:
+            raise InputError(
+                f"{video}: the frame rate is unknown: give --fps, set [scale] fps in the config, "
+                "or put fps = ... in a granpiv.toml beside the frames"
+            )
         if fps_eff is not None:
             if not (math.isfinite(fps_eff) and fps_eff > 0):
                 raise InputError(f"fps must be a positive number, got {fps_eff}")
@@ -408,10 +436,18 @@ def analyze_video(
             sort_keys=True,
             default=str,
         )
+        src_file = getattr(src, "path", None) if path is None else path
+        files = getattr(getattr(src, "parent", src), "files", None)  # through --invert
+        if isinstance(src_file, str | Path) and (Path(src_file).is_file() or files):
+            content = input_sha256(src_file, files=files if not Path(src_file).is_file() else None)
+        else:
+            content = None
         writer = ResultWriter(
             out,
             fingerprint=fingerprint,
             resume=resume,
+            input_sha256=content,
+            overwrite=overwrite,
             root_attrs={
                 "command": command,
                 "input": str(path) if path else repr(src),
@@ -438,6 +474,15 @@ def analyze_video(
             _run_piv(src, writer, a, b, full_times, scale, cfg, jobs, progress, binarization)
             stage(progress, "energy, jamming, decay, distributions")
             _run_stages(src, writer, a, times, t0, k0, contact, scale, cfg, binarize_fn)
+        except KeyboardInterrupt:
+            done = writer.pairs_done if writer.file is not None else 0
+            writer.close()
+            from granpiv.errors import Interrupted
+
+            raise Interrupted(
+                f"{done} of {b - a - 1} pairs kept in {partial_path(out)}; "
+                "rerun with --resume to continue"
+            ) from None
         except BaseException:
             writer.close()
             raise

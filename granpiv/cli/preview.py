@@ -53,6 +53,7 @@ import click
 )
 @click.option("--roi-mask", type=click.Path(dir_okay=False), help="Mask image (non-zero in).")
 @click.option("--scale", type=float, default=None, help="Output scale (default: fit 2400 px).")
+@click.option("--overwrite", is_flag=True, help="Replace an existing --out file.")
 def command(
     video,
     index,
@@ -71,6 +72,7 @@ def command(
     invert,
     roi_mask,
     scale,
+    overwrite,
 ) -> None:
     """Raw | binary | overlay of frame N of VIDEO, binarized exactly as analyze and piv will.
 
@@ -81,16 +83,25 @@ def command(
     import numpy as np
 
     from granpiv import __version__
-    from granpiv.errors import ConfigError
+    from granpiv.errors import ConfigError, InputError
     from granpiv.figures.preview import preview_panel, save_png
     from granpiv.image import white_mass
     from granpiv.io import open_frames
     from granpiv.io.arrays import inverted
     from granpiv.io.mask import read_mask
-    from granpiv.pipeline import _binarizer, load_config
+    from granpiv.io.safe import MAX_CONFIG_BYTES, atomic_output, check_input_file, check_output
+    from granpiv.pipeline import _binarizer, load_config, resolve_config_path
     from granpiv.piv.export import parse_frames
     from granpiv.piv.video import video_binarization
 
+    if config_path is not None:  # a FIFO or /dev/zero would be read forever
+        config_path = str(resolve_config_path(config_path))
+        check_input_file(config_path, what="config", max_bytes=MAX_CONFIG_BYTES)
+    check_output(
+        out, overwrite=overwrite, inputs=[video, config_path, roi_mask], what="preview image"
+    )
+    if scale is not None and not (np.isfinite(scale) and 0 < scale <= 16):
+        raise InputError(f"--scale must be in (0, 16], got {scale}")
     flags = {
         "method": method,
         "threshold": threshold,
@@ -107,6 +118,11 @@ def command(
     cfg, _ = load_config(config_path, overrides)  # analyze's keys, checks and defaults
     b = cfg["binarize"]
     with open_frames(video) as raw_src:
+        if not -len(raw_src) <= index < len(raw_src):
+            raise InputError(
+                f"--frame {index} is past the end: {video} has {len(raw_src)} frames "
+                f"(0 to {len(raw_src) - 1})"
+            )
         src = inverted(raw_src) if b["invert"] else raw_src
         frame = src.read(index)
         if frame.ndim != 2:
@@ -131,5 +147,7 @@ def command(
     if not np.any(binary):
         lines.append("no white pixels: check the method, the threshold or --invert")
     sc = scale if scale is not None else min(1.0, 2400.0 / (3 * w))
-    save_png(out, preview_panel(frame, binary, lines=lines, scale=sc))
+    panel = preview_panel(frame, binary, lines=lines, scale=sc)
+    with atomic_output(out, overwrite=overwrite) as tmp:
+        save_png(tmp, panel)
     click.echo(f"frame {index}: threshold {lvl}, white mass {mass} px -> {out}")

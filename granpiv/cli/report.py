@@ -67,18 +67,51 @@ JSON_KEYS = (
 )
 
 
-def write_plots(path, plots_dir, *, fmt: str = "png") -> list:
-    """The plots of result ``path`` into ``plots_dir`` (png, pdf or svg), each naming its run."""
+#: the plots :func:`granpiv.figures.analysis.write_plots` writes, without suffix (checked by a test)
+ANALYSIS_PLOTS = (
+    "energy_linear",
+    "energy_log",
+    "sigma_tau",
+    "late_decay",
+    "P_vx",
+    "P_vy",
+    "montage",
+)
+
+
+def check_plots(plots_dir, *, overwrite: bool, inputs=(), fmt: str = "png") -> None:
+    """Refuse a plot folder that is (inside) an input or holds plots, unless ``overwrite``."""
+    from granpiv.io.safe import check_folder_output
+
+    names = [f"{n}.{fmt}" for n in ANALYSIS_PLOTS]
+    check_folder_output(plots_dir, names=names, overwrite=overwrite, inputs=inputs)
+
+
+def write_plots(path, plots_dir, *, fmt: str = "png", overwrite: bool = True) -> list:
+    """The plots of result ``path`` into ``plots_dir`` (png, pdf or svg), each naming its run;
+    each file written atomically (rendered beside, moved into place when all are done).
+    Returns the final paths."""
+    from pathlib import Path
+
+    from granpiv.errors import FormatError
     from granpiv.figures.analysis import write_plots as _write
     from granpiv.io.results import open_result, read_plot_data
+    from granpiv.io.safe import atomic_files
 
     with open_result(path) as f:
-        data = read_plot_data(f)
+        try:
+            data = read_plot_data(f)
+        except (KeyError, ValueError, TypeError, OSError) as exc:
+            raise FormatError(
+                f"{path}: damaged result file ({type(exc).__name__}: {exc})"
+            ) from None
         data["run"] = {
             "input": str(f.attrs.get("input", path)),
             "version": str(f.attrs.get("granpiv_version", "?")),
         }
-    return _write(data, plots_dir, fmt=fmt)
+    with atomic_files(plots_dir, overwrite=overwrite) as tmp:
+        names = [p.name for p in _write(data, tmp, fmt=fmt)]
+    return [Path(plots_dir) / n for n in names]
 
 
 @click.command(name="report")
@@ -98,7 +131,10 @@ def write_plots(path, plots_dir, *, fmt: str = "png") -> list:
     show_default=True,
     help="File format of the --plots.",
 )
-def command(result: str, plots: str | None, as_json: bool, plot_format: str) -> None:
+@click.option("--overwrite", is_flag=True, help="Replace plots already in the --plots folder.")
+def command(
+    result: str, plots: str | None, as_json: bool, plot_format: str, overwrite: bool
+) -> None:
     """Summary (and plots) of a finished RESULT.h5, without recomputing.
 
     JSON keys: t0 [s, video clock], E0 [white px cm^2/s^2], t_jam [s from t0],
@@ -106,10 +142,18 @@ def command(result: str, plots: str | None, as_json: bool, plot_format: str) -> 
     v0_cm_s [cm/s], n_pairs; "warnings": a list of sentences, each naming a quantity the
     input cannot support ([] when none); plus the details under "details".
     """
+    from granpiv.errors import FormatError
     from granpiv.io.results import open_result, summary
 
+    if plots:
+        check_plots(plots, overwrite=overwrite, inputs=[result], fmt=plot_format)
     with open_result(result) as f:
-        s = summary(f)
+        try:
+            s = summary(f)
+        except (KeyError, ValueError, TypeError, OSError) as exc:  # a damaged or foreign result
+            raise FormatError(
+                f"{result}: damaged result file ({type(exc).__name__}: {exc})"
+            ) from None
     if as_json:
         out = {k: s[k] for k in JSON_KEYS}
         out["warnings"] = list(s.get("warnings", []))
@@ -118,6 +162,6 @@ def command(result: str, plots: str | None, as_json: bool, plot_format: str) -> 
     else:
         click.echo(format_summary(s))
     if plots:
-        paths = write_plots(result, plots, fmt=plot_format)
+        paths = write_plots(result, plots, fmt=plot_format, overwrite=overwrite)
         if not as_json:
             click.echo(f"plots: {len(paths)} {plot_format.upper()} files in {plots}")
