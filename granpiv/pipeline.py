@@ -24,7 +24,6 @@ a run that was killed and resumed writes the same numbers as one that was not.
 from __future__ import annotations
 
 import contextlib
-import copy
 import json
 import math
 import time as _time
@@ -34,42 +33,13 @@ from typing import Any
 
 import numpy as np
 
-from granpiv.errors import ConfigError, InputError
-from granpiv.piv.video import PIV_SCHEMA
+from granpiv.analysis.settings import SECTIONS, AnalysisSettings
+from granpiv.config import schema_of
+from granpiv.errors import InputError
 
-#: the analyze configuration: section -> key -> default (configs/default.toml documents each)
-SCHEMA: dict[str, dict[str, Any]] = {
-    "scale": {"px_per_cm": 0.0, "fps": 0.0},
-    # the [binarize], [roi] and [piv] keys are granpiv.piv.video's
-    "binarize": copy.deepcopy(PIV_SCHEMA["binarize"]),
-    "roi": copy.deepcopy(PIV_SCHEMA["roi"]),
-    "piv": copy.deepcopy(PIV_SCHEMA["piv"]),
-    "pipeline": {"chunk_pairs": 32, "jobs": 0},
-    "contact": {
-        "smooth_px": 0,
-        "density_threshold": 0.3,
-        "min_cluster_fraction": 0.2,
-        "touch_px": 0.5,
-    },
-    "energy": {"plateau_pairs": 10, "onset_sigmas": 3.0},
-    "geometry": {"fill_radius_px": 0.0, "v0_pairs": 3},
-    "jamming": {
-        "velocity_fraction": 0.5,
-        "jammed_fraction": 0.95,
-        "fit_tau": [0.2, 0.8],
-        "phi_j": 0.9068996821171089,
-        "density_exponents": [1.0, 1.5],
-    },
-    "decay": {"fit_range": []},
-    "distributions": {
-        "times": [],
-        "bins": 120,
-        "v_max": 3.0,
-        "tail_min": 0.1,
-        "particle_area_px": 0.0,
-    },
-    "montage": {"panels": 8},
-}
+#: the analyze configuration: section -> key -> default, derived from the settings dataclasses
+#: (:data:`granpiv.analysis.settings.SECTIONS`; configs/default.toml documents each)
+SCHEMA: dict[str, dict[str, Any]] = schema_of(SECTIONS)
 
 ProgressFn = Callable[[int, int], None]
 
@@ -78,53 +48,11 @@ ProgressFn = Callable[[int, int], None]
 PIPELINE_REVISION = 2
 
 
-def _positive(cfg: dict, section: str, key: str, *, allow_zero: bool = False) -> None:
-    v = cfg[section][key]
-    if v < 0 or (v == 0 and not allow_zero):
-        raise ConfigError(f"config key '{section}.{key}' must be positive, got {v!r}")
-
-
 def check_config(cfg: dict) -> dict:
-    """Value checks beyond types (ranges, list lengths); raises ConfigError naming the key."""
-    j = cfg["jamming"]
-    for key in ("velocity_fraction", "jammed_fraction"):
-        if not 0 < j[key] < 1 + (key == "jammed_fraction") * 1e-12:
-            raise ConfigError(f"config key 'jamming.{key}' must be in (0, 1], got {j[key]!r}")
-    ft = j["fit_tau"]
-    if len(ft) != 2 or not all(isinstance(v, int | float) for v in ft) or not 0 < ft[0] < ft[1]:
-        raise ConfigError(
-            f"config key 'jamming.fit_tau' must be [lo, hi] with 0 < lo < hi, got {ft!r}"
-        )
-    if not all(isinstance(v, int | float) for v in j["density_exponents"]):
-        raise ConfigError("config key 'jamming.density_exponents' must be a list of numbers")
-    fr = cfg["decay"]["fit_range"]
-    if fr and (len(fr) != 2 or not 0 < fr[0] < fr[1]):
-        raise ConfigError(
-            f"config key 'decay.fit_range' must be [] or [lo, hi] with "
-            f"0 < lo < hi (s after t_jam), got {fr!r}"
-        )
-    if not all(isinstance(v, int | float) for v in cfg["distributions"]["times"]):
-        raise ConfigError("config key 'distributions.times' must be a list of numbers (s)")
-    for s, k in (
-        ("piv", "window"),
-        ("piv", "step"),
-        ("pipeline", "chunk_pairs"),
-        ("distributions", "bins"),
-        ("distributions", "v_max"),
-        ("contact", "density_threshold"),
-        ("montage", "panels"),
-    ):
-        _positive(cfg, s, k)
-    for s, k in (
-        ("pipeline", "jobs"),
-        ("scale", "px_per_cm"),
-        ("scale", "fps"),
-        ("contact", "touch_px"),
-        ("energy", "plateau_pairs"),
-        ("geometry", "fill_radius_px"),
-    ):
-        _positive(cfg, s, k, allow_zero=True)
-    return cfg
+    """The config checked against its settings dataclasses (types, ranges and the relations
+    between keys, before any work); returns it normalised (every key present, ints given
+    for floats as floats).  Raises ConfigError naming the key and its valid range."""
+    return AnalysisSettings.from_config(cfg).as_config()
 
 
 #: configs shipped with granpiv, by name (``-c paper``): the one home of the paper's settings
@@ -146,13 +74,10 @@ def load_config(path: str | Path | None = None, overrides: dict | None = None) -
 
     Returns ``(config, text)`` where ``text`` is the TOML given (stored in the result).
     """
-    from granpiv.config import merge, read_toml
+    from granpiv.config import deep_update, read_toml
 
     data, text = ({}, "") if path is None else read_toml(resolve_config_path(path))
-    cfg = merge(SCHEMA, data)
-    if overrides:
-        cfg = merge(cfg, overrides)
-    check_config(cfg)
+    cfg = check_config(deep_update(data, overrides))
     from granpiv.piv.video import binarize_options
 
     binarize_options(cfg)  # the threshold and the ROI's shape are checked here, before any work

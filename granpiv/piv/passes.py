@@ -31,9 +31,10 @@ from typing import Any
 import numpy as np
 
 from granpiv.errors import InputError
-from granpiv.piv.correlate import ENGINES, correlation_planes, fit_peaks
+from granpiv.piv.correlate import correlation_planes, fit_peaks
 from granpiv.piv.field import VelocityField
 from granpiv.piv.grid import Grid, make_grid
+from granpiv.piv.settings import PIVSettings  # the [piv] settings: one definition
 from granpiv.piv.validate import MEDIAN_EPS, MEDIAN_THRESHOLD, normalized_median_test
 from granpiv.piv.validate import replace_outliers as _replace
 
@@ -112,35 +113,6 @@ def _buffer(out, shape) -> np.ndarray:
     if out is not None and out.shape == tuple(shape) and out.dtype == np.float32:
         return out
     return np.empty(shape, np.float32)
-
-
-@dataclass(frozen=True)
-class PIVSettings:
-    """Options of :func:`piv_pair` (documented there), checked once."""
-
-    window: int = 32
-    step: int = 16
-    max_displacement: float = 10.0
-    engine: str = "direct"
-    downsample: int = 4
-    blur: float = 1.0
-    n_iter: int = 6
-    median_threshold: float = MEDIAN_THRESHOLD
-    median_eps: float = MEDIAN_EPS
-    min_peak_ratio: float = 1.0
-
-    def __post_init__(self) -> None:
-        _check_int("window", self.window, 4)
-        _check_int("step", self.step, 1)
-        _check_int("downsample", self.downsample, 1)
-        _check_int("n_iter", self.n_iter, 1)
-        if self.engine not in ENGINES:
-            raise InputError(f"unknown correlation engine {self.engine!r}; choose one of {ENGINES}")
-        _check_float("max_displacement", self.max_displacement, 0.0, 256.0, open_lo=True)
-        _check_float("blur", self.blur, 0.0, 10.0)
-        _check_float("median_threshold", self.median_threshold, 0.0, 1e6, open_lo=True)
-        _check_float("median_eps", self.median_eps, 0.0, 1e6)
-        _check_float("min_peak_ratio", self.min_peak_ratio, 0.0, 1e6)
 
 
 @dataclass

@@ -22,46 +22,31 @@ from typing import Any
 
 import numpy as np
 
-from granpiv.config import merge
+from granpiv.config import as_table, merge
 from granpiv.errors import ConfigError, InputError
+from granpiv.image.settings import BinarizeSettings, RoiSettings
 from granpiv.piv.field import VelocityField
 from granpiv.piv.passes import (
-    PIVSettings,
     frame_level,
     piv_prepared,
     prepare_frame,
     soft_floor,
 )
+from granpiv.piv.settings import PIVSettings, StreamSettings
 
-#: configuration schema (defaults) of :func:`piv_video`; see docs/architecture.md
+#: configuration schema (defaults) of :func:`piv_video`, from the settings dataclasses
+#: (granpiv.piv.settings, granpiv.image.settings); ``run`` holds [pipeline]'s jobs/chunk_pairs
 PIV_SCHEMA: dict[str, Any] = {
-    "piv": {
-        "window": 16,
-        "step": 8,
-        "max_displacement": 10.0,
-        "engine": "direct",
-        "downsample": 4,
-        "blur": 1.0,
-        "n_iter": 6,
-        "median_threshold": 2.0,
-        "median_eps": 0.1,
-        "min_peak_ratio": 1.0,
+    "piv": as_table(PIVSettings()),
+    "binarize": as_table(BinarizeSettings()),
+    "roi": as_table(RoiSettings()),
+    "run": {
+        "workers": StreamSettings().jobs,
+        "chunk": StreamSettings().chunk_pairs,
+        "start": 0,
+        "stop": -1,
+        "warm_start": True,
     },
-    "binarize": {
-        "method": "otsu",
-        "threshold": 0.0,
-        "block_size": 51,
-        "offset": -1.0,
-        "opening_radius": 0,
-        "fill_holes": False,
-        "max_hole_area": -1,
-        "min_area": 0,
-        "background": "none",
-        "background_frames": 25,
-        "level_frames": 9,
-    },
-    "roi": {"rectangle": [], "circle": [], "polygon": []},
-    "run": {"workers": 0, "chunk": 32, "start": 0, "stop": -1, "warm_start": True},
 }
 
 

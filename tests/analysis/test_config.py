@@ -1,5 +1,6 @@
 """configs/default.toml is the schema, documented; configs/paper.toml is valid."""
 
+import re
 import tomllib
 from pathlib import Path
 
@@ -51,3 +52,115 @@ def test_roi_is_passed_to_binarization_and_bad_shapes_are_config_errors():
         load_config(overrides={"roi": {"rectangle": [0, 0, 9, 9], "circle": [5, 5, 2]}})
     with pytest.raises(ConfigError, match="threshold"):
         load_config(overrides={"binarize": {"method": "fixed"}})
+
+
+# ---- settings dataclasses: one source for types, ranges, defaults and the documented file
+
+
+def test_default_toml_is_generated_from_the_settings_dataclasses():
+    from granpiv.analysis.settings import default_toml
+
+    text = (REPO / "configs" / "default.toml").read_text()
+    assert text == default_toml(), "regenerate: python scripts/make_default_config.py"
+
+
+def _numeric_fields():
+    import dataclasses
+
+    from granpiv.analysis.settings import SECTIONS
+
+    for section, cls in SECTIONS.items():
+        for f in dataclasses.fields(cls):
+            if f.type in ("int", "float"):
+                yield section, f
+
+
+def test_every_numeric_setting_has_a_range_stated_in_default_toml():
+    text = (REPO / "configs" / "default.toml").read_text()
+    fields = list(_numeric_fields())
+    assert len(fields) > 25
+    for section, f in fields:
+        rng = f.metadata["range"]
+        assert rng is not None, f"{section}.{f.name} has no range"
+        assert str(rng) in text
+
+
+def _outside(rng):
+    """Values just outside an interval: below lo and above hi."""
+    lo = rng.lo if rng.lo_open else rng.lo - 1
+    hi = rng.hi if rng.hi_open else rng.hi * 2 + 1
+    return [v for v in (lo, hi) if abs(v) != float("inf")]
+
+
+@pytest.mark.parametrize(("section", "field"), list(_numeric_fields()), ids=lambda v: str(v))
+def test_each_numeric_setting_refuses_values_outside_its_range_naming_key_and_range(section, field):
+    rng = field.metadata["range"]
+    key = f"{section}.{field.name}"
+    for bad in _outside(rng):
+        bad = int(bad) if field.type == "int" else float(bad)
+        with pytest.raises(ConfigError, match=rf"'{key}'.*{re.escape(str(rng))}"):
+            load_config(overrides={section: {field.name: bad}})
+    if field.type == "int":
+        with pytest.raises(ConfigError, match=rf"'{key}' must be a whole number"):
+            load_config(overrides={section: {field.name: field.default + 0.5}})
+    with pytest.raises(ConfigError, match=key):
+        load_config(overrides={section: {field.name: "1"}})
+
+
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        (
+            {"pipeline": {"chunk_pairs": 4.5}},
+            r"'pipeline\.chunk_pairs' must be a whole number in \[1, 4096\], got 4\.5",
+        ),
+        (
+            {"geometry": {"v0_pairs": 1.5}},
+            r"'geometry\.v0_pairs' must be a whole number in \[1, 1000000\]",
+        ),
+        ({"jamming": {"velocity_fraction": 1.0}}, r"'jamming\.velocity_fraction'.*\(0, 1\)"),
+        ({"contact": {"density_threshold": 0.0}}, r"'contact\.density_threshold'.*\(0, 1\)"),
+        ({"distributions": {"bins": 0}}, r"'distributions\.bins'.*\[1, 100000\]"),
+        ({"distributions": {"bins": 10**9}}, r"'distributions\.bins'"),
+        ({"binarize": {"opening_radius": 51}}, r"'binarize\.opening_radius'.*\[0, 50\]"),
+        ({"binarize": {"block_size": 50}}, r"'binarize\.block_size' must be odd"),
+        ({"jamming": {"fit_tau": [0.8, 0.2]}}, r"'jamming\.fit_tau'.*lo < hi"),
+        ({"decay": {"fit_range": [3.0, 1.0]}}, r"'decay\.fit_range'.*lo < hi"),
+        ({"piv": {"engine": "gpu"}}, r"'piv\.engine' must be one of \"direct\", \"fft\""),
+        ({"piv": {"window": True}}, r"'piv\.window' must be a whole number"),
+        ({"pipeline": {"jobs": -1}}, r"'pipeline\.jobs'.*\[0, 256\]"),
+        ({"scale": {"fps": float("nan")}}, r"'scale\.fps'"),
+        ({"pipeline": {"chunk": 3}}, r"unknown config key 'pipeline\.chunk' \(did you mean"),
+        ({"piiv": {"window": 16}}, r"unknown config section '\[piiv\]' \(did you mean '\[piv\]'"),
+    ],
+)
+def test_the_issues_examples_are_errors_naming_key_and_range(override, message):
+    with pytest.raises(ConfigError, match=message):
+        load_config(overrides=override)
+
+
+def test_boundaries_inside_the_range_are_accepted_and_ints_become_floats():
+    cfg, _ = load_config(
+        overrides={
+            "pipeline": {"chunk_pairs": 1, "jobs": 256},
+            "jamming": {"jammed_fraction": 1.0},
+            "scale": {"px_per_cm": 12},
+        }
+    )
+    assert cfg["pipeline"]["chunk_pairs"] == 1 and cfg["jamming"]["jammed_fraction"] == 1.0
+    assert isinstance(cfg["scale"]["px_per_cm"], float)
+
+
+def test_a_bad_config_fails_before_any_work_with_one_line(tmp_path, capsys):
+    """`granpiv analyze -c bad.toml` exits 1 with one stderr line and writes nothing."""
+    from granpiv.cli import main
+
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[geometry]\nv0_pairs = 1.5\n")
+    out = tmp_path / "r.h5"
+    rc = main(["analyze", str(REPO / "sample_frames"), "-c", str(bad), "--out", str(out)])
+    err = capsys.readouterr().err
+    assert rc == 1, err
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert len(lines) == 1 and "geometry.v0_pairs" in lines[0] and "[1, 1000000]" in lines[0]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.toml"]
