@@ -1,21 +1,23 @@
-"""``analyze_video``: frames -> binarize -> PIV -> energy, jamming, decay, P(v) -> HDF5.
+"""``analyze_video``: open -> PIV stream -> feed the analysis stages -> write the results.
 
 The run, for one video:
 
-1. **Contact scan** (sequential, cheap): binarize frames from the first one
-   and follow the two clusters (:class:`granpiv.analysis.geometry.ContactTracker`)
-   until they touch.  That frame defines t0; the frame before it gives the
-   clusters' geometry (phi0, a, b).
-2. **PIV** over every consecutive pair (:func:`granpiv.piv.video.iter_piv_video`:
-   blocks of ``[pipeline] chunk_pairs`` pairs, one frame of overlap, on ``jobs``
-   threads, every frame binarized at one level for the whole range).  Blocks
-   are appended to the result's ``.partial`` file in order as they finish; the
-   number of blocks in flight is bounded, so memory does not grow with the
-   video's length.  ``resume=True`` skips the pairs already stored.
-3. **Stages** read the stored fields back block by block: E0 and E_T/E0,
-   jammed share, fronts, t_jam, Sigma(tau) with both predictions, the late
-   decay, the distributions, and a montage of frames for the plots.
-4. The file is moved into place only then (:mod:`granpiv.io.results`).
+1. **Open and check**: the config against its settings dataclasses
+   (:func:`check_config`: types and ranges, before any work), the frame range, the
+   times and the scale.
+2. **Contact scan** (sequential, cheap; :func:`granpiv.analysis.stages.scan_contact`):
+   binarize frames from the first one and follow the two clusters until they touch.
+   That frame defines t0; the frame before it gives the clusters' geometry.
+3. **PIV stream** over every consecutive pair (:func:`granpiv.piv.video.iter_piv_video`:
+   blocks of ``[pipeline] chunk_pairs`` pairs on ``jobs`` threads, every frame binarized
+   at one level for the whole range).  Each block is appended to the result's
+   ``.partial`` file, then **fed to the stages** (:data:`granpiv.analysis.stages.STAGES`:
+   energy, geometry/v0, jamming, decay, distributions, montage), which keep what they
+   need as the PIV goes on.  The number of blocks in flight is bounded, so memory does
+   not grow with the video's length.  ``resume=True`` replays the stored pairs to the
+   stages and continues the PIV after them.
+4. **Conclude**: each stage returns a typed result that writes its own group; the file is
+   moved into place only then (:mod:`granpiv.io.results`).
 
 Everything from the stored fields on is a deterministic function of them, so
 a run that was killed and resumed writes the same numbers as one that was not.
@@ -34,6 +36,7 @@ from typing import Any
 import numpy as np
 
 from granpiv.analysis.settings import SECTIONS, AnalysisSettings
+from granpiv.analysis.stages import scan_contact
 from granpiv.config import schema_of
 from granpiv.errors import InputError
 
@@ -93,85 +96,30 @@ def _binarizer(opts: dict, level: float | None):
     return lambda frame: binarize(frame, **opts)
 
 
-# --------------------------------------------------------------------------- contact scan
-
-
-def scan_contact(
-    src, first: int, last: int, times: np.ndarray, cfg: dict, px_per_cm: float, binarize_fn=None
-) -> dict:
-    """Follow the clusters from frame ``first`` until they touch (before ``last``).
-
-    Returns a dict: ``frame`` (index of the first touching frame), ``gap_px``
-    (per scanned frame), the left/right :class:`ClusterGeometry`, their
-    outlines, the contact position ``x_contact_px`` / ``y_contact_px`` and the
-    particle area.
-    """
-    from granpiv.analysis.geometry import ContactTracker, cluster_geometry
-    from granpiv.piv.video import binarize_options
-
-    binarize_fn = binarize_fn or _binarizer(binarize_options(cfg), None)
-    c = cfg["contact"]
-    prev = binarize_fn(src.read(first))
-    tracker = ContactTracker(
-        prev,
-        smooth_px=c["smooth_px"],
-        density_threshold=c["density_threshold"],
-        min_fraction=c["min_cluster_fraction"],
-        touch_px=c["touch_px"],
-    )
-    step = tracker.first_step
-    gaps = [step.gap_px]
-    if step.touching:
-        raise InputError(
-            f"the clusters already touch in the first analysed frame ({first}): start the "
-            "analysis earlier (--frames)"
-        )
-    k = first
-    prev_masks = tracker.masks
-    prev_where = step.where
-    while True:
-        k += 1
-        if k >= last:
-            raise InputError(
-                f"the two clusters never touch in frames {first}:{last} (smallest gap "
-                f"{min(gaps):.1f} px); analyse a longer range or check [contact] touch_px"
-            )
-        prev_masks = tracker.masks
-        prev_where = step.where or prev_where
-        cur = binarize_fn(src.read(k))
-        step = tracker.step(cur)
-        gaps.append(step.gap_px)
-        if step.touching:
-            break
-        prev = cur
-    h, w = prev.shape
-    fill = cfg["geometry"]["fill_radius_px"] or tracker.particle_radius
-    geoms, outlines = [], []
-    for side, m in zip(("left", "right"), prev_masks, strict=True):
-        g, ol = cluster_geometry(m, side=side, px_per_cm=px_per_cm, fill_radius_px=fill)
-        geoms.append(g)
-        outlines.append(ol)
-    where = step.where or prev_where
-    if where:
-        xc, yc = where[1] + 0.5, h - where[0] - 0.5
-    else:  # between the facing edges of the two clusters
-        cols_l = np.flatnonzero(prev_masks[0].any(axis=0))
-        cols_r = np.flatnonzero(prev_masks[1].any(axis=0))
-        xc = 0.5 * (cols_l[-1] + 1 + cols_r[0])
-        yc = 0.5 * (geoms[0].y_cm + geoms[1].y_cm) * px_per_cm
-    return {
-        "frame": k,
-        "gap_px": np.asarray(gaps, dtype=np.float64),
-        "geometry": geoms,
-        "outlines": outlines,
-        "x_contact_px": float(xc),
-        "y_contact_px": float(yc),
-        "particle_area_px": tracker.particle_area,
-        "particle_radius_px": tracker.particle_radius,
-    }
-
-
 # --------------------------------------------------------------------------- the run
+
+
+def _capped_jobs(jobs, notes: list[str]) -> int:
+    """PIV threads: 0 = all cores; more than the machine's cores is capped, with a note."""
+    import os
+
+    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 0:
+        raise InputError(f"--jobs must be 0 (all cores) or a whole number >= 1, got {jobs!r}")
+    cores = os.cpu_count() or 1
+    if jobs > cores:
+        notes.append(f"--jobs {jobs} capped to {cores}, the cores of this machine")
+        jobs = cores
+    return jobs
+
+
+def _feeder(stages: list):
+    """block -> every stage's ``add_pairs``, in order."""
+
+    def feed(block) -> None:
+        for stage in stages:
+            stage.add_pairs(block)
+
+    return feed
 
 
 def _parse_frames(frames, n: int) -> tuple[int, int]:
@@ -287,9 +235,8 @@ def analyze_video(
             times = np.asarray(src.times, dtype=np.float64)
         times = times[a:b]
         scale = _resolve_scale(px_per_cm, cfg, getattr(src, "meta", {}) or {})
-        jobs = int(cfg["pipeline"]["jobs"] if jobs is None else jobs)
-        if jobs < 0:
-            raise InputError(f"--jobs must be 0 (all cores) or more, got {jobs}")
+        notes: list[str] = []
+        jobs = _capped_jobs(cfg["pipeline"]["jobs"] if jobs is None else jobs, notes)
         full_times = np.array(src.times, dtype=np.float64)
         full_times[a:b] = times
 
@@ -297,9 +244,14 @@ def analyze_video(
 
         binarization = video_binarization(src, cfg, a, b)
         binarize_fn = _binarizer(*binarization[:2])
-        contact = scan_contact(src, a, b, times - times[0], cfg, scale, binarize_fn)
-        k0 = contact["frame"]
-        t0 = float(times[k0 - a])
+        contact = scan_contact(
+            src,
+            a,
+            b,
+            settings=AnalysisSettings.from_config(cfg),
+            px_per_cm=scale,
+            binarize=binarize_fn,
+        )
 
         fingerprint = json.dumps(
             {
@@ -343,8 +295,10 @@ def analyze_video(
                     "bit_depth": int(getattr(src, "bit_depth", 0)),
                 },
             )
-            _run_piv(src, writer, a, b, full_times, scale, cfg, jobs, progress, binarization)
-            _run_stages(src, writer, a, times, t0, k0, contact, scale, cfg, binarize_fn)
+            stages = _stages(src, writer, a, times, contact, scale, cfg, binarize_fn, notes)
+            feed = _feeder(stages)
+            _run_piv(src, writer, a, b, full_times, scale, cfg, jobs, progress, binarization, feed)
+            _conclude_stages(stages, writer)
         except BaseException:
             writer.close()
             raise
@@ -358,13 +312,14 @@ def analyze_video(
         return summary(f)
 
 
-def _run_piv(src, writer, a, b, times, scale, cfg, jobs, progress, binarization):
-    """PIV of the pairs (i, i + 1), a <= i < b - 1, appended to ``writer`` in blocks.
+def _run_piv(src, writer, a, b, times, scale, cfg, jobs, progress, binarization, feed):
+    """PIV of the pairs (i, i + 1), a <= i < b - 1, appended to ``writer`` in blocks, each
+    block then fed to the stages (``feed``).
 
     ``times`` (s) holds every frame of the source (those of ``a:b`` used).  Blocks are
-    ``[pipeline] chunk_pairs`` pairs counted from ``a``; a resumed run starts at the first
-    block not stored, with the level and chunking of the whole range, so it repeats the
-    uninterrupted run's numbers.
+    ``[pipeline] chunk_pairs`` pairs counted from ``a``; a resumed run first replays the
+    stored pairs to the stages, then starts at the first block not stored, with the level
+    and chunking of the whole range, so it repeats the uninterrupted run's numbers.
     """
     from granpiv.piv import translational_energy
     from granpiv.piv.video import iter_piv_video
@@ -372,14 +327,15 @@ def _run_piv(src, writer, a, b, times, scale, cfg, jobs, progress, binarization)
     total = b - a - 1
     done = writer.pairs_done
     chunk = int(cfg["pipeline"]["chunk_pairs"])
+    if done % chunk and done < total:
+        raise InputError(
+            f"{writer.tmp}: {done} pairs stored, not a whole number of {chunk}-pair blocks"
+        )
+    _replay_stored(writer, done, chunk, feed)
     if progress:
         progress(done, total)
     if done >= total:
         return
-    if done % chunk:
-        raise InputError(
-            f"{writer.tmp}: {done} pairs stored, not a whole number of {chunk}-pair blocks"
-        )
 
     def store(s: int, fields: list) -> None:
         e = s + len(fields)
@@ -388,22 +344,19 @@ def _run_piv(src, writer, a, b, times, scale, cfg, jobs, progress, binarization)
         t_a, t_b = times[a + s : a + e], times[a + s + 1 : a + e + 1]
         dt = t_b - t_a
         conv = (1.0 / (scale * dt))[:, None, None]
-        u = np.stack([f.u for f in fields]) * conv
-        v = np.stack([f.v for f in fields]) * conv
-        weight = np.stack([f.weight for f in fields])
-        writer.append_pairs(
-            {
-                "u": u,
-                "v": v,
-                "mass": np.stack([f.mass for f in fields]),
-                "weight": weight,
-                "valid": np.stack([f.valid for f in fields]),
-                "peak_ratio": np.stack([f.peak_ratio for f in fields]),
-                "time": 0.5 * (t_a + t_b),
-                "dt": dt,
-                "E_T": translational_energy(weight, u, v),
-            }
-        )
+        arrays = {
+            "u": np.stack([f.u for f in fields]) * conv,
+            "v": np.stack([f.v for f in fields]) * conv,
+            "mass": np.stack([f.mass for f in fields]),
+            "weight": np.stack([f.weight for f in fields]),
+            "valid": np.stack([f.valid for f in fields]),
+            "peak_ratio": np.stack([f.peak_ratio for f in fields]),
+            "time": 0.5 * (t_a + t_b),
+            "dt": dt,
+        }
+        arrays["E_T"] = translational_energy(arrays["weight"], arrays["u"], arrays["v"])
+        writer.append_pairs(arrays)
+        feed(_block(writer, s, arrays))
         if progress:
             progress(writer.pairs_done, total)
 
@@ -425,357 +378,70 @@ def _run_piv(src, writer, a, b, times, scale, cfg, jobs, progress, binarization)
                 block = []
 
 
-def _read_blocks(g, names, block=64):
-    m = g["time"].shape[0]
-    for s in range(0, m, block):
-        e = min(s + block, m)
-        yield s, e, {k: g[k][s:e] for k in names}
+def _block(writer, start: int, arrays: dict):
+    """The stages' view of pairs just stored: the fields as stored (float32)."""
+    from granpiv.analysis.stages import PairBlock
+    from granpiv.io.results import PIV_DATASETS
+
+    g = writer.file["piv"]
+    stored = {k: np.asarray(arrays[k], dtype=PIV_DATASETS[k][0]) for k in ("u", "v", "weight")}
+    return PairBlock(start, arrays["time"], arrays["E_T"], x=g["x"][:], y=g["y"][:], **stored)
 
 
-def _run_stages(src, writer, a, times, t0, k0, contact, scale, cfg, binarize_fn):
-    from granpiv.analysis.decay import late_decay
-    from granpiv.analysis.distributions import (
-        nearest_indices,
-        one_particle_floor,
-        tail_fits,
-        velocity_histogram,
-        weighted_kurtosis,
+def _replay_stored(writer, done: int, chunk: int, feed) -> None:
+    """Feed the pairs stored by an interrupted run to the stages, block by block."""
+    from granpiv.analysis.stages import PairBlock
+
+    if done == 0:
+        return
+    g = writer.file["piv"]
+    x, y = g["x"][:], g["y"][:]
+    for s in range(0, done, chunk):
+        e = min(s + chunk, done)
+        arrays = {k: g[k][s:e] for k in ("time", "E_T", "u", "v", "weight")}
+        feed(PairBlock(s, x=x, y=y, **arrays))
+
+
+def _stages(src, writer, a, times, contact, scale, cfg, binarize_fn, notes) -> list:
+    """The registered stages, prepared with the run's context."""
+    from granpiv.analysis import stages as registry
+    from granpiv.analysis.stages import RunContext
+
+    def read_pairs(lo: int, hi: int, names) -> dict:
+        g = writer.file["piv"]
+        return {k: g[k][lo:hi] for k in names}
+
+    ctx = RunContext(
+        source=src,
+        first=a,
+        times=times,
+        t0=float(times[contact.frame - a]),
+        t0_frame=contact.frame,
+        contact=contact,
+        px_per_cm=scale,
+        settings=AnalysisSettings.from_config(cfg),
+        binarize=binarize_fn,
+        read_pairs=read_pairs,
+        notes=notes,
     )
-    from granpiv.analysis.energy import energy_drop_onset, energy_plateau
-    from granpiv.analysis.geometry import window_cluster_labels
-    from granpiv.analysis.jamming import (
-        analyze_sigma,
-        front_speed,
-        jamming_state,
-        jamming_time,
-        sigma_prediction,
-    )
-    from granpiv.errors import GranpivError
+    stages = [cls() for cls in registry.STAGES]
+    for stage in stages:
+        stage.prepare(ctx)
+    return stages
 
-    f = writer.file
-    g = f["piv"]
-    m = g["time"].shape[0]
-    t_abs = g["time"][:]
-    t = t_abs - t0
-    E = g["E_T"][:]
-    notes: list[str] = []
 
-    # ---- energy
-    ce = cfg["energy"]
-    plat = energy_plateau(t, E, n_pairs=ce["plateau_pairs"])
-    e_norm = E / plat.E0 if plat.E0 > 0 else np.full_like(E, np.nan)
-    onset = energy_drop_onset(t, E, plat, n_sigma=ce["onset_sigmas"])
-    dt_med = float(np.median(np.diff(times))) if times.size > 1 else float("nan")
-    if np.isfinite(onset) and abs(onset) > 3 * dt_med:
-        notes.append(
-            f"energy-drop onset at t = {onset:+.3f} s disagrees with the contact "
-            f"frame by more than 3 frames"
-        )
-
-    # ---- cluster speeds from the last pre-contact pairs
-    x_px, y_px = g["x"][:] * scale, g["y"][:] * scale
-    window = cfg["piv"]["window"]
-    labels = window_cluster_labels(contact["outlines"], x_px, y_px, margin_px=window / 2)
-    pre = np.flatnonzero(t < 0)[-cfg["geometry"]["v0_pairs"] :]
-    sums = np.zeros((2, 3))  # per cluster: mass, mass*u, mass*|u|
-    for k in pre:
-        u = g["u"][k].astype(np.float64)
-        w = g["weight"][k].astype(np.float64)
-        ok = np.isfinite(u) & (w > 0)
-        for c in (0, 1):
-            sel = ok & (labels == c + 1)
-            sums[c] += (w[sel].sum(), (w[sel] * u[sel]).sum(), (w[sel] * np.abs(u[sel])).sum())
-    if np.any(sums[:, 0] <= 0):
-        raise InputError("no PIV mass inside a cluster before contact: check the binarization")
-    mean_u = sums[:, 1] / sums[:, 0]
-    v0_each = sums[:, 2] / sums[:, 0]
-    v0 = float(sums[:, 2].sum() / sums[:, 0].sum())
-    u_cm = float(sums[:, 1].sum() / sums[:, 0].sum())
-    directions = (float(np.sign(mean_u[0] - u_cm) or 1.0), float(np.sign(mean_u[1] - u_cm) or -1.0))
-    v0_com = float(np.sum(sums[:, 0] * np.abs(mean_u - u_cm)) / sums[:, 0].sum())
-    geoms = contact["geometry"]
-    masses = np.array([gm.mass_px for gm in geoms])
-    phi0 = float(np.average([gm.phi0 for gm in geoms], weights=masses))
-    a_cm = float(np.average([gm.a_cm for gm in geoms], weights=masses))
-    b_cm = float(np.average([gm.b_cm for gm in geoms], weights=masses))
-
-    # ---- jamming, block by block
-    cj = cfg["jamming"]
-    x_c0 = contact["x_contact_px"] / scale
-    share = np.full(m, np.nan)
-    fl = np.full(m, np.nan)
-    fr = np.full(m, np.nan)
-    xg = g["x"][:]
-    for s, e, blk in _read_blocks(g, ("u", "weight", "time")):
-        for i in range(e - s):
-            st = jamming_state(
-                blk["u"][i].astype(np.float64),
-                blk["weight"][i],
-                xg,
-                x_contact=x_c0 + u_cm * (blk["time"][i] - t0),
-                directions=directions,
-                v0=v0_com,
-                velocity_fraction=cj["velocity_fraction"],
-                u_cm=u_cm,
-            )
-            share[s + i], fl[s + i], fr[s + i] = st.share, st.front_left, st.front_right
-    t_jam = jamming_time(t, share, cj["jammed_fraction"])
-    sigma = 1.0 - e_norm
-    tau = t / t_jam if np.isfinite(t_jam) and t_jam > 0 else np.full(m, np.nan)
-    exps = tuple(float(p) for p in cj["density_exponents"])
-    try:
-        sa = analyze_sigma(
-            t,
-            sigma,
-            t_jam=t_jam,
-            fit_tau=tuple(cj["fit_tau"]),
-            v0=v0_com,
-            a=a_cm,
-            phi0=phi0,
-            phi_j=cj["phi_j"],
-            exponents=exps,
-        )
-        s_exp, s_ci, s_n = sa.fit.exponent, sa.fit.exponent_ci, sa.fit.n
-        s_pref, s_rms = sa.preferred, sa.rms_log
-        s_amp = sa.fit.prefactor
-    except GranpivError as exc:
-        notes.append(f"Sigma fit: {exc}")
-        s_exp, s_ci, s_n, s_pref, s_rms, s_amp = (
-            float("nan"),
-            (float("nan"),) * 2,
-            0,
-            float("nan"),
-            {},
-            float("nan"),
-        )
-    preds = {}
-    for p in exps:
-        try:
-            preds[p] = sigma_prediction(
-                t, v0=v0_com, a=a_cm, phi0=phi0, density_exponent=p, phi_j=cj["phi_j"]
-            )
-        except GranpivError as exc:
-            notes.append(f"prediction: {exc}")
-            preds[p] = np.full(m, np.nan)
-    fs_l = front_speed(t, fl, x_c0, t_jam=t_jam) if np.isfinite(t_jam) else (np.nan, (np.nan,) * 2)
-    fs_r = front_speed(t, fr, x_c0, t_jam=t_jam) if np.isfinite(t_jam) else (np.nan, (np.nan,) * 2)
-
-    # ---- late decay
-    fit_range = tuple(cfg["decay"]["fit_range"]) or None
-    try:
-        dec = late_decay(t, e_norm, t_jam=t_jam, dt=dt_med, fit_range=fit_range)
-        gamma, gamma_ci, d_range, d_auto = dec.gamma, dec.gamma_ci, dec.fit_range, dec.automatic
-        d_amp, d_n = dec.fit.prefactor, dec.fit.n
-    except GranpivError as exc:
-        notes.append(f"late decay: {exc}")
-        gamma, gamma_ci, d_range = float("nan"), (float("nan"),) * 2, (float("nan"),) * 2
-        d_auto, d_amp, d_n = fit_range is None, float("nan"), 0
-
-    # ---- distributions
-    cd = cfg["distributions"]
-    wanted = [float(v) for v in cd["times"]] or [-np.inf, 0.5, 9.0]
-    idx = nearest_indices(t, wanted)
-    edges = np.linspace(-cd["v_max"], cd["v_max"], int(cd["bins"]) + 1)
-    centers = 0.5 * (edges[1:] + edges[:-1])
-    bw = float(edges[1] - edges[0])
-    part = cd["particle_area_px"] or contact["particle_area_px"]
-    P = {"vx": [], "vy": []}
-    stats = {
-        k: []
-        for k in (
-            "floor",
-            "kurt_vx",
-            "kurt_vy",
-            "exp_vx",
-            "exp_vy",
-            "exp_vx_ci",
-            "exp_vy_ci",
-            "gw_vx",
-            "gw_vy",
-            "exprms_vx",
-            "exprms_vy",
-            "grms_vx",
-            "grms_vy",
-        )
-    }
-    for k in idx:
-        w = g["weight"][k].astype(np.float64)
-        for comp, name in (("u", "vx"), ("v", "vy")):
-            vals = g[comp][k].astype(np.float64) / v0
-            hist, _ = velocity_histogram(vals, w, edges)
-            P[name].append(hist)
-            stats[f"kurt_{name}"].append(weighted_kurtosis(vals, w))
-        floor = one_particle_floor(part, float(w[w > 0].sum()), bw)
-        stats["floor"].append(floor)
-        for name in ("vx", "vy"):
-            tf = tail_fits(centers, P[name][-1], tail_min=cd["tail_min"], floor=floor)
-            stats[f"exp_{name}"].append(tf.exp_slope)
-            stats[f"exp_{name}_ci"].append(tf.exp_slope_ci)
-            stats[f"gw_{name}"].append(tf.gauss_width)
-            stats[f"exprms_{name}"].append(tf.exp_rms)
-            stats[f"grms_{name}"].append(tf.gauss_rms)
-
-    # ---- montage frames (binary, bit-packed) for the Fig. 5-like plot
-    panels = int(cfg["montage"]["panels"])
-    mon_idx = _montage_pairs(t, t_jam, panels)
-    packed = np.stack([np.packbits(binarize_fn(src.read(a + k)), axis=1) for k in mon_idx])
-
-    # ---- write
-    nan2 = (float("nan"), float("nan"))
-    writer.write_group(
-        "energy",
-        {
-            "time": (t, "s"),
-            "E_T": (E, "white px cm^2/s^2"),
-            "E_T_norm": (e_norm, "1"),
-        },
-        {
-            "E0": plat.E0,
-            "E0_std": plat.E0_std,
-            "E0_pairs": plat.n,
-            "E0_units": "white px cm^2/s^2",
-            "t0": t0,
-            "t0_frame": k0,
-            "t0_energy": onset,
-            "time_origin": "t0 (first contact)",
-        },
-    )
-    gp = {"side": (np.array([gm.side for gm in geoms], dtype="S5"), "1")}
-    for key, units in (
-        ("phi0", "1"),
-        ("a_cm", "cm"),
-        ("b_cm", "cm"),
-        ("x_cm", "cm"),
-        ("y_cm", "cm"),
-        ("mass_px", "white px"),
-        ("outline_px", "px"),
-    ):
-        gp[key] = (np.array([getattr(gm, key) for gm in geoms]), units)
-    gp["v0"] = (v0_each, "cm/s")
-    gp["mean_u"] = (mean_u, "cm/s")
-    gp["gap_px"] = (contact["gap_px"], "px")
-    writer.write_group(
-        "geometry",
-        gp,
-        {
-            "contact_frame": k0,
-            "particle_area_px": contact["particle_area_px"],
-            "x_contact": x_c0,
-            "y_contact": contact["y_contact_px"] / scale,
-            "x_contact_units": "cm",
-        },
-    )
-    jd = {
-        "time": (t, "s"),
-        "tau": (tau, "1"),
-        "sigma": (sigma, "1"),
-        "jammed_share": (share, "1"),
-        "front_left": (fl, "cm"),
-        "front_right": (fr, "cm"),
-    }
-    for p, arr in preds.items():
-        jd[f"prediction_p{p:g}"] = (arr, "1")
-    writer.write_group(
-        "jamming",
-        jd,
-        {
-            "t_jam": t_jam,
-            "t_jam_units": "s",
-            "exponent": s_exp,
-            "exponent_ci": s_ci,
-            "exponent_n": s_n,
-            "prefactor": s_amp,
-            "fit_tau": tuple(cj["fit_tau"]),
-            "phi0": phi0,
-            "a": a_cm,
-            "b": b_cm,
-            "v0": v0,
-            "v0_com": v0_com,
-            "u_cm": u_cm,
-            "a_units": "cm",
-            "v0_units": "cm/s",
-            "phi_j": cj["phi_j"],
-            "velocity_fraction": cj["velocity_fraction"],
-            "jammed_fraction": cj["jammed_fraction"],
-            "density_exponents": exps,
-            "prediction_rms_log": tuple(s_rms.get(p, float("nan")) for p in exps),
-            "preferred_density_exponent": s_pref,
-            "front_speed_left": fs_l[0],
-            "front_speed_left_ci": fs_l[1],
-            "front_speed_right": fs_r[0],
-            "front_speed_right_ci": fs_r[1],
-            "front_speed_units": "cm/s",
-            "directions": directions,
-        },
-    )
-    writer.write_group(
-        "decay",
-        {},
-        {
-            "gamma": gamma,
-            "gamma_ci": gamma_ci,
-            "fit_range": d_range,
-            "automatic": d_auto,
-            "prefactor": d_amp,
-            "n": d_n,
-            "fit_range_units": "s after t_jam",
-        },
-    )
-    k = len(idx)
-    writer.write_group(
-        "distributions",
-        {
-            "edges_vx": (edges, "1 (v/v0)"),
-            "edges_vy": (edges, "1 (v/v0)"),
-            "times": (t[idx], "s"),
-            "pair_index": (np.asarray(idx), "1"),
-            "P_vx": (np.asarray(P["vx"]).reshape(k, -1), "1 (per unit v/v0)"),
-            "P_vy": (np.asarray(P["vy"]).reshape(k, -1), "1 (per unit v/v0)"),
-            "floor": (np.asarray(stats["floor"]), "1 (per unit v/v0)"),
-            "kurtosis_vx": (np.asarray(stats["kurt_vx"]), "1"),
-            "kurtosis_vy": (np.asarray(stats["kurt_vy"]), "1"),
-            "exp_slope_vx": (np.asarray(stats["exp_vx"]), "1/(v/v0)"),
-            "exp_slope_vy": (np.asarray(stats["exp_vy"]), "1/(v/v0)"),
-            "exp_slope_vx_ci": (np.asarray(stats["exp_vx_ci"]).reshape(k, 2), "1/(v/v0)"),
-            "exp_slope_vy_ci": (np.asarray(stats["exp_vy_ci"]).reshape(k, 2), "1/(v/v0)"),
-            "gauss_width_vx": (np.asarray(stats["gw_vx"]), "1 (v/v0)"),
-            "gauss_width_vy": (np.asarray(stats["gw_vy"]), "1 (v/v0)"),
-            "exp_rms_vx": (np.asarray(stats["exprms_vx"]), "1"),
-            "exp_rms_vy": (np.asarray(stats["exprms_vy"]), "1"),
-            "gauss_rms_vx": (np.asarray(stats["grms_vx"]), "1"),
-            "gauss_rms_vy": (np.asarray(stats["grms_vy"]), "1"),
-        },
-        {"v0": v0, "v0_units": "cm/s", "tail_min": cd["tail_min"], "particle_area_px": part},
-    )
-    writer.write_group(
-        "montage",
-        {
-            "binary_packed": (packed, "1 (np.packbits along rows)"),
-            "pair_index": (np.asarray(mon_idx), "1"),
-            "time": (t[mon_idx], "s"),
-        },
-        {"width": int(src.shape[1]), "height": int(src.shape[0])},
-    )
+def _conclude_stages(stages: list, writer) -> None:
+    """Conclude every stage in order and write its group; then the root attributes."""
+    ctx = stages[0].ctx
+    for stage in stages:
+        result = stage.conclude()
+        ctx.results[stage.name] = result
+        if result is not None:
+            result.write(writer)
     writer.set_root_attrs(
-        {"notes": json.dumps(notes), "n_pairs": m, "finished": _time.strftime("%Y-%m-%dT%H:%M:%S")}
+        {
+            "notes": json.dumps(ctx.notes),
+            "n_pairs": ctx.n_pairs,
+            "finished": _time.strftime("%Y-%m-%dT%H:%M:%S"),
+        }
     )
-    _ = nan2
-
-
-def _montage_pairs(t: np.ndarray, t_jam: float, panels: int) -> list[int]:
-    """Pairs for the montage: half from just before contact to t_jam, half after."""
-    m = t.size
-    pre = np.flatnonzero(t < 0)
-    first = int(pre[-1]) if pre.size else 0
-    tj = t_jam if np.isfinite(t_jam) and t_jam > 0 else max(float(t[-1]) / 4, 0.0)
-    n1 = max(1, panels // 2)
-    want = list(np.linspace(t[first], tj, n1))
-    late = t[-1]
-    if panels - n1 > 0 and late > 2 * tj > 0:
-        want += list(np.geomspace(2 * tj, late, panels - n1))
-    out: list[int] = []
-    for w in want:
-        k = int(np.argmin(np.abs(t - w)))
-        if k not in out:
-            out.append(k)
-    return sorted(out)[: max(panels, 1)] if m else []

@@ -1,0 +1,214 @@
+"""Jamming stage: jammed share and fronts per pair as the PIV streams; t_jam, Sigma(tau) with
+its fit and predictions, the front speeds -> ``/jamming``.
+
+Each pair's state needs the clusters' speeds (v0, u_cm), known once the last pre-contact pair
+has been seen; the pairs before that are read back from the stored file at that moment, so
+memory does not grow with the approach's length.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from granpiv.analysis.stages.base import (
+    PairBlock,
+    PairStage,
+    StageResult,
+    attribute,
+    dataset,
+    datasets_named,
+)
+from granpiv.errors import GranpivError
+
+NAN2 = (float("nan"), float("nan"))
+
+
+@dataclass
+class JammingResult(StageResult):
+    """``/jamming``: the jamming front and Sigma(tau) (DESIGN sections 5-6)."""
+
+    GROUP = "jamming"
+
+    time: np.ndarray = dataset("s")
+    tau: np.ndarray = dataset("1")
+    sigma: np.ndarray = dataset("1")
+    jammed_share: np.ndarray = dataset("1")
+    front_left: np.ndarray = dataset("cm")
+    front_right: np.ndarray = dataset("cm")
+    predictions: dict = datasets_named("prediction_p", "1")
+    t_jam: float = attribute()
+    t_jam_units: str = attribute()
+    exponent: float = attribute()
+    exponent_ci: tuple = attribute()
+    exponent_n: int = attribute()
+    prefactor: float = attribute()
+    fit_tau: tuple = attribute()
+    phi0: float = attribute()
+    a: float = attribute()
+    b: float = attribute()
+    v0: float = attribute()
+    v0_com: float = attribute()
+    u_cm: float = attribute()
+    a_units: str = attribute()
+    v0_units: str = attribute()
+    phi_j: float = attribute()
+    velocity_fraction: float = attribute()
+    jammed_fraction: float = attribute()
+    density_exponents: tuple = attribute()
+    prediction_rms_log: tuple = attribute()
+    preferred_density_exponent: float = attribute()
+    front_speed_left: float = attribute()
+    front_speed_left_ci: tuple = attribute()
+    front_speed_right: float = attribute()
+    front_speed_right_ci: tuple = attribute()
+    front_speed_units: str = attribute()
+    directions: tuple = attribute()
+
+
+class JammingStage(PairStage):
+    """Per-pair jamming state while streaming; the fits at the end."""
+
+    name = "jamming"
+
+    def prepare(self, context) -> None:
+        super().prepare(context)
+        m = context.n_pairs
+        self.share, self.fl, self.fr = (np.full(m, np.nan) for _ in range(3))
+        self.done = 0  # pairs [0, done) have their state
+        self.x_c0 = context.contact.x_contact_px / context.px_per_cm
+
+    def add_pairs(self, block: PairBlock) -> None:
+        speeds = self.ctx.shared.get("cluster_speeds")
+        if speeds is None:
+            return
+        for s, arrays in self.ctx.read_blocks(self.done, block.start, ("u", "weight", "time")):
+            self._states(s, arrays["u"], arrays["weight"], arrays["time"], block.x, speeds)
+        self._states(block.start, block.u, block.weight, block.time, block.x, speeds)
+        self.done = block.stop
+
+    def _states(self, s, u, weight, time, x, speeds) -> None:
+        from granpiv.analysis.jamming import jamming_state
+
+        cj = self.ctx.settings.jamming
+        for i in range(len(time)):
+            st = jamming_state(
+                u[i].astype(np.float64),
+                weight[i],
+                x,
+                x_contact=self.x_c0 + speeds.u_cm * (time[i] - self.ctx.t0),
+                directions=speeds.directions,
+                v0=speeds.v0_com,
+                velocity_fraction=cj.velocity_fraction,
+                u_cm=speeds.u_cm,
+            )
+            self.share[s + i], self.fl[s + i], self.fr[s + i] = (
+                st.share,
+                st.front_left,
+                st.front_right,
+            )
+
+    def conclude(self) -> JammingResult:
+        from granpiv.analysis.jamming import front_speed, jamming_time
+
+        ctx = self.ctx
+        cj = ctx.settings.jamming
+        t, m = ctx.t, ctx.n_pairs
+        speeds = ctx.shared["cluster_speeds"]
+        geo = ctx.results["geometry"]
+        t_jam = jamming_time(t, self.share, cj.jammed_fraction)
+        sigma = 1.0 - ctx.results["energy"].E_T_norm
+        tau = t / t_jam if np.isfinite(t_jam) and t_jam > 0 else np.full(m, np.nan)
+        exps = tuple(float(p) for p in cj.density_exponents)
+        shape = {
+            "v0": speeds.v0_com,
+            "a": geo.mass_weighted("a_cm"),
+            "phi0": geo.mass_weighted("phi0"),
+        }
+        fit = self._fit(t, sigma, t_jam, exps, shape)
+        preds = self._predictions(t, exps, shape)
+        fronts = [
+            front_speed(t, f, self.x_c0, t_jam=t_jam) if np.isfinite(t_jam) else (np.nan, NAN2)
+            for f in (self.fl, self.fr)
+        ]
+        return JammingResult(
+            time=t,
+            tau=tau,
+            sigma=sigma,
+            jammed_share=self.share,
+            front_left=self.fl,
+            front_right=self.fr,
+            predictions=preds,
+            t_jam=t_jam,
+            t_jam_units="s",
+            **fit,
+            fit_tau=tuple(cj.fit_tau),
+            phi0=shape["phi0"],
+            a=shape["a"],
+            b=geo.mass_weighted("b_cm"),
+            v0=speeds.v0,
+            v0_com=speeds.v0_com,
+            u_cm=speeds.u_cm,
+            a_units="cm",
+            v0_units="cm/s",
+            phi_j=cj.phi_j,
+            velocity_fraction=cj.velocity_fraction,
+            jammed_fraction=cj.jammed_fraction,
+            density_exponents=exps,
+            front_speed_left=fronts[0][0],
+            front_speed_left_ci=fronts[0][1],
+            front_speed_right=fronts[1][0],
+            front_speed_right_ci=fronts[1][1],
+            front_speed_units="cm/s",
+            directions=speeds.directions,
+        )
+
+    def _fit(self, t, sigma, t_jam, exps, shape) -> dict:
+        """The Sigma(tau) power-law fit and the predictions' misfit (NaN with a note)."""
+        from granpiv.analysis.jamming import analyze_sigma
+
+        cj = self.ctx.settings.jamming
+        try:
+            sa = analyze_sigma(
+                t,
+                sigma,
+                t_jam=t_jam,
+                fit_tau=tuple(cj.fit_tau),
+                **shape,
+                phi_j=cj.phi_j,
+                exponents=exps,
+            )
+        except GranpivError as exc:
+            self.ctx.notes.append(f"Sigma fit: {exc}")
+            nan = float("nan")
+            return {
+                "exponent": nan,
+                "exponent_ci": NAN2,
+                "exponent_n": 0,
+                "prefactor": nan,
+                "prediction_rms_log": tuple(nan for _ in exps),
+                "preferred_density_exponent": nan,
+            }
+        return {
+            "exponent": sa.fit.exponent,
+            "exponent_ci": sa.fit.exponent_ci,
+            "exponent_n": sa.fit.n,
+            "prefactor": sa.fit.prefactor,
+            "prediction_rms_log": tuple(sa.rms_log.get(p, float("nan")) for p in exps),
+            "preferred_density_exponent": sa.preferred,
+        }
+
+    def _predictions(self, t, exps, shape) -> dict[float, np.ndarray]:
+        """Sigma(t) predicted for each density exponent (NaN with a note where undefined)."""
+        from granpiv.analysis.jamming import sigma_prediction
+
+        phi_j = self.ctx.settings.jamming.phi_j
+        preds = {}
+        for p in exps:
+            try:
+                preds[p] = sigma_prediction(t, **shape, density_exponent=p, phi_j=phi_j)
+            except GranpivError as exc:
+                self.ctx.notes.append(f"prediction: {exc}")
+                preds[p] = np.full(t.size, np.nan)
+        return preds
