@@ -234,7 +234,11 @@ def _checked(key: str, kind: type, meta: Mapping, value: Any) -> Any:
         return tuple(value)
     if not _is_number(value) or (kind is int and not _is_integer(value)):
         raise bad()
-    if not math.isfinite(value) or (meta["range"] is not None and value not in meta["range"]):
+    if not math.isfinite(value):
+        raise SettingError(
+            f"config key '{key}' must be finite ({_describe(kind, meta)}), got {value!r}"
+        )
+    if meta["range"] is not None and value not in meta["range"]:
         raise bad()
     return float(value) if kind is float else int(value)
 
@@ -296,7 +300,7 @@ def sections_from(sections: Mapping[str, type], data: Mapping[str, Any] | None) 
     for name in data:
         if name not in sections:
             close = difflib.get_close_matches(name, list(sections), n=1, cutoff=0.5)
-            hint = f" (did you mean '[{close[0]}]'?)" if close else ""
+            hint = f" (did you mean '{close[0]}'?)" if close else ""
             raise ConfigError(
                 f"unknown config section '[{name}]'{hint}; valid: {', '.join(sections)}"
             )

@@ -99,6 +99,22 @@ def _binarizer(opts: dict, level: float | None):
 # --------------------------------------------------------------------------- the run
 
 
+def _frame_times(src, a: int, b: int, fps) -> tuple[np.ndarray, np.ndarray]:
+    """``(times of frames a:b, times of every frame)`` in s: the frames' own timestamps, or
+    ``index / fps`` when a frame rate is given."""
+    n = len(src)
+    if fps is not None:
+        if not (math.isfinite(fps) and fps > 0):
+            raise InputError(f"fps must be a positive number, got {fps}")
+        times = np.arange(n, dtype=np.float64) / float(fps)
+    else:
+        times = np.asarray(src.times, dtype=np.float64)
+    times = times[a:b]
+    full_times = np.array(src.times, dtype=np.float64)
+    full_times[a:b] = times
+    return times, full_times
+
+
 def _capped_jobs(jobs, notes: list[str]) -> int:
     """PIV threads: 0 = all cores; more than the machine's cores is capped, with a note."""
     import os
@@ -227,31 +243,17 @@ def analyze_video(
             raise InputError(f"{video}: no frames")
         a, b = _parse_frames(frames, n)
         fps_eff = fps or cfg["scale"]["fps"] or None
-        if fps_eff is not None:
-            if not (math.isfinite(fps_eff) and fps_eff > 0):
-                raise InputError(f"fps must be a positive number, got {fps_eff}")
-            times = np.arange(n, dtype=np.float64) / float(fps_eff)
-        else:
-            times = np.asarray(src.times, dtype=np.float64)
-        times = times[a:b]
+        times, full_times = _frame_times(src, a, b, fps_eff)
         scale = _resolve_scale(px_per_cm, cfg, getattr(src, "meta", {}) or {})
         notes: list[str] = []
         jobs = _capped_jobs(cfg["pipeline"]["jobs"] if jobs is None else jobs, notes)
-        full_times = np.array(src.times, dtype=np.float64)
-        full_times[a:b] = times
 
         from granpiv.piv.video import video_binarization
 
         binarization = video_binarization(src, cfg, a, b)
         binarize_fn = _binarizer(*binarization[:2])
-        contact = scan_contact(
-            src,
-            a,
-            b,
-            settings=AnalysisSettings.from_config(cfg),
-            px_per_cm=scale,
-            binarize=binarize_fn,
-        )
+        settings = AnalysisSettings.from_config(cfg)
+        contact = scan_contact(src, a, b, settings=settings, px_per_cm=scale, binarize=binarize_fn)
 
         fingerprint = json.dumps(
             {

@@ -131,7 +131,7 @@ def test_each_numeric_setting_refuses_values_outside_its_range_naming_key_and_ra
         ({"pipeline": {"jobs": -1}}, r"'pipeline\.jobs'.*\[0, 256\]"),
         ({"scale": {"fps": float("nan")}}, r"'scale\.fps'"),
         ({"pipeline": {"chunk": 3}}, r"unknown config key 'pipeline\.chunk' \(did you mean"),
-        ({"piiv": {"window": 16}}, r"unknown config section '\[piiv\]' \(did you mean '\[piv\]'"),
+        ({"piiv": {"window": 16}}, r"unknown config section '\[piiv\]' \(did you mean 'piv'"),
     ],
 )
 def test_the_issues_examples_are_errors_naming_key_and_range(override, message):
