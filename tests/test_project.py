@@ -41,3 +41,25 @@ def test_test_modules_have_unique_basenames():
             continue  # inside a test package: imported under the package's name
         assert f.name not in names, f"{f} and {names[f.name]} share a module name"
         names[f.name] = f
+
+
+def test_subpackages_export_lazily_through_one_helper():
+    """granpiv.io, piv, synth and analysis use granpiv._lazy; nothing heavy loads on import."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, granpiv.io, granpiv.piv, granpiv.synth, granpiv.analysis\n"
+        "heavy = [m for m in ('numba', 'cv2', 'h5py', 'matplotlib') if m in sys.modules]\n"
+        "assert not heavy, heavy\n"
+        "assert 'open_frames' in dir(granpiv.io) and 'STAGES' in dir(granpiv.analysis)\n"
+        "from granpiv.analysis import STAGES\n"
+        "from granpiv.synth import Camera\n"
+        "try:\n    granpiv.synth.no_such_name\nexcept AttributeError as e:\n    print(e)\n"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
+    assert r.returncode == 0, r.stderr
+    assert "granpiv.synth" in r.stdout and "no_such_name" in r.stdout
+    for pkg in ("io", "piv", "synth", "analysis"):
+        text = (REPO / "granpiv" / pkg / "__init__.py").read_text()
+        assert "lazy_exports(" in text and "def __getattr__" not in text, pkg

@@ -1,1 +1,16 @@
-"""granpiv.analysis (see docs/architecture.md)."""
+"""granpiv.analysis: the science on arrays (energy, geometry, jamming, decay, distributions,
+fits), the analyze settings (:mod:`granpiv.analysis.settings`) and the stages that apply them
+to a run (:mod:`granpiv.analysis.stages`); see docs/architecture.md."""
+
+from granpiv._lazy import lazy_exports
+
+_EXPORTS = {
+    "AnalysisSettings": "granpiv.analysis.settings",
+    "SECTIONS": "granpiv.analysis.settings",
+    "STAGES": "granpiv.analysis.stages",
+    "RunContext": "granpiv.analysis.stages",
+    "Stage": "granpiv.analysis.stages",
+    "StageResult": "granpiv.analysis.stages",
+}
+__all__ = sorted(_EXPORTS)
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

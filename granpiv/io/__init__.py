@@ -5,23 +5,18 @@ suffix; a folder or a glob is an image sequence.  ``write_cine`` /
 ``CineWriter`` write Phantom .cine files frame by frame.
 """
 
+from granpiv._lazy import lazy_exports
 from granpiv.io.base import FrameSource
 
-__all__ = ["CineReader", "CineWriter", "FrameSource", "describe", "open_frames", "write_cine"]
-
 # Readers import numpy/cv2/numba; keep ``import granpiv.io`` light.
-_LAZY = {
-    "open_frames": "granpiv.io.open",
-    "describe": "granpiv.io.open",
-    "CineReader": "granpiv.io.cine",
-    "CineWriter": "granpiv.io.cine_writer",
-    "write_cine": "granpiv.io.cine_writer",
-}
-
-
-def __getattr__(name):
-    if name in _LAZY:
-        import importlib
-
-        return getattr(importlib.import_module(_LAZY[name]), name)
-    raise AttributeError(f"module 'granpiv.io' has no attribute {name!r}")
+__all__ = ["CineReader", "CineWriter", "FrameSource", "describe", "open_frames", "write_cine"]
+__getattr__, __dir__ = lazy_exports(
+    __name__,
+    {
+        "open_frames": "granpiv.io.open",
+        "describe": "granpiv.io.open",
+        "CineReader": "granpiv.io.cine",
+        "CineWriter": "granpiv.io.cine_writer",
+        "write_cine": "granpiv.io.cine_writer",
+    },
+)

@@ -1,5 +1,6 @@
 """Mass-weighted PIV on binarized frames (DESIGN section 4)."""
 
+from granpiv._lazy import lazy_exports
 from granpiv.piv.energy import field_energy, translational_energy, window_weights
 from granpiv.piv.field import VelocityField
 from granpiv.piv.grid import Grid, make_grid
@@ -16,9 +17,8 @@ __all__ = [
 ]
 
 
-def __getattr__(name):
-    if name in ("piv_video", "iter_piv_video", "PIVRun", "PIV_SCHEMA"):
-        from granpiv.piv import video
-
-        return getattr(video, name)
-    raise AttributeError(name)
+__getattr__, __dir__ = lazy_exports(
+    __name__,
+    {name: "granpiv.piv.video" for name in ("piv_video", "iter_piv_video", "PIVRun", "PIV_SCHEMA")}
+    | {"PIVSettings": "granpiv.piv.settings", "StreamSettings": "granpiv.piv.settings"},
+)

@@ -4,6 +4,8 @@ The public names are imported lazily so that ``import granpiv.synth`` stays ligh
 h5py load only when a renderer or writer is used).
 """
 
+from granpiv._lazy import lazy_exports
+
 _EXPORTS = {
     "render_disks": "granpiv.synth.render",
     "Renderer": "granpiv.synth.render",
@@ -23,12 +25,4 @@ _EXPORTS = {
 }
 
 __all__ = sorted(_EXPORTS)
-
-
-def __getattr__(name):
-    mod = _EXPORTS.get(name)
-    if mod is None:
-        raise AttributeError(f"module 'granpiv.synth' has no attribute {name!r}")
-    import importlib
-
-    return getattr(importlib.import_module(mod), name)
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
