@@ -16,14 +16,15 @@ import click
     help="Output PNG.",
 )
 @click.option(
+    "-c",
     "--config",
     "config_path",
     type=click.Path(dir_okay=False),
-    help="TOML file whose [binarize] section sets the defaults below.",
+    help="Analyze config (TOML, or 'paper') whose [binarize] and [roi] set the defaults below.",
 )
 @click.option(
     "--method",
-    type=click.Choice(["otsu", "fixed", "triangle", "adaptive"]),
+    type=click.Choice(["otsu", "fixed", "triangle", "adaptive"]),  # BinarizeSettings' choices
     help="Threshold method (default otsu).",
 )
 @click.option("--threshold", type=float, help="Grey level for --method fixed.")
@@ -35,10 +36,10 @@ import click
 @click.option("--opening", "opening_radius", type=int, help="Opening radius, px.")
 @click.option(
     "--background",
-    type=click.Choice(["none", "median"]),
-    default="none",
-    show_default=True,
-    help="Subtract the median of 25 sampled frames first.",
+    type=click.Choice(["none", "median", "mean", "min"]),
+    default=None,
+    help="Subtract a background of [binarize] background_frames sampled frames first "
+    "(default: the config's [binarize] background, none).",
 )
 @click.option("--roi-mask", type=click.Path(dir_okay=False), help="Mask image (non-zero in).")
 @click.option("--scale", type=float, default=None, help="Output scale (default: fit 2400 px).")
@@ -62,35 +63,15 @@ def command(
     """Raw | binary | overlay of frame N of VIDEO, with the threshold and white mass."""
     import numpy as np
 
-    from granpiv.config import read_toml
     from granpiv.errors import ConfigError
     from granpiv.figures.preview import preview_panel, save_png
     from granpiv.image import binarize, estimate_background, threshold_level, white_mass
     from granpiv.image.background import sample_indices
     from granpiv.io import open_frames
     from granpiv.io.mask import read_mask
+    from granpiv.pipeline import load_config
+    from granpiv.piv.video import binarize_options
 
-    opts: dict = {"method": "otsu"}
-    if config_path:
-        data, _ = read_toml(config_path)
-        sect = data.get("binarize", {})
-        if not isinstance(sect, dict):
-            raise ConfigError(f"{config_path}: [binarize] must be a table")
-        known = {
-            "method",
-            "threshold",
-            "block_size",
-            "offset",
-            "opening_radius",
-            "fill_holes",
-            "max_hole_area",
-            "min_area",
-        }
-        opts.update({k: v for k, v in sect.items() if k in known})
-        if opts.get("method") != "fixed":
-            opts.pop("threshold", None)
-        if isinstance(opts.get("offset"), int | float) and opts["offset"] < 0:
-            opts.pop("offset")
     cli = {
         "method": method,
         "threshold": threshold,
@@ -100,20 +81,22 @@ def command(
         "max_hole_area": max_hole_area,
         "min_area": min_area,
         "opening_radius": opening_radius,
+        "background": background,
     }
-    opts.update({k: v for k, v in cli.items() if v is not None})
+    # the analyze settings (BinarizeSettings, RoiSettings): the same keys, checks and defaults
+    cfg, _ = load_config(config_path, {"binarize": {k: v for k, v in cli.items() if v is not None}})
+    background = cfg["binarize"]["background"]
 
     with open_frames(video) as src:
         frame = src.read(index)
         if frame.ndim != 2:
             raise ConfigError("preview needs grey frames (this video is in colour)")
         bg = None
-        if background == "median":
-            idx = sample_indices(len(src), 25)
-            bg = estimate_background(np.stack([src.read(int(i)) for i in idx]))
-            opts["background"] = bg
-        if roi_mask:
-            opts["roi"] = read_mask(roi_mask, frame.shape)
+        if background != "none":
+            idx = sample_indices(len(src), cfg["binarize"]["background_frames"])
+            bg = estimate_background(np.stack([src.read(int(i)) for i in idx]), background)
+        mask = read_mask(roi_mask, frame.shape) if roi_mask else None
+        opts = binarize_options(cfg, mask, bg)
         level = threshold_level(
             frame,
             opts["method"],

@@ -61,3 +61,21 @@ def test_preview_errors_are_one_line(tmp_path, capsys):
     )
     err = capsys.readouterr().err
     assert code == 1 and err.count("\n") == 1 and "out of range" in err
+
+
+def test_preview_reads_the_analyze_settings_binarize_and_roi(tmp_path, capsys):
+    """One settings model: preview takes the analyze config ([binarize], [roi]) and its checks."""
+    frames = _write_frames(tmp_path, 2)
+    pattern = str(tmp_path / "frame_*.png")
+    cfg = tmp_path / "c.toml"
+    cfg.write_text("[binarize]\nmin_area = 20\n[roi]\nrectangle = [0, 0, 160, 320]\n")
+    assert main(["preview", pattern, "-c", str(cfg), "--out", str(tmp_path / "p.png")]) == 0
+    half = int(re.search(r"white mass (\d+)", capsys.readouterr().out).group(1))
+    assert main(["preview", pattern, "--out", str(tmp_path / "q.png")]) == 0
+    whole = int(re.search(r"white mass (\d+)", capsys.readouterr().out).group(1))
+    assert 0 < half < whole  # the ROI keeps the left half of the frame only
+    assert whole == white_mass(binarize(frames[0], method="otsu"))
+    cfg.write_text("[binarize]\nblock_size = 50\n")
+    assert main(["preview", pattern, "-c", str(cfg), "--out", str(tmp_path / "r.png")]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "binarize.block_size" in err and "odd" in err
