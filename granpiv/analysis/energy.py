@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from granpiv.analysis.settings import EnergySettings
 from granpiv.errors import InputError
 
 
@@ -35,7 +36,9 @@ class Plateau:
     n: int
 
 
-def energy_plateau(t: np.ndarray, E: np.ndarray, *, n_pairs: int = 10) -> Plateau:
+def energy_plateau(
+    t: np.ndarray, E: np.ndarray, *, n_pairs: int = EnergySettings.plateau_pairs
+) -> Plateau:
     """E0 as the mean of the last ``n_pairs`` pre-contact energies.
 
     Parameters
@@ -67,7 +70,12 @@ def energy_plateau(t: np.ndarray, E: np.ndarray, *, n_pairs: int = 10) -> Platea
 
 
 def energy_drop_onset(
-    t: np.ndarray, E: np.ndarray, plateau: Plateau, *, n_sigma: float = 3.0, rel: float = 0.02
+    t: np.ndarray,
+    E: np.ndarray,
+    plateau: Plateau,
+    *,
+    n_sigma: float = EnergySettings.onset_sigmas,
+    rel: float = 0.02,
 ) -> float:
     """Time of the first sustained drop of E_T below the plateau.
 

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from granpiv.analysis.settings import ContactSettings
 from granpiv.errors import InputError
 
 _EIGHT = np.ones((3, 3), dtype=bool)
@@ -189,10 +190,10 @@ class ContactTracker:
         self,
         first: np.ndarray,
         *,
-        smooth_px: int = 0,
-        density_threshold: float = 0.3,
-        min_fraction: float = 0.2,
-        touch_px: float = 0.5,
+        smooth_px: int = ContactSettings.smooth_px,
+        density_threshold: float = ContactSettings.density_threshold,
+        min_fraction: float = ContactSettings.min_cluster_fraction,
+        touch_px: float = ContactSettings.touch_px,
     ) -> None:
         from scipy import ndimage
 

@@ -5,13 +5,10 @@ keys (``fit_tau`` lo < hi, ...)."""
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
+from granpiv.analysis.jamming import PHI_J
 from granpiv.config import SettingError, check_fields, setting
-
-#: the jamming area fraction of disks, pi / sqrt(12) (hexagonal packing)
-PHI_J_HEXAGONAL = math.pi / math.sqrt(12.0)
 
 
 def _ordered_pair(key: str, value: tuple, what: str) -> None:
@@ -124,7 +121,7 @@ class JammingSettings:
         lengths=(2,),
         items="(0, 1e6]",
     )
-    phi_j: float = setting(PHI_J_HEXAGONAL, "jamming area fraction, pi / sqrt(12)", range="(0, 1)")
+    phi_j: float = setting(PHI_J, "jamming area fraction, pi / sqrt(12)", range="(0, 1)")
     density_exponents: tuple = setting(
         (1.0, 1.5),
         "exponents of (phi_J / (phi_J - phi0)) in the prediction: 1 as printed in the paper, "
