@@ -128,6 +128,51 @@ def _capped_jobs(jobs, notes: list[str]) -> int:
     return jobs
 
 
+#: bytes per window and pair held while a block is in flight (u, v, mass, weight, peak_ratio
+#: float32, valid, and the float64 velocities of the block being stored)
+_FIELD_BYTES = 40
+#: bytes per frame pixel held by one PIV thread (two prepared frames: binary, soft, smooth,
+#: integral image, coarse copy and scratch buffers)
+_FRAME_BYTES = 64
+#: refuse a run whose estimate exceeds this share of the memory available now
+MEMORY_SHARE = 0.8
+
+
+def _available_memory() -> int:
+    """Bytes of memory available to a new allocation now (psutil, else the free pages)."""
+    try:
+        import psutil
+
+        return int(psutil.virtual_memory().available)
+    except ImportError:  # pragma: no cover - psutil is in the test environment
+        import os
+
+        return int(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+
+
+def _check_memory(shape: tuple[int, int], cfg: dict, jobs: int) -> None:
+    """Refuse, before any work, a run whose blocks in flight would not fit in memory."""
+    import os
+
+    from granpiv.piv.grid import make_grid
+
+    grid = make_grid(shape, cfg["piv"]["window"], cfg["piv"]["step"])
+    windows = grid.r0.size * grid.c0.size
+    threads = jobs or min(os.cpu_count() or 1, 8)
+    chunk = cfg["pipeline"]["chunk_pairs"]
+    frames = threads * _FRAME_BYTES * shape[0] * shape[1]
+    need = (threads + 2) * chunk * windows * _FIELD_BYTES + frames
+    have = _available_memory()
+    if need > MEMORY_SHARE * have:
+        raise InputError(
+            f"the PIV would need about {need / 1e9:.1f} GB of memory ({threads} threads x "
+            f"{chunk} pairs x {windows} windows of {cfg['piv']['window']} px every "
+            f"{cfg['piv']['step']} px, frames {shape[1]} x {shape[0]} px) but "
+            f"{have / 1e9:.1f} GB are available: lower [pipeline] chunk_pairs or --jobs, "
+            "or enlarge [piv] step"
+        )
+
+
 def _feeder(stages: list):
     """block -> every stage's ``add_pairs``, in order."""
 
@@ -247,6 +292,7 @@ def analyze_video(
         scale = _resolve_scale(px_per_cm, cfg, getattr(src, "meta", {}) or {})
         notes: list[str] = []
         jobs = _capped_jobs(cfg["pipeline"]["jobs"] if jobs is None else jobs, notes)
+        _check_memory(tuple(src.shape[:2]), cfg, jobs)
 
         from granpiv.piv.video import video_binarization
 

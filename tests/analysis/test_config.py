@@ -164,3 +164,34 @@ def test_a_bad_config_fails_before_any_work_with_one_line(tmp_path, capsys):
     lines = [ln for ln in err.splitlines() if ln.strip()]
     assert len(lines) == 1 and "geometry.v0_pairs" in lines[0] and "[1, 1000000]" in lines[0]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.toml"]
+
+
+def test_a_run_that_would_not_fit_in_memory_is_refused_before_any_work(tmp_path, monkeypatch):
+    """Sizes are bounded: chunk_pairs x grid x threads against the memory available."""
+    import granpiv.pipeline as pipeline
+    from granpiv.errors import InputError
+
+    monkeypatch.setattr(pipeline, "_available_memory", lambda: 200_000_000)  # 200 MB
+    cfg, _ = load_config(overrides={"pipeline": {"chunk_pairs": 4096, "jobs": 1}})
+    out = tmp_path / "r.h5"
+    with pytest.raises(InputError, match=r"would need about 1\.\d GB .* 0\.2 GB are available"):
+        pipeline.analyze_video(str(REPO / "sample_frames"), out=out, config=cfg)
+    assert list(tmp_path.iterdir()) == []
+    # the defaults need ~40 MB here: the check passes (the estimate is checked, not the run)
+    cfg, _ = load_config(overrides={"pipeline": {"jobs": 1}})
+    pipeline._check_memory((320, 560), cfg, 1)
+
+
+def test_jobs_above_the_cores_are_capped_with_a_note():
+    import os
+
+    from granpiv.errors import InputError
+    from granpiv.pipeline import _capped_jobs
+
+    cores = os.cpu_count() or 1
+    notes: list[str] = []
+    assert _capped_jobs(cores + 5, notes) == cores
+    assert notes == [f"--jobs {cores + 5} capped to {cores}, the cores of this machine"]
+    assert _capped_jobs(0, notes) == 0 and len(notes) == 1
+    with pytest.raises(InputError, match="--jobs"):
+        _capped_jobs(-1, [])
