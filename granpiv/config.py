@@ -143,7 +143,7 @@ class Interval:
         def num(x: float) -> str:
             if math.isinf(x):
                 return "inf" if x > 0 else "-inf"
-            return str(int(x)) if x == int(x) and abs(x) < 1e9 else f"{x:g}"
+            return str(int(x)) if x == int(x) and abs(x) < 1e10 else f"{x:g}"
 
         return (
             f"{'(' if self.lo_open else '['}{num(self.lo)}, {num(self.hi)}"
@@ -262,10 +262,11 @@ def check_fields(obj: Any, section: str | None = None) -> None:
     becomes a tuple).  ``section`` (default: the class's ``SECTION``) prefixes the key in
     messages.
     """
-    section = section or getattr(type(obj), "SECTION", type(obj).__name__)
+    section = getattr(type(obj), "SECTION", type(obj).__name__) if section is None else section
     for f in dataclasses.fields(obj):
         value = getattr(obj, f.name)
-        new = _checked(f"{section}.{f.name}", _kind(type(obj), f), f.metadata, value)
+        key = f"{section}.{f.name}" if section else f.name
+        new = _checked(key, _kind(type(obj), f), f.metadata, value)
         if new is not value:
             object.__setattr__(obj, f.name, new)
 
@@ -273,15 +274,16 @@ def check_fields(obj: Any, section: str | None = None) -> None:
 def settings_from(cls: type, data: Mapping[str, Any] | None, section: str | None = None) -> Any:
     """An instance of the settings dataclass ``cls`` from a config table (missing keys take
     their defaults).  Unknown keys are errors naming the closest valid one."""
-    section = section or cls.SECTION
+    section = cls.SECTION if section is None else section
     data = dict(data or {})
     names = [f.name for f in dataclasses.fields(cls)]
+    dot = f"{section}." if section else ""
     for key in data:
         if key not in names:
             close = difflib.get_close_matches(key, names, n=1, cutoff=0.5)
-            hint = f" (did you mean '{section}.{close[0]}'?)" if close else ""
+            hint = f" (did you mean '{dot}{close[0]}'?)" if close else ""
             valid = ", ".join(sorted(names))
-            raise ConfigError(f"unknown config key '{section}.{key}'{hint}; valid here: {valid}")
+            raise ConfigError(f"unknown config key '{dot}{key}'{hint}; valid here: {valid}")
     return cls(**data)
 
 

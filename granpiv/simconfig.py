@@ -3,10 +3,11 @@
 Lives outside :mod:`granpiv.md` (which reads no files and imports nothing else from granpiv)
 and outside the CLI, so that other layers (``synth``) can build the same runs.
 
-Keys and defaults are :data:`SCHEMA`.  With ``physical = true`` every length (box, margin,
-gap, ramp width) is in cm, velocities in cm/s, accelerations in cm/s², times (``t_end``,
-``dt``) in s, converted with ``[units]``; otherwise everything is in the engine's reduced
-units (σ, c, σ/c).  A box size of 0 fits the clusters with ``margin`` on every side.
+Keys, defaults and ranges are the settings dataclasses below (:data:`SECTIONS`; checked by
+:func:`checked_config`).  With ``physical = true`` every length (box, margin, gap, ramp
+width) is in cm, velocities in cm/s, accelerations in cm/s², times (``t_end``, ``dt``) in s,
+converted with ``[units]``; otherwise everything is in the engine's reduced units (σ, c, σ/c).
+A box size of 0 fits the clusters with ``margin`` on every side.
 """
 
 from __future__ import annotations
@@ -15,40 +16,139 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from granpiv.config import merge, read_toml
+from granpiv.config import (
+    as_table,
+    check_fields,
+    read_toml,
+    schema_of,
+    sections_from,
+    setting,
+    settings_from,
+)
 from granpiv.errors import ConfigError, GranpivError
 from granpiv.md import Box, ContactModel, State, Units
 from granpiv.md.clusters import SHAPES, two_cluster_collision
 
-SCHEMA = {
-    "seed": 1,
-    "physical": False,
-    "units": {"sigma_cm": 0.8, "c_cm_per_s": 3e5},
-    "model": {"A": 10.0, "beta": 1.0, "mu": 0.5, "clip_attractive": False},
-    "clusters": {
-        "n": 5000,
-        "shape": "circle",
-        "aspect": 1.0,
-        "phi0": 0.71,
-        "v0": 1.6e-4,
-        "gap": 0.0,
-        "disorder": 0.0,
-    },
-    "box": {
-        "width": 0.0,
-        "height": 0.0,
-        "margin": 40.0,
-        "walls": True,
-        "ramp_width": 0.0,
-        "ramp_accel": 0.0,
-        "tilt": [0.0, 0.0],
-    },
-    "run": {"t_end": 1e5, "dt": 0.0, "snapshots": 101, "threads": 0},
-    # Tables used only with ``granpiv simulate --video``; checked by granpiv.synth
-    # (camera_from_config, get_realism), which owns their keys.
-    "camera": None,
-    "realism": None,
+
+@dataclass(frozen=True)
+class SimulationOptions:
+    """the top-level keys of a simulate config"""
+
+    SECTION = ""
+
+    seed: int = setting(1, "random seed of the cluster builder", range="[0, 4294967295]")
+    physical: bool = setting(
+        False, "true: lengths in cm, speeds in cm/s, times in s; false: reduced units"
+    )
+
+    def __post_init__(self) -> None:
+        check_fields(self)
+
+
+@dataclass(frozen=True)
+class UnitsSettings:
+    """reduced units in cm and s"""
+
+    SECTION = "units"
+
+    sigma_cm: float = setting(0.8, "particle radius sigma, cm", range="(0, 1000]")
+    c_cm_per_s: float = setting(3e5, "the model's speed unit c, cm/s", range="(0, 1e12]")
+
+    def __post_init__(self) -> None:
+        check_fields(self)
+
+
+@dataclass(frozen=True)
+class ModelSettings:
+    """the viscoelastic Hertz contact with friction (granpiv.md.ContactModel)"""
+
+    SECTION = "model"
+
+    A: float = setting(10.0, "dissipation constant", range="[0, 1e9]")
+    beta: float = setting(1.0, "damping exponent", range="[0, 1e6]")
+    mu: float = setting(0.5, "friction coefficient", range="[0, 100]")
+    clip_attractive: bool = setting(False, "clip the attractive part of the damping force")
+
+    def __post_init__(self) -> None:
+        check_fields(self)
+
+
+@dataclass(frozen=True)
+class ClustersSettings:
+    """the two colliding clusters (granpiv.md.clusters.two_cluster_collision)"""
+
+    SECTION = "clusters"
+
+    n: int = setting(5000, "disks per cluster", range="[1, 10000000]")
+    shape: str = setting("circle", "cluster outline", choices=SHAPES)
+    aspect: float = setting(1.0, "ellipse axis ratio along / across the motion", range="(0, 1000]")
+    phi0: float = setting(0.71, "area fraction inside a cluster", range="(0, 1)")
+    v0: float = setting(1.6e-4, "speed of each cluster (c, or cm/s if physical)", range="[0, 1e12]")
+    gap: float = setting(0.0, "gap between the clusters (sigma, or cm)", range="[0, 1e12]")
+    disorder: float = setting(0.0, "random displacement of the lattice sites", range="[0, 1]")
+
+    def __post_init__(self) -> None:
+        check_fields(self)
+
+
+@dataclass(frozen=True)
+class BoxSettings:
+    """the plate: walls, ramps and tilt (0 = fit the clusters with margin)"""
+
+    SECTION = "box"
+
+    width: float = setting(0.0, "box width (sigma, or cm); 0 = fit", range="[0, 1e12]")
+    height: float = setting(0.0, "box height (sigma, or cm); 0 = fit", range="[0, 1e12]")
+    margin: float = setting(40.0, "margin around the clusters when fitted", range="[0, 1e12]")
+    walls: bool = setting(True, "specular walls (false: open space)")
+    ramp_width: float = setting(0.0, "width of the sloped ramps at the walls", range="[0, 1e12]")
+    ramp_accel: float = setting(0.0, "acceleration up the ramps", range="[-1e12, 1e12]")
+    tilt: tuple = setting(
+        (0.0, 0.0), "uniform acceleration [gx, gy]", lengths=(2,), items="[-1e12, 1e12]"
+    )
+
+    def __post_init__(self) -> None:
+        check_fields(self)
+
+
+@dataclass(frozen=True)
+class RunSettings:
+    """the run's length, time step, snapshots and threads"""
+
+    SECTION = "run"
+
+    t_end: float = setting(1e5, "simulated time (sigma/c, or s)", range="(0, 1e15]")
+    dt: float = setting(0.0, "time step; 0 = automatic (t_c / 50)", range="[0, 1e12]")
+    snapshots: int = setting(101, "stored snapshots from 0 to t_end", range="[1, 10000000]")
+    threads: int = setting(0, "MD threads, 0 = numba's default", range="[0, 256]")
+
+    def __post_init__(self) -> None:
+        check_fields(self)
+
+
+#: the sections of a simulate config (each checked by its dataclass)
+SECTIONS: dict[str, type] = {
+    "units": UnitsSettings,
+    "model": ModelSettings,
+    "clusters": ClustersSettings,
+    "box": BoxSettings,
+    "run": RunSettings,
 }
+#: tables used only with ``granpiv simulate --video``; checked by granpiv.synth
+#: (camera_from_config, get_realism), which owns their keys
+OPAQUE = ("camera", "realism")
+
+SCHEMA = {**as_table(SimulationOptions()), **schema_of(SECTIONS), "camera": None, "realism": None}
+
+
+def checked_config(data: dict) -> dict:
+    """A simulate config with every key checked (types, ranges) and defaults filled in."""
+    data = dict(data)
+    opaque = {k: data.pop(k, None) for k in OPAQUE}
+    top = {k: data.pop(k) for k in list(data) if not isinstance(data[k], dict)}
+    cfg = as_table(settings_from(SimulationOptions, top, ""))
+    cfg.update({k: as_table(v) for k, v in sections_from(SECTIONS, data).items()})
+    return {**cfg, **opaque}
 
 
 @dataclass
@@ -71,7 +171,7 @@ class SimulationSetup:
 
 def setup_from_dict(data: dict, text: str = "") -> SimulationSetup:
     """Build a run from a config mapping (see :data:`SCHEMA`)."""
-    cfg = merge(SCHEMA, data)
+    cfg = checked_config(data)
     try:
         units = Units(**cfg["units"])
         model = ContactModel(**cfg["model"])
@@ -83,8 +183,6 @@ def setup_from_dict(data: dict, text: str = "") -> SimulationSetup:
     T = units.time_s if phys else 1.0
     acc = V / T  # cm/s² per c²/σ
     c = cfg["clusters"]
-    if c["shape"] not in SHAPES:
-        raise ConfigError(f"clusters.shape must be one of {', '.join(SHAPES)}, got {c['shape']!r}")
     try:
         st = two_cluster_collision(
             c["n"], c["phi0"], c["v0"] / V, gap=c["gap"] / L, shape=c["shape"],
@@ -98,8 +196,6 @@ def setup_from_dict(data: dict, text: str = "") -> SimulationSetup:
     span = x.max(axis=0) - x.min(axis=0)
     width = b["width"] / L or float(span[0] + 2 * margin)
     height = b["height"] / L or float(span[1] + 2 * margin)
-    if len(b["tilt"]) != 2:
-        raise ConfigError("box.tilt must be [gx, gy]")
     box = None
     if b["walls"]:
         try:
@@ -119,10 +215,6 @@ def setup_from_dict(data: dict, text: str = "") -> SimulationSetup:
     state = State(x, st.velocities)
     r = cfg["run"]
     t_end = r["t_end"] / T
-    if not t_end > 0:
-        raise ConfigError("run.t_end must be > 0")
-    if r["snapshots"] < 1:
-        raise ConfigError("run.snapshots must be ≥ 1")
     dt = r["dt"] / T if r["dt"] > 0 else None
     return SimulationSetup(
         state=state,

@@ -17,7 +17,9 @@ import math
 
 import numpy as np
 
-from granpiv.errors import InputError
+from granpiv.config import as_table
+from granpiv.errors import ConfigError, InputError
+from granpiv.synth.settings import CameraSettings
 
 #: Paper values of the MD units (DESIGN §5).
 PAPER_SIGMA_CM = 0.8
@@ -175,17 +177,10 @@ class Camera:
         return np.rint(x).astype(self.dtype)
 
 
-#: The ``[camera]`` section of a simulate config (defaults: the paper's Phantom v9.0).
+#: The ``[camera]`` section of a simulate config, from
+#: :class:`~granpiv.synth.settings.CameraSettings` (defaults: the paper's Phantom v9.0).
 #: ``origin_px`` = [] centres the image on the box.
-CAMERA_SCHEMA: dict = {
-    "px_per_cm": 12.5,
-    "width": 1200,
-    "height": 1200,
-    "fps": 100.0,
-    "bit_depth": 8,
-    "exposure_s": 5e-4,
-    "origin_px": [],
-}
+CAMERA_SCHEMA: dict = as_table(CameraSettings())
 
 
 def camera_from_config(section=None, box_size=None, units=None) -> Camera:
@@ -200,16 +195,13 @@ def camera_from_config(section=None, box_size=None, units=None) -> Camera:
     units : granpiv.md.Units or MDScale, optional
         Gives σ in cm (hence the disk radius in px).
     """
-    from granpiv.config import merge
-    from granpiv.errors import ConfigError
+    from granpiv.config import settings_from
 
-    cfg = merge(CAMERA_SCHEMA, dict(section or {}), prefix="camera.")
+    cfg = as_table(settings_from(CameraSettings, dict(section or {}), "camera"))
     origin = cfg.pop("origin_px")
     sc = md_scale(units)
     try:
         if origin:
-            if len(origin) != 2:
-                raise ConfigError("config key 'camera.origin_px' must be [x, y] in px or []")
             return Camera(**cfg, origin_px=tuple(origin), sigma_cm=sc.sigma_cm)
         if box_size is None:
             return Camera(**cfg, sigma_cm=sc.sigma_cm)
