@@ -99,6 +99,19 @@ def _binarizer(opts: dict, level: float | None):
 # --------------------------------------------------------------------------- the run
 
 
+def _frames_attrs(src, a: int, b: int, fps) -> dict:
+    """The attributes of ``/frames``: the video's size, the range analysed, fps, bit depth."""
+    h, w = src.shape
+    return {
+        "width": w,
+        "height": h,
+        "count": b - a,
+        "first": a,
+        "fps": float(fps or getattr(src, "fps", float("nan"))),
+        "bit_depth": int(getattr(src, "bit_depth", 0)),
+    }
+
+
 def _frame_times(src, a: int, b: int, fps) -> tuple[np.ndarray, np.ndarray]:
     """``(times of frames a:b, times of every frame)`` in s: the frames' own timestamps, or
     ``index / fps`` when a frame rate is given."""
@@ -331,22 +344,14 @@ def analyze_video(
             },
         )
         try:
-            h, w = src.shape
-            writer.write_frames(
-                times,
-                {
-                    "width": w,
-                    "height": h,
-                    "count": b - a,
-                    "first": a,
-                    "fps": float(fps_eff or getattr(src, "fps", float("nan"))),
-                    "bit_depth": int(getattr(src, "bit_depth", 0)),
-                },
-            )
-            stages = _stages(src, writer, a, times, contact, scale, cfg, binarize_fn, notes)
+            writer.write_frames(times, _frames_attrs(src, a, b, fps_eff))
+            ctx, stages = _stages(
+                src, writer, first=a, times=times, contact=contact, px_per_cm=scale,
+                settings=settings, binarize=binarize_fn, notes=notes,
+            )  # fmt: skip
             feed = _feeder(stages)
             _run_piv(src, writer, a, b, full_times, scale, cfg, jobs, progress, binarization, feed)
-            _conclude_stages(stages, writer)
+            _conclude_stages(ctx, stages, writer)
         except BaseException:
             writer.close()
             raise
@@ -450,8 +455,9 @@ def _replay_stored(writer, done: int, chunk: int, feed) -> None:
         feed(PairBlock(s, x=x, y=y, **arrays))
 
 
-def _stages(src, writer, a, times, contact, scale, cfg, binarize_fn, notes) -> list:
-    """The registered stages, prepared with the run's context."""
+def _stages(src, writer, *, first, times, contact, px_per_cm, settings, binarize, notes):
+    """``(context, stages)``: the run's :class:`~granpiv.analysis.stages.RunContext` and the
+    registered stages (:data:`granpiv.analysis.stages.STAGES`), each a new instance, prepared."""
     from granpiv.analysis import stages as registry
     from granpiv.analysis.stages import RunContext
 
@@ -461,26 +467,25 @@ def _stages(src, writer, a, times, contact, scale, cfg, binarize_fn, notes) -> l
 
     ctx = RunContext(
         source=src,
-        first=a,
+        first=first,
         times=times,
-        t0=float(times[contact.frame - a]),
+        t0=float(times[contact.frame - first]),
         t0_frame=contact.frame,
         contact=contact,
-        px_per_cm=scale,
-        settings=AnalysisSettings.from_config(cfg),
-        binarize=binarize_fn,
+        px_per_cm=px_per_cm,
+        settings=settings,
+        binarize=binarize,
         read_pairs=read_pairs,
         notes=notes,
     )
     stages = [cls() for cls in registry.STAGES]
     for stage in stages:
         stage.prepare(ctx)
-    return stages
+    return ctx, stages
 
 
-def _conclude_stages(stages: list, writer) -> None:
+def _conclude_stages(ctx, stages: list, writer) -> None:
     """Conclude every stage in order and write its group; then the root attributes."""
-    ctx = stages[0].ctx
     for stage in stages:
         result = stage.conclude()
         ctx.results[stage.name] = result
