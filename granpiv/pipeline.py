@@ -1,21 +1,23 @@
-"""``analyze_video``: frames -> binarize -> PIV -> energy, jamming, decay, P(v) -> HDF5.
+"""``analyze_video``: open -> PIV stream -> feed the analysis stages -> write the results.
 
 The run, for one video:
 
-1. **Contact scan** (sequential, cheap): binarize frames from the first one
-   and follow the two clusters (:class:`granpiv.analysis.geometry.ContactTracker`)
-   until they touch.  That frame defines t0; the frame before it gives the
-   clusters' geometry (phi0, a, b).
-2. **PIV** over every consecutive pair (:func:`granpiv.piv.video.iter_piv_video`:
-   blocks of ``[pipeline] chunk_pairs`` pairs, one frame of overlap, on ``jobs``
-   threads, every frame binarized at one level for the whole range).  Blocks
-   are appended to the result's ``.partial`` file in order as they finish; the
-   number of blocks in flight is bounded, so memory does not grow with the
-   video's length.  ``resume=True`` skips the pairs already stored.
-3. **Stages** read the stored fields back block by block: E0 and E_T/E0,
-   jammed share, fronts, t_jam, Sigma(tau) with both predictions, the late
-   decay, the distributions, and a montage of frames for the plots.
-4. The file is moved into place only then (:mod:`granpiv.io.results`).
+1. **Open and check**: the config against its settings dataclasses
+   (:func:`check_config`: types and ranges, before any work), the frame range, the
+   times and the scale.
+2. **Contact scan** (sequential, cheap; :func:`granpiv.analysis.stages.scan_contact`):
+   binarize frames from the first one and follow the two clusters until they touch.
+   That frame defines t0; the frame before it gives the clusters' geometry.
+3. **PIV stream** over every consecutive pair (:func:`granpiv.piv.video.iter_piv_video`:
+   blocks of ``[pipeline] chunk_pairs`` pairs on ``jobs`` threads, every frame binarized
+   at one level for the whole range).  Each block is appended to the result's
+   ``.partial`` file, then **fed to the stages** (:data:`granpiv.analysis.stages.STAGES`:
+   energy, geometry/v0, jamming, decay, distributions, montage), which keep what they
+   need as the PIV goes on.  The number of blocks in flight is bounded, so memory does
+   not grow with the video's length.  ``resume=True`` replays the stored pairs to the
+   stages and continues the PIV after them.
+4. **Conclude**: each stage returns a typed result that writes its own group; the file is
+   moved into place only then (:mod:`granpiv.io.results`).
 
 Everything from the stored fields on is a deterministic function of them, so
 a run that was killed and resumed writes the same numbers as one that was not.
@@ -24,7 +26,6 @@ a run that was killed and resumed writes the same numbers as one that was not.
 from __future__ import annotations
 
 import contextlib
-import copy
 import json
 import math
 import time as _time
@@ -34,42 +35,14 @@ from typing import Any
 
 import numpy as np
 
-from granpiv.errors import ConfigError, InputError
-from granpiv.piv.video import PIV_SCHEMA
+from granpiv.analysis.settings import SECTIONS, AnalysisSettings
+from granpiv.analysis.stages import scan_contact
+from granpiv.config import schema_of
+from granpiv.errors import InputError
 
-#: the analyze configuration: section -> key -> default (configs/default.toml documents each)
-SCHEMA: dict[str, dict[str, Any]] = {
-    "scale": {"px_per_cm": 0.0, "fps": 0.0},
-    # the [binarize], [roi] and [piv] keys are granpiv.piv.video's
-    "binarize": copy.deepcopy(PIV_SCHEMA["binarize"]),
-    "roi": copy.deepcopy(PIV_SCHEMA["roi"]),
-    "piv": copy.deepcopy(PIV_SCHEMA["piv"]),
-    "pipeline": {"chunk_pairs": 32, "jobs": 0},
-    "contact": {
-        "smooth_px": 0,
-        "density_threshold": 0.3,
-        "min_cluster_fraction": 0.2,
-        "touch_px": 0.5,
-    },
-    "energy": {"plateau_pairs": 10, "onset_sigmas": 3.0},
-    "geometry": {"fill_radius_px": 0.0, "v0_pairs": 3},
-    "jamming": {
-        "velocity_fraction": 0.5,
-        "jammed_fraction": 0.95,
-        "fit_tau": [0.2, 0.8],
-        "phi_j": 0.9068996821171089,
-        "density_exponents": [1.0, 1.5],
-    },
-    "decay": {"fit_range": []},
-    "distributions": {
-        "times": [],
-        "bins": 120,
-        "v_max": 3.0,
-        "tail_min": 0.1,
-        "particle_area_px": 0.0,
-    },
-    "montage": {"panels": 8},
-}
+#: the analyze configuration: section -> key -> default, derived from the settings dataclasses
+#: (:data:`granpiv.analysis.settings.SECTIONS`; configs/default.toml documents each)
+SCHEMA: dict[str, dict[str, Any]] = schema_of(SECTIONS)
 
 ProgressFn = Callable[[int, int], None]
 
@@ -78,57 +51,16 @@ ProgressFn = Callable[[int, int], None]
 PIPELINE_REVISION = 2
 
 
-def _positive(cfg: dict, section: str, key: str, *, allow_zero: bool = False) -> None:
-    v = cfg[section][key]
-    if v < 0 or (v == 0 and not allow_zero):
-        raise ConfigError(f"config key '{section}.{key}' must be positive, got {v!r}")
-
-
 def check_config(cfg: dict) -> dict:
-    """Value checks beyond types (ranges, list lengths); raises ConfigError naming the key."""
-    j = cfg["jamming"]
-    for key in ("velocity_fraction", "jammed_fraction"):
-        if not 0 < j[key] < 1 + (key == "jammed_fraction") * 1e-12:
-            raise ConfigError(f"config key 'jamming.{key}' must be in (0, 1], got {j[key]!r}")
-    ft = j["fit_tau"]
-    if len(ft) != 2 or not all(isinstance(v, int | float) for v in ft) or not 0 < ft[0] < ft[1]:
-        raise ConfigError(
-            f"config key 'jamming.fit_tau' must be [lo, hi] with 0 < lo < hi, got {ft!r}"
-        )
-    if not all(isinstance(v, int | float) for v in j["density_exponents"]):
-        raise ConfigError("config key 'jamming.density_exponents' must be a list of numbers")
-    fr = cfg["decay"]["fit_range"]
-    if fr and (len(fr) != 2 or not 0 < fr[0] < fr[1]):
-        raise ConfigError(
-            f"config key 'decay.fit_range' must be [] or [lo, hi] with "
-            f"0 < lo < hi (s after t_jam), got {fr!r}"
-        )
-    if not all(isinstance(v, int | float) for v in cfg["distributions"]["times"]):
-        raise ConfigError("config key 'distributions.times' must be a list of numbers (s)")
-    for s, k in (
-        ("piv", "window"),
-        ("piv", "step"),
-        ("pipeline", "chunk_pairs"),
-        ("distributions", "bins"),
-        ("distributions", "v_max"),
-        ("contact", "density_threshold"),
-        ("montage", "panels"),
-    ):
-        _positive(cfg, s, k)
-    for s, k in (
-        ("pipeline", "jobs"),
-        ("scale", "px_per_cm"),
-        ("scale", "fps"),
-        ("contact", "touch_px"),
-        ("energy", "plateau_pairs"),
-        ("geometry", "fill_radius_px"),
-    ):
-        _positive(cfg, s, k, allow_zero=True)
+    """The config checked against its settings dataclasses (types, ranges and the relations
+    between keys, before any work); returns it normalised (every key present, ints given
+    for floats as floats).  Raises ConfigError naming the key and its valid range."""
+    out = AnalysisSettings.from_config(cfg).as_config()
     from granpiv.analysis.warnings import settings_errors  # issue 10: refuse what cannot work
 
-    for msg in settings_errors(window=cfg["piv"]["window"], step=cfg["piv"]["step"]):
+    for msg in settings_errors(window=out["piv"]["window"], step=out["piv"]["step"]):
         raise ConfigError(msg)
-    return cfg
+    return out
 
 
 #: configs shipped with granpiv, by name (``-c paper``): the one home of the paper's settings
@@ -150,13 +82,10 @@ def load_config(path: str | Path | None = None, overrides: dict | None = None) -
 
     Returns ``(config, text)`` where ``text`` is the TOML given (stored in the result).
     """
-    from granpiv.config import merge, read_toml
+    from granpiv.config import deep_update, read_toml
 
     data, text = ({}, "") if path is None else read_toml(resolve_config_path(path))
-    cfg = merge(SCHEMA, data)
-    if overrides:
-        cfg = merge(cfg, overrides)
-    check_config(cfg)
+    cfg = check_config(deep_update(data, overrides))
     from granpiv.piv.video import binarize_options
 
     binarize_options(cfg)  # the threshold and the ROI's shape are checked here, before any work
@@ -172,85 +101,104 @@ def _binarizer(opts: dict, level: float | None):
     return lambda frame: binarize(frame, **opts)
 
 
-# --------------------------------------------------------------------------- contact scan
+# --------------------------------------------------------------------------- the run
 
 
-def scan_contact(
-    src, first: int, last: int, times: np.ndarray, cfg: dict, px_per_cm: float, binarize_fn=None
-) -> dict:
-    """Follow the clusters from frame ``first`` until they touch (before ``last``).
-
-    Returns a dict: ``frame`` (index of the first touching frame), ``gap_px``
-    (per scanned frame), the left/right :class:`ClusterGeometry`, their
-    outlines, the contact position ``x_contact_px`` / ``y_contact_px`` and the
-    particle area.
-    """
-    from granpiv.analysis.geometry import ContactTracker, cluster_geometry
-    from granpiv.piv.video import binarize_options
-
-    binarize_fn = binarize_fn or _binarizer(binarize_options(cfg), None)
-    c = cfg["contact"]
-    prev = binarize_fn(src.read(first))
-    tracker = ContactTracker(
-        prev,
-        smooth_px=c["smooth_px"],
-        density_threshold=c["density_threshold"],
-        min_fraction=c["min_cluster_fraction"],
-        touch_px=c["touch_px"],
-    )
-    step = tracker.first_step
-    gaps = [step.gap_px]
-    if step.touching:
-        raise InputError(
-            f"the clusters already touch in the first analysed frame ({first}): start the "
-            "analysis earlier (--frames)"
-        )
-    k = first
-    prev_masks = tracker.masks
-    prev_where = step.where
-    while True:
-        k += 1
-        if k >= last:
-            raise InputError(
-                f"the two clusters never touch in frames {first}:{last} (smallest gap "
-                f"{min(gaps):.1f} px); analyse a longer range or check [contact] touch_px"
-            )
-        prev_masks = tracker.masks
-        prev_where = step.where or prev_where
-        cur = binarize_fn(src.read(k))
-        step = tracker.step(cur)
-        gaps.append(step.gap_px)
-        if step.touching:
-            break
-        prev = cur
-    h, w = prev.shape
-    fill = cfg["geometry"]["fill_radius_px"] or tracker.particle_radius
-    geoms, outlines = [], []
-    for side, m in zip(("left", "right"), prev_masks, strict=True):
-        g, ol = cluster_geometry(m, side=side, px_per_cm=px_per_cm, fill_radius_px=fill)
-        geoms.append(g)
-        outlines.append(ol)
-    where = step.where or prev_where
-    if where:
-        xc, yc = where[1] + 0.5, h - where[0] - 0.5
-    else:  # between the facing edges of the two clusters
-        cols_l = np.flatnonzero(prev_masks[0].any(axis=0))
-        cols_r = np.flatnonzero(prev_masks[1].any(axis=0))
-        xc = 0.5 * (cols_l[-1] + 1 + cols_r[0])
-        yc = 0.5 * (geoms[0].y_cm + geoms[1].y_cm) * px_per_cm
+def _frames_attrs(src, a: int, b: int, fps) -> dict:
+    """The attributes of ``/frames``: the video's size, the range analysed, fps, bit depth."""
+    h, w = src.shape
     return {
-        "frame": k,
-        "gap_px": np.asarray(gaps, dtype=np.float64),
-        "geometry": geoms,
-        "outlines": outlines,
-        "x_contact_px": float(xc),
-        "y_contact_px": float(yc),
-        "particle_area_px": tracker.particle_area,
-        "particle_radius_px": tracker.particle_radius,
+        "width": w,
+        "height": h,
+        "count": b - a,
+        "first": a,
+        "fps": float(fps or getattr(src, "fps", float("nan"))),
+        "bit_depth": int(getattr(src, "bit_depth", 0)),
     }
 
 
-# --------------------------------------------------------------------------- the run
+def _frame_times(src, a: int, b: int, fps) -> tuple[np.ndarray, np.ndarray]:
+    """``(times of frames a:b, times of every frame)`` in s: the frames' own timestamps, or
+    ``index / fps`` when a frame rate is given."""
+    n = len(src)
+    if fps is not None:
+        if not (math.isfinite(fps) and fps > 0):
+            raise InputError(f"fps must be a positive number, got {fps}")
+        times = np.arange(n, dtype=np.float64) / float(fps)
+    else:
+        times = np.asarray(src.times, dtype=np.float64)
+    times = times[a:b]
+    full_times = np.array(src.times, dtype=np.float64)
+    full_times[a:b] = times
+    return times, full_times
+
+
+def _capped_jobs(jobs, notes: list[str]) -> int:
+    """PIV threads: 0 = all cores; more than the machine's cores is capped, with a note."""
+    import os
+
+    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 0:
+        raise InputError(f"--jobs must be 0 (all cores) or a whole number >= 1, got {jobs!r}")
+    cores = os.cpu_count() or 1
+    if jobs > cores:
+        notes.append(f"--jobs {jobs} capped to {cores}, the cores of this machine")
+        jobs = cores
+    return jobs
+
+
+#: bytes per window and pair held while a block is in flight (u, v, mass, weight, peak_ratio
+#: float32, valid, and the float64 velocities of the block being stored)
+_FIELD_BYTES = 40
+#: bytes per frame pixel held by one PIV thread (two prepared frames: binary, soft, smooth,
+#: integral image, coarse copy and scratch buffers)
+_FRAME_BYTES = 64
+#: refuse a run whose estimate exceeds this share of the memory available now
+MEMORY_SHARE = 0.8
+
+
+def _available_memory() -> int:
+    """Bytes of memory available to a new allocation now (psutil, else the free pages)."""
+    try:
+        import psutil
+
+        return int(psutil.virtual_memory().available)
+    except ImportError:  # pragma: no cover - psutil is in the test environment
+        import os
+
+        return int(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+
+
+def _check_memory(shape: tuple[int, int], cfg: dict, jobs: int) -> None:
+    """Refuse, before any work, a run whose blocks in flight would not fit in memory."""
+    import os
+
+    from granpiv.piv.grid import make_grid
+
+    grid = make_grid(shape, cfg["piv"]["window"], cfg["piv"]["step"])
+    windows = grid.r0.size * grid.c0.size
+    threads = jobs or min(os.cpu_count() or 1, 8)
+    chunk = cfg["pipeline"]["chunk_pairs"]
+    frames = threads * _FRAME_BYTES * shape[0] * shape[1]
+    need = (threads + 2) * chunk * windows * _FIELD_BYTES + frames
+    have = _available_memory()
+    if need > MEMORY_SHARE * have:
+        raise InputError(
+            f"the PIV would need about {need / 1e9:.1f} GB of memory ({threads} threads x "
+            f"{chunk} pairs x {windows} windows of {cfg['piv']['window']} px every "
+            f"{cfg['piv']['step']} px, frames {shape[1]} x {shape[0]} px) but "
+            f"{have / 1e9:.1f} GB are available: lower [pipeline] chunk_pairs or --jobs, "
+            "or enlarge [piv] step"
+        )
+
+
+def _feeder(stages: list):
+    """block -> every stage's ``add_pairs``, in order."""
+
+    def feed(block) -> None:
+        for stage in stages:
+            stage.add_pairs(block)
+
+    return feed
 
 
 def _parse_frames(frames, n: int) -> tuple[int, int]:
@@ -390,19 +338,13 @@ def analyze_video(
                 f"{video}: the frame rate is unknown: give --fps, set [scale] fps in the config, "
                 "or put fps = ... in a granpiv.toml beside the frames"
             )
-        if fps_eff is not None:
-            if not (math.isfinite(fps_eff) and fps_eff > 0):
-                raise InputError(f"fps must be a positive number, got {fps_eff}")
-            times = np.arange(n, dtype=np.float64) / float(fps_eff)
-        else:
-            times = np.asarray(src.times, dtype=np.float64)
-        times = times[a:b]
+        if fps_eff is not None and not (math.isfinite(fps_eff) and fps_eff > 0):
+            raise InputError(f"fps must be a positive number, got {fps_eff}")
+        times, full_times = _frame_times(src, a, b, fps_eff)
         scale = _resolve_scale(px_per_cm, cfg, getattr(src, "meta", {}) or {})
-        jobs = int(cfg["pipeline"]["jobs"] if jobs is None else jobs)
-        if jobs < 0:
-            raise InputError(f"--jobs must be 0 (all cores) or more, got {jobs}")
-        full_times = np.array(src.times, dtype=np.float64)
-        full_times[a:b] = times
+        notes: list[str] = []
+        jobs = _capped_jobs(cfg["pipeline"]["jobs"] if jobs is None else jobs, notes)
+        _check_memory(tuple(src.shape[:2]), cfg, jobs)
 
         from granpiv.piv.video import video_binarization
         from granpiv.progress import stage  # issue 10: progress of every stage
@@ -411,14 +353,14 @@ def analyze_video(
         binarization = video_binarization(src, cfg, a, b)
         stage(progress, "contact scan")
         binarize_fn = _binarizer(*binarization[:2])
-        contact = scan_contact(src, a, b, times - times[0], cfg, scale, binarize_fn)
+        settings = AnalysisSettings.from_config(cfg)
+        contact = scan_contact(src, a, b, settings=settings, px_per_cm=scale, binarize=binarize_fn)
         from granpiv.analysis.warnings import settings_errors  # issue 10: window vs grains
 
-        diameter = 2.0 * float(contact["particle_radius_px"])
-        for msg in settings_errors(**_window_step(cfg), particle_diameter_px=diameter):
+        diameter = 2.0 * float(contact.particle_radius_px)
+        window, step = cfg["piv"]["window"], cfg["piv"]["step"]
+        for msg in settings_errors(window=window, step=step, particle_diameter_px=diameter):
             raise ConfigError(msg)
-        k0 = contact["frame"]
-        t0 = float(times[k0 - a])
 
         fingerprint = json.dumps(
             {
@@ -458,22 +400,16 @@ def analyze_video(
             },
         )
         try:
-            h, w = src.shape
-            writer.write_frames(
-                times,
-                {
-                    "width": w,
-                    "height": h,
-                    "count": b - a,
-                    "first": a,
-                    "fps": float(fps_eff or getattr(src, "fps", float("nan"))),
-                    "bit_depth": int(getattr(src, "bit_depth", 0)),
-                },
-            )
+            writer.write_frames(times, _frames_attrs(src, a, b, fps_eff))
+            ctx, stages = _stages(
+                src, writer, first=a, times=times, contact=contact, px_per_cm=scale,
+                settings=settings, binarize=binarize_fn, notes=notes,
+            )  # fmt: skip
+            feed = _feeder(stages)
             stage(progress, "PIV", total=b - a - 1, unit="pairs")
-            _run_piv(src, writer, a, b, full_times, scale, cfg, jobs, progress, binarization)
+            _run_piv(src, writer, a, b, full_times, scale, cfg, jobs, progress, binarization, feed)
             stage(progress, "energy, jamming, decay, distributions")
-            _run_stages(src, writer, a, times, t0, k0, contact, scale, cfg, binarize_fn)
+            _conclude_stages(ctx, stages, writer)
         except KeyboardInterrupt:
             done = writer.pairs_done if writer.file is not None else 0
             writer.close()
@@ -496,13 +432,14 @@ def analyze_video(
         return summary(f)
 
 
-def _run_piv(src, writer, a, b, times, scale, cfg, jobs, progress, binarization):
-    """PIV of the pairs (i, i + 1), a <= i < b - 1, appended to ``writer`` in blocks.
+def _run_piv(src, writer, a, b, times, scale, cfg, jobs, progress, binarization, feed):
+    """PIV of the pairs (i, i + 1), a <= i < b - 1, appended to ``writer`` in blocks, each
+    block then fed to the stages (``feed``).
 
     ``times`` (s) holds every frame of the source (those of ``a:b`` used).  Blocks are
-    ``[pipeline] chunk_pairs`` pairs counted from ``a``; a resumed run starts at the first
-    block not stored, with the level and chunking of the whole range, so it repeats the
-    uninterrupted run's numbers.
+    ``[pipeline] chunk_pairs`` pairs counted from ``a``; a resumed run first replays the
+    stored pairs to the stages, then starts at the first block not stored, with the level
+    and chunking of the whole range, so it repeats the uninterrupted run's numbers.
     """
     from granpiv.piv import translational_energy
     from granpiv.piv.video import iter_piv_video
@@ -510,14 +447,15 @@ def _run_piv(src, writer, a, b, times, scale, cfg, jobs, progress, binarization)
     total = b - a - 1
     done = writer.pairs_done
     chunk = int(cfg["pipeline"]["chunk_pairs"])
+    if done % chunk and done < total:
+        raise InputError(
+            f"{writer.tmp}: {done} pairs stored, not a whole number of {chunk}-pair blocks"
+        )
+    _replay_stored(writer, done, chunk, feed)
     if progress:
         progress(done, total)
     if done >= total:
         return
-    if done % chunk:
-        raise InputError(
-            f"{writer.tmp}: {done} pairs stored, not a whole number of {chunk}-pair blocks"
-        )
 
     def store(s: int, fields: list) -> None:
         e = s + len(fields)
@@ -526,22 +464,19 @@ def _run_piv(src, writer, a, b, times, scale, cfg, jobs, progress, binarization)
         t_a, t_b = times[a + s : a + e], times[a + s + 1 : a + e + 1]
         dt = t_b - t_a
         conv = (1.0 / (scale * dt))[:, None, None]
-        u = np.stack([f.u for f in fields]) * conv
-        v = np.stack([f.v for f in fields]) * conv
-        weight = np.stack([f.weight for f in fields])
-        writer.append_pairs(
-            {
-                "u": u,
-                "v": v,
-                "mass": np.stack([f.mass for f in fields]),
-                "weight": weight,
-                "valid": np.stack([f.valid for f in fields]),
-                "peak_ratio": np.stack([f.peak_ratio for f in fields]),
-                "time": 0.5 * (t_a + t_b),
-                "dt": dt,
-                "E_T": translational_energy(weight, u, v),
-            }
-        )
+        arrays = {
+            "u": np.stack([f.u for f in fields]) * conv,
+            "v": np.stack([f.v for f in fields]) * conv,
+            "mass": np.stack([f.mass for f in fields]),
+            "weight": np.stack([f.weight for f in fields]),
+            "valid": np.stack([f.valid for f in fields]),
+            "peak_ratio": np.stack([f.peak_ratio for f in fields]),
+            "time": 0.5 * (t_a + t_b),
+            "dt": dt,
+        }
+        arrays["E_T"] = translational_energy(arrays["weight"], arrays["u"], arrays["v"])
+        writer.append_pairs(arrays)
+        feed(_block(writer, s, arrays))
         if progress:
             progress(writer.pairs_done, total)
 
@@ -563,379 +498,103 @@ def _run_piv(src, writer, a, b, times, scale, cfg, jobs, progress, binarization)
                 block = []
 
 
-def _read_blocks(g, names, block=64):
-    m = g["time"].shape[0]
-    for s in range(0, m, block):
-        e = min(s + block, m)
-        yield s, e, {k: g[k][s:e] for k in names}
+def _block(writer, start: int, arrays: dict):
+    """The stages' view of pairs just stored: the fields as stored (float32)."""
+    from granpiv.analysis.stages import PairBlock
+    from granpiv.io.results import PIV_DATASETS
+
+    g = writer.file["piv"]
+    stored = {k: np.asarray(arrays[k], dtype=PIV_DATASETS[k][0]) for k in ("u", "v", "weight")}
+    return PairBlock(start, arrays["time"], arrays["E_T"], x=g["x"][:], y=g["y"][:], **stored)
 
 
-def _run_stages(src, writer, a, times, t0, k0, contact, scale, cfg, binarize_fn):
-    from granpiv.analysis.decay import late_decay
-    from granpiv.analysis.distributions import (
-        nearest_indices,
-        one_particle_floor,
-        tail_fits,
-        velocity_histogram,
-        weighted_kurtosis,
+def _replay_stored(writer, done: int, chunk: int, feed) -> None:
+    """Feed the pairs stored by an interrupted run to the stages, block by block."""
+    from granpiv.analysis.stages import PairBlock
+
+    if done == 0:
+        return
+    g = writer.file["piv"]
+    x, y = g["x"][:], g["y"][:]
+    for s in range(0, done, chunk):
+        e = min(s + chunk, done)
+        arrays = {k: g[k][s:e] for k in ("time", "E_T", "u", "v", "weight")}
+        feed(PairBlock(s, x=x, y=y, **arrays))
+
+
+def _stages(src, writer, *, first, times, contact, px_per_cm, settings, binarize, notes):
+    """``(context, stages)``: the run's :class:`~granpiv.analysis.stages.RunContext` and the
+    registered stages (:data:`granpiv.analysis.stages.STAGES`), each a new instance, prepared."""
+    from granpiv.analysis import stages as registry
+    from granpiv.analysis.stages import RunContext
+
+    def read_pairs(lo: int, hi: int, names) -> dict:
+        g = writer.file["piv"]
+        return {k: g[k][lo:hi] for k in names}
+
+    ctx = RunContext(
+        source=src,
+        first=first,
+        times=times,
+        t0=float(times[contact.frame - first]),
+        t0_frame=contact.frame,
+        contact=contact,
+        px_per_cm=px_per_cm,
+        settings=settings,
+        binarize=binarize,
+        read_pairs=read_pairs,
+        notes=notes,
     )
-    from granpiv.analysis.energy import energy_drop_onset, energy_plateau
-    from granpiv.analysis.geometry import window_cluster_labels
-    from granpiv.analysis.jamming import (
-        analyze_sigma,
-        front_speed,
-        jamming_state,
-        jamming_time,
-        sigma_prediction,
-    )
-    from granpiv.errors import GranpivError
+    stages = [cls() for cls in registry.STAGES]
+    for stage in stages:
+        stage.prepare(ctx)
+    return ctx, stages
 
-    f = writer.file
-    g = f["piv"]
-    m = g["time"].shape[0]
-    t_abs = g["time"][:]
-    t = t_abs - t0
-    E = g["E_T"][:]
-    notes: list[str] = []
 
-    # ---- energy
-    ce = cfg["energy"]
-    plat = energy_plateau(t, E, n_pairs=ce["plateau_pairs"])
-    e_norm = E / plat.E0 if plat.E0 > 0 else np.full_like(E, np.nan)
-    onset = energy_drop_onset(t, E, plat, n_sigma=ce["onset_sigmas"])
-    dt_med = float(np.median(np.diff(times))) if times.size > 1 else float("nan")
-    if np.isfinite(onset) and abs(onset) > 3 * dt_med:
-        notes.append(
-            f"energy-drop onset at t = {onset:+.3f} s disagrees with the contact "
-            f"frame by more than 3 frames"
-        )
-
-    # ---- cluster speeds from the last pre-contact pairs
-    x_px, y_px = g["x"][:] * scale, g["y"][:] * scale
-    window = cfg["piv"]["window"]
-    labels = window_cluster_labels(contact["outlines"], x_px, y_px, margin_px=window / 2)
-    pre = np.flatnonzero(t < 0)[-cfg["geometry"]["v0_pairs"] :]
-    sums = np.zeros((2, 3))  # per cluster: mass, mass*u, mass*|u|
-    for k in pre:
-        u = g["u"][k].astype(np.float64)
-        w = g["weight"][k].astype(np.float64)
-        ok = np.isfinite(u) & (w > 0)
-        for c in (0, 1):
-            sel = ok & (labels == c + 1)
-            sums[c] += (w[sel].sum(), (w[sel] * u[sel]).sum(), (w[sel] * np.abs(u[sel])).sum())
-    if np.any(sums[:, 0] <= 0):
-        raise InputError("no PIV mass inside a cluster before contact: check the binarization")
-    mean_u = sums[:, 1] / sums[:, 0]
-    v0_each = sums[:, 2] / sums[:, 0]
-    v0 = float(sums[:, 2].sum() / sums[:, 0].sum())
-    u_cm = float(sums[:, 1].sum() / sums[:, 0].sum())
-    directions = (float(np.sign(mean_u[0] - u_cm) or 1.0), float(np.sign(mean_u[1] - u_cm) or -1.0))
-    v0_com = float(np.sum(sums[:, 0] * np.abs(mean_u - u_cm)) / sums[:, 0].sum())
-    geoms = contact["geometry"]
-    masses = np.array([gm.mass_px for gm in geoms])
-    phi0 = float(np.average([gm.phi0 for gm in geoms], weights=masses))
-    a_cm = float(np.average([gm.a_cm for gm in geoms], weights=masses))
-    b_cm = float(np.average([gm.b_cm for gm in geoms], weights=masses))
-
-    # ---- jamming, block by block
-    cj = cfg["jamming"]
-    x_c0 = contact["x_contact_px"] / scale
-    share = np.full(m, np.nan)
-    fl = np.full(m, np.nan)
-    fr = np.full(m, np.nan)
-    xg = g["x"][:]
-    for s, e, blk in _read_blocks(g, ("u", "weight", "time")):
-        for i in range(e - s):
-            st = jamming_state(
-                blk["u"][i].astype(np.float64),
-                blk["weight"][i],
-                xg,
-                x_contact=x_c0 + u_cm * (blk["time"][i] - t0),
-                directions=directions,
-                v0=v0_com,
-                velocity_fraction=cj["velocity_fraction"],
-                u_cm=u_cm,
-            )
-            share[s + i], fl[s + i], fr[s + i] = st.share, st.front_left, st.front_right
-    t_jam = jamming_time(t, share, cj["jammed_fraction"])
-    sigma = 1.0 - e_norm
-    tau = t / t_jam if np.isfinite(t_jam) and t_jam > 0 else np.full(m, np.nan)
-    exps = tuple(float(p) for p in cj["density_exponents"])
-    try:
-        sa = analyze_sigma(
-            t,
-            sigma,
-            t_jam=t_jam,
-            fit_tau=tuple(cj["fit_tau"]),
-            v0=v0_com,
-            a=a_cm,
-            phi0=phi0,
-            phi_j=cj["phi_j"],
-            exponents=exps,
-        )
-        s_exp, s_ci, s_n = sa.fit.exponent, sa.fit.exponent_ci, sa.fit.n
-        s_pref, s_rms = sa.preferred, sa.rms_log
-        s_amp = sa.fit.prefactor
-    except GranpivError as exc:
-        notes.append(f"Sigma fit: {exc}")
-        s_exp, s_ci, s_n, s_pref, s_rms, s_amp = (
-            float("nan"),
-            (float("nan"),) * 2,
-            0,
-            float("nan"),
-            {},
-            float("nan"),
-        )
-    preds = {}
-    for p in exps:
-        try:
-            preds[p] = sigma_prediction(
-                t, v0=v0_com, a=a_cm, phi0=phi0, density_exponent=p, phi_j=cj["phi_j"]
-            )
-        except GranpivError as exc:
-            notes.append(f"prediction: {exc}")
-            preds[p] = np.full(m, np.nan)
-    fs_l = front_speed(t, fl, x_c0, t_jam=t_jam) if np.isfinite(t_jam) else (np.nan, (np.nan,) * 2)
-    fs_r = front_speed(t, fr, x_c0, t_jam=t_jam) if np.isfinite(t_jam) else (np.nan, (np.nan,) * 2)
-
-    # ---- late decay
-    fit_range = tuple(cfg["decay"]["fit_range"]) or None
-    try:
-        dec = late_decay(t, e_norm, t_jam=t_jam, dt=dt_med, fit_range=fit_range)
-        gamma, gamma_ci, d_range, d_auto = dec.gamma, dec.gamma_ci, dec.fit_range, dec.automatic
-        d_amp, d_n = dec.fit.prefactor, dec.fit.n
-    except GranpivError as exc:
-        notes.append(f"late decay: {exc}")
-        gamma, gamma_ci, d_range = float("nan"), (float("nan"),) * 2, (float("nan"),) * 2
-        d_auto, d_amp, d_n = fit_range is None, float("nan"), 0
-
-    # ---- distributions
-    cd = cfg["distributions"]
-    wanted = [float(v) for v in cd["times"]] or [-np.inf, 0.5, 9.0]
-    idx = nearest_indices(t, wanted)
-    edges = np.linspace(-cd["v_max"], cd["v_max"], int(cd["bins"]) + 1)
-    centers = 0.5 * (edges[1:] + edges[:-1])
-    bw = float(edges[1] - edges[0])
-    part = cd["particle_area_px"] or contact["particle_area_px"]
-    P = {"vx": [], "vy": []}
-    stats = {
-        k: []
-        for k in (
-            "floor",
-            "kurt_vx",
-            "kurt_vy",
-            "exp_vx",
-            "exp_vy",
-            "exp_vx_ci",
-            "exp_vy_ci",
-            "gw_vx",
-            "gw_vy",
-            "exprms_vx",
-            "exprms_vy",
-            "grms_vx",
-            "grms_vy",
-        )
-    }
-    for k in idx:
-        w = g["weight"][k].astype(np.float64)
-        for comp, name in (("u", "vx"), ("v", "vy")):
-            vals = g[comp][k].astype(np.float64) / v0
-            hist, _ = velocity_histogram(vals, w, edges)
-            P[name].append(hist)
-            stats[f"kurt_{name}"].append(weighted_kurtosis(vals, w))
-        floor = one_particle_floor(part, float(w[w > 0].sum()), bw)
-        stats["floor"].append(floor)
-        for name in ("vx", "vy"):
-            tf = tail_fits(centers, P[name][-1], tail_min=cd["tail_min"], floor=floor)
-            stats[f"exp_{name}"].append(tf.exp_slope)
-            stats[f"exp_{name}_ci"].append(tf.exp_slope_ci)
-            stats[f"gw_{name}"].append(tf.gauss_width)
-            stats[f"exprms_{name}"].append(tf.exp_rms)
-            stats[f"grms_{name}"].append(tf.gauss_rms)
-
-    # ---- montage frames (binary, bit-packed) for the Fig. 5-like plot
-    panels = int(cfg["montage"]["panels"])
-    mon_idx = _montage_pairs(t, t_jam, panels)
-    packed = np.stack([np.packbits(binarize_fn(src.read(a + k)), axis=1) for k in mon_idx])
-
-    # ---- write
-    nan2 = (float("nan"), float("nan"))
-    writer.write_group(
-        "energy",
-        {
-            "time": (t, "s"),
-            "E_T": (E, "white px cm^2/s^2"),
-            "E_T_norm": (e_norm, "1"),
-        },
-        {
-            "E0": plat.E0,
-            "E0_std": plat.E0_std,
-            "E0_pairs": plat.n,
-            "E0_units": "white px cm^2/s^2",
-            "t0": t0,
-            "t0_frame": k0,
-            "t0_energy": onset,
-            "time_origin": "t0 (first contact)",
-        },
-    )
-    gp = {"side": (np.array([gm.side for gm in geoms], dtype="S5"), "1")}
-    for key, units in (
-        ("phi0", "1"),
-        ("a_cm", "cm"),
-        ("b_cm", "cm"),
-        ("x_cm", "cm"),
-        ("y_cm", "cm"),
-        ("mass_px", "white px"),
-        ("outline_px", "px"),
-    ):
-        gp[key] = (np.array([getattr(gm, key) for gm in geoms]), units)
-    gp["v0"] = (v0_each, "cm/s")
-    gp["mean_u"] = (mean_u, "cm/s")
-    gp["gap_px"] = (contact["gap_px"], "px")
-    writer.write_group(
-        "geometry",
-        gp,
-        {
-            "contact_frame": k0,
-            "particle_area_px": contact["particle_area_px"],
-            "x_contact": x_c0,
-            "y_contact": contact["y_contact_px"] / scale,
-            "x_contact_units": "cm",
-        },
-    )
-    jd = {
-        "time": (t, "s"),
-        "tau": (tau, "1"),
-        "sigma": (sigma, "1"),
-        "jammed_share": (share, "1"),
-        "front_left": (fl, "cm"),
-        "front_right": (fr, "cm"),
-    }
-    for p, arr in preds.items():
-        jd[f"prediction_p{p:g}"] = (arr, "1")
-    writer.write_group(
-        "jamming",
-        jd,
-        {
-            "t_jam": t_jam,
-            "t_jam_units": "s",
-            "exponent": s_exp,
-            "exponent_ci": s_ci,
-            "exponent_n": s_n,
-            "prefactor": s_amp,
-            "fit_tau": tuple(cj["fit_tau"]),
-            "phi0": phi0,
-            "a": a_cm,
-            "b": b_cm,
-            "v0": v0,
-            "v0_com": v0_com,
-            "u_cm": u_cm,
-            "a_units": "cm",
-            "v0_units": "cm/s",
-            "phi_j": cj["phi_j"],
-            "velocity_fraction": cj["velocity_fraction"],
-            "jammed_fraction": cj["jammed_fraction"],
-            "density_exponents": exps,
-            "prediction_rms_log": tuple(s_rms.get(p, float("nan")) for p in exps),
-            "preferred_density_exponent": s_pref,
-            "front_speed_left": fs_l[0],
-            "front_speed_left_ci": fs_l[1],
-            "front_speed_right": fs_r[0],
-            "front_speed_right_ci": fs_r[1],
-            "front_speed_units": "cm/s",
-            "directions": directions,
-        },
-    )
-    writer.write_group(
-        "decay",
-        {},
-        {
-            "gamma": gamma,
-            "gamma_ci": gamma_ci,
-            "fit_range": d_range,
-            "automatic": d_auto,
-            "prefactor": d_amp,
-            "n": d_n,
-            "fit_range_units": "s after t_jam",
-        },
-    )
-    k = len(idx)
-    writer.write_group(
-        "distributions",
-        {
-            "edges_vx": (edges, "1 (v/v0)"),
-            "edges_vy": (edges, "1 (v/v0)"),
-            "times": (t[idx], "s"),
-            "pair_index": (np.asarray(idx), "1"),
-            "P_vx": (np.asarray(P["vx"]).reshape(k, -1), "1 (per unit v/v0)"),
-            "P_vy": (np.asarray(P["vy"]).reshape(k, -1), "1 (per unit v/v0)"),
-            "floor": (np.asarray(stats["floor"]), "1 (per unit v/v0)"),
-            "kurtosis_vx": (np.asarray(stats["kurt_vx"]), "1"),
-            "kurtosis_vy": (np.asarray(stats["kurt_vy"]), "1"),
-            "exp_slope_vx": (np.asarray(stats["exp_vx"]), "1/(v/v0)"),
-            "exp_slope_vy": (np.asarray(stats["exp_vy"]), "1/(v/v0)"),
-            "exp_slope_vx_ci": (np.asarray(stats["exp_vx_ci"]).reshape(k, 2), "1/(v/v0)"),
-            "exp_slope_vy_ci": (np.asarray(stats["exp_vy_ci"]).reshape(k, 2), "1/(v/v0)"),
-            "gauss_width_vx": (np.asarray(stats["gw_vx"]), "1 (v/v0)"),
-            "gauss_width_vy": (np.asarray(stats["gw_vy"]), "1 (v/v0)"),
-            "exp_rms_vx": (np.asarray(stats["exprms_vx"]), "1"),
-            "exp_rms_vy": (np.asarray(stats["exprms_vy"]), "1"),
-            "gauss_rms_vx": (np.asarray(stats["grms_vx"]), "1"),
-            "gauss_rms_vy": (np.asarray(stats["grms_vy"]), "1"),
-        },
-        {"v0": v0, "v0_units": "cm/s", "tail_min": cd["tail_min"], "particle_area_px": part},
-    )
-    writer.write_group(
-        "montage",
-        {
-            "binary_packed": (packed, "1 (np.packbits along rows)"),
-            "pair_index": (np.asarray(mon_idx), "1"),
-            "time": (t[mon_idx], "s"),
-        },
-        {"width": int(src.shape[1]), "height": int(src.shape[0])},
-    )
+def _conclude_stages(ctx, stages: list, writer) -> None:
+    """Conclude every stage in order and write its group; then the root attributes."""
+    for stage in stages:
+        result = stage.conclude()
+        ctx.results[stage.name] = result
+        if result is not None:
+            result.write(writer)
     writer.set_root_attrs(
-        {"notes": json.dumps(notes), "n_pairs": m, "finished": _time.strftime("%Y-%m-%dT%H:%M:%S")}
+        {
+            "notes": json.dumps(ctx.notes),
+            "n_pairs": ctx.n_pairs,
+            "finished": _time.strftime("%Y-%m-%dT%H:%M:%S"),
+        }
     )
-    # ---- warnings (issue 10): what these numbers cannot support, stored as a JSON list
+    # warnings (issue 10): what these numbers cannot support, stored as a JSON list
+    writer.set_root_attrs({"warnings": json.dumps(_warnings(ctx))})
+
+
+def _warnings(ctx) -> list[str]:
+    """:func:`granpiv.analysis.warnings.analysis_warnings` of a concluded run."""
+    from granpiv.analysis.stages.distributions import DEFAULT_TIMES
     from granpiv.analysis.warnings import analysis_warnings
 
-    warnings = analysis_warnings(
-        sigma_exponent=s_exp,
-        sigma_exponent_ci=s_ci,
-        gamma=gamma,
-        gamma_ci=gamma_ci,
-        decay_fit_range=d_range,
-        decay_n=d_n,
-        front_speeds={"front speed left": fs_l, "front speed right": fs_r},
-        requested_times=wanted,
-        pair_times=t,
-        dt=dt_med,
-        tail_times=t[idx],
-        tail_slopes={"vx": stats["exp_vx"], "vy": stats["exp_vy"]},
-    )
-    writer.set_root_attrs({"warnings": json.dumps(warnings)})
-    _ = nan2
-
-
-def _window_step(cfg: dict) -> dict:
-    return {"window": cfg["piv"]["window"], "step": cfg["piv"]["step"]}
-
-
-def _montage_pairs(t: np.ndarray, t_jam: float, panels: int) -> list[int]:
-    """Pairs for the montage: half from just before contact to t_jam, half after."""
-    m = t.size
-    pre = np.flatnonzero(t < 0)
-    first = int(pre[-1]) if pre.size else 0
-    tj = t_jam if np.isfinite(t_jam) and t_jam > 0 else max(float(t[-1]) / 4, 0.0)
-    n1 = max(1, panels // 2)
-    want = list(np.linspace(t[first], tj, n1))
-    late = t[-1]
-    if panels - n1 > 0 and late > 2 * tj > 0:
-        want += list(np.geomspace(2 * tj, late, panels - n1))
-    out: list[int] = []
-    for w in want:
-        k = int(np.argmin(np.abs(t - w)))
-        if k not in out:
-            out.append(k)
-    return sorted(out)[: max(panels, 1)] if m else []
+    r = ctx.results
+    jm, dc, di = r.get("jamming"), r.get("decay"), r.get("distributions")
+    t = ctx.t
+    dt = float(np.median(np.diff(ctx.times))) if ctx.times.size > 1 else float("nan")
+    kw: dict = {"pair_times": t, "dt": dt}
+    if jm is not None:
+        kw.update(
+            sigma_exponent=jm.exponent,
+            sigma_exponent_ci=jm.exponent_ci,
+            front_speeds={
+                "front speed left": (jm.front_speed_left, jm.front_speed_left_ci),
+                "front speed right": (jm.front_speed_right, jm.front_speed_right_ci),
+            },
+        )
+    if dc is not None:
+        kw.update(gamma=dc.gamma, gamma_ci=dc.gamma_ci, decay_fit_range=dc.fit_range, decay_n=dc.n)
+    if di is not None:
+        wanted = [float(v) for v in ctx.settings.distributions.times] or list(DEFAULT_TIMES)
+        kw.update(
+            requested_times=wanted,
+            tail_times=di.times,
+            tail_slopes={"vx": di.exp_slope_vx, "vy": di.exp_slope_vy},
+        )
+    return analysis_warnings(**kw)

@@ -7,8 +7,10 @@ and ``from_pims(reader)`` make frames in memory or behind a pims reader a source
 source supports ``len``, ``src[i]`` and slicing (``src[2:6]`` is a source of 4 frames).
 """
 
+from granpiv._lazy import lazy_exports
 from granpiv.io.base import FrameSlice, FrameSource
 
+# Readers import numpy/cv2/numba; keep ``import granpiv.io`` light.
 __all__ = [
     "ArrayFrames",
     "CineReader",
@@ -20,22 +22,15 @@ __all__ = [
     "open_frames",
     "write_cine",
 ]
-
-# Readers import numpy/cv2/numba; keep ``import granpiv.io`` light.
-_LAZY = {
-    "open_frames": "granpiv.io.open",
-    "describe": "granpiv.io.open",
-    "CineReader": "granpiv.io.cine",
-    "CineWriter": "granpiv.io.cine_writer",
-    "write_cine": "granpiv.io.cine_writer",
-    "ArrayFrames": "granpiv.io.arrays",
-    "from_pims": "granpiv.io.arrays",
-}
-
-
-def __getattr__(name):
-    if name in _LAZY:
-        import importlib
-
-        return getattr(importlib.import_module(_LAZY[name]), name)
-    raise AttributeError(f"module 'granpiv.io' has no attribute {name!r}")
+__getattr__, __dir__ = lazy_exports(
+    __name__,
+    {
+        "open_frames": "granpiv.io.open",
+        "describe": "granpiv.io.open",
+        "CineReader": "granpiv.io.cine",
+        "CineWriter": "granpiv.io.cine_writer",
+        "write_cine": "granpiv.io.cine_writer",
+        "ArrayFrames": "granpiv.io.arrays",
+        "from_pims": "granpiv.io.arrays",
+    },
+)
