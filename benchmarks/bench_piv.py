@@ -1,16 +1,29 @@
-"""Benchmark: granpiv.piv against OpenPIV 0.26 and fluidimage 0.5 on one paper-like pair.
+"""Benchmark: granpiv.piv against fluidimage 0.5 (and OpenPIV 0.26) on three paper-like pairs.
 
-One 1200 x 1200 pair of radius-10-px disks (two dense clusters, area fractions 0.70 and 0.55,
-moving rigidly toward each other, plus a sparse gas in a vortex), rendered with anti-aliased
-coverage and quantized to 8 bits.  Every method runs in this process with the thread variables
-set to 1.  Reported: milliseconds per pair (best of ``--repeat``), inlier RMS error and outlier
-fraction against the known truth (the coverage-weighted mean displacement of each 32 px window
-holding at least MIN_COVERAGE px of particle; an outlier is an error above ``--outlier`` px; a
-missing vector counts as zero displacement), and the ratios to fluidimage's two-pass.
-Then the throughput of ``piv_video`` over a short 1200 x 1200 video of this scene drifting, on
-1 and ``--workers`` threads, at 32/16 and at the analyze defaults 16/8.
+Pairs (1200 x 1200, radius-10-px disks rendered with anti-aliased coverage, 8 bits):
 
-Run:  python benchmarks/bench_piv.py [--repeat 3] [--video-frames 161] [--workers 2]
+* ``project``: the project's pair (tests/piv/_scenes.paper_scene, seed 2024): two dense
+  clusters (area fractions 0.70 and 0.55) moving rigidly toward each other, a sparse gas in a
+  vortex;
+* ``three``: three clusters at phi ~ 0.7 (0.68-0.72) translating by 3-4 px in different
+  directions, one of them also turning, plus a sparse gas with random +-4 px motions (seed 11);
+* ``spin``: two elongated clusters at phi 0.70 approaching at +-3.5 px while rotating, plus a
+  sparse gas (seed 99).
+
+Every method runs in this process with the thread variables set to 1.  The timing alternates:
+in each of ``--runs`` rounds, each pair is timed with granpiv then with fluidimage (best of
+``--repeat`` each), so both see the same load; the speed ratio is computed per round and its
+range over the rounds is printed.  Accuracy: inlier RMS error and outlier fraction against
+the known truth (the coverage-weighted mean displacement of each 32 px window holding at least
+MIN_COVERAGE px of particle; an outlier is an error above ``--outlier`` px; a missing vector
+counts as zero displacement).  Then (unless ``--video-frames 0``) the throughput of
+``piv_video`` over a short video of the project's scene drifting, on 1 and ``--workers``
+threads, at 32/16 and at the analyze defaults 16/8, and the CPU time per stage of one pair.
+
+fluidimage is configured as issue 17 asks: WorkPIV, 2 passes 64 -> 32, overlap 0.5,
+use_tps False.
+
+Run:  python benchmarks/bench_piv.py [--runs 4] [--repeat 3] [--video-frames 161] [--openpiv]
 The peers are in the ``bench`` extra: pip install 'openpiv==0.26.*' 'fluidimage==0.5.*'.
 """
 
@@ -89,6 +102,76 @@ def _orient(x, y_top, u, v_down, scene):
         if best is None or med < best[0]:
             best = (med, e)
     return best[1]
+
+
+def _gas(rng, occupied, n, size, reach):
+    """Up to ``n`` gas disks at least ``reach`` px (beyond contact) from every cluster disk."""
+    gas = _scenes.random_disks(rng, 20 * n, (size, size), _scenes.RADIUS, gap=4.0, margin=12.0)
+    keep = [p for p in gas if np.min(np.hypot(*(occupied - p).T)) > 2 * _scenes.RADIUS + reach]
+    return np.array(keep[:n]).reshape(-1, 2)
+
+
+def _scene(centers, disp, size):
+    a, ux, uy = _scenes.render(centers, _scenes.RADIUS, (size, size), disp)
+    b = _scenes.render(centers + disp, _scenes.RADIUS, (size, size))
+    cov = _scenes.render(centers, _scenes.RADIUS, (size, size))
+    return _scenes.Scene(a, b, cov.astype(np.float64), ux, uy, centers, disp)
+
+
+def _cluster_motion(pts, shift, omega):
+    """Displacements (px per frame, x right / y up) of a cluster translating by ``shift`` and
+    turning by ``omega`` rad per frame about its centroid."""
+    rel = pts - pts.mean(axis=0)
+    return np.asarray(shift, float) + omega * np.c_[-rel[:, 1], rel[:, 0]]
+
+
+def three_scene(rng, size=1200):
+    """Three clusters at phi 0.68-0.72 moving 3-4 px in different directions (one turning),
+    plus 180 gas disks with random motions of up to 4 px in each direction."""
+    specs = [  # centre (fraction of the frame), semi-axes (fraction), phi, shift (px), omega
+        ((0.27, 0.70), (0.17, 0.15), 0.70, (3.6, -1.3), 0.0),
+        ((0.70, 0.68), (0.14, 0.18), 0.72, (-3.1, -2.2), 0.008),
+        ((0.46, 0.26), (0.20, 0.13), 0.68, (0.6, 3.8), 0.0),
+    ]
+    pts, disp = [], []
+    for c, ax, phi, shift, om in specs:
+        p = _scenes.hex_cluster(rng, np.multiply(c, size), np.multiply(ax, size), phi)
+        pts.append(p)
+        disp.append(_cluster_motion(p, shift, om))
+    occupied = np.vstack(pts)
+    gas = _gas(rng, occupied, int(180 * (size / 1200) ** 2), size, 4 * 4.0)
+    pts.append(gas)
+    disp.append(rng.uniform(-4.0, 4.0, gas.shape))
+    return _scene(np.vstack(pts), np.vstack(disp), size)
+
+
+def spin_scene(rng, size=1200):
+    """Two elongated clusters at phi 0.70 approaching at +-3.5 px per frame while turning in
+    opposite senses (edge speeds up to ~1.5 px more), plus 120 gas disks drifting 1-3 px."""
+    pts, disp = [], []
+    for c, ax, shift, om in (
+        ((0.30, 0.45), (0.12, 0.30), (3.5, 0.4), 0.005),
+        ((0.71, 0.55), (0.13, 0.27), (-3.4, -0.5), -0.004),
+    ):
+        p = _scenes.hex_cluster(rng, np.multiply(c, size), np.multiply(ax, size), 0.70)
+        pts.append(p)
+        disp.append(_cluster_motion(p, shift, om))
+    occupied = np.vstack(pts)
+    gas = _gas(rng, occupied, int(120 * (size / 1200) ** 2), size, 4 * 4.0)
+    ang = rng.uniform(0, 2 * np.pi, len(gas))
+    speed = rng.uniform(1.0, 3.0, len(gas))
+    pts.append(gas)
+    disp.append(np.c_[speed * np.cos(ang), speed * np.sin(ang)])
+    return _scene(np.vstack(pts), np.vstack(disp), size)
+
+
+def pairs():
+    """The benchmark's three pairs: name -> Scene."""
+    return {
+        "project": _scenes.paper_scene(np.random.default_rng(2024)),
+        "three": three_scene(np.random.default_rng(11)),
+        "spin": spin_scene(np.random.default_rng(99)),
+    }
 
 
 def run_granpiv(a, b, scene, repeat):
@@ -216,13 +299,8 @@ def run_video(scene_rng, n_frames, workers, warm=True, window=WINDOW, step=16):
     (coarse correlation every pair) and warm (the previous pair's field as the predictor).
     """
     from granpiv.piv import piv_video
-    from granpiv.piv.passes import (
-        PIVSettings,
-        frame_level,
-        piv_prepared,
-        prepare_frame,
-        soft_floor,
-    )
+    from granpiv.piv.passes import PIVSettings, piv_prepared
+    from granpiv.piv.prepare import frame_level, prepare_frame, soft_floor
     from granpiv.synth import render_disks
 
     sc = _scenes.paper_scene(scene_rng)
@@ -265,56 +343,132 @@ def run_video(scene_rng, n_frames, workers, warm=True, window=WINDOW, step=16):
     return rates, cpu, run
 
 
+def _u8(img):
+    return np.round(img * 255).astype(np.uint8)
+
+
+def stage_times(a, b, repeat=7):
+    """Median wall time (s) of each stage of one cold 32/16 pair, one thread."""
+    from granpiv.piv.energy import mass_and_weights
+    from granpiv.piv.grid import make_grid
+    from granpiv.piv.passes import PIVSettings, _cold_fit, _second_chance, _Windows
+    from granpiv.piv.prepare import frame_level, prepare_frame
+
+    st = PIVSettings(window=WINDOW, step=16)
+    out = {}
+
+    def t(name, fn):
+        fn()
+        ts = []
+        for _ in range(repeat):
+            t0 = time.perf_counter()
+            r = fn()
+            ts.append(time.perf_counter() - t0)
+        out[name] = float(np.median(ts))
+        return r
+
+    level = t("level (Otsu)", lambda: frame_level(a))
+    pa = t("prepare a", lambda: prepare_frame(a, st, None, level))
+    pb = t("prepare b", lambda: prepare_frame(b, st, None, level, need_binary=False))
+    grid = make_grid(a.shape, st.window, st.step)
+    ny, nx = grid.n
+    t(
+        "coarse images",
+        lambda: (
+            pa.__setattr__("_coarse", None),
+            pb.__setattr__("_coarse", None),
+            pa.coarse,
+            pb.coarse,
+        ),
+    )
+    mass, _ = t("mass, weights", lambda: mass_and_weights(pa.binary, grid, pa.integral))
+    win = _Windows(
+        grid, np.repeat(grid.r0, nx), np.tile(grid.c0, ny), np.flatnonzero(mass.ravel() > 0), 5
+    )
+    from granpiv.piv import passes
+
+    t("coarse predictor", lambda: passes._coarse(pa, pb, grid, st))
+    fit, ratio, valid = t("fine fit + validation", lambda: _cold_fit(pa, pb, st, win))
+    out["fine fit + validation"] -= out["coarse predictor"]
+    bad = (mass > 0) & ~valid
+    t(
+        "second chance",
+        lambda: _second_chance(pa, pb, st, win, fit.u, fit.v, valid, bad, ratio >= 1.0),
+    )
+    return out
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--runs", type=int, default=4, help="alternating rounds")
+    ap.add_argument("--repeat", type=int, default=3, help="best of this many, per round")
     ap.add_argument("--outlier", type=float, default=1.0, help="outlier threshold, px")
     ap.add_argument("--video-frames", type=int, default=161)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--skip-peers", action="store_true")
+    ap.add_argument("--openpiv", action="store_true", help="also time OpenPIV (once)")
+    ap.add_argument("--target", type=float, default=15.0, help="speed ratio target")
     args = ap.parse_args(argv)
 
     import cv2
 
     cv2.setNumThreads(1)
-    rng = np.random.default_rng(2024)
-    scene = _scenes.paper_scene(rng)
-    a = np.round(scene.a * 255).astype(np.uint8)
-    b = np.round(scene.b * 255).astype(np.uint8)
+    scenes = {k: (sc, _u8(sc.a), _u8(sc.b)) for k, sc in pairs().items()}
+    load0 = os.getloadavg()[0]
     print(
-        f"scene: {a.shape[1]} x {a.shape[0]} px, {len(scene.centers)} disks of radius "
-        f"{_scenes.RADIUS:g} px; outlier = error > {args.outlier} px; best of {args.repeat}"
+        f"3 pairs of 1200 x 1200 px, disks of radius {_scenes.RADIUS:g} px; outlier = error > "
+        f"{args.outlier} px; {args.runs} alternating rounds, best of {args.repeat} per round; "
+        f"load average {load0:.1f} on {os.cpu_count()} CPUs (shared machine)"
     )
-
-    runs = [("granpiv piv_pair 32/16", run_granpiv)]
+    methods = [("granpiv", run_granpiv)]
     if not args.skip_peers:
-        runs += [
-            ("fluidimage 0.5 two-pass 64->32", run_fluidimage),
+        methods.append(("fluidimage", run_fluidimage))
+    times = {(p, m): [] for p in scenes for m, _ in methods}
+    acc = {}
+    for _ in range(args.runs):
+        for pname, (sc, a, b) in scenes.items():
+            for mname, fn in methods:
+                t, e = fn(a, b, sc, args.repeat)
+                times[pname, mname].append(t)
+                acc[pname, mname] = e
+    for pname, (sc, _a, _b) in scenes.items():
+        n_disks = len(sc.centers)
+        print(f"pair {pname!r} ({n_disks} disks, |d| <= {np.abs(sc.disp).max():.1f} px):")
+        for mname, _ in methods:
+            ts = np.array(times[pname, mname]) * 1e3
+            rms, out = _score(acc[pname, mname], args.outlier)
+            print(
+                f"  {mname:11s} {ts.min():7.1f}-{ts.max():7.1f} ms/pair   inlier RMS "
+                f"{rms:.3f} px   outliers {out * 100:5.2f} %   ({acc[pname, mname].size} windows)"
+            )
+        if len(methods) > 1:
+            ratio = np.array(times[pname, "fluidimage"]) / np.array(times[pname, "granpiv"])
+            ok = "met" if ratio.min() >= args.target else "NOT met"
+            print(
+                "  speed ratio fluidimage / granpiv per round: "
+                + ", ".join(f"{x:.1f}" for x in ratio)
+                + f"  -> {ratio.min():.1f}-{ratio.max():.1f}x (target >= {args.target:g}x: {ok})"
+            )
+    print(f"  load average after the pairs: {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs")
+    if args.openpiv:
+        sc, a, b = scenes["project"]
+        for name, fn in (
             ("OpenPIV 0.26 windef 64->32", run_openpiv_windef),
             ("OpenPIV 0.26 ext. search 32/16", run_openpiv_esa),
-        ]
-    results = {}
-    for name, fn in runs:
-        try:
-            t, e = fn(a, b, scene, args.repeat)
-        except Exception as exc:  # a peer failing must not hide the others
-            print(f"{name:34s} FAILED: {type(exc).__name__}: {exc}")
-            continue
-        rms, out = _score(e, args.outlier)
-        rms05, out05 = _score(e, 0.5)
-        results[name] = (t, rms, out, _time.cpu)
-        print(
-            f"{name:34s} {t * 1e3:8.1f} ms/pair (CPU {_time.cpu * 1e3:7.1f} ms)   "
-            f"inlier RMS {rms:.3f} px   outliers {out * 100:5.2f} %   "
-            f"(|e|>0.5 px: {out05 * 100:5.2f} %, RMS {rms05:.3f})"
-        )
-    ours = results.get("granpiv piv_pair 32/16")
-    for name, (t, rms, out, cpu) in results.items():
-        if ours and name != "granpiv piv_pair 32/16":
+        ):
+            t, e = fn(a, b, sc, args.repeat)
+            rms, out = _score(e, args.outlier)
             print(
-                f"  vs {name:34s} speed x{t / ours[0]:6.1f} wall, x{cpu / ours[3]:6.1f} CPU   "
-                f"RMS ratio {ours[1] / rms:5.2f}   outlier ratio {ours[2] / max(out, 1e-9):5.2f}"
+                f"{name:34s} {t * 1e3:8.1f} ms/pair   inlier RMS {rms:.3f} px   "
+                f"outliers {out * 100:5.2f} % (project pair)"
             )
+    sc, a, b = scenes["project"]
+    st = stage_times(a, b)
+    total = sum(st.values())
+    print("stages of one cold 32/16 pair (project pair, one thread, median wall):")
+    for k, v in st.items():
+        print(f"  {k:24s} {v * 1e3:6.2f} ms  ({v / total * 100:4.1f} %)")
+    print(f"  {'sum':24s} {total * 1e3:6.2f} ms")
     # the video: this dense scene drifting (942 disks over the whole frame, every window
     # fitted: the worst case; a real collision of two clusters on a dark plate leaves most
     # of the frame empty, see bench_analyze.py), at the issue's 32/16 grid and at the

@@ -371,7 +371,7 @@ def analyze_video(
         from granpiv.piv.video import video_binarization
 
         binarization = video_binarization(src, cfg, a, b)
-        binarize_fn = _binarizer(*binarization[:2])
+        binarize_fn = _binarizer(binarization.options, binarization.level)
         contact = scan_contact(src, a, b, times - times[0], cfg, scale, binarize_fn)
         k0 = contact["frame"]
         t0 = float(times[k0 - a])

@@ -25,13 +25,8 @@ import numpy as np
 from granpiv.config import merge
 from granpiv.errors import ConfigError, InputError
 from granpiv.piv.field import VelocityField
-from granpiv.piv.passes import (
-    PIVSettings,
-    frame_level,
-    piv_prepared,
-    prepare_frame,
-    soft_floor,
-)
+from granpiv.piv.passes import PIVSettings, piv_prepared
+from granpiv.piv.prepare import frame_level, prepare_frame, soft_floor
 
 #: configuration schema (defaults) of :func:`piv_video`; see docs/architecture.md
 PIV_SCHEMA: dict[str, Any] = {
@@ -103,6 +98,41 @@ class PIVRun:
     level: float | None
 
 
+@dataclass(frozen=True)
+class Binarization:
+    """How every frame of a video range is binarized (:func:`video_binarization`).
+
+    Attributes
+    ----------
+    options : dict
+        Keyword arguments of :func:`granpiv.image.binarize` (ROI as a mask, background frame).
+    level : float or None
+        The one binarization level (grey value) of every frame; None for boolean frames or the
+        adaptive method.
+    floor : float or None
+        The plate's grey value (see :func:`granpiv.piv.prepare.soft_image`); None with
+        ``level``.
+    """
+
+    options: dict
+    level: float | None
+    floor: float | None
+
+
+@dataclass(frozen=True)
+class _Plan:
+    """Everything a video stream needs, checked before the first pair (:func:`_plan`)."""
+
+    settings: PIVSettings
+    binarization: Binarization
+    #: chunk bounds (a, b): the pairs (i, i + 1) for a <= i < b
+    bounds: list
+    #: every frame's time, s, shape (len(source),)
+    times: np.ndarray
+    workers: int
+    warm: bool
+
+
 def _settings(cfg: dict) -> PIVSettings:
     p = cfg["piv"]
     try:
@@ -148,11 +178,9 @@ def binarize_options(cfg: dict, roi_mask=None, background=None) -> dict:
     return opts
 
 
-def video_binarization(
-    source, cfg: dict, start: int, stop: int, roi_mask=None
-) -> tuple[dict, float | None, float | None]:
+def video_binarization(source, cfg: dict, start: int, stop: int, roi_mask=None) -> Binarization:
     """Binarization options, and the one level and plate grey value (``floor``, see
-    :func:`granpiv.piv.passes.soft_image`) used for every frame of ``start:stop``.
+    :func:`granpiv.piv.prepare.soft_image`) used for every frame of ``start:stop``.
 
     The ``[binarize]`` background (none/median/mean/min of ``background_frames`` sampled
     frames) is estimated here, a configured ROI shape becomes its mask, and the level and
@@ -184,20 +212,21 @@ def video_binarization(
     frames = (source.read(int(i)) for i in idx)
     pairs = [(frame_level(f, opts), soft_floor(f, background)) for f in frames]
     if any(lv is None for lv, _ in pairs):
-        return opts, None, None
-    return opts, float(np.median([p[0] for p in pairs])), float(np.median([p[1] for p in pairs]))
+        return Binarization(opts, None, None)
+    level = float(np.median([p[0] for p in pairs]))
+    return Binarization(opts, level, float(np.median([p[1] for p in pairs])))
 
 
-def _process_chunk(
-    read, a: int, b: int, st: PIVSettings, opts: dict, level, floor, times, warm: bool = True
-) -> list[VelocityField]:
+def _process_chunk(read, a: int, b: int, plan: _Plan) -> list[VelocityField]:
     """Fields of the pairs (i, i + 1) for i in a .. b - 1; ``read(i)`` gives frame i.
 
     Each frame is prepared once (three prepared frames' buffers are recycled).  With
-    ``warm`` (the default), every pair after the chunk's first starts from the previous
-    pair's field scaled by the ratio of the time steps (``times``, s, indexed by frame):
-    see :func:`granpiv.piv.passes.piv_prepared`.
+    ``plan.warm``, every pair after the chunk's first starts from the previous pair's field
+    scaled by the ratio of the time steps (``plan.times``, s, indexed by frame): see
+    :func:`granpiv.piv.passes.piv_prepared`.
     """
+    st, times, warm = plan.settings, plan.times, plan.warm
+    opts, level, floor = plan.binarization.options, plan.binarization.level, plan.binarization.floor
     out = []
     prev = prepare_frame(read(a), st, opts, level, floor=floor)
     spare = None
@@ -238,14 +267,14 @@ class _Frames:
         with self.lock:
             return np.array(self.source.read(i))
 
-    def process(self, a: int, b: int, *args) -> list[VelocityField]:
+    def process(self, a: int, b: int, plan: _Plan) -> list[VelocityField]:
         """:func:`_process_chunk` of pairs ``a .. b - 1`` on this thread's reader."""
         src = self.source
         if getattr(src, "reopen_per_chunk", False):
             own = src.reopen()
             if own is not None:
                 try:
-                    return _process_chunk(own.read, a, b, *args)
+                    return _process_chunk(own.read, a, b, plan)
                 finally:
                     own.close()
         reader = getattr(self.local, "reader", None)
@@ -256,7 +285,7 @@ class _Frames:
                 with self.lock:
                     self.opened.append(reader)
         read = self._shared_read if reader is self else reader.read
-        return _process_chunk(read, a, b, *args)
+        return _process_chunk(read, a, b, plan)
 
     def close(self) -> None:
         with self.lock:
@@ -294,9 +323,9 @@ def _cores() -> int:
     return max(1, min(n, 8))
 
 
-def _plan(source, cfg: dict, roi_mask, times=None, skip_pairs: int = 0, binarization=None):
-    """Checked settings, binarization options, level, floor, chunk bounds, times, workers and
-    the warm-start switch (``binarization``: :func:`video_binarization`'s result, if made)."""
+def _plan(source, cfg: dict, roi_mask, times=None, skip_pairs: int = 0, binarization=None) -> _Plan:
+    """Checked settings, binarization, chunk bounds, times, workers and the warm-start switch
+    (``binarization``: :func:`video_binarization`'s result, if made)."""
     st = _settings(cfg)
     n = len(source)
     run = cfg["run"]
@@ -319,7 +348,8 @@ def _plan(source, cfg: dict, roi_mask, times=None, skip_pairs: int = 0, binariza
 
     if binarization is None:
         binarization = video_binarization(source, cfg, start, stop, roi_mask)
-    opts, level, floor = binarization
+    elif not isinstance(binarization, Binarization):
+        raise InputError(f"binarization must be a Binarization, got {type(binarization)}")
 
     # chunks are aligned to ``start`` whatever is skipped, so a resumed run repeats the cold
     # and warm-started pairs of an uninterrupted one exactly
@@ -329,13 +359,13 @@ def _plan(source, cfg: dict, roi_mask, times=None, skip_pairs: int = 0, binariza
             f"skip_pairs must be a whole number of {chunk}-pair chunks, got {skip_pairs!r}"
         )
     bounds = [(a, b) for a, b in bounds if a >= start + skip_pairs]
-    return st, opts, level, floor, bounds, times, workers, bool(run["warm_start"])
+    return _Plan(st, binarization, bounds, times, workers, bool(run["warm_start"]))
 
 
-def _stream(source, plan) -> Iterator[tuple[int, float, float, VelocityField]]:
+def _stream(source, plan: _Plan) -> Iterator[tuple[int, float, float, VelocityField]]:
     from concurrent.futures import ThreadPoolExecutor
 
-    st, opts, level, floor, bounds, times, workers, warm = plan
+    bounds, times, workers = plan.bounds, plan.times, plan.workers
 
     def emit(a: int, fields: list[VelocityField]):
         for k, f in enumerate(fields):
@@ -343,12 +373,11 @@ def _stream(source, plan) -> Iterator[tuple[int, float, float, VelocityField]]:
             yield i, 0.5 * (times[i] + times[i + 1]), times[i + 1] - times[i], f
 
     frames = _Frames(source)
-    args = (st, opts, level, floor, times, warm)
     _opencv_single_threaded(True)
     if workers == 1 or len(bounds) == 1:
         try:
             for a, b in bounds:
-                yield from emit(a, frames.process(a, b, *args))
+                yield from emit(a, frames.process(a, b, plan))
         finally:
             frames.close()
             _opencv_single_threaded(False)
@@ -358,7 +387,7 @@ def _stream(source, plan) -> Iterator[tuple[int, float, float, VelocityField]]:
     try:
         it = iter(bounds)
         for a, b in it:
-            pending.append((a, ex.submit(frames.process, a, b, *args)))
+            pending.append((a, ex.submit(frames.process, a, b, plan)))
             if len(pending) > workers:
                 break
         while pending:
@@ -366,7 +395,7 @@ def _stream(source, plan) -> Iterator[tuple[int, float, float, VelocityField]]:
             fields = fut.result()
             nxt = next(it, None)
             if nxt is not None:
-                pending.append((nxt[0], ex.submit(frames.process, *nxt, *args)))
+                pending.append((nxt[0], ex.submit(frames.process, *nxt, plan)))
             yield from emit(a, fields)
     finally:
         for _, fut in pending:
@@ -383,7 +412,7 @@ def iter_piv_video(
     roi_mask=None,
     times=None,
     skip_pairs: int = 0,
-    binarization: tuple | None = None,
+    binarization: Binarization | None = None,
 ) -> Iterator[tuple[int, float, float, VelocityField]]:
     """Stream the PIV of a video: yields ``(i, time, dt, field)`` for pairs (i, i+1) in order.
 
@@ -398,7 +427,7 @@ def iter_piv_video(
         work already done: a multiple of ``[run] chunk``).  The binarization level, the
         background and the chunks are still those of the whole range, so the pairs that
         follow are the same as in an uninterrupted run.
-    binarization : (options, level, floor), optional
+    binarization : Binarization, optional
         :func:`video_binarization` of this range and config, when the caller made it already.
 
     The generator holds worker threads until it is exhausted or closed (``close()``, or
@@ -457,7 +486,7 @@ def piv_video(source, config: dict | None = None, *, roi_mask=None) -> PIVRun:
         rows["weight"].append(f.weight.astype(np.float32))
         rows["valid"].append(f.valid)
         rows["peak_ratio"].append(f.peak_ratio.astype(np.float32))
-    level = plan[2]
+    level = plan.binarization.level
     return PIVRun(
         x=x,
         y=y,

@@ -11,7 +11,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import numpy as np
 from _scenes import render  # noqa: E402
 
-from granpiv.piv.passes import PIVSettings, frame_level, piv_prepared, prepare_frame, soft_floor
+from granpiv.piv.passes import PIVSettings, piv_prepared
+from granpiv.piv.prepare import frame_level, prepare_frame, soft_floor
 
 SHAPE = (256, 384)
 

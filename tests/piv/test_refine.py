@@ -13,7 +13,8 @@ import pytest
 from _scenes import translation_pair  # noqa: E402
 
 from granpiv.piv import _kernels
-from granpiv.piv.passes import PIVSettings, prepare_frame
+from granpiv.piv.passes import PIVSettings
+from granpiv.piv.prepare import prepare_frame
 
 TOL = 1e-4  # px: float32 sums in the kernels, float64 in the reference
 

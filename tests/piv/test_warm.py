@@ -14,7 +14,8 @@ from _scenes import RADIUS, random_disks, render  # noqa: E402
 
 from granpiv.errors import InputError
 from granpiv.io.base import FrameSource
-from granpiv.piv.passes import PIVSettings, frame_level, piv_prepared, prepare_frame
+from granpiv.piv.passes import PIVSettings, piv_prepared
+from granpiv.piv.prepare import frame_level, prepare_frame
 from granpiv.piv.video import piv_video
 
 SHAPE = (192, 224)
