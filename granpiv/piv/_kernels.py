@@ -557,3 +557,67 @@ def lk_refine_blocks(a, b, r0, c0, win, g, org_r, org_c, dr, dc, n_iter, margin,
         out[k, 3] = used
         out[k, 4] = conv
     return out
+
+
+@njit(cache=True, nogil=True)
+def drop_small(white, min_area, out):
+    """Clear in ``out`` (a copy of ``white``) the white 8-connected components of fewer than
+    ``min_area`` pixels; return how many pixels were cleared.
+
+    Same result as labelling every component (``cv2.connectedComponentsWithStats``,
+    connectivity 8) and dropping the small ones, but each search stops as soon as it has
+    found ``min_area`` pixels or touched a component already known to be large, so only the
+    small components are walked in full.  ``state``: 0 not seen, 1 large, 2 small, 3 being
+    searched.
+    """
+    h, w = white.shape
+    state = np.zeros((h, w), np.uint8)
+    cap = min_area + 8
+    qr = np.empty(cap, np.int64)
+    qc = np.empty(cap, np.int64)
+    removed = 0
+    for r in range(h):
+        for c in range(w):
+            if not white[r, c] or state[r, c] != 0:
+                continue
+            # breadth-first search from (r, c); the queue holds every pixel marked 3
+            qr[0] = r
+            qc[0] = c
+            state[r, c] = 3
+            n = 1
+            head = 0
+            large = False
+            while head < n and not large:
+                pr = qr[head]
+                pc = qc[head]
+                head += 1
+                for dr in range(-1, 2):
+                    rr = pr + dr
+                    if rr < 0 or rr >= h:
+                        continue
+                    for dc in range(-1, 2):
+                        cc = pc + dc
+                        if cc < 0 or cc >= w or not white[rr, cc]:
+                            continue
+                        s = state[rr, cc]
+                        if s == 1:
+                            large = True
+                        elif s == 0:
+                            state[rr, cc] = 3
+                            qr[n] = rr
+                            qc[n] = cc
+                            n += 1
+                            if n >= min_area:
+                                large = True
+                        if large:
+                            break
+                    if large:
+                        break
+            mark = 1 if large else 2
+            for q in range(n):
+                state[qr[q], qc[q]] = mark
+                if not large:
+                    out[qr[q], qc[q]] = False
+            if not large:
+                removed += n
+    return removed

@@ -1,0 +1,50 @@
+"""Image preparation (granpiv.piv.prepare): the fast clean-up equals granpiv.image's."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from granpiv.image.morphology import remove_small
+from granpiv.piv import _kernels
+from granpiv.piv.prepare import _clean
+
+
+def _specks(rng, shape, density):
+    """Random white pixels, grown into blobs of a few to a few hundred pixels."""
+    import cv2
+
+    m = (rng.random(shape) < density).astype(np.uint8)
+    k = rng.integers(1, 4)
+    m = cv2.dilate(m, np.ones((k, k), np.uint8))
+    return (m > 0) & (rng.random(shape) < 0.9)
+
+
+@pytest.mark.parametrize("seed", range(6))
+@pytest.mark.parametrize("min_area", [2, 5, 20, 80])
+def test_drop_small_equals_connected_components(seed, min_area):
+    rng = np.random.default_rng(seed)
+    shape = (int(rng.integers(20, 120)), int(rng.integers(20, 120)))
+    white = _specks(rng, shape, float(rng.uniform(0.01, 0.3)))
+    out = white.copy()
+    removed = _kernels.drop_small(white, min_area, out)
+    want = remove_small(white, min_area)  # the reference: label every component
+    np.testing.assert_array_equal(out, want)
+    assert removed == int(white.sum() - want.sum())
+
+
+def test_clean_falls_back_to_binarize_for_other_options():
+    rng = np.random.default_rng(3)
+    white = _specks(rng, (80, 90), 0.05)
+    from granpiv.image import binarize
+
+    for opts in ({"min_area": 20}, {"min_area": 20, "opening_radius": 1}, {"fill_holes": True}):
+        keys = ("opening_radius", "fill_holes", "max_hole_area", "min_area")
+        want = binarize(white, **{k: v for k, v in opts.items() if k in keys})
+        np.testing.assert_array_equal(_clean(white, opts), want)
+    assert _clean(white, {}) is white
+    clean = np.zeros((30, 30), bool)
+    clean[5:15, 5:15] = True
+    assert _clean(clean, {"min_area": 20}) is clean  # nothing dropped: the same array
+    with pytest.raises(Exception, match="min_area"):
+        _clean(white, {"min_area": -3})
