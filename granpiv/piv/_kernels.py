@@ -33,6 +33,8 @@ def corr_planes(a, b, r0, c0, oar, oac, obr, obc, win, radius, pad, out):
     """
     n = r0.shape[0]
     m = 2 * radius + 1
+    if win == 16 and m == 7:  # the coarse pass of the default settings
+        return _corr_planes_16_7(a, b, r0, c0, oar, oac, obr, obc, pad, out)
     wp = a.shape[1]
     # flat views and explicit offsets: 2-D indexing inside the inner loop costs ~5x here
     af = a.reshape(-1)
@@ -80,6 +82,88 @@ def corr_planes(a, b, r0, c0, oar, oac, obr, obc, win, radius, pad, out):
                             v = bf[pb + j]
                             s += wa[pw + j] * v
                             sbb += v * v
+                den = np.float64(saa) * np.float64(sbb)
+                out[k, si, sj] = s / math.sqrt(den) if den > 1e-20 else 0.0
+    return out
+
+
+@njit(cache=True, nogil=True, fastmath=_DETERMINISTIC_FASTMATH)
+def _corr_planes_16_7(a, b, r0, c0, oar, oac, obr, obc, pad, out):
+    """:func:`corr_planes` for 16 px windows and a 7 x 7 search (radius 3), with the same
+    sums in the same order (so the same numbers): every sum over a window is a sum over its
+    16 columns (in order) of sums over its 16 rows (in order).
+
+    The rows' sums of B^2 are shared by every window and shift (``vert``, made once), and the
+    7 column shifts of one row shift are accumulated together in 7 scalars, which stay in
+    registers, instead of one shift at a time through memory.
+    """
+    n = r0.shape[0]
+    hp, wp = b.shape
+    af = a.reshape(-1)
+    bf = b.reshape(-1)
+    # vert[r, c] = sum_{i < 16} b[r + i, c]^2, in the order of the generic kernel's loop
+    nv = max(hp - 15, 0)
+    vert = np.zeros(nv * wp, np.float32)
+    for r in range(nv):
+        for c in range(wp):
+            acc = np.float32(0.0)
+            for i in range(16):
+                v = bf[(r + i) * wp + c]
+                acc += v * v
+            vert[r * wp + c] = acc
+    wa = np.zeros(256, np.float32)
+    for k in range(n):
+        ra = r0[k] - oar[k] + pad
+        ca = c0[k] - oac[k] + pad
+        saa = np.float32(0.0)
+        for i in range(16):
+            pa = (ra + i) * wp + ca
+            for j in range(16):
+                v = af[pa + j]
+                wa[i * 16 + j] = v
+                saa += v * v
+        rb0 = r0[k] + obr[k] - 3 + pad
+        cb0 = c0[k] + obc[k] - 3 + pad
+        for si in range(7):
+            s0 = s1 = s2 = s3 = s4 = s5 = s6 = np.float32(0.0)
+            for j in range(16):
+                t0 = t1 = t2 = t3 = t4 = t5 = t6 = np.float32(0.0)
+                for i in range(16):
+                    x = wa[i * 16 + j]
+                    q = (rb0 + si + i) * wp + cb0 + j
+                    t0 += x * bf[q]
+                    t1 += x * bf[q + 1]
+                    t2 += x * bf[q + 2]
+                    t3 += x * bf[q + 3]
+                    t4 += x * bf[q + 4]
+                    t5 += x * bf[q + 5]
+                    t6 += x * bf[q + 6]
+                s0 += t0
+                s1 += t1
+                s2 += t2
+                s3 += t3
+                s4 += t4
+                s5 += t5
+                s6 += t6
+            pv = (rb0 + si) * wp + cb0
+            for sj in range(7):
+                sbb = np.float32(0.0)
+                for j in range(16):
+                    sbb += vert[pv + sj + j]
+                if sj == 0:
+                    s = s0
+                elif sj == 1:
+                    s = s1
+                elif sj == 2:
+                    s = s2
+                elif sj == 3:
+                    s = s3
+                elif sj == 4:
+                    s = s4
+                elif sj == 5:
+                    s = s5
+                else:
+                    s = s6
                 den = np.float64(saa) * np.float64(sbb)
                 out[k, si, sj] = s / math.sqrt(den) if den > 1e-20 else 0.0
     return out
