@@ -11,10 +11,17 @@ and 100 fps), then runs ``granpiv analyze`` on it in a subprocess and reports
 * the peer in the same process: a bare loop of ``granpiv.piv.piv_pair`` over the same pairs
   (what the PIV alone costs), so the pipeline's overhead is the ratio of the two.
 
+* the simulated experiment film (issue 17): ``granpiv simulate configs/paper-experiment.toml
+  --video film.cine`` (two clusters of 100 dry-ice disks colliding at +-50 cm/s, then
+  spreading to the walls; ``--film-seconds`` of it, 10 s = 1001 frames by default), analysed
+  with ``granpiv analyze film.cine -c paper --jobs 2``: end-to-end pairs/s, the CPU time of
+  the process per pair, and the start-up (process start to the first PIV pair, several runs).
+
 Usage::
 
     python benchmarks/bench_analyze.py                       # 1000 frames; RSS at 300 and 3000
     python benchmarks/bench_analyze.py --frames 200 --rss-frames 100,400   # a quick run
+    python benchmarks/bench_analyze.py --film-only --film-runs 3   # the experiment film only
 
 Needs psutil (``pip install -e '.[bench]'``).  Targets (issue 6): >= 100 pairs/s on 2 cores,
 <= 1 GB peak RSS, and no growth of peak RSS with the video's length.
@@ -81,30 +88,83 @@ def make_cine(path: Path, n_frames: int) -> None:
             wr.append(np.round(20 + 200 * img).astype(np.uint8))
 
 
-def run_analyze(cine: Path, out: Path, jobs: int) -> dict:
+ROOT = Path(__file__).resolve().parents[1]
+
+#: measures the start-up of ``granpiv analyze``: runs the CLI in this fresh process and exits
+#: at the first call of the PIV of a pair (time since the process was created, s)
+_STARTUP = """
+import os, sys, time
+t_start = time.time()
+with open("/proc/self/stat") as f:
+    ticks = int(f.read().rsplit(")", 1)[1].split()[19])
+with open("/proc/uptime") as f:
+    up = float(f.read().split()[0])
+t_start -= up - ticks / os.sysconf("SC_CLK_TCK")  # back to the process's creation
+import granpiv.piv.video as video
+
+def first_pair(*args, **kwargs):
+    print(f"FIRST_PAIR {time.time() - t_start:.3f}", flush=True)
+    os._exit(0)
+
+video.piv_prepared = first_pair
+from granpiv.cli import main
+sys.argv = ["granpiv", "analyze", *sys.argv[1:]]
+main()
+"""
+
+
+def make_film(path: Path, seconds: float) -> None:
+    """The simulated experiment (configs/paper-experiment.toml), ``seconds`` of it, filmed."""
+    text = (ROOT / "configs" / "paper-experiment.toml").read_text()
+    lines = []
+    for line in text.splitlines():
+        if line.split("=")[0].strip() == "t_end":
+            line = f"t_end = {seconds!r}"
+        lines.append(line)
+    cfg = path.with_suffix(".toml")
+    cfg.write_text("\n".join(lines) + "\n")
+    cmd = [sys.executable, "-m", "granpiv", "simulate", str(cfg), "--video", str(path), "-q"]
+    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
+
+
+def startup(cine: Path, out: Path, jobs: int) -> float:
+    """Seconds from process start to the first PIV pair of ``granpiv analyze -c paper``."""
+    for p in (out, Path(str(out) + ".partial")):
+        p.unlink(missing_ok=True)
+    cmd = [sys.executable, "-c", _STARTUP, str(cine), "-c", "paper", "--out", str(out)]
+    cmd += ["--jobs", str(jobs)]
+    res = subprocess.run(cmd, capture_output=True, text=True, env=_env())
+    for p in (out, Path(str(out) + ".partial")):
+        p.unlink(missing_ok=True)
+    for line in res.stdout.splitlines():
+        if line.startswith("FIRST_PAIR"):
+            return float(line.split()[1])
+    raise SystemExit(f"start-up probe failed:\n{res.stdout}\n{res.stderr}")
+
+
+def _env() -> dict:
+    return dict(os.environ, OMP_NUM_THREADS="1", NUMBA_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1")
+
+
+def run_analyze(cine: Path, out: Path, jobs: int, extra=("--px-per-cm", str(PX_PER_CM))) -> dict:
     import psutil
 
-    env = dict(os.environ, OMP_NUM_THREADS="1", NUMBA_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1")
-    cmd = [
-        sys.executable,
-        "-m",
-        "granpiv",
-        "analyze",
-        str(cine),
-        "--out",
-        str(out),
-        "--px-per-cm",
-        str(PX_PER_CM),
-        "--jobs",
-        str(jobs),
-    ]
+    env = _env()
+    cmd = [sys.executable, "-m", "granpiv", "analyze", str(cine), "--out", str(out)]
+    cmd += [*extra, "--jobs", str(jobs)]
     t0 = time.perf_counter()
     proc = subprocess.Popen(
         cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True
     )
     ps = psutil.Process(proc.pid)
     peak_tree = peak_one = peak_private = 0
+    cpu = 0.0
     while proc.poll() is None:
+        try:
+            t = ps.cpu_times()
+            cpu = max(cpu, t.user + t.system)
+        except psutil.Error:
+            pass
         try:
             procs = [ps, *ps.children(recursive=True)]
             mem = [p.memory_info() for p in procs]
@@ -127,6 +187,7 @@ def run_analyze(cine: Path, out: Path, jobs: int) -> dict:
         "peak_tree": peak_tree,
         "peak_one": peak_one,
         "peak_private": peak_private,
+        "cpu": cpu,
         "stdout": stdout,
     }
 
@@ -191,9 +252,16 @@ def main() -> None:
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--bare-pairs", type=int, default=64)
     ap.add_argument("--keep", default=None, help="folder for the videos (default: temporary)")
+    ap.add_argument("--film-seconds", type=float, default=10.0, help="0 = no film")
+    ap.add_argument("--film-runs", type=int, default=2)
+    ap.add_argument("--film-only", action="store_true")
     args = ap.parse_args()
     tmp = Path(args.keep or tempfile.mkdtemp(prefix="bench_analyze_"))
     tmp.mkdir(parents=True, exist_ok=True)
+    if args.film_seconds > 0:
+        film(tmp, args)
+    if args.film_only:
+        return
     lengths = [args.frames] + [int(s) for s in args.rss_frames.split(",") if s.strip()]
     print(
         f"# {SIZE}x{SIZE} synthetic .cine, {2 * 140} disks of r = {RADIUS:g} px, "
@@ -256,6 +324,40 @@ def main() -> None:
         f"<= 1 GiB: {'met' if max(r['peak_tree'] for _, r in rows) <= 2**30 else 'NOT met'}"
     )
     print("summary of the main run:\n" + rows[0][1]["stdout"])
+
+
+def film(tmp: Path, args) -> None:
+    """The simulated experiment film, analysed end to end (issue 17: >= 150 pairs/s)."""
+    cine = tmp / f"experiment_{args.film_seconds:g}s.cine"
+    if not cine.exists():
+        t0 = time.perf_counter()
+        make_film(cine, args.film_seconds)
+        print(f"made {cine.name} in {time.perf_counter() - t0:.1f} s")
+    from granpiv.io import open_frames
+
+    with open_frames(cine) as src:
+        n = len(src)
+    rates, cpus, starts = [], [], []
+    for _ in range(args.film_runs):
+        out = tmp / "experiment.result.h5"
+        out.unlink(missing_ok=True)
+        starts.append(startup(cine, tmp / "startup.result.h5", args.jobs))
+        r = run_analyze(cine, out, args.jobs, extra=("-c", "paper"))
+        rates.append((n - 1) / r["wall"])
+        cpus.append(r["cpu"] / (n - 1))
+    print(
+        f"experiment film ({n} frames of 1200 x 1200, 200 disks), granpiv analyze -c paper "
+        f"--jobs {args.jobs}, {args.film_runs} runs: {min(rates):.1f}-{max(rates):.1f} pairs/s "
+        f"end to end (target >= 150: {'met' if min(rates) >= 150 else 'NOT met'}); CPU "
+        f"{min(cpus) * 1e3:.1f}-{max(cpus) * 1e3:.1f} ms a pair (all threads; "
+        f"{args.jobs / max(cpus):.0f}-{args.jobs / min(cpus):.0f} pairs/s if {args.jobs} cores "
+        f"were free for it)"
+    )
+    print(
+        f"start-up (process start to the first PIV pair): {min(starts):.2f}-{max(starts):.2f} s "
+        f"(target <= 0.5 s: {'met' if max(starts) <= 0.5 else 'NOT met'}); load average "
+        f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs"
+    )
 
 
 if __name__ == "__main__":
