@@ -103,7 +103,7 @@ t_start -= up - ticks / os.sysconf("SC_CLK_TCK")  # back to the process's creati
 import granpiv.piv.video as video
 
 def first_pair(*args, **kwargs):
-    print(f"FIRST_PAIR {time.time() - t_start:.3f}", flush=True)
+    os.write(1, f"FIRST_PAIR {time.time() - t_start:.3f}\\n".encode())  # one write: atomic
     os._exit(0)
 
 video.piv_prepared = first_pair

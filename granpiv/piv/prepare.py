@@ -287,6 +287,17 @@ def _rectangles(spans: np.ndarray, h: int, slack: float = 1.3) -> list[tuple[int
     return out
 
 
+def _outside(old, new) -> list[tuple[int, int, int, int]]:
+    """The part of rectangle ``old`` (r0, r1, c0, c1) outside rectangle ``new``, as at most
+    four rectangles."""
+    r0, r1, c0, c1 = (int(x) for x in old)
+    n0, n1, m0, m1 = (int(x) for x in new)
+    out = [(r0, min(n0, r1), c0, c1), (max(n1, r0), r1, c0, c1)]
+    top, bottom = max(r0, n0), min(r1, n1)
+    out += [(top, bottom, c0, min(m0, c1)), (top, bottom, max(m1, c0), c1)]
+    return [b for b in out if b[0] < b[1] and b[2] < b[3]]
+
+
 def _cleans(opts: dict) -> bool:
     """Whether the binarization options ask for any clean-up of the thresholded frame."""
     return bool(opts.get("opening_radius") or opts.get("fill_holes") or opts.get("min_area"))
@@ -377,12 +388,20 @@ def _prepare_active(arr, st, opts, level, floor, need_binary, reuse, near) -> Pr
         ],
         dtype=np.int64,
     ).reshape(-1, 4)
+    # one rectangle (the common case): blurred straight into ``smooth`` over its whole halo
+    # (inexact in the halo's outer ring, which no fit reads: the rectangle covers them all),
+    # and a recycled frame's buffers cleared only where the new halo does not overwrite them
+    single = len(rects) == 1
     if reuse is not None and reuse.soft.shape == (h, w) and reuse.smooth is not reuse.soft:
         soft, smooth = reuse.soft, reuse.smooth
         old = reuse.spans
         if old is None:
             soft.fill(0.0)
             smooth.fill(0.0)
+        elif single and len(old) == 1:
+            for r0, r1, c0, c1 in _outside(old[0], halo[0]):
+                soft[r0:r1, c0:c1] = 0.0
+                smooth[r0:r1, c0:c1] = 0.0
         elif not np.array_equal(old, halo):  # clear what the recycled frame wrote
             for r0, r1, c0, c1 in old:
                 soft[r0:r1, c0:c1] = 0.0
@@ -399,8 +418,19 @@ def _prepare_active(arr, st, opts, level, floor, need_binary, reuse, near) -> Pr
         if roi is not None:
             soft[r0:r1, c0:c1] *= roi[r0:r1, c0:c1]
     k = 2 * kr + 1
-    scratch = _scratch((h, w))
+    if single:
+        hr0, hr1, hc0, hc1 = halo[0]
+        cv2.GaussianBlur(
+            soft[hr0:hr1, hc0:hc1],
+            (k, k),
+            st.blur,
+            dst=smooth[hr0:hr1, hc0:hc1],
+            borderType=cv2.BORDER_CONSTANT,
+        )
+    scratch = None if single else _scratch((h, w))
     for (r0, r1, c0, c1), (hr0, hr1, hc0, hc1) in zip(rects, halo, strict=True):
+        if single:
+            break
         # blurred with zeros beyond the halo (as beyond the image): exact inside the rectangle
         tmp = scratch[: hr1 - hr0, : hc1 - hc0]
         cv2.GaussianBlur(

@@ -48,3 +48,19 @@ def test_clean_falls_back_to_binarize_for_other_options():
     assert _clean(clean, {"min_area": 20}) is clean  # nothing dropped: the same array
     with pytest.raises(Exception, match="min_area"):
         _clean(white, {"min_area": -3})
+
+
+def test_outside_covers_exactly_the_old_rectangle_minus_the_new():
+    from granpiv.piv.prepare import _outside
+
+    rng = np.random.default_rng(0)
+    for _ in range(500):
+        old = [*np.sort(rng.integers(0, 20, 2)), *np.sort(rng.integers(0, 20, 2))]
+        new = [*np.sort(rng.integers(0, 20, 2)), *np.sort(rng.integers(0, 20, 2))]
+        want = np.zeros((20, 20), int)
+        want[old[0] : old[1], old[2] : old[3]] = 1
+        want[new[0] : new[1], new[2] : new[3]] = 0
+        got = np.zeros((20, 20), int)
+        for r0, r1, c0, c1 in _outside(old, new):
+            got[r0:r1, c0:c1] += 1  # each pixel once: the pieces do not overlap
+        np.testing.assert_array_equal(got, want)
