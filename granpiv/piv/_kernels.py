@@ -122,6 +122,11 @@ def _corr_planes_16_7(a, b, r0, c0, oar, oac, obr, obc, pad, out):
                 v = af[pa + j]
                 wa[i * 16 + j] = v
                 saa += v * v
+        if saa == 0.0:  # an empty window correlates with nothing (den = 0 below)
+            for si in range(7):
+                for sj in range(7):
+                    out[k, si, sj] = 0.0
+            continue
         rb0 = r0[k] + obr[k] - 3 + pad
         cb0 = c0[k] + obc[k] - 3 + pad
         for si in range(7):

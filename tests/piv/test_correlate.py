@@ -49,6 +49,22 @@ def test_engines_match_reference_including_borders(engine, rng):
     np.testing.assert_allclose(got, want, atol=TOL)
 
 
+def test_16px_windows_7x7_search_match_reference(rng):
+    """The specialised kernel of the default coarse pass (16 px windows, radius 3), with
+    windows on the borders, offsets, and empty windows (all-zero planes)."""
+    a = rng.random((40, 45)).astype(np.float32)
+    b = rng.random((40, 45)).astype(np.float32)
+    a[20:, :20] = 0.0  # windows here are empty in frame a
+    r0 = np.array([0, 5, 24, -3, 12, 30, 22])
+    c0 = np.array([0, 7, 29, 2, -4, 33, 1])
+    oa = np.array([[0, 0], [1, -1], [0, 2], [1, 1], [-2, 0], [0, 0], [0, 0]])
+    ob = np.array([[0, 0], [2, 1], [-1, 0], [0, 3], [1, 1], [2, 2], [0, 0]])
+    got = correlation_planes(a, b, r0, c0, 16, 3, oa, ob)
+    want = reference_planes(a, b, r0, c0, 16, 3, oa, ob)
+    np.testing.assert_allclose(got, want, atol=TOL)
+    assert np.all(got[-1] == 0.0)  # the empty window
+
+
 def test_no_wraparound_at_the_border():
     # a bright block at the right edge of frame a must not match anything at the left edge
     a = np.zeros((16, 16), np.float32)
