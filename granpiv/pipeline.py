@@ -352,7 +352,7 @@ def analyze_video(
         stage(progress, "binarization level")
         binarization = video_binarization(src, cfg, a, b)
         stage(progress, "contact scan")
-        binarize_fn = _binarizer(*binarization[:2])
+        binarize_fn = _binarizer(binarization.options, binarization.level)
         settings = AnalysisSettings.from_config(cfg)
         contact = scan_contact(src, a, b, settings=settings, px_per_cm=scale, binarize=binarize_fn)
         from granpiv.analysis.warnings import settings_errors  # issue 10: window vs grains

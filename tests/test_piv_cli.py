@@ -27,8 +27,7 @@ TRUTH_V0_RTOL = 0.05
 
 @pytest.fixture(scope="module")
 def toy_video(tmp_path_factory):
-    sys.path.insert(0, str(REPO / "tests" / "analysis"))
-    from toy import make_toy
+    from tests.helpers.toy import make_toy
 
     from granpiv.io.cine_writer import write_cine
 

@@ -23,8 +23,7 @@ PX_PER_CM = 12.5  # sample_frames/granpiv.toml
 
 
 def _frames(n=12, h=64, w=96, seed=3):
-    sys.path.insert(0, str(REPO / "tests" / "piv"))
-    from _scenes import random_disks, render
+    from tests.helpers.scenes import random_disks, render
 
     rng = np.random.default_rng(seed)
     pts = random_disks(rng, 40, (h + 40, w + 40)) - 20.0
@@ -135,8 +134,7 @@ def test_inverted_frames_give_the_same_fields():
 
 
 def test_analyze_video_takes_a_partial_config(tmp_path):
-    sys.path.insert(0, str(REPO / "tests" / "analysis"))
-    from toy import make_toy
+    from tests.helpers.toy import make_toy
 
     toy = make_toy(cols=5, front_speed=60.0, n_frames=24)
     src = ArrayFrames(toy.frames, times=toy.times, px_per_cm=toy.px_per_cm)

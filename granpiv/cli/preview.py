@@ -129,7 +129,8 @@ def command(
             raise ConfigError("preview needs grey frames (this video is in colour)")
         a, stop = parse_frames(frames, len(src))
         mask = read_mask(roi_mask, frame.shape) if roi_mask else None
-        opts, level, _ = video_binarization(src, cfg, a, stop, mask)
+        bz = video_binarization(src, cfg, a, stop, mask)
+        opts, level = bz.options, bz.level
         binary = _binarizer(opts, level)(frame)  # what analyze applies to every frame
         mass = white_mass(binary)
         h, w = frame.shape

@@ -122,7 +122,7 @@ def export_fields(
             "velocity_units": vu,
             "length_units": lu,
             "inverted": bool(getattr(src, "inverted", False)),
-            "binarization_level": float("nan") if binarization[1] is None else binarization[1],
+            "binarization_level": float("nan") if binarization.level is None else binarization.level,
             "config_piv": repr(cfg),
         }
         speeds: list[np.ndarray] = []
@@ -175,7 +175,7 @@ def export_fields(
         "pairs": done,
         "units": vu,
         "px_per_cm": scale,
-        "level": binarization[1],
+        "level": binarization.level,
         "grid": grid,
         "median_speed": float(np.median(sp)) if sp.size else math.nan,
     }

@@ -49,7 +49,8 @@ def test_preview_writes_three_panels_and_reports_the_white_mass(tmp_path):
     # analyze's binarization: one level for the video, from the same sampled frames
     src = open_frames(str(tmp_path / "frame_*.png"))
     cfg, _ = load_config()
-    opts, level, _ = video_binarization(src, cfg, 0, len(src))
+    bz = video_binarization(src, cfg, 0, len(src))
+    opts, level = bz.options, bz.level
     assert mass == white_mass(_binarizer(opts, level)(frames[1]))
     assert f"threshold {level:.4g} (one level" in res.output
     img = cv2.imread(str(out))

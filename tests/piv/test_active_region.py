@@ -5,7 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from granpiv.piv.passes import PIVSettings, frame_level, piv_prepared, prepare_frame, soft_floor
+from granpiv.piv.passes import PIVSettings, piv_prepared
+from granpiv.piv.prepare import frame_level, prepare_frame, soft_floor
 from tests.helpers.scenes import render
 
 SHAPE = (256, 384)

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from granpiv.piv import _kernels
-from granpiv.piv.passes import PIVSettings, prepare_frame
+from granpiv.piv.passes import PIVSettings
+from granpiv.piv.prepare import prepare_frame
 from tests.helpers.scenes import translation_pair
 
 TOL = 1e-4  # px: float32 sums in the kernels, float64 in the reference

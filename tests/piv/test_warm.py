@@ -7,7 +7,8 @@ import pytest
 
 from granpiv.errors import InputError
 from granpiv.io import ArrayFrames
-from granpiv.piv.passes import PIVSettings, frame_level, piv_prepared, prepare_frame
+from granpiv.piv.passes import PIVSettings, piv_prepared
+from granpiv.piv.prepare import frame_level, prepare_frame
 from granpiv.piv.video import piv_video
 from tests.helpers.scenes import RADIUS, random_disks, render
 
