@@ -1,0 +1,235 @@
+"""Numba kernels of the disk detector.  Private: call them through granpiv.image.detect.
+
+Image coordinates here: x = column + 0.5 at a pixel's centre, y = row + 0.5 (y **down**);
+granpiv.image.detect converts to x right, y up at the edge.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+
+@nb.njit(cache=True)
+def owners(shape_h, shape_w, cx, cy, reach, owner, owner2, dist2, dist2b):
+    """Nearest and second-nearest centres of the pixels within ``reach[k]`` of disk k.
+
+    ``owner`` / ``owner2`` (H, W) int32 get the indices (-1: none) of the nearest and the
+    second-nearest centre, ``dist2`` / ``dist2b`` are scratch of the same shape.  Only the
+    disks' boxes are touched, so the cost is O(N r²).
+    """
+    n = cx.shape[0]
+    for k in range(n):
+        r = reach[k]
+        c0 = max(int(math.floor(cx[k] - r)), 0)
+        c1 = min(int(math.floor(cx[k] + r)), shape_w - 1)
+        r0 = max(int(math.floor(cy[k] - r)), 0)
+        r1 = min(int(math.floor(cy[k] + r)), shape_h - 1)
+        for rr in range(r0, r1 + 1):
+            for cc in range(c0, c1 + 1):
+                owner[rr, cc] = -1
+                owner2[rr, cc] = -1
+                dist2[rr, cc] = np.inf
+                dist2b[rr, cc] = np.inf
+    for k in range(n):
+        r = reach[k]
+        r2 = r * r
+        c0 = max(int(math.floor(cx[k] - r)), 0)
+        c1 = min(int(math.floor(cx[k] + r)), shape_w - 1)
+        r0 = max(int(math.floor(cy[k] - r)), 0)
+        r1 = min(int(math.floor(cy[k] + r)), shape_h - 1)
+        for rr in range(r0, r1 + 1):
+            dy = rr + 0.5 - cy[k]
+            for cc in range(c0, c1 + 1):
+                dx = cc + 0.5 - cx[k]
+                d2 = dx * dx + dy * dy
+                if d2 > r2:
+                    continue
+                if d2 < dist2[rr, cc]:
+                    dist2b[rr, cc] = dist2[rr, cc]
+                    owner2[rr, cc] = owner[rr, cc]
+                    dist2[rr, cc] = d2
+                    owner[rr, cc] = k
+                elif d2 < dist2b[rr, cc]:
+                    dist2b[rr, cc] = d2
+                    owner2[rr, cc] = k
+
+
+@nb.njit(cache=True, inline="always")
+def _share(k, rr, cc, cx, cy, owner, owner2):
+    """Disk k's share of pixel (rr, cc): the part of the pixel on its side of the bisector
+    with the other of the pixel's two nearest centres (linear in the pixel centre's distance
+    from it, exact for an axis-aligned bisector); 0 when k is neither."""
+    o1 = owner[rr, cc]
+    o2 = owner2[rr, cc]
+    if o1 == k:
+        other = o2
+    elif o2 == k:
+        other = o1
+    else:
+        return 0.0
+    if other < 0:
+        return 1.0
+    px = cc + 0.5
+    py = rr + 0.5
+    ax = cx[k]
+    ay = cy[k]
+    bx = cx[other]
+    by = cy[other]
+    sep = math.sqrt((ax - bx) ** 2 + (ay - by) ** 2)
+    if sep <= 0.0:
+        return 0.5
+    s = (((px - bx) ** 2 + (py - by) ** 2) - ((px - ax) ** 2 + (py - ay) ** 2)) / (2.0 * sep)
+    f = 0.5 + s
+    if f < 0.0:
+        return 0.0
+    if f > 1.0:
+        return 1.0
+    return f
+
+
+@nb.njit(cache=True)
+def refine_step(img, bg, owner, owner2, cx, cy, rad, reach, core_px, use_core, out):
+    """One refinement step of every disk: centroid and area of its soft coverage.
+
+    For disk k, over its share of the pixels within ``reach[k]`` (:func:`_share`): its
+    brightness is a plane ``b(p) = b0 + g·(p - centre)`` fitted to the grey levels inside
+    radius − 1.5 px (a brightness gradient across the particle would otherwise shift the
+    centroid), a pixel's coverage is ``clip((I - bg)/(b(p) - bg), 0, 1)``
+    and, when ``use_core``, exactly 1 closer than ``rad[k] - core_px`` to the centre (so the
+    particle's inner brightness pattern does not pull the centroid).  Writes ``out[k]`` =
+    (x, y, radius, score, brightness); score is the soft intersection-over-union of the
+    coverage with an ideal disk of the measured radius (1 = a perfect disk).
+    """
+    h, w = img.shape
+    n = cx.shape[0]
+    for k in range(n):
+        r = reach[k]
+        c0 = max(int(math.floor(cx[k] - r)), 0)
+        c1 = min(int(math.floor(cx[k] + r)), w - 1)
+        r0 = max(int(math.floor(cy[k] - r)), 0)
+        r1 = min(int(math.floor(cy[k] + r)), h - 1)
+        inner = rad[k] - 1.5
+        if inner < 0.6 * rad[k]:
+            inner = 0.6 * rad[k]
+        inner2 = inner * inner
+        sb = 0.0
+        nb_ = 0
+        sxi = 0.0
+        sxx = 0.0
+        syi = 0.0
+        syy = 0.0
+        sbg = 0.0
+        nbg = 0
+        for rr in range(r0, r1 + 1):
+            dy = rr + 0.5 - cy[k]
+            for cc in range(c0, c1 + 1):
+                if owner[rr, cc] != k:
+                    continue
+                dx = cc + 0.5 - cx[k]
+                if dx * dx + dy * dy <= inner2:
+                    v = img[rr, cc]
+                    sb += v
+                    nb_ += 1
+                    sxi += v * dx
+                    sxx += dx * dx
+                    syi += v * dy
+                    syy += dy * dy
+                sbg += bg[rr, cc]
+                nbg += 1
+        if nb_ < 3 or nbg == 0:
+            out[k, 0] = cx[k]
+            out[k, 1] = cy[k]
+            out[k, 2] = 0.0
+            out[k, 3] = 0.0
+            out[k, 4] = 0.0
+            continue
+        # brightness: a plane b + gx dx + gy dy fitted inside (a symmetric region, so the
+        # normal equations decouple); the gradient is divided out of the edge pixels
+        b = sb / nb_
+        gx = sxi / sxx if sxx > 0 else 0.0
+        gy = syi / syy if syy > 0 else 0.0
+        g = sbg / nbg
+        span = b - g
+        if span <= 1e-12:
+            out[k, 0] = cx[k]
+            out[k, 1] = cy[k]
+            out[k, 2] = 0.0
+            out[k, 3] = 0.0
+            out[k, 4] = b
+            continue
+        core = rad[k] - core_px
+        core2 = core * core if core > 0 else 0.0
+        s = 0.0
+        sx = 0.0
+        sy = 0.0
+        for rr in range(r0, r1 + 1):
+            dy = rr + 0.5 - cy[k]
+            for cc in range(c0, c1 + 1):
+                wk = _share(k, rr, cc, cx, cy, owner, owner2)
+                if wk <= 0.0:
+                    continue
+                dx = cc + 0.5 - cx[k]
+                d2 = dx * dx + dy * dy
+                if use_core and d2 < core2:
+                    c = 1.0
+                else:
+                    loc = b + gx * dx + gy * dy - bg[rr, cc]
+                    if loc < 0.25 * span:
+                        loc = 0.25 * span
+                    c = (img[rr, cc] - bg[rr, cc]) / loc
+                    if c < 0.0:
+                        c = 0.0
+                    elif c > 1.0:
+                        c = 1.0
+                c *= wk
+                s += c
+                sx += c * dx
+                sy += c * dy
+        if s <= 0:
+            out[k, 0] = cx[k]
+            out[k, 1] = cy[k]
+            out[k, 2] = 0.0
+            out[k, 3] = 0.0
+            out[k, 4] = b
+            continue
+        nx = cx[k] + sx / s
+        ny = cy[k] + sy / s
+        rk = math.sqrt(s / math.pi)
+        # score: soft IoU against an ideal disk of radius rk at the new centre
+        inter = 0.0
+        union = 0.0
+        for rr in range(r0, r1 + 1):
+            dy = rr + 0.5 - ny
+            for cc in range(c0, c1 + 1):
+                wk = _share(k, rr, cc, cx, cy, owner, owner2)
+                if wk <= 0.0:
+                    continue
+                dx = cc + 0.5 - nx
+                d = math.sqrt(dx * dx + dy * dy)
+                ideal = rk + 0.5 - d
+                if ideal < 0.0:
+                    ideal = 0.0
+                elif ideal > 1.0:
+                    ideal = 1.0
+                loc = b + gx * (cc + 0.5 - cx[k]) + gy * (rr + 0.5 - cy[k]) - bg[rr, cc]
+                if loc < 0.25 * span:
+                    loc = 0.25 * span
+                c = (img[rr, cc] - bg[rr, cc]) / loc
+                if c < 0.0:
+                    c = 0.0
+                elif c > 1.0:
+                    c = 1.0
+                if c < ideal:
+                    inter += wk * c
+                    union += wk * ideal
+                else:
+                    inter += wk * ideal
+                    union += wk * c
+        out[k, 0] = nx
+        out[k, 1] = ny
+        out[k, 2] = rk
+        out[k, 3] = inter / union if union > 0 else 0.0
+        out[k, 4] = b

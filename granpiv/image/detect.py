@@ -1,0 +1,327 @@
+"""Find every disk in one grey frame: centre (sub-pixel), radius and a quality score.
+
+Built for the case that matters in the paper's videos: white disks of one size on a dark
+plate, packed into dense clusters (area fraction ~0.7) where neighbours touch and the binary
+image has no gap between them.  The steps (:func:`detect_disks`):
+
+1. **Level and background.**  Otsu's level of the lightly smoothed frame separates disks from
+   plate; the plate's level is the local mean of the clearly dark pixels (a box of ~8 radii),
+   so a smooth illumination gradient does not matter.
+2. **Radius** (when not given): the median equivalent radius of isolated, round blobs of the
+   binary image; without any, the median height of the distance-transform peaks.
+3. **Candidates**: local maxima of the distance transform of the binary image higher than
+   half a radius -- in a touching cluster the transform still peaks once per disk, at its
+   centre, because the contact is a point -- thinned by non-maximum suppression at 1.2 radii.
+4. **Sub-pixel refinement** (numba, :mod:`granpiv.image._detect_kernels`): each pixel is
+   owned by its nearest candidate (a Voronoi partition: for touching equal disks the boundary
+   is the common tangent), and each disk's centre is the centroid of its *soft coverage*
+   ``clip((I - plate)/(b - plate), 0, 1)`` over its own pixels, b its brightness (mean inside
+   0.6 radii).  After the first pass the inner part (closer than radius − 1 px) counts as
+   fully covered, so a particle's brightness pattern (texture, transparency) does not pull
+   the centroid: only its outline does.  Three passes; the radius is √(coverage / π).
+5. **Score**: soft intersection-over-union of the coverage with an ideal disk of the measured
+   radius (1 = a perfect disk; a speck, a blob of two half-seen disks or a smear score low);
+   duplicates (centres closer than half a radius) keep the best score.
+
+Polydisperse disks: each disk's radius is measured from its own area, and its window grows
+with it over the passes, so radii within about ±25 % of ``radius_px`` are found and measured;
+much smaller disks fall under the candidate height (half a radius) and are missed, much
+larger ones may get two candidates more than 1.2 radii apart and be split.  Give the smallest
+radius as ``radius_px`` for a wide size range.  Disks cut by the image's edge are measured
+from their visible part only (their centres are biased inward).
+
+Coordinates of the result: x right, y **up** from the image's bottom-left corner (DESIGN §2),
+px; pixel (row r, column c) of an H-row image covers x in [c, c + 1), y in [H − r − 1, H − r).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from granpiv.errors import InputError
+from granpiv.image.threshold import check_frame, threshold_otsu
+
+#: Candidates: distance-transform peaks at least this many radii high.
+PEAK_MIN = 0.5
+#: Non-maximum suppression distance, radii (touching centres are 2 radii apart).
+NMS_RADII = 1.2
+#: Refined centres closer than this many radii are one disk (the better score is kept).
+DUPLICATE_RADII = 0.5
+#: A disk's window reaches this many px beyond its radius (blur + partial pixels).
+REACH_PX = 2.5
+#: After the first pass, coverage is 1 closer than radius - CORE_PX to the centre.
+CORE_PX = 1.0
+#: Refinement passes.
+PASSES = 3
+#: Default lowest score kept (a clean disk scores > 0.9; a speck or a smear < 0.5).
+MIN_SCORE = 0.6
+#: Measured radii accepted, as a fraction of ``radius_px``.
+RADIUS_RANGE = (0.5, 1.6)
+#: Smoothing before thresholding, px (noise would punch holes in the binary disks).
+SMOOTH_PX = 1.0
+#: Background: mean of dark pixels in a box of this many radii.
+BACKGROUND_BOX_RADII = 8
+
+
+@dataclass(frozen=True)
+class Disks:
+    """Disks found in one frame (N of them), sorted by x then y.
+
+    Attributes
+    ----------
+    x_px, y_px : ndarray of shape (N,), px
+        Centres, x right and y up from the image's bottom-left corner.
+    r_px : ndarray of shape (N,), px
+        Radius of each disk, from its measured area.
+    score : ndarray of shape (N,)
+        Soft intersection-over-union with an ideal disk, in [0, 1].
+    radius_px : float
+        The radius the search used (given, or estimated from the frame).
+    radius_estimated : bool
+        True when ``radius_px`` was estimated.
+    shape : (int, int)
+        (height, width) of the frame.
+    """
+
+    x_px: np.ndarray
+    y_px: np.ndarray
+    r_px: np.ndarray
+    score: np.ndarray
+    radius_px: float
+    radius_estimated: bool
+    shape: tuple[int, int]
+
+    def __len__(self) -> int:
+        return int(self.x_px.size)
+
+    @property
+    def xy_px(self) -> np.ndarray:
+        """Centres as an (N, 2) array, px (x right, y up)."""
+        return np.column_stack([self.x_px, self.y_px])
+
+
+def _as_float(frame: np.ndarray) -> np.ndarray:
+    if frame.dtype == np.float32:
+        return np.ascontiguousarray(frame)
+    return np.ascontiguousarray(frame, dtype=np.float32)
+
+
+def _disk_kernel(r: int) -> np.ndarray:
+    y, x = np.mgrid[-r : r + 1, -r : r + 1]
+    return (x * x + y * y <= r * r).astype(np.uint8)
+
+
+def estimate_radius(binary: np.ndarray, dist: np.ndarray | None = None) -> float:
+    """Disk radius (px) from a binary frame: median equivalent radius of isolated round blobs.
+
+    A blob counts when its bounding box is square within 2 px and its area is 80-110 % of
+    the disk inscribed in the box.  Without at least three such blobs, the median height of
+    the distance-transform peaks (+0.5 px, the pixel-centre offset) is used.
+
+    Raises
+    ------
+    InputError
+        When the frame holds nothing disk-like.
+    """
+    import cv2
+
+    b8 = binary.astype(np.uint8)
+    n, _, stats, _ = cv2.connectedComponentsWithStats(b8, connectivity=8)
+    w, h, area = stats[1:, cv2.CC_STAT_WIDTH], stats[1:, cv2.CC_STAT_HEIGHT], stats[1:, 4]
+    d = 0.5 * (w + h)
+    fill = area / (np.pi * (d / 2) ** 2 + 1e-12)
+    round_ = (np.abs(w - h) <= 2) & (fill > 0.8) & (fill < 1.1) & (area >= 12)
+    if np.count_nonzero(round_) >= 3:
+        return float(np.sqrt(np.median(area[round_]) / np.pi))
+    if dist is None:
+        dist = cv2.distanceTransform(b8, cv2.DIST_L2, 5)
+    peaks = dist[(dist >= cv2.dilate(dist, np.ones((3, 3), np.uint8))) & (dist >= 2.0)]
+    if peaks.size == 0:
+        raise InputError("no disks in the frame: nothing brighter than the plate is round")
+    return float(np.median(peaks) + 0.5)
+
+
+def _background(img: np.ndarray, level: float, radius: float) -> np.ndarray:
+    import cv2
+
+    below = img < level
+    if not below.any():
+        return np.full_like(img, float(img.min()))
+    g = float(np.median(img[below][:: max(1, below.sum() // 200_000)]))
+    dark = (img < 0.5 * (g + level)).astype(np.float32)
+    k = int(2 * round(BACKGROUND_BOX_RADII * radius / 2) + 1)
+    num = cv2.blur(img * dark, (k, k), borderType=cv2.BORDER_REFLECT)
+    den = cv2.blur(dark, (k, k), borderType=cv2.BORDER_REFLECT)
+    return np.where(den > 1e-3, num / np.maximum(den, 1e-3), g).astype(np.float32)
+
+
+def _nms(x: np.ndarray, y: np.ndarray, height: np.ndarray, dmin: float) -> np.ndarray:
+    """Indices kept by greedy non-maximum suppression (highest first) at distance ``dmin``."""
+    from scipy.spatial import cKDTree
+
+    order = np.argsort(-height, kind="stable")
+    tree = cKDTree(np.column_stack([x, y]))
+    alive = np.ones(x.size, bool)
+    keep = []
+    for i in order:
+        if not alive[i]:
+            continue
+        keep.append(i)
+        for j in tree.query_ball_point((x[i], y[i]), dmin):
+            alive[j] = False
+    return np.asarray(keep, dtype=np.intp)
+
+
+def detect_disks(
+    frame,
+    *,
+    radius_px: float | None = None,
+    level: float | None = None,
+    min_score: float = MIN_SCORE,
+    mask: np.ndarray | None = None,
+    passes: int = PASSES,
+) -> Disks:
+    """Centres, radii and scores of the bright disks in one grey frame.
+
+    Parameters
+    ----------
+    frame : ndarray of shape (H, W)
+        Grey image, any numeric dtype; disks bright on a dark plate.
+    radius_px : float, optional
+        Disk radius, px.  Default: estimated from the frame (:func:`estimate_radius`).
+    level : float, optional
+        Grey level separating disks from the plate, in the frame's units.  Default: Otsu's
+        level of the frame smoothed by SMOOTH_PX.
+    min_score : float
+        Lowest score kept, in [0, 1] (see the module docstring).
+    mask : ndarray of shape (H, W), bool, optional
+        Only disks whose centre lies where ``mask`` is True are kept (a region of interest).
+    passes : int
+        Refinement passes (≥ 1).
+
+    Returns
+    -------
+    Disks
+        Centres in px with x right and y up from the bottom-left corner.
+    """
+    import cv2
+
+    from granpiv.image import _detect_kernels as K
+
+    arr = check_frame(frame)
+    img = _as_float(arr)
+    h, w = img.shape
+    if radius_px is not None:
+        r = float(radius_px)
+        if not (math.isfinite(r) and 1.0 <= r <= min(h, w)):
+            raise InputError(f"radius_px must be in [1, {min(h, w)}] px, got {radius_px!r}")
+    if not (isinstance(passes, int) and passes >= 1):
+        raise InputError(f"passes must be a whole number ≥ 1, got {passes!r}")
+    if not 0 <= min_score <= 1:
+        raise InputError(f"min_score must be in [0, 1], got {min_score!r}")
+    if mask is not None:
+        mask = np.asarray(mask, dtype=bool)
+        if mask.shape != (h, w):
+            raise InputError(f"mask has shape {mask.shape}, the frame {(h, w)}")
+    smooth = cv2.GaussianBlur(img, (0, 0), SMOOTH_PX, borderType=cv2.BORDER_REFLECT)
+    lev = threshold_otsu(smooth) if level is None else float(level)
+    binary = smooth > lev
+    if mask is not None:
+        binary &= mask
+    b8 = binary.astype(np.uint8)
+    dist = cv2.distanceTransform(b8, cv2.DIST_L2, 5)
+    estimated = radius_px is None
+    r = estimate_radius(binary, dist) if estimated else float(radius_px)
+    empty = Disks(*(np.zeros(0) for _ in range(4)), r, estimated, (h, w))
+
+    # candidates: distance-transform peaks, thinned
+    peak = (dist >= cv2.dilate(dist, np.ones((5, 5), np.uint8))) & (dist >= PEAK_MIN * r)
+    rows, cols = np.nonzero(peak)
+    if rows.size == 0:
+        return empty
+    keep = _nms(cols + 0.5, rows + 0.5, dist[rows, cols], NMS_RADII * r)
+    cx = (cols[keep] + 0.5).astype(np.float64)
+    cy = (rows[keep] + 0.5).astype(np.float64)
+    rad = np.full(cx.size, r)
+
+    bg = _background(smooth, lev, r)
+    owner = np.empty((h, w), np.int32)
+    owner2 = np.empty((h, w), np.int32)
+    dist2 = np.empty((h, w), np.float64)
+    dist2b = np.empty((h, w), np.float64)
+    out = np.zeros((cx.size, 5))
+    for p in range(passes):
+        reach = np.clip(rad, RADIUS_RANGE[0] * r, RADIUS_RANGE[1] * r) + REACH_PX
+        K.owners(h, w, cx, cy, reach, owner, owner2, dist2, dist2b)
+        K.refine_step(img, bg, owner, owner2, cx, cy, rad, reach, CORE_PX, p > 0, out)
+        good = out[:, 2] > 0
+        cx = np.where(good, out[:, 0], cx)
+        cy = np.where(good, out[:, 1], cy)
+        rad = np.where(good, out[:, 2], rad)
+    score = out[:, 3]
+    ok = (
+        (score >= min_score)
+        & (rad >= RADIUS_RANGE[0] * r)
+        & (rad <= RADIUS_RANGE[1] * r)
+        & (cx >= 0)
+        & (cx <= w)
+        & (cy >= 0)
+        & (cy <= h)
+    )
+    cx, cy, rad, score = cx[ok], cy[ok], rad[ok], score[ok]
+    if cx.size > 1:
+        keep = np.sort(_nms(cx, cy, score, DUPLICATE_RADII * r))
+        cx, cy, rad, score = cx[keep], cy[keep], rad[keep], score[keep]
+    if mask is not None and cx.size:
+        ci = np.clip(cx.astype(np.intp), 0, w - 1)
+        ri = np.clip(cy.astype(np.intp), 0, h - 1)
+        inside = mask[ri, ci]
+        cx, cy, rad, score = cx[inside], cy[inside], rad[inside], score[inside]
+    x_up, y_up = cx, h - cy
+    order = np.lexsort((y_up, x_up))
+    return Disks(
+        x_px=x_up[order],
+        y_px=y_up[order],
+        r_px=rad[order],
+        score=score[order],
+        radius_px=r,
+        radius_estimated=estimated,
+        shape=(h, w),
+    )
+
+
+def match_disks(found_xy, true_xy, max_dist: float) -> tuple[np.ndarray, np.ndarray]:
+    """Pair found centres with true ones one-to-one (nearest first) within ``max_dist``.
+
+    Parameters
+    ----------
+    found_xy, true_xy : array_like of shape (M, 2) and (N, 2)
+    max_dist : float
+        Largest distance of a pair (same units as the centres).
+
+    Returns
+    -------
+    (i_found, i_true) : two int arrays of equal length
+        Matched indices.
+    """
+    from scipy.spatial import cKDTree
+
+    a = np.asarray(found_xy, dtype=np.float64).reshape(-1, 2)
+    b = np.asarray(true_xy, dtype=np.float64).reshape(-1, 2)
+    if a.size == 0 or b.size == 0:
+        return np.zeros(0, np.intp), np.zeros(0, np.intp)
+    pairs = cKDTree(a).sparse_distance_matrix(cKDTree(b), max_dist, output_type="ndarray")
+    order = np.argsort(pairs["v"], kind="stable")
+    used_a = np.zeros(a.shape[0], bool)
+    used_b = np.zeros(b.shape[0], bool)
+    ia, ib = [], []
+    for k in order:
+        i, j = int(pairs["i"][k]), int(pairs["j"][k])
+        if not used_a[i] and not used_b[j]:
+            used_a[i] = used_b[j] = True
+            ia.append(i)
+            ib.append(j)
+    return np.asarray(ia, np.intp), np.asarray(ib, np.intp)
