@@ -95,13 +95,13 @@ def refine_step(img, bg, owner, owner2, cx, cy, rad, reach, core_px, use_core, o
     """One refinement step of every disk: centroid and area of its soft coverage.
 
     For disk k, over its share of the pixels within ``reach[k]`` (:func:`_share`): its
-    brightness is a plane ``b(p) = b0 + g·(p - centre)`` fitted to the grey levels inside
-    radius − 1.5 px (a brightness gradient across the particle would otherwise shift the
-    centroid), a pixel's coverage is ``clip((I - bg)/(b(p) - bg), 0, 1)``
-    and, when ``use_core``, exactly 1 closer than ``rad[k] - core_px`` to the centre (so the
-    particle's inner brightness pattern does not pull the centroid).  Writes ``out[k]`` =
-    (x, y, radius, score, brightness); score is the soft intersection-over-union of the
-    coverage with an ideal disk of the measured radius (1 = a perfect disk).
+    brightness ``b(p) = b0 + g·d + b2 (|d|² − <|d|²>)`` (d = p − centre) is fitted to the
+    grey levels inside radius − 1.5 px (a brightness gradient across the particle would
+    otherwise shift the centroid, a darker rim shrink the radius); a pixel's coverage is
+    ``clip((I − bg)/(b(p) − bg), 0, 1)``, and exactly 1 closer than ``rad[k] − core_px`` to
+    the centre when ``use_core`` (so the inner brightness pattern does not pull the
+    centroid).  Writes ``out[k]`` = (x, y, radius, score, brightness); the score is the soft
+    intersection-over-union of the coverage with an ideal disk of the measured radius.
     """
     h, w = img.shape
     n = cx.shape[0]
@@ -121,6 +121,9 @@ def refine_step(img, bg, owner, owner2, cx, cy, rad, reach, core_px, use_core, o
         sxx = 0.0
         syi = 0.0
         syy = 0.0
+        sq = 0.0
+        sqq = 0.0
+        sqi = 0.0
         sbg = 0.0
         nbg = 0
         for rr in range(r0, r1 + 1):
@@ -137,6 +140,10 @@ def refine_step(img, bg, owner, owner2, cx, cy, rad, reach, core_px, use_core, o
                     sxx += dx * dx
                     syi += v * dy
                     syy += dy * dy
+                    q = dx * dx + dy * dy
+                    sq += q
+                    sqq += q * q
+                    sqi += q * v
                 sbg += bg[rr, cc]
                 nbg += 1
         if nb_ < 3 or nbg == 0:
@@ -146,11 +153,16 @@ def refine_step(img, bg, owner, owner2, cx, cy, rad, reach, core_px, use_core, o
             out[k, 3] = 0.0
             out[k, 4] = 0.0
             continue
-        # brightness: a plane b + gx dx + gy dy fitted inside (a symmetric region, so the
-        # normal equations decouple); the gradient is divided out of the edge pixels
+        # brightness: b + gx dx + gy dy + b2 (rho² - <rho²>) fitted inside (a symmetric
+        # region, so the normal equations decouple); gradient and radial fall-off (limb
+        # darkening) are divided out of the edge pixels
         b = sb / nb_
         gx = sxi / sxx if sxx > 0 else 0.0
         gy = syi / syy if syy > 0 else 0.0
+        # radial term (limb darkening): b + b2 (rho² - <rho²>)
+        mq = sq / nb_
+        vq = sqq / nb_ - mq * mq
+        b2 = (sqi / nb_ - mq * b) / vq if vq > 0 else 0.0
         g = sbg / nbg
         span = b - g
         if span <= 1e-12:
@@ -176,7 +188,7 @@ def refine_step(img, bg, owner, owner2, cx, cy, rad, reach, core_px, use_core, o
                 if use_core and d2 < core2:
                     c = 1.0
                 else:
-                    loc = b + gx * dx + gy * dy - bg[rr, cc]
+                    loc = b + b2 * (d2 - mq) + gx * dx + gy * dy - bg[rr, cc]
                     if loc < 0.25 * span:
                         loc = 0.25 * span
                     c = (img[rr, cc] - bg[rr, cc]) / loc
@@ -214,7 +226,9 @@ def refine_step(img, bg, owner, owner2, cx, cy, rad, reach, core_px, use_core, o
                     ideal = 0.0
                 elif ideal > 1.0:
                     ideal = 1.0
-                loc = b + gx * (cc + 0.5 - cx[k]) + gy * (rr + 0.5 - cy[k]) - bg[rr, cc]
+                ex = cc + 0.5 - cx[k]
+                ey = rr + 0.5 - cy[k]
+                loc = b + b2 * (ex * ex + ey * ey - mq) + gx * ex + gy * ey - bg[rr, cc]
                 if loc < 0.25 * span:
                     loc = 0.25 * span
                 c = (img[rr, cc] - bg[rr, cc]) / loc
