@@ -25,6 +25,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "preview": ("granpiv.cli.preview", "Raw | binary | overlay of one frame, to choose settings."),
     "simulate": ("granpiv.cli.simulate", "Run the MD engine from a config; optional video."),
     "figures": ("granpiv.cli.figures", "Regenerate the paper's data figures."),
+    "detect": ("granpiv.cli.detect", "Every disk of one frame: centre, radius, score (CSV/HDF5)."),
+    "twin": ("granpiv.cli.twin", "MD twin of an analysed experiment from its measured start."),
 }
 
 

@@ -548,21 +548,35 @@ class TwinJamming:
     directions: tuple[float, float]
 
 
-def _columns(x: np.ndarray, u: np.ndarray, edges: np.ndarray):
-    """Particles as the 'windows' of a (rows, columns) field: column by x bin, one particle
-    per cell (mass 1), so granpiv.analysis.jamming.jamming_state applies unchanged."""
-    col = np.clip(np.searchsorted(edges, x) - 1, 0, edges.size - 2)
-    order = np.argsort(col, kind="stable")
-    col_s = col[order]
-    counts = np.bincount(col_s, minlength=edges.size - 1)
-    rows = int(max(counts.max(initial=0), 1))
-    start = np.concatenate([[0], np.cumsum(counts)[:-1]])
-    row = np.arange(col_s.size) - start[col_s]
-    uu = np.full((rows, edges.size - 1), np.nan)
-    mm = np.zeros((rows, edges.size - 1))
-    uu[row, col_s] = u[order]
-    mm[row, col_s] = 1.0
-    return uu, mm
+def particle_windows(x, y, u, mass, grid_x, grid_y, window):
+    """Particles as a mass-weighted PIV field: each window holds the particles whose centre
+    lies inside it (mass ``mass`` each), with their mass-weighted mean x velocity.
+
+    Parameters
+    ----------
+    x, y, u : ndarray (N,)
+        Centres (cm) and x velocities (cm/s).
+    mass : float or ndarray (N,)
+    grid_x : ndarray (nx,) ascending, grid_y : ndarray (ny,), cm
+        Window centres (as a result's /piv/x, /piv/y).
+    window : float
+        Window side, cm.
+
+    Returns
+    -------
+    (u_field, mass_field) : ndarrays (ny, nx); u NaN where a window is empty.
+    """
+    gx = np.asarray(grid_x, dtype=np.float64)
+    gy = np.asarray(grid_y, dtype=np.float64)
+    m = np.broadcast_to(np.asarray(mass, dtype=np.float64), np.shape(x))
+    h = 0.5 * window
+    ix = np.abs(x[:, None] - gx[None, :]) < h  # (N, nx), a few True per row
+    iy = np.abs(y[:, None] - gy[None, :]) < h  # (N, ny)
+    mw = np.einsum("n,ny,nx->yx", m, iy.astype(np.float64), ix.astype(np.float64))
+    pw = np.einsum("n,ny,nx->yx", m * u, iy.astype(np.float64), ix.astype(np.float64))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        uf = np.where(mw > 0, pw / mw, np.nan)
+    return uf, mw
 
 
 def twin_jamming(
@@ -571,18 +585,23 @@ def twin_jamming(
     x_contact_cm: float,
     velocity_fraction: float,
     jammed_fraction: float,
-    column_cm: float,
+    grid_x_cm,
+    grid_y_cm,
+    window_cm: float,
 ) -> TwinJamming:
     """The jamming front of a twin (or any particle run) as ``granpiv analyze`` measures it.
 
-    Each particle is a window of mass 1 (equal disks), in columns ``column_cm`` wide (use the
-    experiment's PIV step); the clusters are the particles left and right of the contact
-    point at the start, v0 and the centre-of-mass velocity are those of the initial state,
-    and the contact plane moves with the centre of mass, as in analyze.
+    The particles become a mass-weighted field on the experiment's PIV grid
+    (:func:`particle_windows`: equal disks, each in the windows holding its centre), and
+    granpiv.analysis.jamming.jamming_state is applied unchanged: the clusters are the
+    particles left and right of the contact point at the start, v0 and the centre-of-mass
+    velocity are those of the initial state, and the contact plane moves with the centre of
+    mass, as in analyze.
     """
     from granpiv.analysis.jamming import jamming_state, jamming_time
 
     x = run.positions_cm[..., 0]
+    y = run.positions_cm[..., 1]
     u = run.velocities_cm_s[..., 0]
     left = x[0] < x_contact_cm
     if left.all() or not left.any():
@@ -591,18 +610,16 @@ def twin_jamming(
     mean_l, mean_r = float(u[0, left].mean()), float(u[0, ~left].mean())
     directions = (float(np.sign(mean_l - u_cm) or 1.0), float(np.sign(mean_r - u_cm) or -1.0))
     v0 = float((left.sum() * abs(mean_l - u_cm) + (~left).sum() * abs(mean_r - u_cm)) / x.shape[1])
-    lo, hi = float(np.min(x)) - column_cm, float(np.max(x)) + column_cm
-    edges = np.arange(lo, hi + column_cm, column_cm)
-    centres = 0.5 * (edges[1:] + edges[:-1])
+    gx = np.asarray(grid_x_cm, dtype=np.float64)
     share = np.empty(run.time.size)
     fl = np.empty(run.time.size)
     fr = np.empty(run.time.size)
     for k in range(run.time.size):
-        uu, mm = _columns(x[k], u[k], edges)
+        uu, mm = particle_windows(x[k], y[k], u[k], 1.0, gx, grid_y_cm, window_cm)
         st = jamming_state(
             uu,
             mm,
-            centres,
+            gx,
             x_contact=x_contact_cm + u_cm * run.time[k],
             directions=directions,
             v0=v0,
@@ -612,3 +629,222 @@ def twin_jamming(
         share[k], fl[k], fr[k] = st.share, st.front_left, st.front_right
     t_jam = jamming_time(run.time, share, jammed_fraction)
     return TwinJamming(share, fl, fr, t_jam, v0, u_cm, directions)
+
+
+# --------------------------------------------------------------------------- configuration
+
+
+def md_schema() -> dict:
+    """The ``[md]`` keys of a twin config and their defaults (the paper's model and c, from
+    :data:`granpiv.simconfig.SCHEMA`, their one home)."""
+    from granpiv.simconfig import SCHEMA
+
+    return {**SCHEMA["model"], "c_cm_per_s": SCHEMA["units"]["c_cm_per_s"]}
+
+
+def md_settings(section: dict | None) -> tuple[ContactModel, float]:
+    """(ContactModel, c in cm/s) from a config's ``[md]`` table (checked; unknown keys fail)."""
+    from granpiv.config import merge
+    from granpiv.errors import ConfigError, GranpivError
+
+    cfg = merge(md_schema(), dict(section or {}), prefix="md.")
+    c = cfg.pop("c_cm_per_s")
+    if not c > 0:
+        raise ConfigError(f"config key 'md.c_cm_per_s' must be > 0, got {c!r}")
+    try:
+        return ContactModel(**cfg), float(c)
+    except GranpivError as exc:
+        raise ConfigError(f"[md]: {exc}") from None
+
+
+def walls_from_roi(roi_cfg: dict | None, shape: tuple[int, int]) -> tuple[float, ...]:
+    """The twin's walls (x0, y0, x1, y1) px: the ROI's bounding box, else the image bounds."""
+    h, w = shape
+    roi_cfg = roi_cfg or {}
+    if roi_cfg.get("rectangle"):
+        x0, y0, x1, y1 = (float(v) for v in roi_cfg["rectangle"])
+        return (max(min(x0, x1), 0.0), max(min(y0, y1), 0.0),
+                min(max(x0, x1), float(w)), min(max(y0, y1), float(h)))  # fmt: skip
+    if roi_cfg.get("circle"):
+        x, y, r = (float(v) for v in roi_cfg["circle"])
+        return (max(x - r, 0.0), max(y - r, 0.0), min(x + r, float(w)), min(y + r, float(h)))
+    if roi_cfg.get("polygon"):
+        p = np.asarray(roi_cfg["polygon"], dtype=np.float64)
+        return (max(p[:, 0].min(), 0.0), max(p[:, 1].min(), 0.0),
+                min(p[:, 0].max(), float(w)), min(p[:, 1].max(), float(h)))  # fmt: skip
+    return (0.0, 0.0, float(w), float(h))
+
+
+# --------------------------------------------------------------------------- the twin file
+
+TWIN_KIND = "granpiv.twin"
+_TWIN_UNITS = {
+    "time": "s",
+    "E_T": "white px cm^2/s^2",
+    "E_R": "white px cm^2/s^2",
+    "E_T_norm": "1",
+    "E_R_norm": "1",
+    "jammed_share": "1",
+    "front_left": "cm",
+    "front_right": "cm",
+    "positions_cm": "cm",
+    "velocities_cm_s": "cm/s",
+    "omega_rad_s": "rad/s",
+}
+
+
+def write_twin(
+    tmp_path,
+    run: TwinRun,
+    jam: TwinJamming,
+    setup: TwinSetup,
+    measured: Measured,
+    *,
+    experiment: dict | None = None,
+    attrs: dict | None = None,
+) -> None:
+    """Write a twin file to ``tmp_path`` (inside :func:`granpiv.io.safe.atomic_output`).
+
+    Layout: ``/twin`` (time in s from the experiment's t0, E_T, E_R, E_T_norm, E_R_norm,
+    jammed_share, front_left, front_right, and the trajectory positions_cm (T, N, 2),
+    velocities_cm_s, omega_rad_s; attributes t_jam, E0, sigma_cm, c_cm_per_s, model, walls),
+    ``/particles`` (the measured start, granpiv.io.particles columns) and ``/experiment``
+    (the analyze result's curves it is compared with: time, E_T_norm, jammed_share,
+    front_left, front_right; attribute t_jam).
+    """
+    import json
+
+    import h5py
+
+    from granpiv._version import __version__
+
+    data = {
+        "time": run.time,
+        "E_T": run.E_T,
+        "E_R": run.E_R,
+        "E_T_norm": run.E_T_norm,
+        "E_R_norm": run.E_R_norm,
+        "jammed_share": jam.share,
+        "front_left": jam.front_left,
+        "front_right": jam.front_right,
+        "positions_cm": run.positions_cm,
+        "velocities_cm_s": run.velocities_cm_s,
+        "omega_rad_s": run.omega_rad_s,
+    }
+    with h5py.File(tmp_path, "w") as f:
+        f.attrs["kind"] = TWIN_KIND
+        f.attrs["granpiv_version"] = __version__
+        for k, v in (attrs or {}).items():
+            f.attrs[k] = v if isinstance(v, int | float | str) else json.dumps(v)
+        g = f.create_group("twin")
+        for k, a in data.items():
+            a = np.asarray(a)
+            big = a.ndim >= 2
+            d = g.create_dataset(
+                k, data=a, compression="gzip" if big else None,
+                chunks=(1, *a.shape[1:]) if big else None,
+            )  # fmt: skip
+            d.attrs["units"] = _TWIN_UNITS[k]
+        g.attrs.update(
+            {
+                "time_origin": "the experiment's t0 (first contact), as /energy/time of its result",
+                "t_jam": jam.t_jam,
+                "t_jam_units": "s",
+                "E0": run.E0,
+                "E0_note": "E_T of the measured (pre-contact) initial state",
+                "v0": jam.v0,
+                "u_cm": jam.u_cm,
+                "sigma_cm": setup.units.sigma_cm,
+                "c_cm_per_s": setup.units.c_cm_per_s,
+                "model": json.dumps(setup.model.to_dict()),
+                "walls_px": np.asarray(setup.walls_px),
+                "px_per_cm": setup.px_per_cm,
+                "fps": setup.fps,
+                "t_start": setup.t_start_s,
+                "moved_sigma": setup.moved_sigma,
+                "dt_md": float(run.trajectory.dt),
+                "run_seconds": run.seconds,
+                "notes": json.dumps(setup.notes),
+            }
+        )
+        p = f.create_group("particles")
+        cols = {
+            "x_cm": measured.x_cm, "y_cm": measured.y_cm, "r_cm": measured.r_cm,
+            "x_px": measured.x_px, "y_px": measured.y_px, "score": measured.score,
+            "vx_cm_s": measured.vx_cm_s, "vy_cm_s": measured.vy_cm_s,
+        }  # fmt: skip
+        for k, a in cols.items():
+            p.create_dataset(k, data=np.asarray(a, dtype=np.float64))
+        p.create_dataset("n_linked", data=measured.n_linked)
+        p.attrs.update({"frame": measured.frame, "time_s": measured.time_s,
+                        "velocities": measured.method})  # fmt: skip
+        if experiment:
+            e = f.create_group("experiment")
+            for k in ("time", "E_T_norm", "jammed_share", "front_left", "front_right"):
+                if k in experiment:
+                    e.create_dataset(k, data=np.asarray(experiment[k], dtype=np.float64))
+            e.attrs["t_jam"] = float(experiment.get("t_jam", np.nan))
+            e.attrs["t0"] = float(experiment.get("t0", np.nan))
+
+
+def read_twin(path) -> dict:
+    """The curves of a twin file (no trajectory): ``twin``, ``experiment`` dicts with attrs."""
+    from pathlib import Path
+
+    import h5py
+
+    from granpiv.errors import FormatError
+
+    p = Path(path)
+    if not p.exists():
+        raise InputError(f"twin file not found: {p}")
+    try:
+        f = h5py.File(p, "r")
+    except OSError as exc:
+        raise FormatError(f"{p} is not an HDF5 file ({exc})") from None
+    with f:
+        if f.attrs.get("kind") != TWIN_KIND:
+            raise FormatError(f"{p} is not a granpiv twin file")
+        tw = {k: f["twin"][k][()] for k in f["twin"] if f["twin"][k].ndim == 1}
+        tw["attrs"] = dict(f["twin"].attrs)
+        ex = {}
+        if "experiment" in f:
+            ex = {k: f["experiment"][k][()] for k in f["experiment"]}
+            ex["attrs"] = dict(f["experiment"].attrs)
+        root = dict(f.attrs)
+        n = int(f["particles"]["x_cm"].shape[0])
+    return {"twin": tw, "experiment": ex, "attrs": root, "n_particles": n}
+
+
+def comparison(data: dict) -> dict:
+    """Numbers comparing a twin with its experiment (from :func:`read_twin`).
+
+    Keys: ``t_jam_twin``, ``t_jam_experiment`` (s), ``rms_E`` and ``max_E`` (|Δ E_T/E0| of
+    the twin against the experiment at the experiment's pair times in [0, 2 t_jam]; NaN
+    without an experiment), ``E_at_tjam_twin``, ``E_at_tjam_experiment``, ``E_end_twin``,
+    ``E_end_experiment``.
+    """
+    tw, ex = data["twin"], data["experiment"]
+    nan = float("nan")
+    out = {
+        "t_jam_twin": float(tw["attrs"]["t_jam"]),
+        "t_jam_experiment": float(ex["attrs"]["t_jam"]) if ex else nan,
+        "E_end_twin": float(tw["E_T_norm"][-1]),
+    }
+    out["rms_E"] = out["max_E"] = out["E_at_tjam_twin"] = out["E_at_tjam_experiment"] = nan
+    out["E_end_experiment"] = nan
+    if not ex or "E_T_norm" not in ex:
+        return out
+    te, ee = ex["time"], ex["E_T_norm"]
+    tj = out["t_jam_experiment"]
+    out["E_end_experiment"] = float(ee[-1])
+    sel = (te >= 0) & (te <= tw["time"][-1])
+    if np.isfinite(tj):
+        sel &= te <= 2 * tj
+        out["E_at_tjam_experiment"] = float(np.interp(tj, te, ee))
+        out["E_at_tjam_twin"] = float(np.interp(tj, tw["time"], tw["E_T_norm"]))
+    if sel.any():
+        d = np.interp(te[sel], tw["time"], tw["E_T_norm"]) - ee[sel]
+        out["rms_E"] = float(np.sqrt(np.mean(d * d)))
+        out["max_E"] = float(np.max(np.abs(d)))
+    return out

@@ -1,0 +1,250 @@
+"""``granpiv twin RESULT.h5 --out TWIN.h5``: the MD twin of an analysed experiment.
+
+Also ``granpiv twin TWIN.h5`` (a twin file instead of a result): print its comparison again
+and, with --plots, draw it, without re-running anything.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import click
+
+
+def _video_path(stored: str, result: Path, override: str | None) -> str:
+    from granpiv.errors import InputError
+
+    if override:
+        return override
+    p = Path(stored)
+    for cand in (p, result.parent / p) if not p.is_absolute() else (p,):
+        if cand.exists():
+            return str(cand)
+    raise InputError(
+        f"the result's video {stored!r} is not found (relative to here or to {result.parent}); "
+        "give it with --source"
+    )
+
+
+def load_twin_config(path) -> tuple[dict, str]:
+    """A twin config: its ``[md]`` table (checked); analyze's sections are allowed and ignored
+    (the result carries what analyze used)."""
+    from granpiv.config import read_toml
+    from granpiv.errors import ConfigError
+    from granpiv.pipeline import SCHEMA, resolve_config_path
+
+    if path is None:
+        return {}, ""
+    data, text = read_toml(resolve_config_path(path))
+    for key in data:
+        if key != "md" and key not in SCHEMA:
+            raise ConfigError(f"unknown config section '{key}' (a twin reads [md])")
+    md = data.get("md", {})
+    if not isinstance(md, dict):
+        raise ConfigError("config key 'md' must be a section [md]")
+    return md, text
+
+
+def format_comparison(data: dict, cmp: dict) -> str:
+    tw = data["twin"]
+    a = tw["attrs"]
+
+    def f(v, fmt="{:.3f}"):
+        return "n/a" if v is None or not v == v else fmt.format(v)
+
+    lines = [
+        f"twin                {data['n_particles']} disks, sigma = {a['sigma_cm']:.4f} cm, "
+        f"c = {a['c_cm_per_s']:.4g} cm/s, model {a['model']}",
+        f"start               t = {a['t_start']:+.4f} s from t0 (frame "
+        f"{data['attrs'].get('frame', '?')}), velocities by {data['attrs'].get('velocities', '?')}",
+        f"t_jam               experiment {f(cmp['t_jam_experiment'], '{:.4f}')} s, "
+        f"twin {f(cmp['t_jam_twin'], '{:.4f}')} s",
+        f"E_T/E0 at t_jam     experiment {f(cmp['E_at_tjam_experiment'])}, "
+        f"twin {f(cmp['E_at_tjam_twin'])}",
+        f"E_T/E0 at the end   experiment {f(cmp['E_end_experiment'])}, "
+        f"twin {f(cmp['E_end_twin'])} (t = {tw['time'][-1]:.3f} s)",
+        f"|twin - experiment| E_T/E0 over 0 .. 2 t_jam: rms {f(cmp['rms_E'])}, "
+        f"max {f(cmp['max_E'])}",
+    ]
+    notes = json.loads(a.get("notes", "[]"))
+    lines += [f"note: {n}" for n in notes]
+    return "\n".join(lines)
+
+
+@click.command(name="twin")
+@click.argument("result", type=click.Path(dir_okay=False))
+@click.option("--out", "out", type=click.Path(dir_okay=False), default=None,
+              help="Twin file (HDF5) [default: RESULT name + .twin.h5].")  # fmt: skip
+@click.option("-c", "--config", "config_path", type=click.Path(dir_okay=False), default=None,
+              help="TOML with an [md] table: A, beta, mu, clip_attractive, c_cm_per_s "
+              "[default: the paper's 10, 1, 0.5, false, 3e5].")  # fmt: skip
+@click.option("--frame", type=int, default=None,
+              help="Frame of the measured start [default: the latest frame at least two "
+              "frames before the result's t0].")  # fmt: skip
+@click.option("--t-end", "t_end", type=float, default=None,
+              help="End of the run, s from t0 [default: the video's last frame].")  # fmt: skip
+@click.option("--velocities", type=click.Choice(["link", "piv"]), default="link",
+              help="Particle velocities: linked detections of the pre-contact frames "
+              "(default, more accurate) or the result's PIV field at each particle.")  # fmt: skip
+@click.option("--radius-px", type=float, default=None,
+              help="Disk radius, px [default: estimated from the frame].")  # fmt: skip
+@click.option("--source", type=click.Path(), default=None,
+              help="The video, when it is no longer where the result says.")  # fmt: skip
+@click.option("--video", "video_out", type=click.Path(), default=None,
+              help="Film the twin with the same camera (size, px/cm, fps): .cine, .h5 or a "
+              "folder of PNGs, with VIDEO stem + .truth.h5 as its ground truth.")  # fmt: skip
+@click.option("--realism", type=click.Choice(["ideal", "paper"]), default="paper",
+              help="Rendering preset of --video.")  # fmt: skip
+@click.option(
+    "--plots",
+    type=click.Path(file_okay=False),
+    default=None,
+    help="Write twin_comparison.png (E_T/E0, Sigma(tau), fronts) into this folder.",
+)
+@click.option("--threads", type=click.IntRange(min=1), default=None, help="MD threads.")
+@click.option("--overwrite", is_flag=True, help="Replace existing output files.")
+def command(result, out, config_path, frame, t_end, velocities, radius_px, source, video_out,
+            realism, plots, threads, overwrite):  # fmt: skip
+    """Simulate the experiment analysed in RESULT.h5 from its own measured start.
+
+    Detects every particle in a pre-contact frame, takes their velocities, builds the MD state
+    (sigma = the measured median radius, walls = the [roi] of the analysis or the image
+    bounds) and runs the paper's contact model to the video's end.  TWIN.h5 holds the
+    trajectory (cm, cm/s, rad/s) and /twin/time (s, same origin as the result's
+    /energy/time: the experiment's t0), /twin/E_T_norm, /twin/E_R_norm (E0 = the twin's
+    pre-contact E_T), /twin/jammed_share and t_jam by analyze's definitions.
+    """
+    import numpy as np
+
+    from granpiv.errors import InputError
+    from granpiv.io.safe import atomic_output, check_output
+    from granpiv.synth import twin as T
+
+    res_path = Path(result)
+    import h5py
+
+    if res_path.exists():
+        try:
+            with h5py.File(res_path, "r") as f:
+                is_twin = f.attrs.get("kind") == T.TWIN_KIND
+        except OSError:
+            is_twin = False
+        if is_twin:
+            data = T.read_twin(res_path)
+            click.echo(format_comparison(data, T.comparison(data)))
+            if plots:
+                from granpiv.figures.twin import write_twin_plot
+
+                click.echo(f"plot: {write_twin_plot(data, plots)}")
+            return
+
+    from granpiv.io import open_frames
+    from granpiv.io.results import open_result
+
+    with open_result(res_path) as f:
+        stored_video = str(f.attrs["input"])
+        px_per_cm = float(f.attrs["px_per_cm"])
+        cfg = json.loads(f.attrs["config_effective"])
+        fa = dict(f["frames"].attrs)
+        t0 = float(f["energy"].attrs["t0"])
+        k0 = int(f["energy"].attrs["t0_frame"])
+        x_contact = float(f["geometry"].attrs["x_contact"])
+        exp = {
+            "time": f["energy"]["time"][:],
+            "E_T_norm": f["energy"]["E_T_norm"][:],
+            "jammed_share": f["jamming"]["jammed_share"][:],
+            "front_left": f["jamming"]["front_left"][:],
+            "front_right": f["jamming"]["front_right"][:],
+            "t_jam": float(f["jamming"].attrs["t_jam"]),
+            "t0": t0,
+        }
+        piv_t = f["piv"]["time"][:]
+        gx, gy = f["piv"]["x"][:], f["piv"]["y"][:]
+        first = int(fa.get("first", 0))
+        ref = k0 - 2 if frame is None else int(frame)
+        piv = None
+        if velocities == "piv":
+            i = int(np.clip(ref - first, 0, piv_t.size - 1))
+            piv = {"x": gx, "y": gy, "u": f["piv"]["u"][i], "v": f["piv"]["v"][i]}
+    if out is None:
+        out = str(res_path.with_name(res_path.stem.removesuffix(".result") + ".twin.h5"))
+    video = _video_path(stored_video, res_path, source)
+    check_output(out, overwrite=overwrite, inputs=[result, video, config_path])
+    truth_out = None
+    if video_out is not None:
+        vp = Path(video_out.rstrip("/"))
+        truth_out = str(vp.parent / (vp.stem + ".truth.h5"))
+        if Path(video_out).exists() and not overwrite:
+            raise InputError(f"{video_out} exists (use --overwrite to replace it)")
+        check_output(truth_out, overwrite=overwrite, inputs=[result, video, out])
+    md_section, _ = load_twin_config(config_path)
+    model, c = T.md_settings(md_section)
+    if ref >= k0:
+        raise InputError(f"--frame {ref} is not before the first contact (frame {k0})")
+    if ref < first:
+        raise InputError(f"--frame {ref} is before the analysed range (from frame {first})")
+
+    src = open_frames(video)
+    try:
+        fps = float(fa.get("fps", float("nan")))
+        times = np.asarray(src.times, dtype=np.float64)
+        if not fps > 0:
+            fps = float(1.0 / np.median(np.diff(times)))
+        mask = None
+        if any(cfg.get("roi", {}).values()):
+            from granpiv.image import roi_from_config, roi_mask
+
+            roi = roi_from_config(cfg["roi"])
+            mask = None if roi is None else roi_mask(roi, src.shape)
+        m = T.measure_particles(src, ref, px_per_cm=px_per_cm, last_frame=k0 - 1,
+                                radius_px=radius_px, velocities=velocities, piv=piv,
+                                mask=mask)  # fmt: skip
+        walls = T.walls_from_roi(cfg.get("roi"), src.shape)
+        t_last = float(times[-1] - t0)
+        shape = src.shape
+        bit_depth = int(getattr(src, "bit_depth", 8) or 8)
+    finally:
+        src.close()
+    t_end_s = t_last if t_end is None else float(t_end)
+    setup = T.twin_setup(m, t0_s=t0, fps=fps, walls_px=walls, model=model, c_cm_per_s=c)
+    click.echo(
+        f"{len(m)} disks in frame {ref} (t = {setup.t_start_s:+.4f} s from t0), sigma = "
+        f"{setup.units.sigma_cm:.4f} cm; simulating to {t_end_s:.3f} s ...",
+        err=True,
+    )
+    run = T.run_twin(setup, t_end_s=t_end_s, threads=threads)
+    jc = cfg["jamming"]
+    jam = T.twin_jamming(run, x_contact_cm=x_contact, velocity_fraction=jc["velocity_fraction"],
+                         jammed_fraction=jc["jammed_fraction"], grid_x_cm=gx, grid_y_cm=gy,
+                         window_cm=cfg["piv"]["window"] / px_per_cm)  # fmt: skip
+    attrs = {
+        "command": " ".join(["granpiv", "twin", *sys.argv[2:]]),
+        "result": str(result),
+        "video": str(video),
+        "frame": int(ref),
+        "velocities": velocities,
+        "t0": t0,
+    }
+    with atomic_output(out) as tmp:
+        T.write_twin(tmp, run, jam, setup, m, experiment=exp, attrs=attrs)
+    data = T.read_twin(out)
+    click.echo(format_comparison(data, T.comparison(data)))
+    click.echo(f"twin: {out} ({run.seconds:.1f} s of MD)")
+    if video_out is not None:
+        from granpiv.synth import Camera
+        from granpiv.synth.video import make_video
+
+        cam = Camera(px_per_cm=px_per_cm, width=int(shape[1]), height=int(shape[0]), fps=fps,
+                     bit_depth=max(8, min(bit_depth, 16)),
+                     origin_px=(setup.walls_px[0], setup.walls_px[1]),
+                     sigma_cm=setup.units.sigma_cm)  # fmt: skip
+        extra = {"twin_of": str(result), "t0_twin": setup.t_start_s}
+        vr = make_video(run.trajectory, cam, video_out, realism=realism, truth_path=truth_out,
+                        units=setup.units, overwrite=overwrite, truth_attrs=extra)  # fmt: skip
+        click.echo(f"video: {vr.path} ({vr.n_frames} frames), truth {truth_out}")
+    if plots:
+        from granpiv.figures.twin import write_twin_plot
+
+        click.echo(f"plot: {write_twin_plot(data, plots)}")

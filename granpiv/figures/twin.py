@@ -1,0 +1,83 @@
+"""The experiment against its twin (``granpiv twin --plots``): E_T/E0, Σ(τ) and the fronts.
+
+Input: the dictionary of :func:`granpiv.synth.twin.read_twin`.  Figures are built on
+:class:`matplotlib.figure.Figure` (no pyplot state), safe in batch jobs.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+EXP_STYLE = {"color": "k", "marker": "o", "ms": 3, "lw": 0.8, "label": "experiment (PIV)"}
+TWIN_STYLE = {"color": "tab:red", "lw": 1.4, "label": "twin (MD)"}
+
+
+def plot_twin(data: dict):
+    """Three panels: E_T/E0 (and the twin's E_R/E0) against t; Σ against τ = t/t_jam (each
+    with its own t_jam, log-log); the jamming fronts' x against t.  Returns the figure."""
+    from matplotlib.figure import Figure
+
+    tw, ex = data["twin"], data["experiment"]
+    fig = Figure(figsize=(12.0, 3.8), layout="constrained")
+    a, b, c = fig.subplots(1, 3)
+    t = tw["time"]
+    tj_t = float(tw["attrs"]["t_jam"])
+    tj_e = float(ex["attrs"]["t_jam"]) if ex else float("nan")
+
+    if ex and "E_T_norm" in ex:
+        a.plot(ex["time"], ex["E_T_norm"], **EXP_STYLE)
+    a.plot(t, tw["E_T_norm"], **TWIN_STYLE)
+    a.plot(t, tw["E_R_norm"], color="tab:red", ls="--", lw=1.0, label="twin $E_R/E_0$")
+    for tj, col in ((tj_e, "k"), (tj_t, "tab:red")):
+        if np.isfinite(tj):
+            a.axvline(tj, color=col, ls=":", lw=0.8)
+    a.axvline(0.0, color="0.6", lw=0.6)
+    a.set_xlabel("t − t0 (s)")
+    a.set_ylabel("$E_T / E_0$")
+    a.set_title("energy (dotted: $t_{jam}$)", fontsize=9)
+    a.legend(frameon=False, fontsize=8)
+
+    def sigma_tau(tt, e, tj):
+        if not np.isfinite(tj) or tj <= 0:
+            return np.zeros(0), np.zeros(0)
+        tau, s = tt / tj, 1.0 - e
+        ok = (tau > 0) & (s > 0)
+        return tau[ok], s[ok]
+
+    if ex and "E_T_norm" in ex:
+        x, y = sigma_tau(ex["time"], ex["E_T_norm"], tj_e)
+        if x.size:
+            b.loglog(x, y, "o", ms=3, color="k", label="experiment")
+    x, y = sigma_tau(t, tw["E_T_norm"], tj_t)
+    if x.size:
+        b.loglog(x, y, color="tab:red", lw=1.4, label="twin")
+        ref = np.array([0.2, 1.0])
+        b.loglog(ref, 0.5 * ref**1.5, color="0.5", ls="--", lw=0.8, label=r"$\propto\tau^{3/2}$")
+    b.set_xlabel(r"$\tau = t / t_{jam}$")
+    b.set_ylabel(r"$\Sigma = 1 - E_T/E_0$")
+    b.set_title(r"$\Sigma(\tau)$", fontsize=9)
+    b.legend(frameon=False, fontsize=8)
+
+    for side, ls in (("front_left", "-"), ("front_right", "--")):
+        if ex and side in ex:
+            c.plot(ex["time"], ex[side], color="k", ls=ls, marker="o", ms=2, lw=0.8,
+                   label=f"experiment {side[6:]}")  # fmt: skip
+        c.plot(t, tw[side], color="tab:red", ls=ls, lw=1.4, label=f"twin {side[6:]}")
+    c.set_xlabel("t − t0 (s)")
+    c.set_ylabel("front x (cm)")
+    c.set_title("jamming fronts", fontsize=9)
+    c.legend(frameon=False, fontsize=8)
+    hi = max(v for v in (2.5 * tj_e, 2.5 * tj_t, 0.05) if np.isfinite(v))
+    c.set_xlim(-0.01, min(hi, float(t[-1])))
+    return fig
+
+
+def write_twin_plot(data: dict, out_dir) -> Path:
+    """Write ``twin_comparison.png`` into ``out_dir``; return its path."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / "twin_comparison.png"
+    plot_twin(data).savefig(path, dpi=120)
+    return path
