@@ -34,6 +34,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "simulate": ("granpiv.cli.simulate", "Run the MD engine from a config; optional video."),
     "figures": ("granpiv.cli.figures", "Regenerate the paper's data figures."),
     "piv": ("granpiv.cli.piv", "Velocity fields of any video to .h5, .nc or .mat."),
+    "detect": ("granpiv.cli.detect", "Every disk of one frame: centre, radius, score (CSV/HDF5)."),
+    "twin": ("granpiv.cli.twin", "MD twin of an analysed experiment from its measured start."),
 }
 
 
