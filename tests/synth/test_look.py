@@ -1,0 +1,95 @@
+"""Measuring a video's look: rendered frames with known realism are measured back (issue 15)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from granpiv.md.clusters import cluster
+from granpiv.synth.look import measure_look, realism_from_look
+from granpiv.synth.realism import PAPER, get_realism
+from granpiv.synth.render import Renderer
+
+# the issue's acceptance bounds for the measurement itself
+RADIUS_REL = 0.03
+BACKGROUND_COUNTS = 2  # grey levels of an 8-bit camera
+NOISE_REL = 0.25
+BRIGHTNESS_REL = 0.05
+SPREAD_REL = 0.30
+BLUR_PX = 0.5
+SPREAD_ABS = 0.02  # where the truth's spread is 0 (ideal frames), a relative bound means nothing
+
+SETTINGS = {
+    "ideal": get_realism("ideal"),
+    "paper": PAPER,
+    "noisy_dim": PAPER.replace(
+        brightness=0.45,
+        brightness_spread=0.2,
+        noise=0.04,
+        blur=1.2,
+        background=0.15,
+        background_variation=0.2,
+        transparent_fraction=0.0,
+    ),  # fmt: skip
+}
+
+
+def _scene(radius_px: float, seed: int, shape=(420, 640)):
+    """Two dense touching-disk clusters (phi 0.85) and a sparse gas, centres in px (y up)."""
+    rng = np.random.default_rng(seed)
+    h, w = shape
+    a = cluster(45, 0.85, disorder=0.02, rng=rng) * radius_px + [w * 0.3, h * 0.5]
+    b = cluster(45, 0.85, disorder=0.02, rng=rng) * radius_px + [w * 0.7, h * 0.5]
+    gas = np.column_stack([rng.uniform(20, w - 20, 12), rng.uniform(20, 60, 12)])
+    return np.concatenate([a, b, gas])
+
+
+def _truth(ren: Renderer, centers: np.ndarray):
+    """The apparent per-particle brightness and the background the renderer drew."""
+    bg_img = ren.background if ren.background is not None else np.zeros(ren.shape)
+    h = ren.shape[0]
+    rows = np.clip((h - centers[:, 1]).astype(int), 0, h - 1)
+    cols = np.clip(centers[:, 0].astype(int), 0, ren.shape[1] - 1)
+    local_bg = bg_img[rows, cols]
+    apparent = ren.opacity * ren.brightness + (1 - ren.opacity) * local_bg
+    return apparent, float(np.median(bg_img))
+
+
+@pytest.mark.parametrize("name", sorted(SETTINGS))
+@pytest.mark.parametrize(("radius_px", "seed"), [(10.0, 1), (7.0, 2)])
+def test_the_look_of_a_rendered_frame_is_measured_back(name, radius_px, seed):
+    rz = SETTINGS[name]
+    centers = _scene(radius_px, seed)
+    ren = Renderer((420, 640), radius_px, len(centers), realism=rz, seed=100 + seed)
+    frame = np.round(ren.render(centers, frame_index=3) * 255).astype(np.uint8)
+    look = measure_look(frame, centers_px=centers, radius_px=radius_px * 1.1)
+    apparent, bg = _truth(ren, centers)
+
+    assert look.radius_px == pytest.approx(radius_px, rel=RADIUS_REL)
+    assert abs(look.background - bg) * 255 <= BACKGROUND_COUNTS
+    noise_true = np.sqrt(rz.noise**2 + rz.shot_noise**2 * bg)
+    if noise_true == 0:
+        assert look.noise_sd * 255 < 0.5  # below half a grey level
+    else:
+        assert look.noise_sd == pytest.approx(noise_true, rel=NOISE_REL)
+    assert look.brightness_mean == pytest.approx(apparent.mean(), rel=BRIGHTNESS_REL)
+    spread_true = apparent.std() / apparent.mean()
+    assert look.brightness_sd == pytest.approx(spread_true, rel=SPREAD_REL, abs=SPREAD_ABS)
+    assert abs(look.blur_px - rz.blur) <= BLUR_PX
+
+
+def test_rendering_with_the_measured_realism_measures_the_same():
+    """The round trip closes: measure -> Realism -> render -> measure gives the same look."""
+    centers = _scene(10.0, 5)
+    ren = Renderer((420, 640), 10.0, len(centers), realism=SETTINGS["noisy_dim"], seed=7)
+    frame = np.round(ren.render(centers) * 255).astype(np.uint8)
+    first = measure_look(frame, centers_px=centers, radius_px=10.0)
+    again_ren = Renderer((420, 640), first.radius_px, len(centers),
+                         realism=realism_from_look(first), seed=8)  # fmt: skip
+    again = measure_look(np.round(again_ren.render(centers) * 255).astype(np.uint8),
+                         centers_px=centers, radius_px=first.radius_px)  # fmt: skip
+    assert again.radius_px == pytest.approx(first.radius_px, rel=RADIUS_REL)
+    assert again.noise_sd == pytest.approx(first.noise_sd, rel=NOISE_REL)
+    assert again.brightness_mean == pytest.approx(first.brightness_mean, rel=BRIGHTNESS_REL)
+    assert abs(again.blur_px - first.blur_px) <= BLUR_PX
+    assert abs(again.background - first.background) * 255 <= BACKGROUND_COUNTS
