@@ -25,6 +25,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "preview": ("granpiv.cli.preview", "Raw | binary | overlay of one frame, to choose settings."),
     "simulate": ("granpiv.cli.simulate", "Run the MD engine from a config; optional video."),
     "figures": ("granpiv.cli.figures", "Regenerate the paper's data figures."),
+    "validate": ("granpiv.cli.validate", "How accurate are this video's numbers? (synthetic twin)"),
 }
 
 

@@ -332,9 +332,9 @@ def estimate_realism(
         from granpiv.image import detect_disks
 
         found = detect_disks(img, radius_px=radius_px)
-        centers_px = np.column_stack([found["x_px"], found["y_px"]])
+        centers_px = np.column_stack([found.x_px, found.y_px])
         if radius_px is None:
-            radius_px = float(np.median(found["r_px"]))
+            radius_px = float(found.radius_px)
     if radius_px is None:
         raise InputError("radius_px is needed when centers_px is given")
     look = measure_look(img, centers_px=centers_px, radius_px=radius_px, full_scale=full_scale)

@@ -1,0 +1,66 @@
+"""``granpiv validate VIDEO``: how accurate are the numbers of this video, with these settings?"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+
+@click.command("validate")
+@click.argument("video", type=click.Path(exists=True, dir_okay=True))
+@click.option(
+    "-c",
+    "--config",
+    "config_path",
+    default=None,
+    help="Analysis config, as for analyze (a TOML file, or 'paper').",
+)
+@click.option(
+    "--result",
+    type=click.Path(exists=True, dir_okay=False),
+    default=None,
+    help="The video's analyze result (default: analysed here, into DIR).",
+)
+@click.option(
+    "--out",
+    "out_dir",
+    required=True,
+    type=click.Path(file_okay=False),
+    help="Folder for validate.json, index.html and the twins' videos and results.",
+)
+@click.option(
+    "--seeds",
+    default=3,
+    show_default=True,
+    type=int,
+    help="Render seeds of the synthetic twin (1-20).",
+)
+@click.option("--px-per-cm", type=float, default=None, help="Image scale, px/cm.")
+@click.option("--fps", type=float, default=None, help="Frame rate, frames/s.")
+@click.option("--overwrite", is_flag=True, help="Replace files of an earlier run in DIR.")
+@click.option("-q", "--quiet", is_flag=True, help="No progress lines.")
+def command(video, config_path, result, out_dir, seeds, px_per_cm, fps, overwrite, quiet):
+    """Measure VIDEO's look, film a synthetic twin that looks the same, analyse it with your
+    settings and report the errors (E_T before/after contact, t0 and t_jam in frames, Sigma
+    exponent, gamma, v0, phi0, PIV bias/rms in px, outliers) in DIR/validate.json and a
+    self-contained DIR/index.html.
+
+    Units: px for the look and PIV errors, frames for times, the rest relative or as the
+    quantity (exponents, area fractions).
+    """
+    from granpiv.figures.validate import make_page
+    from granpiv.pipeline import load_config
+    from granpiv.validate import page_data, validate_video
+
+    cfg, text = load_config(config_path)
+    log = (lambda _m: None) if quiet else (lambda m: click.echo(m, err=True))
+    report = validate_video(video, out_dir=out_dir, config=cfg, config_text=text, result=result,
+                            seeds=seeds, px_per_cm=px_per_cm, fps=fps, overwrite=overwrite,
+                            log=log)  # fmt: skip
+    page = Path(out_dir) / "index.html"
+    make_page(report, page_data(report, out_dir, cfg), page)
+    e = report["errors"]
+    for key in ("E_T_norm_max_abs", "t_jam_frames", "t0_frames", "piv_rms_px"):
+        click.echo(f"{key:22s} mean {e[key]['mean']}  worst {e[key]['worst']}")
+    click.echo(f"report: {Path(out_dir) / 'validate.json'}, {page}")
