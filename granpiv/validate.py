@@ -76,7 +76,8 @@ def collision_truth(truth_path, cfg: dict) -> dict:
     Uses the analysis' own definitions and settings: contact when two disks of different
     clusters are within ``[contact] touch_px`` edge to edge, E0 the mean of the last
     ``[energy] plateau_pairs`` pairs before it, the jammed share and t_jam of ``[jamming]``.
-    Particles ``0 .. N/2 - 1`` form the left cluster (moving +x), as the engine builds them.
+    The clusters are told apart by the sign of each particle's first x velocity relative to
+    the centre of mass.
     """
     import h5py
 
@@ -89,11 +90,16 @@ def collision_truth(truth_path, cfg: dict) -> dict:
         radius = float(f.attrs["radius_px"])
         scale = float(f.attrs["px_per_cm"])
         phi0 = float(f.attrs["phi0"]) if "phi0" in f.attrs else None
-    n = pos.shape[1] // 2
     dt = np.diff(t)
     vel = np.diff(pos, axis=0) / dt[:, None, None] / scale  # cm/s, per pair
     energy = 0.5 * mass * np.sum(vel**2, axis=(1, 2))
-    gap = np.array([np.min(np.linalg.norm(p[:n, None] - p[None, n:], axis=2)) for p in pos])
+    # the clusters: which way each particle first moves along x (relative to the centre of mass)
+    right = vel[0, :, 0] > vel[0, :, 0].mean()
+    if right.all() or not right.any():
+        raise InputError("the synthetic video shows no two clusters moving towards each other")
+    gap = np.array(
+        [np.min(np.linalg.norm(p[right, None] - p[None, ~right], axis=2)) for p in pos]
+    )
     touching = np.flatnonzero(gap - 2 * radius <= cfg["contact"]["touch_px"])
     if touching.size == 0:
         raise InputError("the synthetic clusters never touch: the video ends before contact")
@@ -104,7 +110,7 @@ def collision_truth(truth_path, cfg: dict) -> dict:
     if before.size == 0:
         raise InputError("the synthetic collision starts in contact: no pair before it")
     e0 = float(before[-cfg["energy"]["plateau_pairs"] :].mean())
-    dirs = np.r_[np.ones(n), -np.ones(pos.shape[1] - n)]
+    dirs = np.where(right, 1.0, -1.0)
     v0 = float(np.mean(np.abs(vel[0, :, 0])))
     cj = cfg["jamming"]
     share = np.array(
@@ -127,6 +133,7 @@ def collision_truth(truth_path, cfg: dict) -> dict:
         "px_per_cm": scale,
         "mass_px": mass,
         "phi0": phi0,
+        "directions": dirs,
     }
 
 
@@ -227,10 +234,10 @@ def collision_errors(result_path, truth_path, cfg: dict) -> dict:
     t_piv_from_t0 = t_mid - t0
     s_piv, g_piv = _fits(t_piv_from_t0, e_piv / e0, s["t_jam"] or np.nan, 1 / fps, cfg)
     phi0_true = tr["phi0"]
-    if phi0_true is None:  # no recorded lattice density: the first frame's left cluster
-        n_cl = tr["positions_px"].shape[1] // 2
-        hull = _cluster_area_px(tr["positions_px"][0][:n_cl], tr["radius_px"])
-        phi0_true = n_cl * math.pi * tr["radius_px"] ** 2 / hull
+    if phi0_true is None:  # no recorded lattice density: the first frame's right-moving cluster
+        left = tr["positions_px"][0][tr["directions"] > 0]
+        hull = _cluster_area_px(left, tr["radius_px"])
+        phi0_true = len(left) * math.pi * tr["radius_px"] ** 2 / hull
     norm = np.hypot(err[:, 0], err[:, 1]) if err.size else np.empty(0)
     return {
         "E_T_rel_before_max": float(rel[before].max()) if before.any() else None,
