@@ -2,7 +2,6 @@
 
 from granpiv.image.background import estimate_background
 from granpiv.image.binarize import METHODS, binarize, threshold_level, white_mass
-from granpiv.image.detect import Disks, detect_disks, estimate_radius, match_disks
 from granpiv.image.morphology import fill_holes, opening, remove_small
 from granpiv.image.roi import Circle, Polygon, Rectangle, roi_from_config, roi_mask
 from granpiv.image.threshold import threshold_otsu, threshold_triangle
@@ -10,15 +9,11 @@ from granpiv.image.threshold import threshold_otsu, threshold_triangle
 __all__ = [
     "METHODS",
     "Circle",
-    "Disks",
     "Polygon",
     "Rectangle",
     "binarize",
-    "detect_disks",
     "estimate_background",
-    "estimate_radius",
     "fill_holes",
-    "match_disks",
     "opening",
     "remove_small",
     "roi_from_config",
