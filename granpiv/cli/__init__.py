@@ -36,6 +36,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "piv": ("granpiv.cli.piv", "Velocity fields of any video to .h5, .nc or .mat."),
     "detect": ("granpiv.cli.detect", "Every disk of one frame: centre, radius, score (CSV/HDF5)."),
     "twin": ("granpiv.cli.twin", "MD twin of an analysed experiment from its measured start."),
+    "validate": ("granpiv.cli.validate", "How accurate are this video's numbers? (synthetic twin)"),
 }
 
 
