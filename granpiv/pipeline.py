@@ -304,6 +304,7 @@ def analyze_video(
     progress: ProgressFn | None = None,
     command: str = "",
     open_options: dict | None = None,
+    provenance: dict | None = None,
 ) -> dict:
     """Analyse one video end to end and write its result file.
 
@@ -332,6 +333,9 @@ def analyze_video(
         Called after each block of pairs is stored.
     open_options : dict, optional
         Passed to :func:`granpiv.io.open_frames`.
+    provenance : dict, optional
+        Extra root attributes (a campaign's label and key; ``input_sha256`` when the caller
+        has hashed the input already).  The provenance below is always stored.
 
     Returns
     -------
@@ -406,6 +410,26 @@ def analyze_video(
             },
         )
         try:
+            # ---- provenance (issue 13): input hash, software, worker, level, camera, UTC times
+            from granpiv.io.provenance import input_sha256, run_provenance, utc_now
+
+            prov = {**run_provenance(), **(provenance or {})}
+            if "input_sha256" not in prov and path is not None:
+                files = None if Path(path).exists() else getattr(src, "files", None)
+                prov["input_sha256"] = input_sha256(path, files=files)
+            meta = getattr(src, "meta", {}) or {}
+            prov.update(
+                pipeline_revision=PIPELINE_REVISION,
+                resumed_from_pairs=writer.resumed_from,
+                binarize_level=binarization[1],
+                binarize_floor=binarization[2],
+                camera_model=meta.get("camera"),
+                camera_serial=meta.get("serial"),
+                exposure_s=meta.get("exposure_s"),
+                trigger_time=meta.get("trigger_time"),
+            )
+            writer.set_root_attrs(prov)
+            # ---- end of provenance
             h, w = src.shape
             writer.write_frames(
                 times,
@@ -420,6 +444,7 @@ def analyze_video(
             )
             _run_piv(src, writer, a, b, full_times, scale, cfg, jobs, progress, binarization)
             _run_stages(src, writer, a, times, t0, k0, contact, scale, cfg, binarize_fn)
+            writer.set_root_attrs({"finished_utc": utc_now()})  # provenance
         except BaseException:
             writer.close()
             raise

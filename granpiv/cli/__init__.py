@@ -25,6 +25,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "preview": ("granpiv.cli.preview", "Raw | binary | overlay of one frame, to choose settings."),
     "simulate": ("granpiv.cli.simulate", "Run the MD engine from a config; optional video."),
     "figures": ("granpiv.cli.figures", "Regenerate the paper's data figures."),
+    "batch": ("granpiv.cli.batch", "A campaign of videos: results, summary, index.html."),
+    "ensemble": ("granpiv.cli.ensemble", "Average results over repeated experiments."),
 }
 
 

@@ -47,6 +47,10 @@ def format_summary(s: dict) -> str:
         )
     for note in s.get("notes", []):
         lines.append(f"note: {note}")
+    prov = {k: v for k, v in (s.get("provenance") or {}).items() if v is not None}
+    if prov:  # where the result came from (issue 13)
+        lines.append("provenance")
+        lines.extend(f"  {k:<18}{v}" for k, v in prov.items())
     return "\n".join(lines)
 
 

@@ -325,7 +325,43 @@ def summary(f) -> dict:
         "n_pairs": int(f["piv"]["time"].shape[0]),
         "tails": tails,
         "notes": json.loads(f.attrs.get("notes", "[]")),
+        "provenance": provenance(f),
     }
+
+
+#: root attributes naming where a result came from (granpiv.pipeline.analyze_video writes them)
+PROVENANCE_KEYS = (
+    "input",
+    "input_sha256",
+    "granpiv_version",
+    "vcs_revision",
+    "pipeline_revision",
+    "host",
+    "pid",
+    "started_utc",
+    "finished_utc",
+    "binarize_level",
+    "camera_model",
+    "camera_serial",
+    "exposure_s",
+    "trigger_time",
+)
+
+
+def provenance(f) -> dict:
+    """The provenance attributes of a result (open ``h5py.File``), JSON-safe: absent or
+    unknown ones are None (files written before they were recorded lack most)."""
+    out = {}
+    for k in PROVENANCE_KEYS:
+        v = f.attrs.get(k)
+        if isinstance(v, bytes):
+            v = v.decode("utf-8", "replace")
+        if isinstance(v, np.generic):
+            v = v.item()
+        if v == "none" or (isinstance(v, float) and not np.isfinite(v)):
+            v = None
+        out[k] = v
+    return out
 
 
 def read_plot_data(f) -> dict:

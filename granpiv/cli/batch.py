@@ -1,0 +1,95 @@
+"""``granpiv batch``: a campaign of videos -> one result each, summary.csv/json, index.html."""
+
+from __future__ import annotations
+
+import click
+
+
+@click.command(name="batch")
+@click.argument("inputs", nargs=-1, required=True, type=click.Path())
+@click.option(
+    "--out",
+    "out",
+    required=True,
+    type=click.Path(file_okay=False),
+    help="Campaign folder: DIR/<label>.result.h5, summary.csv/json, index.html.",
+)
+@click.option(
+    "-c",
+    "--config",
+    "config_path",
+    default=None,
+    help="Short form: the analyze config of every video (a file or 'paper').",
+)
+@click.option("--frames", default=None, metavar="A:B", help="Short form: frames A to B-1.")
+@click.option(
+    "--px-per-cm",
+    "px_per_cm",
+    type=float,
+    default=None,
+    help="Short form: image scale, px/cm (overrides config and metadata).",
+)
+@click.option("--fps", type=float, default=None, help="Short form: frame rate, frames/s.")
+@click.option(
+    "--jobs",
+    "n_jobs",
+    type=click.IntRange(min=1),
+    default=None,
+    help="Videos at once on this machine (PIV threads each: cores / N); with "
+    "--scheduler local, the LocalCluster's worker processes [2].",
+)
+@click.option(
+    "--scheduler",
+    default=None,
+    metavar="tcp://HOST:PORT|local",
+    help="Run every video as a task on a dask.distributed cluster (workers must see "
+    "the same paths and write into DIR); 'local' starts a LocalCluster. Needs "
+    "pip install 'granpiv[dask]'.",
+)
+@click.option(
+    "--overwrite",
+    is_flag=True,
+    help="Redo videos whose existing result was made from other input or settings.",
+)
+@click.option("--no-plots", "no_plots", is_flag=True, help="Skip each video's PNG plots.")
+def command(inputs, out, config_path, frames, px_per_cm, fps, n_jobs, scheduler, overwrite,
+            no_plots) -> None:  # fmt: skip
+    """Analyse a campaign: INPUTS is one MANIFEST.toml, or videos, image folders and
+    folders of them (short form, with -c CONFIG).
+
+    Each video gives DIR/<label>.result.h5 (what `granpiv analyze` writes).  A rerun reuses
+    results whose input content, effective config and pipeline revision match, resumes
+    interrupted ones and redoes the rest; failures are recorded (status, error) and the
+    others go on.  Exit status 1 when any video failed.  Units: s, cm, cm/s.
+    """
+    from granpiv.campaign import jobs_from_paths, read_manifest, run_campaign
+    from granpiv.campaign.runner import default_log
+    from granpiv.errors import InputError
+
+    manifest = len(inputs) == 1 and inputs[0].lower().endswith(".toml")
+    if manifest:
+        if any(v is not None for v in (config_path, frames, px_per_cm, fps)):
+            raise InputError(
+                "with a manifest, -c/--frames/--px-per-cm/--fps go into its [defaults]"
+            )
+        jobs = read_manifest(inputs[0])
+    else:
+        jobs = jobs_from_paths(
+            inputs, config=config_path, frames=frames, px_per_cm=px_per_cm, fps=fps
+        )
+    where = f" on {scheduler}" if scheduler else (f", {n_jobs} at once" if n_jobs else "")
+    default_log(f"granpiv batch: {len(jobs)} videos into {out}{where}")
+    rows = run_campaign(jobs, out, n_jobs=n_jobs, scheduler=scheduler, overwrite=overwrite,
+                        plots=not no_plots, log=default_log)  # fmt: skip
+    n_bad = sum(r["status"] == "failed" for r in rows)
+    counts = {a: sum(r.get("action") == a for r in rows) for a in ("ran", "resumed", "skipped")}
+    click.echo(
+        f"{len(rows)} videos: {len(rows) - n_bad} ok ({counts['ran']} ran, {counts['resumed']} "
+        f"resumed, {counts['skipped']} reused), {n_bad} failed; summary: {out}/summary.csv, "
+        f"page: {out}/index.html"
+    )
+    if n_bad:
+        from granpiv.errors import GranpivError
+
+        names = ", ".join(r["label"] for r in rows if r["status"] == "failed")
+        raise GranpivError(f"{n_bad} of {len(rows)} videos failed ({names}); see {out}/summary.csv")
