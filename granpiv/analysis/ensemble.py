@@ -63,7 +63,8 @@ def common_grid(xs: Sequence[np.ndarray], *, step: float | None = None, lo=None)
     step : float, optional
         Grid spacing; default the median over members of each one's median spacing.
     lo : float, optional
-        Start the grid at ``max(lo, common start)`` (e.g. 0 for t - t_jam > 0).
+        Start at the first grid point ``>= lo`` (e.g. 0 for t - t_jam > 0); the points stay
+        on the lattice ``common start + k step``.
 
     Raises
     ------
@@ -81,11 +82,11 @@ def common_grid(xs: Sequence[np.ndarray], *, step: float | None = None, lo=None)
         ends.append(x[-1])
         steps.append(float(np.median(np.diff(x))))
     a, b = max(starts), min(ends)
-    if lo is not None:
-        a = max(a, float(lo))
     h = float(np.median(steps)) if step is None else float(step)
     if not (np.isfinite(h) and h > 0):
         raise InputError(f"the grid step must be positive, got {h}")
+    if lo is not None and float(lo) > a:  # on the lattice from the common start, so the
+        a += h * np.ceil((float(lo) - a) / h * (1 - 1e-12))  # grid hits a member's samples
     if not b > a:
         raise InputError(
             f"the members cover no common range (latest start {a:.4g}, earliest end {b:.4g})"

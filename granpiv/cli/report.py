@@ -95,8 +95,11 @@ def command(result: str, plots: str | None, as_json: bool) -> None:
     sigma_exponent, sigma_exponent_ci, gamma, gamma_ci, phi0, a_cm [cm],
     v0_cm_s [cm/s], n_pairs; plus the details under "details".
     """
+    from granpiv.campaign.ensemble import is_ensemble, report_ensemble
     from granpiv.io.results import open_result, summary
 
+    if is_ensemble(result):  # granpiv ensemble's file (issue 13)
+        return report_ensemble(result, as_json=as_json, plots=plots, echo=click.echo)
     with open_result(result) as f:
         s = summary(f)
     if as_json:
