@@ -20,6 +20,10 @@ from granpiv.analysis.decay import DecayFit, late_decay
 from granpiv.analysis.fits import PowerLawFit, power_law_fit
 from granpiv.errors import InputError
 
+#: grid points within this fraction of a step of the common range's end are kept (float
+#: round-off of ``start + k step`` must not drop the last sample of identical members)
+GRID_TOL = 1e-6
+
 
 @dataclass(frozen=True)
 class EnsembleStats:
@@ -91,8 +95,8 @@ def common_grid(xs: Sequence[np.ndarray], *, step: float | None = None, lo=None)
         raise InputError(
             f"the members cover no common range (latest start {a:.4g}, earliest end {b:.4g})"
         )
-    n = int(np.floor((b - a) / h * (1 + 1e-12))) + 1
-    return a + h * np.arange(n)
+    n = int(np.floor((b - a) / h + GRID_TOL)) + 1
+    return np.minimum(a + h * np.arange(n), b)  # a last point rounded past b is b
 
 
 def on_grid(x: np.ndarray, y: np.ndarray, grid: np.ndarray) -> np.ndarray:
