@@ -261,7 +261,20 @@ def run_job(
         )
     row["action"] = action
     row["seconds"] = round(time.perf_counter() - t_start, 3)
+    if action == "skipped":  # the stored run's duration (1 s resolution), not this check's
+        row["seconds"] = _stored_seconds(row) or row["seconds"]
     return row
+
+
+def _stored_seconds(row: dict) -> float | None:
+    import datetime as dt
+
+    try:
+        a = dt.datetime.fromisoformat(row["started_utc"])
+        b = dt.datetime.fromisoformat(row["finished_utc"])
+    except (TypeError, ValueError):
+        return None
+    return float((b - a).total_seconds())
 
 
 def _analyze(job: Job, res: Path, sha: str, key: str, piv_jobs: int | None) -> None:

@@ -57,7 +57,7 @@ def svg_curve(t: np.ndarray, y: np.ndarray, *, width=SVG_W, height=SVG_H, title=
     y = np.asarray(y, dtype=np.float64)
     ok = np.isfinite(t) & np.isfinite(y)
     head = (
-        f'<svg xmlns="http://www.w3.org/2000/svg" class="curve" width="{width}" '
+        f'<svg class="curve" width="{width}" '
         f'height="{height}" viewBox="0 0 {width} {height}" role="img">'
         f"<title>{html.escape(title)}</title>"
         f'<rect x="0" y="0" width="{width}" height="{height}" fill="#fafafa" stroke="#ccc"/>'
