@@ -19,8 +19,8 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
-
 from _campaign_helpers import PX_PER_CM, write_broken, write_toy_cine, write_toy_pngs
+
 from granpiv.cli import main
 
 REPO = Path(__file__).resolve().parents[1]
