@@ -1,0 +1,137 @@
+"""``granpiv batch`` benchmark: a campaign of small synthetic videos, serial vs parallel.
+
+Makes N (default 20) toy collisions (tests/analysis/toy.py, rendered with granpiv.synth:
+240 x 400 px, 60 frames, different seeds) as .cine files and one manifest, then times the
+whole command (``granpiv batch`` in a subprocess, start-up included) in four ways, each
+into a fresh folder, interleaved so that the machine's load drifts over all of them alike:
+
+* ``serial-1``: one video at a time, 1 PIV thread (the one-core peer: ideal for P workers
+  is this time / P);
+* ``serial``: one video at a time, PIV on all cores (the default);
+* ``jobs-2``: ``--jobs 2`` (two videos at once, 1 PIV thread each);
+* ``dask-2``: ``--scheduler local --jobs 2`` (a 2-worker LocalCluster on loopback).
+
+Prints each run's wall time, the median, videos/s, and the parallel efficiency
+``T(serial-1) / (P x T)`` (1.0 = ideal), and checks that every mode gave the same numbers.
+
+Usage::
+
+    python benchmarks/bench_batch.py                  # 20 videos, 3 rounds
+    python benchmarks/bench_batch.py --videos 24 --rounds 5 --plots
+
+Dask is the optional ``dask`` extra (``pip install -e '.[dask]'``); without it the Dask
+mode is skipped.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "tests" / "analysis"))
+
+NUMBERS = ("t0", "E0", "t_jam", "sigma_exponent", "gamma", "phi0", "a_cm", "v0_cm_s", "n_pairs")
+
+
+def make_campaign(folder: Path, n: int, n_frames: int) -> tuple[Path, Path]:
+    from toy import make_toy
+
+    from granpiv.io.cine_writer import write_cine
+
+    vids = folder / "videos"
+    vids.mkdir()
+    for s in range(n):
+        toy = make_toy(cols=6, front_speed=60.0, n_frames=n_frames, seed=100 + s)
+        write_cine(vids / f"v{s:03d}.cine", toy.frames, fps=100.0)
+    body = "[defaults]\npx_per_cm = 12.5\n"
+    body += "".join(f'[[video]]\npath = "videos/v{s:03d}.cine"\n' for s in range(n))
+    m = folder / "campaign.toml"
+    m.write_text(body)
+    m1 = folder / "campaign_1thread.toml"  # [pipeline] jobs changes no number (not in the key)
+    one_thread = "px_per_cm = 12.5\n[defaults.settings.pipeline]\njobs = 1\n"
+    m1.write_text(body.replace("px_per_cm = 12.5\n", one_thread, 1))
+    return m, m1
+
+
+def run(args: list[str]) -> float:
+    cmd = [sys.executable, "-c", "import sys; from granpiv.cli import main; sys.exit(main())"]
+    t = time.perf_counter()
+    res = subprocess.run([*cmd, *args], capture_output=True, text=True)
+    dt = time.perf_counter() - t
+    if res.returncode != 0:
+        raise SystemExit(f"granpiv {' '.join(args)} failed:\n{res.stderr[-3000:]}")
+    return dt
+
+
+def numbers(out: Path) -> list:
+    rows = json.loads((out / "summary.json").read_text())["videos"]
+    return [[r["label"], r["status"]] + [r[k] for k in NUMBERS] for r in rows]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--videos", type=int, default=20)
+    ap.add_argument("--frames", type=int, default=60)
+    ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--plots", action="store_true", help="also write each video's PNG plots")
+    opt = ap.parse_args()
+    ncores = len(os.sched_getaffinity(0))
+    with tempfile.TemporaryDirectory(prefix="bench_batch_") as tmp:
+        tmp = Path(tmp)
+        t = time.perf_counter()
+        m, m1 = make_campaign(tmp, opt.videos, opt.frames)
+        print(f"{opt.videos} toy videos (240 x 400 px, {opt.frames} frames) made in "
+              f"{time.perf_counter() - t:.1f} s; {ncores} cores; load average "
+              f"{os.getloadavg()[0]:.2f}")  # fmt: skip
+        plots = [] if opt.plots else ["--no-plots"]
+        modes = {
+            "serial-1": (1, [str(m1), *plots]),
+            "serial": (1, [str(m), *plots]),
+            "jobs-2": (2, [str(m), "--jobs", "2", *plots]),
+        }
+        if importlib.util.find_spec("distributed") is not None:
+            modes["dask-2"] = (2, [str(m), "--scheduler", "local", "--jobs", "2", *plots])
+        else:
+            print("dask-2: skipped (pip install -e '.[dask]')")
+        # warm-up (not timed): numba's cache and the file system's, for every mode alike
+        run(["batch", str(m1), "--no-plots", "--out", str(tmp / "warm")])
+        times: dict[str, list[float]] = {k: [] for k in modes}
+        ref = None
+        for r in range(opt.rounds):
+            for name, (_, args) in modes.items():
+                out = tmp / f"out_{name}_{r}"
+                times[name].append(run(["batch", *args, "--out", str(out)]))
+                got = numbers(out)
+                if ref is None:
+                    ref = got
+                elif got != ref:
+                    raise SystemExit(f"{name}: numbers differ from the first run")
+                print(f"round {r + 1} {name:9s} {times[name][-1]:7.1f} s  "
+                      f"(load {os.getloadavg()[0]:.2f})", flush=True)  # fmt: skip
+        print()
+        print(f"{'mode':10s} {'runs (s)':28s} {'median':>7s} {'videos/s':>9s} {'efficiency':>22s}")
+        base = sorted(times["serial-1"])
+        t1 = base[len(base) // 2]
+        for name, (p, _) in modes.items():
+            ts = sorted(times[name])
+            med = ts[len(ts) // 2]
+            runs = ", ".join(f"{x:.1f}" for x in times[name])
+            # efficiency of each round against the same round's serial-1 run (same load)
+            effs = [a / (p * b) for a, b in zip(times["serial-1"], times[name], strict=True)]
+            eff = f"{t1 / (p * med):.2f} ({min(effs):.2f}-{max(effs):.2f})"
+            print(f"{name:10s} {runs:28s} {med:7.1f} {opt.videos / med:9.2f} {eff:>22s}")
+        print("\nefficiency = T(serial-1) / (workers x T): 1.00 is ideal; in brackets the range "
+              "of per-round ratios (each against the same round's serial-1).")  # fmt: skip
+        print("all modes gave the same numbers for every video (summary.json).")
+
+
+if __name__ == "__main__":
+    main()
