@@ -41,16 +41,26 @@ sys.path.insert(0, str(REPO / "tests" / "analysis"))
 NUMBERS = ("t0", "E0", "t_jam", "sigma_exponent", "gamma", "phi0", "a_cm", "v0_cm_s", "n_pairs")
 
 
-def make_campaign(folder: Path, n: int, n_frames: int) -> tuple[Path, Path]:
-    from toy import make_toy
-
+def make_campaign(folder: Path, n: int, n_frames: int, scene: str) -> tuple[Path, Path]:
     from granpiv.io.cine_writer import write_cine
 
     vids = folder / "videos"
     vids.mkdir()
-    for s in range(n):
-        toy = make_toy(cols=6, front_speed=60.0, n_frames=n_frames, seed=100 + s)
-        write_cine(vids / f"v{s:03d}.cine", toy.frames, fps=100.0)
+    if scene == "paper":  # bench_analyze's 1200 x 1200 collision, rendered once, copied
+        import shutil
+
+        sys.path.insert(0, str(REPO / "benchmarks"))
+        from bench_analyze import make_cine
+
+        make_cine(vids / "v000.cine", n_frames)
+        for s in range(1, n):
+            shutil.copy(vids / "v000.cine", vids / f"v{s:03d}.cine")
+    else:
+        from toy import make_toy
+
+        for s in range(n):
+            toy = make_toy(cols=6, front_speed=60.0, n_frames=n_frames, seed=100 + s)
+            write_cine(vids / f"v{s:03d}.cine", toy.frames, fps=100.0)
     body = "[defaults]\npx_per_cm = 12.5\n"
     body += "".join(f'[[video]]\npath = "videos/v{s:03d}.cine"\n' for s in range(n))
     m = folder / "campaign.toml"
@@ -81,14 +91,33 @@ def main() -> None:
     ap.add_argument("--videos", type=int, default=20)
     ap.add_argument("--frames", type=int, default=60)
     ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument(
+        "--scene",
+        choices=("toy", "paper"),
+        default="toy",
+        help="toy: 240 x 400 px toy collisions (different seeds); paper: bench_analyze's "
+        "1200 x 1200 collision (one video copied N times)",
+    )
     ap.add_argument("--plots", action="store_true", help="also write each video's PNG plots")
+    ap.add_argument(
+        "--large",
+        type=int,
+        default=0,
+        metavar="FRAMES",
+        help="instead: per-video figures of 2 paper-size videos (1200 x 1200, FRAMES frames, "
+        "bench_analyze's scene) run by granpiv batch serially with plots: seconds, pairs/s, "
+        "hash time, result size (for the 500-video estimate in docs/campaigns.md)",
+    )
     opt = ap.parse_args()
+    if opt.large:
+        return large(opt.large)
     ncores = len(os.sched_getaffinity(0))
     with tempfile.TemporaryDirectory(prefix="bench_batch_") as tmp:
         tmp = Path(tmp)
         t = time.perf_counter()
-        m, m1 = make_campaign(tmp, opt.videos, opt.frames)
-        print(f"{opt.videos} toy videos (240 x 400 px, {opt.frames} frames) made in "
+        m, m1 = make_campaign(tmp, opt.videos, opt.frames, opt.scene)
+        size = "240 x 400" if opt.scene == "toy" else "1200 x 1200"
+        print(f"{opt.videos} {opt.scene} videos ({size} px, {opt.frames} frames) made in "
               f"{time.perf_counter() - t:.1f} s; {ncores} cores; load average "
               f"{os.getloadavg()[0]:.2f}")  # fmt: skip
         plots = [] if opt.plots else ["--no-plots"]
@@ -131,6 +160,41 @@ def main() -> None:
         print("\nefficiency = T(serial-1) / (workers x T): 1.00 is ideal; in brackets the range "
               "of per-round ratios (each against the same round's serial-1).")  # fmt: skip
         print("all modes gave the same numbers for every video (summary.json).")
+
+
+def large(n_frames: int) -> None:
+    """Per-video figures at the paper's frame size (see --large)."""
+    sys.path.insert(0, str(REPO / "benchmarks"))
+    from bench_analyze import make_cine
+
+    from granpiv.io.provenance import input_sha256
+
+    with tempfile.TemporaryDirectory(prefix="bench_batch_large_") as tmp:
+        tmp = Path(tmp)
+        vids = tmp / "videos"
+        vids.mkdir()
+        t = time.perf_counter()
+        for k in range(2):
+            make_cine(vids / f"big{k}.cine", n_frames)
+        print(f"2 videos of 1200 x 1200 x {n_frames} frames made in "
+              f"{time.perf_counter() - t:.0f} s; load {os.getloadavg()[0]:.2f}")  # fmt: skip
+        size = (vids / "big0.cine").stat().st_size
+        t = time.perf_counter()
+        input_sha256(vids / "big0.cine")
+        th = time.perf_counter() - t
+        print(f"input_sha256: {size / 1e6:.0f} MB in {th:.2f} s = {size / th / 1e6:.0f} MB/s")
+        out = tmp / "out"
+        wall = run(["batch", str(vids), "--px-per-cm", "12.5", "--out", str(out)])
+        rows = json.loads((out / "summary.json").read_text())["videos"]
+        for r in rows:
+            res = out / r["result"]
+            print(f"{r['label']}: {r['seconds']:.1f} s ({r['n_pairs'] / r['seconds']:.1f} pairs/s "
+                  f"incl. hash and plots), result {res.stat().st_size / 1e6:.1f} MB = "
+                  f"{res.stat().st_size / r['n_pairs'] / 1e3:.1f} kB/pair")  # fmt: skip
+        print(f"whole batch (start-up, 2 videos, summary, page): {wall:.1f} s")
+        t = time.perf_counter()
+        run(["batch", str(vids), "--px-per-cm", "12.5", "--out", str(out)])
+        print(f"rerun (every result reused: hash + check): {time.perf_counter() - t:.1f} s")
 
 
 if __name__ == "__main__":

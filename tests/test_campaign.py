@@ -191,6 +191,21 @@ def test_dask_local_cluster_gives_identical_numbers(serial, inputs, tmp_path):
     assert rows["broken"]["status"] == "failed"
 
 
+def test_an_existing_dask_scheduler_by_address(serial, inputs, tmp_path):
+    distributed = pytest.importorskip("distributed", reason="Dask is the optional 'dask' extra")
+    _, out = serial
+    with distributed.LocalCluster(
+        n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1",
+        dashboard_address=None,
+    ) as cluster:  # fmt: skip
+        addr = cluster.scheduler_address
+        assert addr.startswith("tcp://127.0.0.1:")
+        rc = main(["batch", str(inputs / "a.cine"), "--px-per-cm", str(PX_PER_CM),
+                   "--out", str(tmp_path / "o"), "--scheduler", addr, "--no-plots"])  # fmt: skip
+    assert rc == 0
+    assert_same_numbers(out / "a.result.h5", tmp_path / "o" / "a.result.h5")
+
+
 def test_scheduler_without_dask_says_how_to_install(inputs, tmp_path, monkeypatch, capsys):
     import importlib.util
 
@@ -223,6 +238,9 @@ def test_manifest_unknown_keys_are_named(tmp_path, capsys):
     assert main(["batch", str(m), "--out", str(tmp_path / "o")]) == 1
     err = capsys.readouterr().err
     assert "jamming.velocty_fraction" in err and "video 'x'" in err
+    m = _manifest(tmp_path, '[[video]]\npath = "x.cine"\nframes = "10-20"\n')
+    assert main(["batch", str(m), "--out", str(tmp_path / "o")]) == 1
+    assert "frames must be 'A:B'" in capsys.readouterr().err
     m = _manifest(tmp_path, "[defaults]\npx_per_cm = 12.5\n")
     assert main(["batch", str(m), "--out", str(tmp_path / "o")]) == 1
     assert "no [[video]]" in capsys.readouterr().err

@@ -50,6 +50,7 @@ MANIFEST_SCHEMA: dict[str, Any] = {"defaults": DEFAULTS_SCHEMA, "video": None}
 #: video containers a folder given to ``granpiv batch`` is searched for
 VIDEO_SUFFIXES = (".cine", ".avi", ".mp4", ".mov", ".mkv", ".h5", ".hdf5")
 IMAGE_SUFFIXES = (".png", ".tif", ".tiff", ".bmp", ".jpg", ".jpeg")
+FRAMES_RE = re.compile(r"^\s*-?\d*\s*:\s*-?\d*\s*$")  # "A:B", as --frames
 
 
 @dataclass(frozen=True)
@@ -205,6 +206,9 @@ def read_manifest(path: str | Path) -> list[Job]:
             raise ConfigError(f"{where}: {exc}") from None
         if not vv["path"]:
             raise ConfigError(f"{vw}: 'path' is missing")
+        for fr in (vv["frames"], defaults["frames"]):
+            if fr and not FRAMES_RE.match(fr):
+                raise ConfigError(f"{vw}: frames must be 'A:B' (frame indices), got {fr!r}")
         if vv["settings"] is not None and not isinstance(vv["settings"], Mapping):
             raise ConfigError(f"{vw}: 'video.settings' must be a table")
         p = Path(vv["path"])

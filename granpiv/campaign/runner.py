@@ -373,11 +373,15 @@ def run_campaign(
     order = [j.label for j in jobs]
     done = 0
 
+    t_start = time.monotonic()
+
     def finished(row: dict) -> None:
         nonlocal done
         done += 1
         rows[row["label"]] = row
-        log(_fmt_row(done, len(jobs), row))
+        left = len(jobs) - done
+        eta = (time.monotonic() - t_start) / done * left
+        log(_fmt_row(done, len(jobs), row) + (f"  (ETA {eta:.0f} s)" if left else ""))
         write_summary(out, [rows[k] for k in order])  # after each video: a kill loses nothing
 
     if scheduler:
