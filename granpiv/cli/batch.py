@@ -52,8 +52,14 @@ import click
     help="Redo videos whose existing result was made from other input or settings.",
 )
 @click.option("--no-plots", "no_plots", is_flag=True, help="Skip each video's PNG plots.")
+@click.option(
+    "--dry-run",
+    "dry_run",
+    is_flag=True,
+    help="List the videos (label, path, frames, scale) and exit; nothing is run.",
+)
 def command(inputs, out, config_path, frames, px_per_cm, fps, n_jobs, scheduler, overwrite,
-            no_plots) -> None:  # fmt: skip
+            no_plots, dry_run) -> None:  # fmt: skip
     """Analyse a campaign: INPUTS is one MANIFEST.toml, or videos, image folders and
     folders of them (short form, with -c CONFIG).
 
@@ -62,6 +68,8 @@ def command(inputs, out, config_path, frames, px_per_cm, fps, n_jobs, scheduler,
     interrupted ones and redoes the rest; failures are recorded (status, error) and the
     others go on.  Exit status 1 when any video failed.  Units: s, cm, cm/s.
     """
+    from pathlib import Path
+
     from granpiv.campaign import jobs_from_paths, read_manifest, run_campaign
     from granpiv.campaign.runner import default_log
     from granpiv.errors import InputError
@@ -77,6 +85,14 @@ def command(inputs, out, config_path, frames, px_per_cm, fps, n_jobs, scheduler,
         jobs = jobs_from_paths(
             inputs, config=config_path, frames=frames, px_per_cm=px_per_cm, fps=fps
         )
+    if dry_run:
+        for j in jobs:
+            result = Path(out) / f"{j.label}.result.h5"
+            state = "result exists" if result.exists() else "to run"
+            click.echo(f"{j.label}\t{j.path}\tframes {j.frames or 'all'}\t"
+                       f"px_per_cm {j.px_per_cm or 'config/metadata'}\t{state}")  # fmt: skip
+        click.echo(f"{len(jobs)} videos (dry run: nothing analysed)")
+        return
     where = f" on {scheduler}" if scheduler else (f", {n_jobs} at once" if n_jobs else "")
     default_log(f"granpiv batch: {len(jobs)} videos into {out}{where}")
     rows = run_campaign(jobs, out, n_jobs=n_jobs, scheduler=scheduler, overwrite=overwrite,
