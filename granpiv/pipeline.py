@@ -104,6 +104,28 @@ def _binarizer(opts: dict, level: float | None):
 # --------------------------------------------------------------------------- the run
 
 
+def _provenance(src, writer, extra, content, binarization) -> dict:
+    """Provenance root attributes (issue 13): software, host, input hash, resumed pairs,
+    binarization level and floor, camera, UTC start."""
+    from granpiv.io.provenance import run_provenance
+
+    prov = {**run_provenance(), **(extra or {})}
+    if content is not None:
+        prov["input_sha256"] = content
+    meta = getattr(src, "meta", {}) or {}
+    prov.update(
+        pipeline_revision=PIPELINE_REVISION,
+        resumed_from_pairs=writer.resumed_from,
+        binarize_level=binarization.level,
+        binarize_floor=binarization.floor,
+        camera_model=meta.get("camera"),
+        camera_serial=meta.get("serial"),
+        exposure_s=meta.get("exposure_s"),
+        trigger_time=meta.get("trigger_time"),
+    )
+    return prov
+
+
 def _frames_attrs(src, a: int, b: int, fps) -> dict:
     """The attributes of ``/frames``: the video's size, the range analysed, fps, bit depth."""
     h, w = src.shape
@@ -267,6 +289,7 @@ def analyze_video(
     command: str = "",
     open_options: dict | None = None,
     overwrite: bool = True,
+    provenance: dict | None = None,
 ) -> dict:
     """Analyse one video end to end and write its result file.
 
@@ -300,6 +323,9 @@ def analyze_video(
         be the input or inside an input folder).  A second run writing the same ``out`` is
         refused at once; ``resume`` refuses a ``.partial`` made from an input whose content
         (SHA-256) has changed.
+    provenance : dict, optional
+        Extra root attributes (a campaign's label and key; ``input_sha256`` when the caller
+        has hashed the input already).  The provenance below is always stored.
 
     Returns
     -------
@@ -311,7 +337,7 @@ def analyze_video(
     from granpiv.config import merge
     from granpiv.io.arrays import InvertedFrames, as_frame_source
     from granpiv.io.base import NO_RATE
-    from granpiv.io.provenance import input_sha256
+    from granpiv.io.provenance import input_sha256, utc_now
     from granpiv.io.results import ResultWriter, partial_path, summary
     from granpiv.io.safe import check_output
 
@@ -380,7 +406,9 @@ def analyze_video(
         )
         src_file = getattr(src, "path", None) if path is None else path
         files = getattr(getattr(src, "parent", src), "files", None)  # through --invert
-        if isinstance(src_file, str | Path) and (Path(src_file).is_file() or files):
+        if (provenance or {}).get("input_sha256"):  # hashed by the caller (a campaign)
+            content = str(provenance["input_sha256"])
+        elif isinstance(src_file, str | Path) and (Path(src_file).is_file() or files):
             content = input_sha256(src_file, files=files if not Path(src_file).is_file() else None)
         else:
             content = None
@@ -400,6 +428,7 @@ def analyze_video(
             },
         )
         try:
+            writer.set_root_attrs(_provenance(src, writer, provenance, content, binarization))
             writer.write_frames(times, _frames_attrs(src, a, b, fps_eff))
             ctx, stages = _stages(
                 src, writer, first=a, times=times, contact=contact, px_per_cm=scale,
@@ -410,6 +439,7 @@ def analyze_video(
             _run_piv(src, writer, a, b, full_times, scale, cfg, jobs, progress, binarization, feed)
             stage(progress, "energy, jamming, decay, distributions")
             _conclude_stages(ctx, stages, writer)
+            writer.set_root_attrs({"finished_utc": utc_now()})  # provenance
         except KeyboardInterrupt:
             done = writer.pairs_done if writer.file is not None else 0
             writer.close()

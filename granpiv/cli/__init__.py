@@ -37,6 +37,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "detect": ("granpiv.cli.detect", "Every disk of one frame: centre, radius, score (CSV/HDF5)."),
     "twin": ("granpiv.cli.twin", "MD twin of an analysed experiment from its measured start."),
     "validate": ("granpiv.cli.validate", "How accurate are this video's numbers? (synthetic twin)"),
+    "batch": ("granpiv.cli.batch", "A campaign of videos: results, summary, index.html."),
+    "ensemble": ("granpiv.cli.ensemble", "Average results over repeated experiments."),
 }
 
 

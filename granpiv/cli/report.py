@@ -49,6 +49,10 @@ def format_summary(s: dict) -> str:
         lines.append(f"note: {note}")
     for w in s.get("warnings", []):
         lines.append(f"WARNING: {w}")
+    prov = {k: v for k, v in (s.get("provenance") or {}).items() if v is not None}
+    if prov:  # where the result came from (issue 13)
+        lines.append("provenance")
+        lines.extend(f"  {k:<18}{v}" for k, v in prov.items())
     return "\n".join(lines)
 
 
@@ -142,9 +146,12 @@ def command(
     v0_cm_s [cm/s], n_pairs; "warnings": a list of sentences, each naming a quantity the
     input cannot support ([] when none); plus the details under "details".
     """
+    from granpiv.campaign.ensemble import is_ensemble, report_ensemble
     from granpiv.errors import FormatError
     from granpiv.io.results import open_result, summary
 
+    if is_ensemble(result):  # granpiv ensemble's file (issue 13)
+        return report_ensemble(result, as_json=as_json, plots=plots, echo=click.echo)
     if plots:
         check_plots(plots, overwrite=overwrite, inputs=[result], fmt=plot_format)
     with open_result(result) as f:
