@@ -36,7 +36,7 @@ import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO / "tests" / "analysis"))
+sys.path.insert(0, str(REPO))  # the repo root: tests.helpers
 
 NUMBERS = ("t0", "E0", "t_jam", "sigma_exponent", "gamma", "phi0", "a_cm", "v0_cm_s", "n_pairs")
 
@@ -56,7 +56,7 @@ def make_campaign(folder: Path, n: int, n_frames: int, scene: str) -> tuple[Path
         for s in range(1, n):
             shutil.copy(vids / "v000.cine", vids / f"v{s:03d}.cine")
     else:
-        from toy import make_toy
+        from tests.helpers.toy import make_toy
 
         for s in range(n):
             toy = make_toy(cols=6, front_speed=60.0, n_frames=n_frames, seed=100 + s)

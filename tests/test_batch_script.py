@@ -50,8 +50,7 @@ def test_a_broken_video_is_reported_and_fails_the_batch(tmp_path):
 
 
 def test_image_folders_are_videos_and_results_are_not(tmp_path):
-    sys.path.insert(0, str(Path(__file__).resolve().parent))
-    from _campaign_helpers import write_toy_pngs
+    from tests.helpers.campaign import write_toy_pngs
 
     src = tmp_path / "in"
     write_toy_pngs(src / "run1", seed=7)

@@ -19,9 +19,9 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
-from _campaign_helpers import PX_PER_CM, write_broken, write_toy_cine, write_toy_pngs
 
 from granpiv.cli import main
+from tests.helpers.campaign import PX_PER_CM, write_broken, write_toy_cine, write_toy_pngs
 
 REPO = Path(__file__).resolve().parents[1]
 ROW_KEYS = (

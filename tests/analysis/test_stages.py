@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import h5py
 import numpy as np
 import pytest
-from toy import ArraySource, make_toy
+from tests.helpers.toy import ArraySource, make_toy
 
 from granpiv.analysis import stages
 from granpiv.analysis.stages import (

@@ -7,7 +7,7 @@ import json
 import h5py
 import numpy as np
 import pytest
-from toy import ArraySource, make_toy
+from tests.helpers.toy import ArraySource, make_toy
 
 from granpiv.analysis.warnings import (
     MIN_DECAY_FACTOR,

@@ -1,17 +1,13 @@
 """Small synthetic campaigns for the campaign tests and benchmark: toy collisions
-(tests/analysis/toy.py, rendered with granpiv.synth) as .cine files and PNG folders."""
+(tests/helpers/toy.py, rendered with granpiv.synth) as .cine files and PNG folders."""
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import numpy as np
 
-REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO / "tests" / "analysis"))
-
-from toy import make_toy  # noqa: E402
+from tests.helpers.toy import make_toy
 
 PX_PER_CM = 12.5
 FPS = 100.0
