@@ -16,6 +16,7 @@ import pytest
 from click.testing import CliRunner
 
 from granpiv.errors import InputError
+from granpiv.figures import experiment as X
 from granpiv.figures import paper_data as D
 
 #: Momentum and angular momentum of free binary collisions are conserved to round-off.
@@ -74,7 +75,7 @@ def test_binary_figure_png(binary, tmp_path):
 @pytest.fixture(scope="module")
 def experiment(tmp_path_factory):
     root = tmp_path_factory.mktemp("exp")
-    (data,) = D.experiments(TINY, root, jobs=1, verbose=False)
+    (data,) = X.experiments(TINY, root, jobs=1)
     return data
 
 
@@ -142,7 +143,7 @@ def test_pipeline_figures_and_their_data(experiment, tmp_path):
 def test_experiment_cache_is_reused(experiment):
     folder = experiment["folder"]
     mtime = (folder / "result.h5").stat().st_mtime_ns
-    (again,) = D.experiments(TINY, folder.parent, jobs=1, verbose=False)
+    (again,) = X.experiments(TINY, folder.parent, jobs=1)
     assert (folder / "result.h5").stat().st_mtime_ns == mtime
     assert np.array_equal(again["sim"]["E_T"], experiment["sim"]["E_T"])
 

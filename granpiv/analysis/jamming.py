@@ -270,16 +270,112 @@ def front_speed(
     return fit.slope, fit.slope_ci
 
 
+@dataclass(frozen=True)
+class FrontJamTime:
+    """When the jamming fronts have encompassed the clusters (the paper's t_jam).
+
+    Attributes
+    ----------
+    t_left, t_right : float, s from contact
+        When each front reached its cluster's rear edge (NaN: never, in the data).
+    t_jam : float, s
+        The later of the two: the front has then encompassed all of the particles.
+    """
+
+    t_left: float
+    t_right: float
+    t_jam: float
+
+
+def _first_reach(t: np.ndarray, remaining: np.ndarray) -> float:
+    """First t >= 0 at which ``remaining`` (front-to-rear distance) drops to <= 0, linearly
+    interpolated from the previous finite sample; NaN if never."""
+    ok = (t >= 0) & np.isfinite(remaining)
+    idx = np.flatnonzero(ok & (remaining <= 0))
+    if idx.size == 0:
+        return float("nan")
+    k = int(idx[0])
+    prev = np.flatnonzero(ok[:k])
+    if prev.size == 0:
+        return float(t[k])
+    j = int(prev[-1])
+    f = remaining[j] / (remaining[j] - remaining[k])
+    return float(t[j] + f * (t[k] - t[j]))
+
+
+def t_jam_front(
+    t: np.ndarray,
+    front_left: np.ndarray,
+    front_right: np.ndarray,
+    *,
+    rear_left: float,
+    rear_right: float,
+    u_left: float,
+    u_right: float,
+    tolerance: float = 0.0,
+) -> FrontJamTime:
+    """t_jam as the paper defines it: when the jamming front has encompassed all particles.
+
+    Material the front has not reached still moves as before contact, so a cluster's rear
+    edge is at ``rear + u t``; each front has swept its cluster when it is within
+    ``tolerance`` of that edge.  The crossing is interpolated linearly between samples.
+
+    Parameters
+    ----------
+    t : ndarray of shape (m,), s from contact
+    front_left, front_right : ndarray of shape (m,), cm
+        Measured front positions (NaN where no front).
+    rear_left, rear_right : float, cm
+        x of each cluster's rear edge at contact (the left cluster's smallest x, the right
+        cluster's largest), from the pre-contact geometry.
+    u_left, u_right : float, cm/s
+        Each cluster's x velocity before contact (lab frame).
+    tolerance : float, cm
+        A front is a column (window) centre: it has reached the edge when it is this close
+        (half a column, for a column that holds the edge).
+
+    Returns
+    -------
+    FrontJamTime
+    """
+    t = np.asarray(t, dtype=np.float64)
+    fl = np.asarray(front_left, dtype=np.float64)
+    fr = np.asarray(front_right, dtype=np.float64)
+    if fl.shape != t.shape or fr.shape != t.shape:
+        raise InputError(f"t {t.shape} and fronts {fl.shape}, {fr.shape} do not match")
+    if not (np.isfinite(rear_left) and np.isfinite(rear_right) and rear_left < rear_right):
+        raise InputError(f"rear edges must be finite with left < right: {rear_left}, {rear_right}")
+    tl = _first_reach(t, fl - (rear_left + u_left * t) - tolerance)
+    tr = _first_reach(t, (rear_right + u_right * t) - fr - tolerance)
+    both = max(tl, tr) if np.isfinite(tl) and np.isfinite(tr) else float("nan")
+    return FrontJamTime(t_left=tl, t_right=tr, t_jam=both)
+
+
+def front_speed_prediction(v0: float, phi0: float, phi_j: float = PHI_J) -> float:
+    """Lab-frame speed of the jamming front from mass conservation, cm/s.
+
+    Material at φ0 arriving at v0 is brought to rest at φ_J behind the front, so the front
+    moves away from the contact plane at ``v0 φ0 / (φ_J − φ0)`` (DESIGN section 6; the paper:
+    "the front travels faster than v0").
+    """
+    if not (0 < phi0 < phi_j):
+        return float("nan")
+    return float(v0 * phi0 / (phi_j - phi0))
+
+
 __all__ = [
     "DENSITY_EXPONENTS",
+    "FrontJamTime",
     "PHI_J",
     "JammingState",
     "PowerLawFit",
     "SigmaAnalysis",
     "analyze_sigma",
     "front_speed",
+    "front_speed_prediction",
     "jammed_share",
     "jamming_state",
     "jamming_time",
     "sigma_prediction",
+    "t_jam_front",
 ]

@@ -4,6 +4,13 @@ from __future__ import annotations
 
 import click
 
+from granpiv.figures.registry import help_text
+
+
+def _log(msg: str) -> None:
+    """Progress to stderr (module level: picklable for the experiment processes)."""
+    click.echo(f"granpiv figures: {msg}", err=True)
+
 
 @click.command(name="figures")
 @click.option(
@@ -19,7 +26,7 @@ import click
     "only",
     default=None,
     metavar="NAMES",
-    help="Comma-separated figures: binary, frames, energy, montage, sigma, decay, distributions.",
+    help=help_text(),
 )
 @click.option(
     "--quick",
@@ -38,17 +45,15 @@ def command(out, only, quick, jobs) -> None:
     """Regenerate the paper's data figures into OUT.
 
     Binary collisions and the ellipse collisions are simulated by the MD engine; the four
-    "experiments" are MD runs of the experiment geometry rendered to .cine in `paper`
-    realism and analysed by PIV as `granpiv analyze` would.  Expensive data are cached in
+    "synthetic experiments" are MD runs of the experiment geometry rendered to .cine in
+    `paper` realism and analysed as `granpiv analyze -c paper` would (the effective
+    settings are recorded in OUT/summary.json).  Expensive data are cached in
     OUT/data, so a rerun (e.g. with --only) only re-plots.  Without --quick the paper's sizes
     are used: expect tens of minutes.
     """
     from granpiv.figures.paper import make_figures
 
-    def log(msg: str) -> None:
-        click.echo(f"granpiv figures: {msg}", err=True)
-
-    res = make_figures(out, only=only, quick=quick, jobs=jobs, log=log)
+    res = make_figures(out, only=only, quick=quick, jobs=jobs, log=_log)
     click.echo(f"{len(res['paths'])} figures in {out} ({res['seconds']:.0f} s)")
     for p in res["paths"]:
         click.echo(f"  {p}")

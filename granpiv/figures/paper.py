@@ -29,19 +29,17 @@ from pathlib import Path
 import numpy as np
 
 from granpiv.errors import InputError
+from granpiv.figures import experiment as X
+from granpiv.figures import measures as M
 from granpiv.figures import paper_data as D
+from granpiv.figures import registry as R
 from granpiv.figures.analysis import plot_montage
 
-#: figure name -> (file name, data it needs)
-FIGURES: dict[str, tuple[str, tuple[str, ...]]] = {
-    "binary": ("fig2_binary_collisions.png", ("binary",)),
-    "frames": ("fig3_cluster_frames.png", ("experiments",)),
-    "energy": ("fig4_energy.png", ("experiments",)),
-    "montage": ("fig5_velocity_montage.png", ("experiments",)),
-    "sigma": ("fig6_sigma.png", ("experiments", "ellipses")),
-    "decay": ("fig7_late_decay.png", ("experiments",)),
-    "distributions": ("fig8_distributions.png", ("experiments",)),
-}
+#: The figures (name, number, file, data, maker): :data:`granpiv.figures.registry.FIGURES`.
+FIGURES = {f.name: f for f in R.FIGURES}
+
+#: Every figure made from granpiv's own MD "experiments" says so.
+SYNTHETIC = "synthetic experiments"
 
 #: Start (s after t_jam) of the late-decay fit drawn in Fig. 7.
 DECAY_FIT_START = 0.5
@@ -186,12 +184,13 @@ def fig_energy(exps: list[dict]):
     for i, e in enumerate(exps):
         c = COLORS[i % len(COLORS)]
         en = e["result"]["energy"]
-        a.plot(en["time"], en["E_T_norm"], "-", lw=0.9, color=c, label=f"experiment {i + 1}")
+        a.plot(en["time"], en["E_T_norm"], "-", lw=0.9, color=c,
+               label=f"synthetic experiment {i + 1}")  # fmt: skip
         s = e["sim"]
         fr = s["is_frame"].astype(bool) | (s["time"] < 1.0)
         b.plot(s["time"][fr], s["E_T"][fr] / s["E0"], "-", lw=0.9, color=c)
         b.plot(s["time"][fr], s["E_R"][fr] / s["E0"], "--", lw=0.9, color=c)
-    for ax, lab in ((a, "(a) experiments (PIV)"), (b, "(b) simulations")):
+    for ax, lab in ((a, f"(a) {SYNTHETIC} (PIV)"), (b, "(b) simulations")):
         ax.axvline(0, color="0.6", lw=0.6, ls=":")
         ax.set_xlabel("t (s)")
         ax.set_ylim(-0.05, 1.3)
@@ -222,46 +221,57 @@ def fig_montage(exp: dict):
 # =========================================================================== Fig. 6
 
 
-def sigma_data(exps: list[dict], n_grid: int = 40) -> dict:
+#: The t_jam Fig. 6a divides by: the paper's ("when the jamming front has encompassed all of
+#: the particles"), :func:`granpiv.analysis.jamming.t_jam_front`.
+SIGMA_T_JAM = "front"
+
+
+def sigma_data(exps: list[dict], n_grid: int = 40, *, kind: str = SIGMA_T_JAM) -> dict:
     """Σ(τ) of the experiments (mean ± sd over runs) and of the simulations (min–max).
 
-    Returns a dict with ``tau_exp, mean, sd, count`` (experiments: each run's Σ(τ) from its
-    result, interpolated in log τ), ``tau_sim, sim_lo, sim_hi`` (the MD's Σ with its own
-    t_jam), and the fitted exponents ``exp_fit`` and ``sim_fit`` (PowerLawFit over FIT_TAU).
+    τ = t / t_jam with t_jam of definition ``kind`` ("front" or "share", each run its own).
+    Returns ``tau_exp, mean, sd, count`` (experiments: each run's Σ(τ) from its result,
+    interpolated in log τ), ``tau_sim, sim_lo, sim_hi`` (the MD's Σ with its own t_jam),
+    ``fit_tau`` (the ``[jamming] fit_tau`` of the analysis config), the fitted exponents
+    ``exp_fit`` and ``sim_fit`` (PowerLawFit over ``fit_tau``) and ``sim_early_exponents``
+    (each simulation over FIT_TAU_EARLY).
     """
     from granpiv.analysis.fits import power_law_fit
 
+    fit_tau = tuple(float(v) for v in exps[0]["config"]["jamming"]["fit_tau"])
     xs, ys = [], []
     for e in exps:
-        jm = e["result"]["jamming"]
-        xs.append(jm["tau"])
-        ys.append(jm["sigma"])
-    taus = np.concatenate([np.asarray(x)[np.asarray(x) > 0] for x in xs])
-    if taus.size == 0:
-        raise InputError("no experiment has a defined t_jam: Σ(τ) cannot be drawn")
+        tj = M.t_jam_of(e, kind, "piv")
+        if np.isfinite(tj) and tj > 0:
+            t, sg = M.sigma_curve(e, "piv")
+            xs.append(t / tj)
+            ys.append(sg)
+    taus = np.concatenate([np.asarray(x)[np.asarray(x) > 0] for x in xs]) if xs else []
+    if len(taus) == 0:
+        raise InputError(f"no experiment has a defined t_jam ({kind}): Σ(τ) cannot be drawn")
     grid = np.geomspace(max(taus.min(), 1e-3), min(taus.max(), 3.0), n_grid)
     mean, sd, _, _, cnt = D.common_grid_stats(xs, ys, grid)
     sx, sy = [], []
     for e in exps:
-        s = e["sim"]
-        tj = float(s["t_jam"])
+        tj = M.t_jam_of(e, kind, "md")
         if np.isfinite(tj) and tj > 0:
-            sx.append(s["time"] / tj)
-            sy.append(1.0 - s["E_T"] / s["E0"])
+            t, sg = M.sigma_curve(e, "md")
+            sx.append(t / tj)
+            sy.append(sg)
     sgrid = np.geomspace(1e-2, 3.0, 120)
     _, _, lo, hi, scnt = D.common_grid_stats(sx, sy, sgrid) if sx else (None,) * 5
     ok = np.isfinite(mean) & (mean > 0)
-    exp_fit = power_law_fit(grid[ok], mean[ok], x_range=D.FIT_TAU)
+    exp_fit = power_law_fit(grid[ok], mean[ok], x_range=fit_tau)
     sim_fit = None
     sim_early = np.array([])
     if sx:
         smid = 0.5 * (lo + hi)
         sok = np.isfinite(smid) & (smid > 0)
-        sim_fit = power_law_fit(sgrid[sok], smid[sok], x_range=D.FIT_TAU)
+        sim_fit = power_law_fit(sgrid[sok], smid[sok], x_range=fit_tau)
         # each run's own exponent before the front nears the rear (dense MD samples)
         sim_early = np.array([_early_exponent(x, y) for x, y in zip(sx, sy, strict=True)])
     return {
-        "tau_exp": grid, "mean": mean, "sd": sd, "count": cnt,
+        "tau_exp": grid, "mean": mean, "sd": sd, "count": cnt, "kind": kind, "fit_tau": fit_tau,
         "tau_sim": sgrid, "sim_lo": lo, "sim_hi": hi, "exp_fit": exp_fit, "sim_fit": sim_fit,
         "sim_early_exponents": sim_early,
     }  # fmt: skip
@@ -295,13 +305,14 @@ def fig_sigma(exps: list[dict], ellipses: list[dict]):
     f = sd["exp_fit"]
     a.errorbar(sd["tau_exp"][ok], sd["mean"][ok], yerr=np.nan_to_num(sd["sd"][ok]), fmt="o",
                ms=3.5, color="k", capsize=2, lw=0.8,
-               label=f"experiments (mean ± sd), exponent {f.exponent:.2f} "
-                     f"[{f.exponent_ci[0]:.2f}, {f.exponent_ci[1]:.2f}]")  # fmt: skip
-    xx = np.geomspace(*D.FIT_TAU, 10)
+               label=f"{SYNTHETIC} (mean ± sd), exponent {f.exponent:.2f} "
+                     f"[{f.exponent_ci[0]:.2f}, {f.exponent_ci[1]:.2f}] over τ ∈ "
+                     f"[{sd['fit_tau'][0]:g}, {sd['fit_tau'][1]:g}]")  # fmt: skip
+    xx = np.geomspace(*sd["fit_tau"], 10)
     a.plot(xx, 0.6 * f.prefactor * xx**1.5, "--", color="0.3", lw=1, label=r"$\propto\tau^{3/2}$")
     a.set_xscale("log")
     a.set_yscale("log")
-    a.set_xlabel(r"$\tau = t/t_{jam}$")
+    a.set_xlabel(r"$\tau = t/t_{jam}$" + f"  ($t_{{jam}}$: {sd['kind']})")
     a.set_ylabel(r"$\Sigma = (E(0) - E_T)/E(0)$")
     a.legend(frameon=False, fontsize=7, loc="lower right")
     _label(a, "(a)")
@@ -413,24 +424,46 @@ def fig_decay(exps: list[dict]):
                             f", γ = {d['sim_fit'].gamma:.2f}" if d["sim_fit"] else ""))  # fmt: skip
     ok = np.isfinite(d["mean"]) & (d["mean"] > 0)
     ax.errorbar(t[ok], d["mean"][ok], yerr=np.nan_to_num(d["sd"][ok]), fmt="o", ms=3,
-                color="k", capsize=2, lw=0.8, label="experiments (mean ± sd)")  # fmt: skip
+                color="k", capsize=2, lw=0.8, label=f"{SYNTHETIC} (mean ± sd)")  # fmt: skip
     f = d["fit"]
     xx = np.geomspace(*f.fit_range, 20)
     ax.plot(xx, f.fit.prefactor * xx ** (-f.gamma), "-", color="tab:blue", lw=1.5,
             label=f"fit: γ = {f.gamma:.2f} [{f.gamma_ci[0]:.2f}, {f.gamma_ci[1]:.2f}]")  # fmt: skip
     ax.set_xscale("log")
     ax.set_yscale("log")
-    ax.set_xlabel(r"$t - t_{jam}$ (s)")
+    ax.set_xlabel(r"$t - t_{jam}$ (s)  ($t_{jam}$: share)")
     ax.set_ylabel("$E_T(t)/E(t=0)$")
     ax.legend(frameon=False, fontsize=7, loc="lower left")
+    rows = [
+        f"from {b['start_s']:g} s: " + (f"γ = {b['exponent']:.2f}" if b["exponent"] is not None
+                                        else "too short")
+        for b in M.gamma_band(exps)
+    ]  # fmt: skip
+    ax.text(0.98, 0.98, "γ vs fit start (to the end):\n" + "\n".join(rows),
+            transform=ax.transAxes, ha="right", va="top", fontsize=6.5)  # fmt: skip
     return fig
 
 
 # =========================================================================== Fig. 8
 
 
+def _tail_line(centers, p, *, tail_min: float, floor: float):
+    """(slope, intercept) of ln P against |v| over the tails above the floor, or None."""
+    from granpiv.analysis.fits import linear_fit
+
+    sel = (np.abs(centers) >= tail_min) & (p > floor) & np.isfinite(p)
+    if sel.sum() < 3:
+        return None
+    try:
+        f = linear_fit(np.abs(centers[sel]), np.log(p[sel]))
+    except InputError:
+        return None
+    return f.slope, f.intercept
+
+
 def distribution_data(exps: list[dict]) -> dict:
-    """P(v_x), P(v_y) of the experiments (averaged results) and of the simulations."""
+    """P(v_x), P(v_y) of the experiments (averaged results) and of the simulations, with
+    the one-particle floor for the bin width and the exponential tail fits."""
     di = [e["result"]["distributions"] for e in exps]
     edges = np.asarray(di[0]["edges_vx"])
     for d in di[1:]:
@@ -439,6 +472,8 @@ def distribution_data(exps: list[dict]) -> dict:
     k = min(len(d["times"]) for d in di)
     out = {
         "edges": edges,
+        "bin_width": float(np.diff(edges).mean()),
+        "tail_min": float(exps[0]["config"]["distributions"]["tail_min"]),
         "exp_times": np.mean([d["times"][:k] for d in di], axis=0),
         "exp_vx": np.mean([d["P_vx"][:k] for d in di], axis=0),
         "exp_vy": np.mean([d["P_vy"][:k] for d in di], axis=0),
@@ -446,18 +481,27 @@ def distribution_data(exps: list[dict]) -> dict:
     }
     st, sx, sy, sf = D.sim_distributions([e["sim"] for e in exps], edges)
     out.update(sim_times=st, sim_vx=sx, sim_vy=sy, sim_floor=sf)
+    c = 0.5 * (edges[1:] + edges[:-1])
+    for who in ("exp", "sim"):
+        for comp in ("vx", "vy"):
+            out[f"{who}_{comp}_tail"] = [
+                _tail_line(c, p, tail_min=out["tail_min"], floor=float(fl))
+                for p, fl in zip(out[f"{who}_{comp}"], np.broadcast_to(
+                    out[f"{who}_floor"], (len(out[f"{who}_{comp}"]),)), strict=True)
+            ]  # fmt: skip
+    out["kurtosis"] = M.kurtosis_spread(exps)
     return out
 
 
 def fig_distributions(exps: list[dict]):
     """Fig. 8: (a) experiment, (b) simulation P(v_x), P(v_y) at three times; (c, d) log-linear
-    at the time nearest 0.5 s, the one-particle floor shaded."""
+    at the time nearest 0.5 s with the exponential tail fits, the one-particle floor shaded."""
     d = distribution_data(exps)
     e = d["edges"]
     c = 0.5 * (e[1:] + e[:-1])
     fig = _figure(11.0, 6.0)
     axs = fig.subplots(2, 4)
-    for row, (who, lab) in enumerate((("exp", "experiment"), ("sim", "simulation"))):
+    for row, (who, lab) in enumerate((("exp", SYNTHETIC), ("sim", "simulations"))):
         times = d[f"{who}_times"]
         for col, comp in enumerate(("vx", "vy")):
             ax = axs[row, col]
@@ -477,14 +521,62 @@ def fig_distributions(exps: list[dict]):
             sel = p > 0
             axx.semilogy(c[sel], p[sel], "o", ms=3, color="k")
             fl = float(np.atleast_1d(d[f"{who}_floor"])[min(k, np.size(d[f"{who}_floor"]) - 1)])
-            axx.axhspan(1e-4, fl, color="0.85", zorder=0, label=f"one particle ({fl:.2g})")
+            axx.axhspan(1e-4, fl, color="0.85", zorder=0,
+                        label=f"one particle: {fl:.2g} (bin {d['bin_width']:.2g} v0; "
+                              f"paper {M.PAPER_FLOOR:g})")  # fmt: skip
+            tail = d[f"{who}_{comp}_tail"][k]
+            if tail is not None:
+                xx = np.linspace(d["tail_min"], e[-1], 20)
+                yy = np.exp(tail[1] + tail[0] * xx)
+                axx.semilogy(xx, yy, "--", color="tab:red", lw=1,
+                             label=f"exp. tail, slope {tail[0]:.2f}")  # fmt: skip
+                axx.semilogy(-xx, yy, "--", color="tab:red", lw=1)
             axx.set_ylim(1e-3, max(10.0, 2 * p.max()))
             axx.set_xlabel(f"$v_{comp[1]}/v_0$")
             axx.set_ylabel(f"$P(v_{comp[1]})$")
-            axx.set_title(f"{lab}, t = {times[k]:+.2f} s", fontsize=8)
-            axx.legend(frameon=False, fontsize=6.5, loc="upper right")
+            title = f"{lab}, t = {times[k]:+.2f} s"
+            if who == "exp" and k < len(d["kurtosis"]):
+                kk = d["kurtosis"][k][f"kurtosis_{comp}"]
+                if kk["mean"] is not None:
+                    sdv = f" ± {kk['sd']:.2f}" if kk["sd"] is not None else ""
+                    title += f"\nkurtosis {kk['mean']:.2f}{sdv} (n = {kk['n']})"
+            axx.set_title(title, fontsize=8)
+            axx.legend(frameon=False, fontsize=6, loc="upper right")
         _label(ax, f"({'cd'[row]})")
     return fig
+
+
+# =========================================================================== the registry's makers
+
+
+def make_binary(data: dict):
+    return fig_binary(data["binary"])
+
+
+def make_frames(data: dict):
+    return fig_frames(data["experiments"][0])
+
+
+def make_energy(data: dict):
+    return fig_energy(data["experiments"])
+
+
+def make_montage(data: dict):
+    fig = fig_montage(data["experiments"][0])
+    fig.suptitle(f"{SYNTHETIC}: particles coloured by |v|/v0 (PIV)", fontsize=9)
+    return fig
+
+
+def make_sigma(data: dict):
+    return fig_sigma(data["experiments"], data["ellipses"])
+
+
+def make_decay(data: dict):
+    return fig_decay(data["experiments"])
+
+
+def make_distributions(data: dict):
+    return fig_distributions(data["experiments"])
 
 
 # =========================================================================== the command
@@ -513,7 +605,7 @@ def make_figures(
     only: str | None = None,
     quick: bool = False,
     jobs: int = 1,
-    log: Callable[[str], None] = print,
+    log: Callable[[str], None] = X._quiet,
     specs: D.FigureSpecs | None = None,
 ) -> dict:
     """Compute (or read from the cache) the data the chosen figures need, and write them.
@@ -529,6 +621,8 @@ def make_figures(
         Scaled-down systems (:data:`granpiv.figures.paper_data.QUICK_SPECS`).
     jobs : int
         Processes for the experiments (one experiment each) and threads for the ellipse MD.
+    log : callable
+        Progress messages (picklable, e.g. a module-level function, when ``jobs > 1``).
     specs : FigureSpecs, optional
         Overrides ``quick``.
 
@@ -552,7 +646,7 @@ def make_figures(
         label = "custom-" + hashlib.sha1(repr(specs).encode()).hexdigest()[:10]
     cache = out / "data" / label
     out.mkdir(parents=True, exist_ok=True)
-    need = {n for name in names for n in FIGURES[name][1]}
+    need = {n for name in names for n in FIGURES[name].needs}
     t0 = _time.perf_counter()
     data: dict = {}
     timings: dict = {}
@@ -563,7 +657,7 @@ def make_figures(
     if "experiments" in need:
         t = _time.perf_counter()
         log(f"experiments: {len(specs.experiment.seeds)} runs in {cache}")
-        data["experiments"] = D.experiments(specs.experiment, cache, jobs=jobs)
+        data["experiments"] = X.experiments(specs.experiment, cache, jobs=jobs, log=log)
         timings["experiments_s"] = _time.perf_counter() - t
     if "ellipses" in need:
         t = _time.perf_counter()
@@ -571,19 +665,13 @@ def make_figures(
         threads = jobs if 2 * specs.ellipse.n_per_cluster >= PARALLEL_MIN_DISKS else 1
         data["ellipses"] = D.ellipse_runs(specs.ellipse, cache, threads=threads, log=log)
         timings["ellipses_s"] = _time.perf_counter() - t
-    makers = {
-        "binary": lambda: fig_binary(data["binary"]),
-        "frames": lambda: fig_frames(data["experiments"][0]),
-        "energy": lambda: fig_energy(data["experiments"]),
-        "montage": lambda: fig_montage(data["experiments"][0]),
-        "sigma": lambda: fig_sigma(data["experiments"], data["ellipses"]),
-        "decay": lambda: fig_decay(data["experiments"]),
-        "distributions": lambda: fig_distributions(data["experiments"]),
-    }
+    import importlib
+
+    makers = importlib.import_module(__name__)
     paths = []
     for name in names:
-        fig = makers[name]()
-        p = out / FIGURES[name][0]
+        fig = getattr(makers, FIGURES[name].maker)(data)
+        p = out / FIGURES[name].filename
         fig.savefig(p, dpi=DPI)
         paths.append(p)
         log(f"wrote {p}")
@@ -619,42 +707,7 @@ def figure_summary(data: dict) -> dict:
             "energy_ratio_range": [_num(b["energy_ratio"].min()), _num(b["energy_ratio"].max())],
         }
     if "experiments" in data:
-        ex = data["experiments"]
-        s["experiments"] = [
-            {
-                "t_jam_piv": e["result"]["summary"]["t_jam"],
-                "t_jam_md": _num(e["sim"]["t_jam"]),
-                "sigma_exponent_piv": e["result"]["summary"]["sigma_exponent"],
-                "gamma_piv": e["result"]["summary"]["gamma"],
-                "phi0_piv": e["result"]["summary"]["phi0"],
-                "v0_piv_cm_s": e["result"]["summary"]["v0_cm_s"],
-                "v0_md_cm_s": _num(e["sim"]["v0"]),
-                "md_seconds": _num(e["sim"]["md_seconds"]),
-            }
-            for e in ex
-        ]
-        try:
-            sd = sigma_data(ex)
-            s["sigma_exponent_experiments_mean"] = _num(sd["exp_fit"].exponent)
-            s["sigma_exponent_simulations"] = (
-                _num(sd["sim_fit"].exponent) if sd["sim_fit"] is not None else None
-            )
-            early = [_num(v) for v in sd["sim_early_exponents"]]
-            s["sigma_exponent_simulations_early_each"] = early
-            s["sigma_fit_tau"] = list(D.FIT_TAU)
-            s["sigma_fit_tau_early"] = list(D.FIT_TAU_EARLY)
-        except InputError as exc:
-            s["sigma_note"] = str(exc)
-        try:
-            dd = decay_data(ex)
-            s["gamma_experiments_mean"] = _num(dd["fit"].gamma)
-            s["gamma_experiments_mean_ci"] = [_num(v) for v in dd["fit"].gamma_ci]
-            s["gamma_simulations_band"] = _num(dd["sim_fit"].gamma) if dd["sim_fit"] else None
-            s["gamma_fit_range_s_after_t_jam"] = [_num(v) for v in dd["fit"].fit_range]
-            s["gamma_experiments_each_automatic"] = [_num(g) for g in dd["gamma_each"]]
-            s["gamma_simulations_each_automatic"] = [_num(g) for g in dd["gamma_sim"]]
-        except InputError as exc:
-            s["decay_note"] = str(exc)
+        s.update(experiments_summary(data["experiments"]))
     if "ellipses" in data:
         s["ellipses"] = []
         for d in data["ellipses"]:
@@ -673,4 +726,93 @@ def figure_summary(data: dict) -> dict:
                     "md_seconds": _num(d["seconds"]),
                 }
             )
+    return s
+
+
+def _each_experiment(e: dict, fit_tau) -> dict:
+    r, sm = e["result"]["summary"], e["sim"]
+    out = {
+        "t_jam": r["t_jam"],
+        "t_jam_front": _num(M.t_jam_of(e, "front", "piv")),
+        "t_jam_md": _num(sm["t_jam"]),
+        "t_jam_front_md": _num(sm["t_jam_front"]),
+        "sigma_exponent_share": r["sigma_exponent"],
+        "gamma": r["gamma"],
+        "gamma_fit_range_s_after_t_jam": r["gamma_fit_range"],
+        "phi0": r["phi0"],
+        "v0_cm_s": r["v0_cm_s"],
+        "v0_md_cm_s": _num(sm["v0"]),
+        "E_T_norm_md_start": _num(sm["E_T_norm_md_start"]),
+        "contact_gap_md_sigma": _num(sm["contact_gap_sigma"]),
+        "front_speed": M.front_speeds(e),
+        "md_seconds": _num(sm["md_seconds"]),
+    }
+    try:
+        t, sg = M.sigma_curve(e, "piv")
+        f = M.sigma_fit(t, sg, M.t_jam_of(e, "front", "piv"), fit_tau)
+        out["sigma_exponent"] = _num(f.exponent)
+        out["sigma_exponent_ci"] = [_num(v) for v in f.exponent_ci]
+    except InputError as exc:
+        out["sigma_exponent"] = None
+        out["sigma_note"] = str(exc)
+    return out
+
+
+def experiments_summary(ex: list[dict]) -> dict:
+    """The experiments' numbers for ``summary.json`` (JSON-safe): the effective analysis
+    config, per experiment t_jam (both definitions, PIV and MD), exponents, E_T/E0 of the
+    simulation at t = 0, front speeds; the sensitivity bands; kurtosis with its spread."""
+    configs = [e["config"] for e in ex]
+    s: dict = {
+        "data": SYNTHETIC,
+        "config": configs[0],
+        "config_source": f"granpiv.pipeline.load_config({X.ANALYSIS_CONFIG!r})",
+    }
+    if any(c != configs[0] for c in configs[1:]):
+        s["config_each"] = configs
+    fit_tau = tuple(float(v) for v in configs[0]["jamming"]["fit_tau"])
+    s["experiments"] = [_each_experiment(e, fit_tau) for e in ex]
+    s["definitions"] = {
+        "t_jam": "share: the jammed share of the mass reaches jamming.jammed_fraction; front: "
+        "both jamming fronts reach their cluster's rear edge (the paper's definition)",
+        "sigma_exponent": f"power law of Sigma = 1 - E_T/E0 against tau = t/t_jam (front) over "
+        f"tau in [{fit_tau[0]:g}, {fit_tau[1]:g}] (jamming.fit_tau); sigma_exponent_share: the "
+        "result's, tau = t/t_jam (share)",
+        "gamma": "power law of E_T/E0 against t - t_jam (share); per experiment the "
+        "pipeline's automatic range; gamma_band: the experiments pooled, from each start "
+        "to the end of the video",
+        "E_T_norm_md_start": "the simulation's E_T/E0 at its last regular sample before the "
+        "contact instant (E0: E_T at the exact contact instant)",
+    }
+    s["sigma_exponent_band"] = [
+        *M.sigma_band(ex, kind="front", who="piv"), *M.sigma_band(ex, kind="share", who="piv"),
+        *M.sigma_band(ex, kind="front", who="md"), *M.sigma_band(ex, kind="share", who="md"),
+    ]  # fmt: skip
+    s["gamma_band"] = [*M.gamma_band(ex, who="piv"), *M.gamma_band(ex, who="md")]
+    s["kurtosis"] = M.kurtosis_spread(ex)
+    fl = [float(np.nanmax(e["result"]["distributions"]["floor"])) for e in ex]
+    bw = float(np.diff(ex[0]["result"]["distributions"]["edges_vx"]).mean())
+    s["one_particle_floor"] = {"value": _num(np.mean(fl)), "bin_width_v_over_v0": _num(bw),
+                               "paper": M.PAPER_FLOOR}  # fmt: skip
+    try:
+        sd = sigma_data(ex)
+        s["sigma_exponent_experiments_mean"] = _num(sd["exp_fit"].exponent)
+        s["sigma_exponent_simulations"] = (
+            _num(sd["sim_fit"].exponent) if sd["sim_fit"] is not None else None
+        )
+        s["sigma_exponent_simulations_early_each"] = [_num(v) for v in sd["sim_early_exponents"]]
+        s["sigma_fit_tau"] = list(sd["fit_tau"])
+        s["sigma_fit_tau_early"] = list(D.FIT_TAU_EARLY)
+        s["sigma_t_jam"] = sd["kind"]
+    except InputError as exc:
+        s["sigma_note"] = str(exc)
+    try:
+        dd = decay_data(ex)
+        s["gamma_experiments_mean"] = _num(dd["fit"].gamma)
+        s["gamma_experiments_mean_ci"] = [_num(v) for v in dd["fit"].gamma_ci]
+        s["gamma_simulations_band"] = _num(dd["sim_fit"].gamma) if dd["sim_fit"] else None
+        s["gamma_fit_range_s_after_t_jam"] = [_num(v) for v in dd["fit"].fit_range]
+        s["gamma_simulations_each_automatic"] = [_num(g) for g in dd["gamma_sim"]]
+    except InputError as exc:
+        s["decay_note"] = str(exc)
     return s

@@ -11,41 +11,38 @@ Three kinds of data (the paper's Results):
 * **Experiments** (Figs. 3, 4, 5, 6a, 7, 8): the paper's experiment geometry simulated by the
   MD engine (two clusters of ≈ 80 disks at ±50 cm/s on a 61 cm plate with specular walls),
   one run per seed.  Each run is rendered to a .cine in ``paper`` realism and analysed by
-  :func:`granpiv.pipeline.analyze_video` exactly as a user would analyse a real video: that
-  result is the "experiment".  The same run's MD state is the "simulation".
+  :func:`granpiv.pipeline.analyze_video` with ``granpiv/configs/paper.toml``, exactly as a
+  user would analyse a real video (``granpiv analyze -c paper``): that result is the
+  (synthetic) "experiment".  The same run's MD state is the "simulation".
 * **Ellipse runs** (Fig. 6b): two elliptical clusters of 5000 disks each, φ0 = 0.71,
   v0 = 1.6e-4 c, aspect ratios 5/2, 1 and 2/5, from contact until the jamming front has swept
   them; Σ(t) and the jammed share at log-spaced times.
 
-Expensive results are cached in a folder (``cache_dir``): a rerun with the same parameters
-reads them back instead of recomputing (a ``spec.json`` beside each item records what made
-it; a different spec recomputes).
+The experiments themselves are simulated, filmed and analysed in
+:mod:`granpiv.figures.experiment`.  Expensive results are cached in a folder (``cache_dir``,
+:mod:`granpiv.figures.cache`): a rerun with the same parameters reads them back; a different
+spec recomputes.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
-import os
-import sys
 import time as _time
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
-from types import SimpleNamespace
 
 import numpy as np
 
 from granpiv.errors import InputError
+from granpiv.figures import cache as C
+from granpiv.synth import truth as T
 
 LogFn = Callable[[str], None]
 
-#: A disk is "jammed" when its velocity along its cluster's original motion is below this
-#: fraction of v0 (the pipeline's ``[jamming] velocity_fraction`` default).
-VELOCITY_FRACTION = 0.5
-#: t_jam is when this share of the clusters' mass is jammed (``[jamming] jammed_fraction``).
-JAMMED_FRACTION = 0.95
+#: The jamming thresholds of the truth (the pipeline's ``[jamming]`` defaults).
+VELOCITY_FRACTION = T.VELOCITY_FRACTION
+JAMMED_FRACTION = T.JAMMED_FRACTION
 #: Fit range of the Σ exponent, in τ = t / t_jam (the pipeline's ``[jamming] fit_tau``).
 FIT_TAU = (0.2, 0.8)
 #: An earlier range, before the front nears the rear of the clusters, resolved only by the MD's
@@ -53,14 +50,6 @@ FIT_TAU = (0.2, 0.8)
 FIT_TAU_EARLY = (0.02, 0.2)
 #: Moment of inertia of a disk over m σ².
 INERTIA = 0.5
-
-#: The analysis settings of ``granpiv/configs/paper.toml`` (what a user analysing the paper's videos
-#: would pass with ``-c paper``); the scale is set from the camera.
-PAPER_ANALYSIS = {
-    "binarize": {"method": "otsu", "fill_holes": True, "min_area": 20},
-    "piv": {"window": 32, "step": 16, "max_displacement": 10.0},
-    "jamming": {"velocity_fraction": VELOCITY_FRACTION, "jammed_fraction": JAMMED_FRACTION},
-}
 
 
 def _quiet(_msg: str) -> None:
@@ -225,33 +214,10 @@ QUICK_SPECS = FigureSpecs(
 )
 
 
-def spec_json(spec) -> str:
-    """Canonical JSON of a spec (the cache key)."""
-    return json.dumps(dataclasses.asdict(spec), sort_keys=True)
-
-
 # =========================================================================== small helpers
 
 
-def _save_npz(path: Path, data: dict, spec) -> None:
-    tmp = path.with_name(path.name + ".partial.npz")
-    np.savez_compressed(tmp, _spec=np.array(spec_json(spec)), **data)
-    os.replace(tmp, path)
-
-
-def _load_npz(path: Path, spec) -> dict | None:
-    if not path.exists():
-        return None
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            if str(z["_spec"]) != spec_json(spec):
-                return None
-            return {k: z[k] for k in z.files if k != "_spec"}
-    except (OSError, ValueError, KeyError):
-        return None
-
-
-def _md_progress(label: str, log: LogFn, n: int, every_s: float = 10.0):
+def md_progress(label: str, log: LogFn, n: int, every_s: float = 10.0):
     t_start = _time.perf_counter()
     last = [t_start]
 
@@ -269,27 +235,6 @@ def _md_progress(label: str, log: LogFn, n: int, every_s: float = 10.0):
         )
 
     return cb
-
-
-def jammed_share_particles(u: np.ndarray, directions: np.ndarray, v0: float) -> np.ndarray:
-    """Share of disks whose velocity along their cluster's original motion is < ½ v0.
-
-    Parameters
-    ----------
-    u : ndarray of shape (T, N)
-        x velocities (any unit).
-    directions : ndarray of shape (N,)
-        +1 for disks of the cluster that moved toward +x, −1 for the other.
-    v0 : float
-        Initial cluster speed (same unit as ``u``).
-
-    Returns
-    -------
-    ndarray of shape (T,)
-        Jammed share (all disks weigh the same).
-    """
-    along = np.asarray(u, dtype=np.float64) * np.asarray(directions, dtype=np.float64)
-    return np.mean(along < VELOCITY_FRACTION * v0, axis=-1)
 
 
 # =========================================================================== binary collisions
@@ -393,293 +338,6 @@ def binary_collisions(spec: BinarySpec = BinarySpec()) -> dict:
     return out
 
 
-# =========================================================================== experiments
-
-
-def _experiment_state(spec: ExperimentSpec, seed: int):
-    from granpiv.md import Units
-    from granpiv.md.clusters import two_cluster_collision
-
-    units = Units(sigma_cm=spec.sigma_cm, c_cm_per_s=spec.c_cm_s)
-    W = float(units.length_from_cm(spec.box_cm))
-    v0 = float(units.velocity_from_cm_per_s(spec.v0_cm_s))
-    rng = np.random.default_rng(seed)
-    state = two_cluster_collision(
-        spec.n_per_cluster,
-        spec.phi0,
-        v0,
-        gap=float(units.length_from_cm(spec.gap_cm)),
-        shape="ellipse",
-        aspect=spec.aspect,
-        disorder=spec.disorder,
-        rng=rng,
-        center=(W / 2, W / 2),
-    )
-    if spec.v_noise > 0:
-        state.velocities += rng.normal(0.0, spec.v_noise * v0, state.velocities.shape)
-    return state, units, W, v0
-
-
-def _inter_cluster_min_distance(positions: np.ndarray, n: int) -> np.ndarray:
-    """Smallest left–right centre distance (σ) at each snapshot; (T, 2n, 2) -> (T,)."""
-    from scipy.spatial import cKDTree
-
-    out = np.empty(positions.shape[0])
-    for k, x in enumerate(positions):
-        d, _ = cKDTree(x[n:]).query(x[:n], k=1)
-        out[k] = d.min()
-    return out
-
-
-def run_experiment(
-    spec: ExperimentSpec,
-    seed: int,
-    folder: str | Path,
-    *,
-    piv_jobs: int = 1,
-    analysis_overrides: dict | None = None,
-    verbose: bool = True,
-) -> Path:
-    """One synthetic experiment: MD → .cine (+ truth) → ``analyze_video`` → result.
-
-    Writes into ``folder``: ``video.cine``, ``truth.h5``, ``result.h5`` (the analysis, as
-    ``granpiv analyze`` writes it) and ``sim.npz`` (the simulation's own energies, Σ, t_jam,
-    snapshots and velocities, from the MD state).  Skips the work when ``folder`` already
-    holds the outputs of the same spec and seed.  Returns ``folder``.
-    """
-    from granpiv.md import Box, simulate
-    from granpiv.pipeline import analyze_video, load_config
-    from granpiv.synth import Camera, make_video
-
-    folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
-    log = _stderr_log if verbose else _quiet
-    label = f"experiment seed {seed}"
-    key = {"spec": dataclasses.asdict(spec), "seed": seed, "analysis": analysis_overrides}
-    key_txt = json.dumps(key, sort_keys=True)
-    stamp = folder / "spec.json"
-    if (
-        stamp.exists()
-        and stamp.read_text() == key_txt
-        and (folder / "result.h5").exists()
-        and (folder / "sim.npz").exists()
-    ):
-        log(f"{label}: cached in {folder}")
-        return folder
-    stamp.unlink(missing_ok=True)
-
-    state, units, W, v0 = _experiment_state(spec, seed)
-    n = spec.n_per_cluster
-    camera = Camera.centered_on(
-        W, W, width=spec.image_px, height=spec.image_px, px_per_cm=spec.px_per_cm, fps=spec.fps,
-        sigma_cm=spec.sigma_cm,
-    )  # fmt: skip
-    gap = float(units.length_from_cm(spec.gap_cm))
-    t_contact_nom = gap / (2 * v0)  # MD units
-    n_frames = int(math.ceil((units.time_s * t_contact_nom + spec.duration_s) * spec.fps)) + 1
-    t_frames = camera.md_snapshot_times(n_frames, units)
-    dense_step = float(units.time_from_s(1e-3))
-    t_dense = np.arange(
-        max(0.0, t_contact_nom - 0.5 * t_contact_nom),
-        min(t_frames[-1], t_contact_nom + float(units.time_from_s(spec.dense_s))),
-        dense_step,
-    )
-    all_t = np.union1d(t_frames, t_dense)
-    is_frame = np.isin(all_t, t_frames)
-    t_md0 = _time.perf_counter()
-    traj = simulate(
-        state,
-        box=Box(W, W),
-        t_end=float(all_t[-1]),
-        snapshot_times=all_t,
-        threads=1,
-        progress=_md_progress(f"{label} MD", log, state.n),
-    )
-    md_seconds = _time.perf_counter() - t_md0
-    log(f"{label}: MD {traj.steps} steps (dt = {traj.dt:.3g}) in {md_seconds:.1f} s")
-
-    # --- the simulation's own measurements (reduced units -> cm, s)
-    dmin = _inter_cluster_min_distance(traj.positions, n)
-    touching = np.flatnonzero(dmin < 2.0)
-    if touching.size == 0:
-        raise InputError(f"{label}: the clusters never touched (gap too wide or run too short)")
-    k_c = int(touching[0])
-    if k_c == 0:
-        raise InputError(f"{label}: the clusters touch at the start")
-    # first contact between the two snapshots around it (linear in the gap)
-    d_a, d_b = dmin[k_c - 1] - 2.0, dmin[k_c] - 2.0
-    t_c = traj.time[k_c - 1] + (traj.time[k_c] - traj.time[k_c - 1]) * d_a / (d_a - d_b)
-    t_s = units.time_to_s(traj.time - t_c)
-    vel = units.velocity_to_cm_per_s(traj.velocities)
-    om = units.omega_to_rad_per_s(traj.omega)
-    E_T = 0.5 * np.sum(vel**2, axis=(1, 2))  # per unit disk mass, cm²/s²
-    E_R = 0.5 * INERTIA * spec.sigma_cm**2 * np.sum(om**2, axis=1)
-    E0 = float(E_T[k_c - 1])
-    directions = np.where(np.arange(2 * n) < n, 1.0, -1.0)
-    v0_meas = float(np.mean(vel[k_c - 1, :, 0] * directions))
-    share = jammed_share_particles(vel[:, :, 0], directions, v0_meas)
-    from granpiv.analysis.jamming import jamming_time
-
-    t_jam = jamming_time(t_s, share, JAMMED_FRACTION)
-
-    # --- film it and analyse the film as a user would
-    frames_traj = SimpleNamespace(
-        time=traj.time[is_frame],
-        positions=traj.positions[is_frame],
-        velocities=traj.velocities[is_frame],
-        omega=traj.omega[is_frame],
-    )
-    video = folder / "video.cine"
-    truth = folder / "truth.h5"
-    for p in (video, truth):
-        p.unlink(missing_ok=True)
-    t_r = _time.perf_counter()
-    make_video(
-        frames_traj,
-        camera,
-        video,
-        realism=spec.realism,
-        truth_path=truth,
-        units=units,
-        seed=seed,
-        truth_attrs={"description": f"granpiv figures: synthetic experiment, seed {seed}"},
-    )
-    log(f"{label}: rendered {n_frames} frames in {_time.perf_counter() - t_r:.1f} s")
-    overrides = json.loads(json.dumps(PAPER_ANALYSIS))
-    overrides.setdefault("scale", {}).update(px_per_cm=spec.px_per_cm, fps=spec.fps)
-    for sec, vals in (analysis_overrides or {}).items():
-        overrides.setdefault(sec, {}).update(vals)
-    cfg, _ = load_config(None, overrides=overrides)
-
-    t_a = _time.perf_counter()
-    last = [t_a]
-
-    def piv_progress(done: int, total: int) -> None:
-        now = _time.perf_counter()
-        if now - last[0] > 10.0 or done >= total:
-            last[0] = now
-            log(f"{label}: PIV {done}/{total} pairs")
-
-    result = folder / "result.h5"
-    result.unlink(missing_ok=True)
-    analyze_video(
-        video,
-        out=result,
-        config=cfg,
-        config_text=json.dumps(overrides),
-        jobs=piv_jobs,
-        progress=piv_progress,
-        command=f"granpiv figures (experiment seed {seed})",
-    )
-    log(f"{label}: analysed in {_time.perf_counter() - t_a:.1f} s")
-
-    # --- small arrays for the figures
-    frame_t = t_s[is_frame]
-    want3 = [-0.1, 0.15, min(1.0, 0.25 * frame_t[-1]), frame_t[-1]]
-    snap_idx = np.array([int(np.argmin(np.abs(frame_t - w))) for w in want3])
-    fidx = np.flatnonzero(is_frame)[snap_idx]
-    from granpiv.io import open_frames
-
-    with open_frames(video) as src:
-        images = np.stack([src.read(int(i)) for i in snap_idx])
-    dist_want = [-np.inf, 0.5, 9.0]
-    pre = np.flatnonzero(is_frame & (t_s < 0))
-    d_idx = [int(pre[-1])] + [
-        int(np.flatnonzero(is_frame)[np.argmin(np.abs(frame_t - w))]) for w in dist_want[1:]
-    ]
-    sim = {
-        "time": t_s,
-        "is_frame": is_frame,
-        "E_T": E_T,
-        "E_R": E_R,
-        "E0": np.float64(E0),
-        "jammed_share": share,
-        "t_jam": np.float64(t_jam),
-        "v0": np.float64(v0_meas),
-        "t_contact_video": np.float64(units.time_to_s(t_c)),
-        "snap_time": t_s[fidx],
-        "snap_positions": units.length_to_cm(traj.positions[fidx]),
-        "snap_omega": om[fidx],
-        "snap_images": images,
-        "image_extent_cm": np.array(
-            [
-                -camera.origin_px[0] / camera.px_per_cm,
-                (camera.width - camera.origin_px[0]) / camera.px_per_cm,
-                -camera.origin_px[1] / camera.px_per_cm,
-                (camera.height - camera.origin_px[1]) / camera.px_per_cm,
-            ]
-        ),
-        "box_cm": np.float64(spec.box_cm),
-        "dist_time": t_s[d_idx],
-        "dist_velocities": vel[d_idx],
-        "md_seconds": np.float64(md_seconds),
-        "md_steps": np.int64(traj.steps),
-    }
-    np.savez_compressed(folder / "sim.npz", **sim)
-    stamp.write_text(key_txt)
-    return folder
-
-
-def _stderr_log(msg: str) -> None:
-    print(f"granpiv figures: {msg}", file=sys.stderr, flush=True)
-
-
-def _run_experiment_worker(args) -> str:
-    spec, seed, folder, overrides, verbose = args
-    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-        os.environ.setdefault(var, "1")
-    return str(run_experiment(spec, seed, folder, analysis_overrides=overrides, verbose=verbose))
-
-
-def experiments(
-    spec: ExperimentSpec,
-    cache_dir: str | Path,
-    *,
-    jobs: int = 1,
-    analysis_overrides: dict | None = None,
-    verbose: bool = True,
-) -> list[dict]:
-    """Run (or read back) every seed's experiment; return their data for the figures.
-
-    Runs are spread over ``jobs`` processes (each runs its MD, rendering and PIV on one core).
-
-    Returns
-    -------
-    list of dict, one per seed
-        ``result``: :func:`granpiv.io.results.read_plot_data` of the analysis plus the PIV
-        energy series; ``sim``: the arrays of ``sim.npz`` (see :func:`run_experiment`).
-    """
-    cache_dir = Path(cache_dir)
-    folders = [cache_dir / f"experiment-{k + 1}" for k in range(len(spec.seeds))]
-    tasks = [
-        (spec, seed, str(f), analysis_overrides, verbose)
-        for seed, f in zip(spec.seeds, folders, strict=True)
-    ]
-    if jobs > 1 and len(tasks) > 1:
-        import multiprocessing
-
-        # spawn, not fork: the parent may already run numba's OpenMP threads (fork-unsafe)
-        ctx = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=min(jobs, len(tasks)), mp_context=ctx) as pool:
-            list(pool.map(_run_experiment_worker, tasks))
-    else:
-        for t in tasks:
-            _run_experiment_worker(t)
-    return [load_experiment(f) for f in folders]
-
-
-def load_experiment(folder: str | Path) -> dict:
-    """The figure data of one finished experiment folder (see :func:`experiments`)."""
-    from granpiv.io.results import open_result, read_plot_data
-
-    folder = Path(folder)
-    with open_result(folder / "result.h5") as f:
-        res = read_plot_data(f)
-    with np.load(folder / "sim.npz", allow_pickle=False) as z:
-        sim = {k: z[k] for k in z.files}
-    return {"result": res, "sim": sim, "folder": folder}
-
-
 # =========================================================================== ellipse runs
 
 
@@ -712,13 +370,11 @@ def ellipse_run(
     after = np.geomspace(1e-3 * t_sweep, spec.t_end_factor * t_sweep, spec.n_snapshots)
     times = np.concatenate([[0.0, 0.999 * t_contact], t_contact + after])
     times[-1] = min(times[-1], t_end)
-    directions = np.where(np.arange(2 * n) < n, 1.0, -1.0)
+    directions = T.cluster_directions(n, 2 * n)
     share = np.zeros(times.size)
 
     def on_snap(s) -> None:
-        share[s.index] = float(
-            np.mean(s.velocities[:, 0] * directions < VELOCITY_FRACTION * spec.v0)
-        )
+        share[s.index] = float(T.jammed_share_particles(s.velocities[:, 0], directions, spec.v0))
 
     t0 = _time.perf_counter()
     traj = simulate(
@@ -728,7 +384,7 @@ def ellipse_run(
         threads=threads,
         keep_snapshots=False,
         on_snapshot=on_snap,
-        progress=_md_progress(f"ellipse b/a = {aspect:g} MD", log, state.n),
+        progress=md_progress(f"ellipse b/a = {aspect:g} MD", log, state.n),
     )
     seconds = _time.perf_counter() - t0
     E0 = float(traj.E_T[1])
@@ -761,18 +417,24 @@ def ellipse_runs(
     cache_dir.mkdir(parents=True, exist_ok=True)
     out = []
     for q in spec.aspects:
-        p = cache_dir / f"ellipse-{q:g}.npz"
-        d = _load_npz(p, spec)
-        if d is None:
+
+        def make(q=q):
             d = ellipse_run(spec, q, threads=threads, log=log)
             log(
                 f"ellipse b/a = {q:g}: {int(d['steps'])} steps of {2 * spec.n_per_cluster} disks "
                 f"in {float(d['seconds']):.0f} s"
             )
-            _save_npz(p, d, spec)
-        else:
-            log(f"ellipse b/a = {q:g}: cached in {p}")
-        out.append(d)
+            return d
+
+        out.append(
+            C.cached_arrays(
+                cache_dir / f"ellipse-{q:g}.npz",
+                {"spec": spec, "aspect": q},
+                make,
+                log=log,
+                label=f"ellipse b/a = {q:g}",
+            )  # fmt: skip
+        )
     return out
 
 
@@ -820,15 +482,15 @@ def ellipse_prediction_rms(run: dict, fit_sweep=FIT_SWEEP) -> dict:
 
 def binary_cached(spec: BinarySpec, cache_dir: str | Path, log: LogFn = _quiet) -> dict:
     """:func:`binary_collisions`, cached as ``binary.npz``."""
-    p = Path(cache_dir) / "binary.npz"
-    p.parent.mkdir(parents=True, exist_ok=True)
-    d = _load_npz(p, spec)
-    if d is None:
+
+    def make():
         t0 = _time.perf_counter()
         d = binary_collisions(spec)
         log(f"binary collisions: {spec.n} in {_time.perf_counter() - t0:.1f} s")
-        _save_npz(p, d, spec)
-    return d
+        return d
+
+    return C.cached_arrays(Path(cache_dir) / "binary.npz", {"spec": spec}, make, log=log,
+                           label="binary collisions")  # fmt: skip
 
 
 # =========================================================================== combining runs

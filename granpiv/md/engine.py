@@ -85,6 +85,23 @@ class Trajectory:
         """Snapshot ``k`` as a :class:`State` (e.g. to continue a run)."""
         return State(self.positions[k], self.velocities[k], self.omega[k])
 
+    def select(self, mask) -> Trajectory:
+        """The snapshots picked by ``mask`` (boolean (T,) or indices), as a new Trajectory.
+
+        ``model``, ``box``, ``dt`` and ``steps`` are kept (they describe the run).
+        """
+        m = np.asarray(mask)
+        if m.dtype == bool and m.shape != self.time.shape:
+            raise InputError(f"mask of shape {m.shape} for {len(self.time)} snapshots")
+        keep = len(self.positions) == len(self.time)
+        return Trajectory(
+            time=self.time[m], positions=self.positions[m] if keep else self.positions,
+            velocities=self.velocities[m] if keep else self.velocities,
+            omega=self.omega[m] if keep else self.omega, E_T=self.E_T[m], E_R=self.E_R[m],
+            contacts=self.contacts[m], model=self.model, box=self.box, dt=self.dt,
+            steps=self.steps,
+        )  # fmt: skip
+
 
 @dataclass(frozen=True)
 class Snapshot:
