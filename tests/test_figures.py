@@ -79,6 +79,20 @@ def experiment(tmp_path_factory):
     return data
 
 
+def test_library_code_does_not_print():
+    import ast
+    from pathlib import Path
+
+    import granpiv.figures
+
+    for p in Path(granpiv.figures.__file__).parent.glob("*.py"):
+        calls = [
+            n for n in ast.walk(ast.parse(p.read_text()))
+            if isinstance(n, ast.Call) and getattr(n.func, "id", None) == "print"
+        ]  # fmt: skip
+        assert not calls, f"{p.name} calls print"
+
+
 def test_experiment_simulation_physics(experiment):
     s = experiment["sim"]
     t = s["time"]
@@ -100,23 +114,79 @@ def test_experiment_simulation_physics(experiment):
     assert abs(float(s["v0"]) - TINY.v0_cm_s) < 0.1 * TINY.v0_cm_s
 
 
+#: PIV's E_T of a pair against the truth of what the pair can see (each disk's displacement
+#: over the pair), with the paper config (16/8 windows): issue 5's bounds for the ``paper``
+#: preset, measured on sample_frames/ (tests/piv/test_collision_energy.py).
+BEFORE_TOL = 0.05
+AFTER_TOL = 0.25
+
+
 def test_experiment_piv_result_matches_simulation(experiment):
+    from granpiv.synth.truth import pair_truth, read_collision_truth
+
     r = experiment["result"]
     en = r["energy"]
     pre = en["time"] < 0
     assert pre.sum() >= 2
-    assert np.all(np.abs(en["E_T_norm"][pre] - 1.0) < PLATEAU_TOL)
     # PIV's contact instant is within two frames of the MD's
     t0_md = float(experiment["sim"]["t_contact_video"])
-    assert abs(float(en["attrs"]["t0"]) - t0_md) <= 2.0 / TINY.fps + 1e-9
-    # PIV sees the same energy loss as the MD at the end of the video
-    s = experiment["sim"]
-    end_md = s["E_T"][-1] / s["E0"]
-    assert abs(en["E_T_norm"][-1] - end_md) < 0.15
+    t0 = float(en["attrs"]["t0"])
+    assert abs(t0 - t0_md) <= 2.0 / TINY.fps + 1e-9
+    # every pair's E_T (absolute units) against the pair truth, to the last pair of the video
+    pt = pair_truth(read_collision_truth(experiment["folder"] / "truth.h5"))
+    tv = np.asarray(en["time"]) + t0
+    idx = np.array([int(np.argmin(np.abs(pt.t_mid - x))) for x in tv])
+    assert np.allclose(pt.t_mid[idx], tv, atol=1e-9)
+    ratio = np.asarray(en["E_T"]) / pt.energy[idx]
+    before = pt.t_mid[idx] < pt.t0 - 0.5 * pt.dt  # both frames before the contact frame
+    assert before.sum() >= 2
+    assert np.all(np.abs(ratio[before] - 1.0) <= BEFORE_TOL)
+    assert np.all(np.abs(ratio[~before] - 1.0) <= AFTER_TOL)
     di = r["distributions"]
     widths = np.diff(di["edges_vx"])
     for P in (di["P_vx"], di["P_vy"]):
         assert np.allclose((P * widths).sum(axis=1), 1.0, atol=NORM_TOL)
+
+
+def test_experiments_are_analysed_with_exactly_the_paper_config(experiment):
+    from granpiv.figures.paper import experiments_summary
+    from granpiv.pipeline import load_config
+
+    s = json.loads(json.dumps(experiments_summary([experiment])))
+    want = json.loads(json.dumps(load_config("paper")[0]))
+    assert s["config"] == want
+    assert s["data"] == "synthetic experiments"
+    e = s["experiments"][0]
+    for key in ("t_jam", "t_jam_front", "sigma_exponent", "gamma", "E_T_norm_md_start"):
+        assert key in e
+    assert {"range", "exponent", "ci"} <= set(s["sigma_exponent_band"][0])
+    assert {"range", "exponent", "ci"} <= set(s["gamma_band"][0])
+
+
+#: E_T/E0 of a simulation before the contact instant: the clusters fly freely (only the 3 %
+#: velocity noise can make neighbours touch), so E_T is E0 to well within this (issue 16).
+START_TOL = 0.005
+#: The contact instant from straight-line flight is exact up to round-off in the gap (σ).
+CONTACT_GAP_TOL = 1e-9
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3, 4])
+def test_simulated_energy_starts_at_one_at_the_exact_contact_instant(seed):
+    from granpiv.synth.truth import inter_cluster_gap
+
+    # the paper's stiffness (c = 3e5 cm/s): a first contact lasts ~20 µs, far below 1 ms
+    spec = dataclasses.replace(TINY, c_cm_s=3.0e5, duration_s=0.03, dense_s=0.03, seeds=(seed,))
+    sim = X.simulate_experiment(spec, seed)
+    tr = sim.traj
+    kc = sim.k_contact
+    assert tr.time[kc] == sim.t_contact
+    assert abs(sim.contact_gap) < CONTACT_GAP_TOL
+    gaps = inter_cluster_gap(tr.positions[:kc], sim.n_left, 2.0)
+    assert np.all(gaps > 0)  # no sample before the instant has the clusters touching
+    e = tr.E_T / tr.E_T[kc]
+    assert np.all(np.abs(e[:kc] - 1.0) < START_TOL)
+    # at the next millisecond sample the collision has begun (energy lost)
+    assert e[kc + 1 :].min() < 1.0 - START_TOL
 
 
 def test_pipeline_figures_and_their_data(experiment, tmp_path):
@@ -193,19 +263,36 @@ def test_data_module_does_not_import_matplotlib():
     assert subprocess.run([sys.executable, "-c", code], timeout=120).returncode == 0
 
 
-#: A planar front sweeping a circular cluster's cap gives Σ ∝ t^{3/2} (DESIGN §6); a small,
-#: fast cluster bends the power law, so the measured exponent only has to lie in this band.
-CIRCLE_EXPONENT_BAND = (1.0, 1.8)
+#: A planar front sweeping a convex cluster removes Σ in proportion to the swept area: a slab
+#: of constant cross-section gives exponent 1, a circle's cap A(h) ∝ h^{3/2} as h → 0 and
+#: less deeper in (1.435 over h/a ∈ [0.1, 1], the fit window FIT_SWEEP); so a circular
+#: cluster's exponent lies in (1, 3/2).  Small clusters (150 disks) measure 1.2–1.36 here:
+#: the paper-scale test of 3/2 (5000 disks, issue 16 section 4) is not a unit test.
+SLAB_EXPONENT = 1.0
+CAP_EXPONENT_LIMIT = 1.5
 
 
-def test_circular_cluster_sigma_follows_a_power_law_near_three_halves():
+def test_circular_cluster_sigma_grows_between_a_slab_and_a_cap():
     spec = dataclasses.replace(D.QUICK_SPECS.ellipse, n_per_cluster=150, n_snapshots=50)
     run = D.ellipse_run(spec, 1.0, threads=1)
     sigma = run["sigma"]
     assert np.all(sigma >= -1e-9) and np.all(sigma <= 1.0)
     fit = D.ellipse_exponent(run)
-    lo, hi = CIRCLE_EXPONENT_BAND
-    assert lo < fit.exponent < hi
+    assert fit.exponent_ci[0] > SLAB_EXPONENT
+    assert fit.exponent_ci[1] < CAP_EXPONENT_LIMIT
     # the jammed share grows with Σ and most of the clusters end jammed
     assert run["jammed_share"][-1] > 0.8
     assert np.all(run["E_R"] < 0.2)
+
+
+def test_figure_registry_drives_the_cli_help_and_the_makers():
+    from granpiv.cli import cli
+    from granpiv.figures import paper as F
+    from granpiv.figures.registry import FIGURES
+
+    res = CliRunner().invoke(cli, ["figures", "--help"], terminal_width=2000)
+    assert res.exit_code == 0
+    for f in FIGURES:
+        assert f.name in res.output
+        assert callable(getattr(F, f.maker))
+    assert F.parse_only(None) == [f.name for f in FIGURES]

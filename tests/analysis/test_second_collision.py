@@ -11,7 +11,7 @@ sample has 6).
 
 Issue 6: E_T/E0 within 0.05 (absolute) of the truth at every frame pair, t_jam within 2 frames
 of the truth's, the Sigma exponent within 0.15 of the truth's.  Truth conventions as in
-tests/analysis/test_synthetic_collision.py (see tests/_collision_truth.py).
+tests/analysis/test_synthetic_collision.py (see granpiv.synth.truth).
 
 t0 and the Sigma exponent: at t_jam ~ 20 frames a one-frame shift of t0 moves the exponent over
 tau in [0.2, 0.8] by 0.15-0.2 (docs/architecture.md, "accuracy on synthetic collisions").  t0
@@ -26,17 +26,14 @@ exponent was off by 0.18.
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # tests/: the shared helper
-
-from _collision_truth import pair_truth, read_truth  # noqa: E402
-
-from granpiv.analysis.fits import power_law_fit  # noqa: E402
+from granpiv.analysis.fits import power_law_fit
+from granpiv.synth.truth import pair_truth
+from granpiv.synth.truth import read_collision_truth as read_truth
 
 ENERGY_TOL = 0.05  # |E_T/E0 - truth| at every pair
 T_JAM_TOL_FRAMES = 2

@@ -28,15 +28,14 @@ brightnesses, transparencies and outlines, other plate and noise).
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # tests/: the shared helper
-
-from _collision_truth import MemorySource, pair_truth, read_truth  # noqa: E402
+from granpiv.io.base import FrameSource
+from granpiv.synth.truth import pair_truth
+from granpiv.synth.truth import read_collision_truth as read_truth
 
 REPO = Path(__file__).resolve().parents[2]
 SAMPLE = REPO / "sample_frames"
@@ -46,6 +45,27 @@ BEFORE_TOL = 0.05  # |E_T(PIV) / E_T(truth) - 1| before contact (both presets)
 AFTER_TOL = {"ideal": 0.15, "paper": 0.25}  # ... after contact
 END_FRACTION = 0.02  # "after contact" ends when E_T(truth) first falls below this x E0
 SAMPLE_MATCH_COUNTS = 1  # max |rendered - sample_frames PNG| in 8-bit counts
+
+
+class MemorySource(FrameSource):
+    """A FrameSource over an in-memory (T, H, W) stack of frames."""
+
+    def __init__(self, frames: np.ndarray, times, bit_depth: int = 8, px_per_cm=None):
+        self.frames = frames
+        self.shape = frames.shape[1:]
+        self.dtype = frames.dtype
+        self.bit_depth = bit_depth
+        self.times = np.asarray(times, dtype=np.float64)
+        self.fps = float(1.0 / np.median(np.diff(self.times)))
+        self.meta = {"format": "memory", "camera": None, "exposure_s": None,
+                     "trigger_time": None, "description": "synthetic frames rendered in memory",
+                     "px_per_cm": px_per_cm}  # fmt: skip
+
+    def __len__(self) -> int:
+        return len(self.frames)
+
+    def _read(self, i: int) -> np.ndarray:
+        return self.frames[i]
 
 
 @pytest.fixture(scope="module")
