@@ -93,6 +93,18 @@ def _initial_state(spec: ExperimentSpec, seed: int):
         shape="ellipse", aspect=spec.aspect, disorder=spec.disorder, rng=rng,
         center=(W / 2, W / 2),
     )  # fmt: skip
+    n = spec.n_per_cluster
+    x = state.positions
+    if spec.v_gradient:
+        # depth behind each cluster's leading edge, 0 (front) .. 1 (rear): the rear is faster
+        for sl, lead in ((slice(0, n), np.max), (slice(n, 2 * n), np.min)):
+            xs = x[sl, 0]
+            depth = np.abs(lead(xs) - xs) / max(np.ptp(xs), 1e-12)
+            state.velocities[sl, 0] *= 1.0 + spec.v_gradient * (depth - depth.mean())
+    if spec.y_offset_cm:
+        dy = 0.5 * float(units.length_from_cm(spec.y_offset_cm))
+        x[:n, 1] -= dy
+        x[n:, 1] += dy
     if spec.v_noise > 0:
         state.velocities += rng.normal(0.0, spec.v_noise * v0, state.velocities.shape)
     return state, units, W, v0

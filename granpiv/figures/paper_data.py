@@ -107,8 +107,13 @@ class ExperimentSpec:
     v0_cm_s : float
         Speed of each cluster, cm/s (paper: ≈ 50).
     v_noise : float
-        Relative spread (sd) of each disk's initial velocity components (the paper's
-        "residual velocity in the y direction").
+        Relative spread (sd) of each disk's initial velocity components.
+    v_gradient : float
+        Relative speed difference between the rear and the front of each cluster (rear
+        faster; the mean stays ``v0_cm_s``).
+    y_offset_cm : float
+        Offset of the clusters' centres across the motion, cm (the right one is moved up
+        by half, the left one down by half).
     box_cm : float
         Side of the square plate, cm (paper: 61).
     gap_cm : float
@@ -136,6 +141,8 @@ class ExperimentSpec:
     disorder: float = 0.3
     v0_cm_s: float = 50.0
     v_noise: float = 0.03
+    v_gradient: float = 0.0
+    y_offset_cm: float = 0.0
     box_cm: float = 61.0
     gap_cm: float = 10.0
     duration_s: float = 10.0
@@ -193,15 +200,38 @@ class FigureSpecs:
     ellipse: EllipseSpec = EllipseSpec()
 
 
-#: The paper's sizes.
-PAPER_SPECS = FigureSpecs()
+def load_experiment_spec(name: str = "paper-experiment") -> ExperimentSpec:
+    """The :class:`ExperimentSpec` of a packaged TOML (``granpiv/configs/<name>.toml``,
+    table ``[experiment]``) or of a TOML file path."""
+    from importlib.resources import files
+
+    from granpiv.config import read_toml
+    from granpiv.errors import ConfigError
+
+    path = Path(name) if Path(name).suffix == ".toml" else files("granpiv.configs") / f"{name}.toml"
+    data, _ = read_toml(Path(str(path)))
+    table = data.get("experiment")
+    fields = {f.name for f in dataclasses.fields(ExperimentSpec)}
+    if not isinstance(table, dict) or set(table) - fields:
+        raise ConfigError(
+            f"{path}: [experiment] must hold only {', '.join(sorted(fields))}; "
+            f"unknown: {', '.join(sorted(set(table or {}) - fields))}"
+        )
+    if "seeds" in table:
+        table = {**table, "seeds": tuple(int(v) for v in table["seeds"])}
+    return ExperimentSpec(**table)
+
+
+#: The paper's sizes; the experiments' apparatus from granpiv/configs/paper-experiment.toml.
+PAPER_SPECS = FigureSpecs(experiment=load_experiment_spec())
 
 #: Scaled down so the whole set runs in about a minute: small clusters, a small plate, short
 #: videos; for the experiments a ten times softer material (c = 3e4 cm/s, so ten times fewer
 #: MD steps per second of video); for the ellipses 200 disks per cluster at v0 = 1e-3.
 QUICK_SPECS = FigureSpecs(
     binary=BinarySpec(),
-    experiment=ExperimentSpec(
+    experiment=dataclasses.replace(
+        PAPER_SPECS.experiment,
         n_per_cluster=24,
         box_cm=32.0,
         image_px=416,
