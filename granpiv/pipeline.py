@@ -59,6 +59,7 @@ SCHEMA: dict[str, dict[str, Any]] = {
         "fit_tau": [0.2, 0.8],
         "phi_j": 0.9068996821171089,
         "density_exponents": [1.0, 1.5],
+        "t_jam": "share",
     },
     "decay": {"fit_range": []},
     "distributions": {
@@ -97,6 +98,10 @@ def check_config(cfg: dict) -> dict:
         )
     if not all(isinstance(v, int | float) for v in j["density_exponents"]):
         raise ConfigError("config key 'jamming.density_exponents' must be a list of numbers")
+    if j["t_jam"] not in ("share", "front"):
+        raise ConfigError(
+            f"config key 'jamming.t_jam' must be 'share' or 'front', got {j['t_jam']!r}"
+        )
     fr = cfg["decay"]["fit_range"]
     if fr and (len(fr) != 2 or not 0 < fr[0] < fr[1]):
         raise ConfigError(
@@ -523,6 +528,7 @@ def _run_stages(src, writer, a, times, t0, k0, contact, scale, cfg, binarize_fn)
         front_speed,
         jamming_state,
         jamming_time,
+        t_jam_front,
         sigma_prediction,
     )
     from granpiv.errors import GranpivError
@@ -594,7 +600,15 @@ def _run_stages(src, writer, a, times, t0, k0, contact, scale, cfg, binarize_fn)
                 u_cm=u_cm,
             )
             share[s + i], fl[s + i], fr[s + i] = st.share, st.front_left, st.front_right
-    t_jam = jamming_time(t, share, cj["jammed_fraction"])
+    t_jam = t_jam_share = jamming_time(t, share, cj["jammed_fraction"])
+    gl, gr = (geoms[0], geoms[1]) if geoms[0].side == "left" else (geoms[1], geoms[0])
+    t_jam_fr = t_jam_front(
+        t, fl, fr, rear_left=gl.x_cm - gl.a_cm, rear_right=gr.x_cm + gr.a_cm,
+        u_left=float(mean_u[geoms.index(gl)]), u_right=float(mean_u[geoms.index(gr)]),
+        tolerance=0.5 * window / scale,
+    ).t_jam  # fmt: skip
+    if cj["t_jam"] == "front":
+        t_jam = t_jam_fr
     sigma = 1.0 - e_norm
     tau = t / t_jam if np.isfinite(t_jam) and t_jam > 0 else np.full(m, np.nan)
     exps = tuple(float(p) for p in cj["density_exponents"])
@@ -756,6 +770,9 @@ def _run_stages(src, writer, a, times, t0, k0, contact, scale, cfg, binarize_fn)
         {
             "t_jam": t_jam,
             "t_jam_units": "s",
+            "t_jam_definition": cj["t_jam"],
+            "t_jam_share": t_jam_share,
+            "t_jam_front": t_jam_fr,
             "exponent": s_exp,
             "exponent_ci": s_ci,
             "exponent_n": s_n,

@@ -296,3 +296,32 @@ def test_figure_registry_drives_the_cli_help_and_the_makers():
         assert f.name in res.output
         assert callable(getattr(F, f.maker))
     assert F.parse_only(None) == [f.name for f in FIGURES]
+
+
+def test_result_stores_both_t_jam_and_the_front_one_matches_the_figures(experiment, tmp_path):
+    from granpiv.figures import measures as M
+    from granpiv.io.results import open_result, summary
+    from granpiv.pipeline import analyze_video, load_config
+
+    ja = experiment["result"]["jamming"]["attrs"]
+    assert str(ja["t_jam_definition"]) == "share"
+    assert float(ja["t_jam"]) == float(ja["t_jam_share"])
+    assert float(ja["t_jam_front"]) == pytest.approx(M.piv_t_jam_front(experiment), rel=1e-12)
+    # the paper's definition selected: it becomes the result's t_jam
+    cfg, text = load_config("paper", overrides={"jamming": {"t_jam": "front"}})
+    out = tmp_path / "front.h5"
+    analyze_video(experiment["folder"] / "video.cine", out=out, config=cfg, config_text=text,
+                  jobs=1)  # fmt: skip
+    with open_result(out) as f:
+        s = summary(f)
+    assert s["t_jam_definition"] == "front"
+    assert s["t_jam"] == pytest.approx(float(ja["t_jam_front"]), rel=1e-12)
+    assert s["t_jam_front"] == s["t_jam"]
+
+
+def test_unknown_t_jam_definition_is_refused():
+    from granpiv.errors import ConfigError
+    from granpiv.pipeline import load_config
+
+    with pytest.raises(ConfigError, match="jamming.t_jam"):
+        load_config(None, overrides={"jamming": {"t_jam": "sweep"}})

@@ -127,6 +127,40 @@ def _insert(traj, k: int, snaps):
     )  # fmt: skip
 
 
+#: The contact instant is refined until the closest left–right edge gap is this small (σ).
+CONTACT_GAP_TOL = 1e-10
+#: Refinement steps at most (straight-line updates, bisection when a step overshoots).
+CONTACT_MAX_STEPS = 60
+
+
+def _refine_contact(traj, k: int, s: float, box, n: int) -> float:
+    """Delay (σ/c) after snapshot ``k`` at which the clusters touch, from the first guess
+    ``s``: the run is continued from snapshot k to the guess; a positive gap there gives a
+    new straight-line guess from that state (the leading disks' velocities can change
+    before contact when a cluster's own disks collide), an overlap halves the bracket."""
+    from granpiv.md import simulate
+    from granpiv.synth.truth import ballistic_contact_delay, inter_cluster_gap
+
+    lo, hi = 0.0, float(traj.time[k + 1] - traj.time[k])
+    for _ in range(CONTACT_MAX_STEPS):
+        if s <= 0:
+            return 0.0
+        run = simulate(traj.state(k), box=box, t_end=s, snapshot_times=[s], threads=1,
+                       dt=traj.dt)  # fmt: skip
+        g = inter_cluster_gap(run.positions[0], n, 2.0)
+        if abs(g) <= CONTACT_GAP_TOL:
+            return s
+        if g > 0:
+            lo = s
+            s = min(s + ballistic_contact_delay(run.positions[0], run.velocities[0], n, 2.0), hi)
+            if s <= lo:  # no progress in floating point: as close as it gets
+                return lo
+        else:
+            hi = s
+            s = 0.5 * (lo + hi)
+    raise InputError(f"the contact instant after snapshot {k} did not converge")
+
+
 def simulate_experiment(
     spec: ExperimentSpec, seed: int, *, log: LogFn = _quiet
 ) -> SimulatedExperiment:
@@ -166,7 +200,8 @@ def simulate_experiment(
     # continue from sample k to just before and exactly at the contact instant
     from granpiv.md import Snapshot
 
-    s = t_c - float(traj.time[k])
+    s = _refine_contact(traj, k, t_c - float(traj.time[k]), box, n)
+    t_c = float(traj.time[k]) + s
     snaps = []
     if s > 0:
         pre = max(0.0, s - float(units.time_from_s(PRE_CONTACT_S)))

@@ -66,8 +66,12 @@ def t_jam_of(exp: dict, kind: str, who: str = "piv") -> float:
         raise InputError(f"t_jam kind {kind!r} / source {who!r}: use share|front and piv|md")
     if who == "md":
         return float(exp["sim"]["t_jam" if kind == "share" else "t_jam_front"])
-    if kind == "share":
-        return float(exp["result"]["jamming"]["attrs"]["t_jam"])
+    ja = exp["result"]["jamming"]["attrs"]
+    key = "t_jam_share" if kind == "share" else "t_jam_front"
+    if key in ja:  # stored by the pipeline ([jamming] t_jam selects which one is "t_jam")
+        return float(ja[key])
+    if kind == "share":  # a result of an older revision: its t_jam is the share's
+        return float(ja["t_jam"])
     return piv_t_jam_front(exp)
 
 
