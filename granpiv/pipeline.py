@@ -528,8 +528,8 @@ def _run_stages(src, writer, a, times, t0, k0, contact, scale, cfg, binarize_fn)
         front_speed,
         jamming_state,
         jamming_time,
-        t_jam_front,
         sigma_prediction,
+        t_jam_front,
     )
     from granpiv.errors import GranpivError
 

@@ -281,7 +281,8 @@ def _pair(x) -> list:
 def summary(f) -> dict:
     """The summary of a result (open ``h5py.File``), JSON-safe (NaN becomes None).
 
-    Keys: ``t0, E0, E0_std, t0_energy, t_jam, t_jam_front, t_jam_definition, sigma_exponent, sigma_exponent_ci,
+    Keys: ``t0, E0, E0_std, t0_energy, t_jam, t_jam_front, t_jam_definition,
+    sigma_exponent, sigma_exponent_ci,
     preferred_density_exponent, prediction_rms_log, gamma, gamma_ci,
     gamma_fit_range, phi0, a_cm, b_cm, v0_cm_s, front_speed_cm_s, n_pairs,
     tails`` (per distribution time: ``time, exp_slope_vx, exp_slope_vy,
