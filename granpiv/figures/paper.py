@@ -316,6 +316,14 @@ def fig_sigma(exps: list[dict], ellipses: list[dict]):
     a.set_ylabel(r"$\Sigma = (E(0) - E_T)/E(0)$")
     a.legend(frameon=False, fontsize=7, loc="lower right")
     _label(a, "(a)")
+    rows = []
+    for who, name in (("piv", "exp."), ("md", "sim.")):
+        band = M.sigma_band(exps, kind=sd["kind"], who=who)
+        rows.append(f"{name}: " + ", ".join(
+            f"{b['range'][1]:g}: {b['exponent']:.2f}" if b["exponent"] is not None
+            else f"{b['range'][1]:g}: –" for b in band))  # fmt: skip
+    a.text(0.02, 0.88, f"exponent over τ ∈ [{M.SIGMA_BAND_LO:g}, τ_hi], τ_hi: exponent\n"
+           + "\n".join(rows), transform=a.transAxes, fontsize=6.5, va="top")  # fmt: skip
 
     for i, d in enumerate(ellipses):
         c = COLORS[i % len(COLORS)]
@@ -532,6 +540,7 @@ def fig_distributions(exps: list[dict]):
                              label=f"exp. tail, slope {tail[0]:.2f}")  # fmt: skip
                 axx.semilogy(-xx, yy, "--", color="tab:red", lw=1)
             axx.set_ylim(1e-3, max(10.0, 2 * p.max()))
+            axx.set_xlim(-1.6, 1.6)
             axx.set_xlabel(f"$v_{comp[1]}/v_0$")
             axx.set_ylabel(f"$P(v_{comp[1]})$")
             title = f"{lab}, t = {times[k]:+.2f} s"
