@@ -325,3 +325,30 @@ def test_unknown_t_jam_definition_is_refused():
 
     with pytest.raises(ConfigError, match="jamming.t_jam"):
         load_config(None, overrides={"jamming": {"t_jam": "sweep"}})
+
+
+def test_figures_from_analysed_results_are_labelled_experiments(experiment, tmp_path, capsys):
+    from granpiv.cli import cli
+    from granpiv.pipeline import load_config
+
+    res = experiment["folder"] / "result.h5"  # a synthetic .cine analysed with -c paper
+    out = tmp_path / "figs"
+    r = CliRunner().invoke(cli, ["figures", "--out", str(out), "--only",
+                                 "energy,montage,decay,distributions", "--experiments",
+                                 str(res), str(res)])  # fmt: skip
+    assert r.exit_code == 0, r.output
+    for name in ("fig4_energy.png", "fig5_velocity_montage.png", "fig7_late_decay.png",
+                 "fig8_distributions.png"):  # fmt: skip
+        assert (out / name).stat().st_size > 1000
+    s = json.loads((out / "summary.json").read_text())
+    assert s["data"] == "experiments"
+    assert s["config"] == json.loads(json.dumps(load_config("paper")[0]))
+    assert len(s["experiments"]) == 2 and s["experiments"][0]["E_T_norm_md_start"] is None
+    assert s["experiments"][0]["t_jam"] == experiment["result"]["summary"]["t_jam"]
+    # Fig. 3 needs a synthetic run's frames and MD: one line, exit 1
+    from granpiv.cli import main
+
+    assert main(["figures", "--out", str(out), "--only", "frames", "--experiments", str(res)]) == 1
+    assert "synthetic" in capsys.readouterr().err
+    assert main(["figures", "--out", str(out), str(res)]) == 2  # results without --experiments
+    assert "--experiments" in capsys.readouterr().err

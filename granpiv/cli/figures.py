@@ -41,8 +41,17 @@ def _log(msg: str) -> None:
     show_default=True,
     help="Processes for the experiments, threads for the large MD runs.",
 )
-def command(out, only, quick, jobs) -> None:
-    """Regenerate the paper's data figures into OUT.
+@click.option(
+    "--experiments",
+    "from_results",
+    is_flag=True,
+    help="Draw Figs. 4-8 from the analysed videos RESULTS (granpiv analyze outputs, .h5) "
+    "instead of synthetic experiments; they are labelled 'experiments' and have no direct "
+    "simulations.",
+)
+@click.argument("results", nargs=-1, type=click.Path(exists=True, dir_okay=False))
+def command(out, only, quick, jobs, from_results, results) -> None:
+    """Regenerate the paper's data figures into OUT (or from your RESULTS, --experiments).
 
     Binary collisions and the ellipse collisions are simulated by the MD engine; the four
     "synthetic experiments" are MD runs of the experiment geometry rendered to .cine in
@@ -53,7 +62,10 @@ def command(out, only, quick, jobs) -> None:
     """
     from granpiv.figures.paper import make_figures
 
-    res = make_figures(out, only=only, quick=quick, jobs=jobs, log=_log)
+    if bool(results) != bool(from_results):
+        raise click.UsageError("give result files with --experiments (and only then)")
+    res = make_figures(out, only=only, quick=quick, jobs=jobs, log=_log,
+                       experiments=list(results) or None)  # fmt: skip
     click.echo(f"{len(res['paths'])} figures in {out} ({res['seconds']:.0f} s)")
     for p in res["paths"]:
         click.echo(f"  {p}")

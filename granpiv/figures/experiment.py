@@ -434,4 +434,30 @@ def load_experiment(folder: str | Path) -> dict:
         config = json.loads(f.attrs["config_effective"])
     with np.load(folder / "sim.npz", allow_pickle=False) as z:
         sim = {k: z[k] for k in z.files}
-    return {"result": res, "config": config, "sim": sim, "folder": folder}
+    return {"result": res, "config": config, "sim": sim, "folder": folder, "synthetic": True}
+
+
+def load_result(path: str | Path) -> dict:
+    """One of the user's analysed videos (``granpiv analyze`` result) as a figure experiment.
+
+    Returns the dict of :func:`load_experiment` with ``sim`` None (no direct simulation),
+    ``synthetic`` False and ``name`` the file's stem.
+    """
+    import json
+
+    from granpiv.io.results import open_result, read_plot_data
+
+    p = Path(path)
+    try:
+        with open_result(p) as f:
+            res = read_plot_data(f)
+            cfg = f.attrs.get("config_effective")
+    except (KeyError, ValueError) as exc:
+        raise InputError(f"{p}: not a complete granpiv result ({exc})") from None
+    if cfg is None:
+        raise InputError(
+            f"{p}: the result does not record its effective settings (written by an older "
+            "granpiv): analyse the video again"
+        )
+    return {"result": res, "config": json.loads(cfg), "sim": None, "folder": p.parent,
+            "synthetic": False, "name": p.stem}  # fmt: skip

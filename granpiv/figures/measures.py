@@ -65,7 +65,10 @@ def t_jam_of(exp: dict, kind: str, who: str = "piv") -> float:
     if kind not in ("share", "front") or who not in ("piv", "md"):
         raise InputError(f"t_jam kind {kind!r} / source {who!r}: use share|front and piv|md")
     if who == "md":
-        return float(exp["sim"]["t_jam" if kind == "share" else "t_jam_front"])
+        s = exp.get("sim")
+        return (
+            float("nan") if s is None else float(s["t_jam" if kind == "share" else "t_jam_front"])
+        )
     ja = exp["result"]["jamming"]["attrs"]
     key = "t_jam_share" if kind == "share" else "t_jam_front"
     if key in ja:  # stored by the pipeline ([jamming] t_jam selects which one is "t_jam")
@@ -111,9 +114,9 @@ def sigma_band(exps: list[dict], *, kind: str, who: str) -> list[dict]:
     """
     taus, sig = [], []
     for e in exps:
-        t, s = sigma_curve(e, who)
         tj = t_jam_of(e, kind, who)
         if np.isfinite(tj) and tj > 0:
+            t, s = sigma_curve(e, who)
             taus.append(t / tj)
             sig.append(s)
     tau = np.concatenate(taus) if taus else np.zeros(0)
@@ -145,6 +148,8 @@ def gamma_band(exps: list[dict], *, kind: str = "share", who: str = "piv") -> li
     xs, ys, dts = [], [], []
     for e in exps:
         tj = t_jam_of(e, kind, who)
+        if not np.isfinite(tj):
+            continue
         if who == "piv":
             en = e["result"]["energy"]
             t, y = np.asarray(en["time"]), np.asarray(en["E_T_norm"])
@@ -152,10 +157,9 @@ def gamma_band(exps: list[dict], *, kind: str = "share", who: str = "piv") -> li
             s = e["sim"]
             fr = s["is_frame"].astype(bool)
             t, y = np.asarray(s["time"])[fr], np.asarray(s["E_T"])[fr] / float(s["E0"])
-        if np.isfinite(tj):
-            xs.append(t - tj)
-            ys.append(y)
-            dts.append(float(np.median(np.diff(t))))
+        xs.append(t - tj)
+        ys.append(y)
+        dts.append(float(np.median(np.diff(t))))
     out = []
     if not xs:
         return [{"range": [s, None], "exponent": None, "ci": [None, None], "n": 0,
@@ -187,9 +191,9 @@ def front_speeds(exp: dict) -> dict:
     ja = exp["result"]["jamming"]["attrs"]
     v0, phi0 = float(ja["v0_com"]), float(ja["phi0"])
     meas = [float(ja["front_speed_left"]), float(ja["front_speed_right"])]
-    s = exp["sim"]
+    s = exp.get("sim")
     md = []
-    tj = float(s["t_jam_front"])
+    tj = float(s["t_jam_front"]) if s is not None else float("nan")
     for name in ("front_left", "front_right"):
         if np.isfinite(tj):
             md.append(front_speed(s["time"], s[name], float(s["x_contact"]), t_jam=tj)[0])

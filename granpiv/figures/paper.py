@@ -40,6 +40,19 @@ FIGURES = {f.name: f for f in R.FIGURES}
 
 #: Every figure made from granpiv's own MD "experiments" says so.
 SYNTHETIC = "synthetic experiments"
+#: Figures made from the user's analysed videos (``--experiments``).
+REAL = "experiments"
+
+
+def data_label(exps: list[dict]) -> str:
+    """How the figures name the experiments: "synthetic experiments" unless every one is
+    the user's analysed video."""
+    return REAL if exps and not any(e.get("synthetic", True) for e in exps) else SYNTHETIC
+
+
+def _sims(exps: list[dict]) -> list[dict]:
+    return [e["sim"] for e in exps if e.get("sim") is not None]
+
 
 #: Start (s after t_jam) of the late-decay fit drawn in Fig. 7.
 DECAY_FIT_START = 0.5
@@ -185,12 +198,16 @@ def fig_energy(exps: list[dict]):
         c = COLORS[i % len(COLORS)]
         en = e["result"]["energy"]
         a.plot(en["time"], en["E_T_norm"], "-", lw=0.9, color=c,
-               label=f"synthetic experiment {i + 1}")  # fmt: skip
-        s = e["sim"]
+               label=e.get("name", f"{data_label(exps)[:-1]} {i + 1}"))  # fmt: skip
+        s = e.get("sim")
+        if s is None:
+            continue
         fr = s["is_frame"].astype(bool) | (s["time"] < 1.0)
         b.plot(s["time"][fr], s["E_T"][fr] / s["E0"], "-", lw=0.9, color=c)
         b.plot(s["time"][fr], s["E_R"][fr] / s["E0"], "--", lw=0.9, color=c)
-    for ax, lab in ((a, f"(a) {SYNTHETIC} (PIV)"), (b, "(b) simulations")):
+    if not _sims(exps):
+        b.text(0.5, 0.5, "no direct simulations", transform=b.transAxes, ha="center")
+    for ax, lab in ((a, f"(a) {data_label(exps)} (PIV)"), (b, "(b) simulations")):
         ax.axvline(0, color="0.6", lw=0.6, ls=":")
         ax.set_xlabel("t (s)")
         ax.set_ylim(-0.05, 1.3)
@@ -253,7 +270,7 @@ def sigma_data(exps: list[dict], n_grid: int = 40, *, kind: str = SIGMA_T_JAM) -
     mean, sd, _, _, cnt = D.common_grid_stats(xs, ys, grid)
     sx, sy = [], []
     for e in exps:
-        tj = M.t_jam_of(e, kind, "md")
+        tj = M.t_jam_of(e, kind, "md") if e.get("sim") is not None else float("nan")
         if np.isfinite(tj) and tj > 0:
             t, sg = M.sigma_curve(e, "md")
             sx.append(t / tj)
@@ -305,7 +322,7 @@ def fig_sigma(exps: list[dict], ellipses: list[dict]):
     f = sd["exp_fit"]
     a.errorbar(sd["tau_exp"][ok], sd["mean"][ok], yerr=np.nan_to_num(sd["sd"][ok]), fmt="o",
                ms=3.5, color="k", capsize=2, lw=0.8,
-               label=f"{SYNTHETIC} (mean ± sd), exponent {f.exponent:.2f} "
+               label=f"{data_label(exps)} (mean ± sd), exponent {f.exponent:.2f} "
                      f"[{f.exponent_ci[0]:.2f}, {f.exponent_ci[1]:.2f}] over τ ∈ "
                      f"[{sd['fit_tau'][0]:g}, {sd['fit_tau'][1]:g}]")  # fmt: skip
     xx = np.geomspace(*sd["fit_tau"], 10)
@@ -378,8 +395,7 @@ def decay_data(exps: list[dict], n_grid: int = 40) -> dict:
     grid = np.geomspace(max(allx.min(), 1e-3), allx.max(), n_grid)
     mean, sd, _, _, cnt = D.common_grid_stats(xs, ys, grid)
     sx, sy, sgam = [], [], []
-    for e in exps:
-        s = e["sim"]
+    for s in _sims(exps):
         tj = float(s["t_jam"])
         fr = s["is_frame"].astype(bool)
         if np.isfinite(tj):
@@ -432,7 +448,7 @@ def fig_decay(exps: list[dict]):
                             f", γ = {d['sim_fit'].gamma:.2f}" if d["sim_fit"] else ""))  # fmt: skip
     ok = np.isfinite(d["mean"]) & (d["mean"] > 0)
     ax.errorbar(t[ok], d["mean"][ok], yerr=np.nan_to_num(d["sd"][ok]), fmt="o", ms=3,
-                color="k", capsize=2, lw=0.8, label=f"{SYNTHETIC} (mean ± sd)")  # fmt: skip
+                color="k", capsize=2, lw=0.8, label=f"{data_label(exps)} (mean ± sd)")  # fmt: skip
     f = d["fit"]
     xx = np.geomspace(*f.fit_range, 20)
     ax.plot(xx, f.fit.prefactor * xx ** (-f.gamma), "-", color="tab:blue", lw=1.5,
@@ -487,10 +503,13 @@ def distribution_data(exps: list[dict]) -> dict:
         "exp_vy": np.mean([d["P_vy"][:k] for d in di], axis=0),
         "exp_floor": np.mean([d["floor"][:k] for d in di], axis=0),
     }
-    st, sx, sy, sf = D.sim_distributions([e["sim"] for e in exps], edges)
-    out.update(sim_times=st, sim_vx=sx, sim_vy=sy, sim_floor=sf)
+    whos = ["exp"]
+    if _sims(exps):
+        st, sx, sy, sf = D.sim_distributions(_sims(exps), edges)
+        out.update(sim_times=st, sim_vx=sx, sim_vy=sy, sim_floor=sf)
+        whos.append("sim")
     c = 0.5 * (edges[1:] + edges[:-1])
-    for who in ("exp", "sim"):
+    for who in whos:
         for comp in ("vx", "vy"):
             out[f"{who}_{comp}_tail"] = [
                 _tail_line(c, p, tail_min=out["tail_min"], floor=float(fl))
@@ -509,7 +528,12 @@ def fig_distributions(exps: list[dict]):
     c = 0.5 * (e[1:] + e[:-1])
     fig = _figure(11.0, 6.0)
     axs = fig.subplots(2, 4)
-    for row, (who, lab) in enumerate((("exp", SYNTHETIC), ("sim", "simulations"))):
+    for row, (who, lab) in enumerate((("exp", data_label(exps)), ("sim", "simulations"))):
+        if f"{who}_times" not in d:
+            for ax in axs[row]:
+                ax.text(0.5, 0.5, "no direct simulations", transform=ax.transAxes, ha="center")
+                ax.set_axis_off()
+            continue
         times = d[f"{who}_times"]
         for col, comp in enumerate(("vx", "vy")):
             ax = axs[row, col]
@@ -572,7 +596,8 @@ def make_energy(data: dict):
 
 def make_montage(data: dict):
     fig = fig_montage(data["experiments"][0])
-    fig.suptitle(f"{SYNTHETIC}: particles coloured by |v|/v0 (PIV)", fontsize=9)
+    fig.suptitle(f"{data_label(data['experiments'])}: particles coloured by |v|/v0 (PIV)",
+                 fontsize=9)  # fmt: skip
     return fig
 
 
@@ -616,6 +641,7 @@ def make_figures(
     jobs: int = 1,
     log: Callable[[str], None] = X._quiet,
     specs: D.FigureSpecs | None = None,
+    experiments: list | None = None,
 ) -> dict:
     """Compute (or read from the cache) the data the chosen figures need, and write them.
 
@@ -634,6 +660,10 @@ def make_figures(
         Progress messages (picklable, e.g. a module-level function, when ``jobs > 1``).
     specs : FigureSpecs, optional
         Overrides ``quick``.
+    experiments : list of paths, optional
+        ``granpiv analyze`` results of the user's videos: Figs. 4–8 are drawn from them
+        (labelled "experiments", without direct simulations) instead of the synthetic
+        experiments; Fig. 3 (frames and MD of a synthetic run) is left out.
 
     Returns
     -------
@@ -641,6 +671,12 @@ def make_figures(
         ``paths`` (the PNGs written), ``summary`` (JSON-safe numbers), ``seconds``.
     """
     names = parse_only(only)
+    if experiments:
+        no_sim = [n for n in names if "experiments" in FIGURES[n].needs and FIGURES[n].synthetic]
+        if only and no_sim:
+            raise InputError(f"figure {', '.join(no_sim)} needs the synthetic experiments' "
+                             "videos and simulations, not analysed results")  # fmt: skip
+        names = [n for n in names if n not in no_sim]
     if not isinstance(jobs, int) or jobs < 1:
         raise InputError(f"--jobs must be a whole number ≥ 1, got {jobs!r}")
     specs = specs or (D.QUICK_SPECS if quick else D.PAPER_SPECS)
@@ -663,7 +699,10 @@ def make_figures(
         t = _time.perf_counter()
         data["binary"] = D.binary_cached(specs.binary, cache, log=log)
         timings["binary_s"] = _time.perf_counter() - t
-    if "experiments" in need:
+    if "experiments" in need and experiments:
+        data["experiments"] = [X.load_result(p) for p in experiments]
+        log(f"experiments: {len(experiments)} analysed results")
+    elif "experiments" in need:
         t = _time.perf_counter()
         log(f"experiments: {len(specs.experiment.seeds)} runs in {cache}")
         data["experiments"] = X.experiments(specs.experiment, cache, jobs=jobs, log=log)
@@ -687,6 +726,8 @@ def make_figures(
     summary = figure_summary(data)
     summary["timings_s"] = {k: round(v, 2) for k, v in timings.items()}
     summary["quick"] = specs == D.QUICK_SPECS
+    if experiments:
+        summary["results"] = [str(p) for p in experiments]
     (out / "summary.json").write_text(json.dumps(summary, indent=2, default=_json_default))
     return {"paths": paths, "summary": summary, "seconds": _time.perf_counter() - t0}
 
@@ -739,22 +780,25 @@ def figure_summary(data: dict) -> dict:
 
 
 def _each_experiment(e: dict, fit_tau) -> dict:
-    r, sm = e["result"]["summary"], e["sim"]
+    r = e["result"]["summary"]
+    sm = e.get("sim") or {}
+    nan = float("nan")
     out = {
+        "name": e.get("name"),
         "t_jam": r["t_jam"],
         "t_jam_front": _num(M.t_jam_of(e, "front", "piv")),
-        "t_jam_md": _num(sm["t_jam"]),
-        "t_jam_front_md": _num(sm["t_jam_front"]),
+        "t_jam_md": _num(sm.get("t_jam", nan)),
+        "t_jam_front_md": _num(sm.get("t_jam_front", nan)),
         "sigma_exponent_share": r["sigma_exponent"],
         "gamma": r["gamma"],
         "gamma_fit_range_s_after_t_jam": r["gamma_fit_range"],
         "phi0": r["phi0"],
         "v0_cm_s": r["v0_cm_s"],
-        "v0_md_cm_s": _num(sm["v0"]),
-        "E_T_norm_md_start": _num(sm["E_T_norm_md_start"]),
-        "contact_gap_md_sigma": _num(sm["contact_gap_sigma"]),
+        "v0_md_cm_s": _num(sm.get("v0", nan)),
+        "E_T_norm_md_start": _num(sm.get("E_T_norm_md_start", nan)),
+        "contact_gap_md_sigma": _num(sm.get("contact_gap_sigma", nan)),
         "front_speed": M.front_speeds(e),
-        "md_seconds": _num(sm["md_seconds"]),
+        "md_seconds": _num(sm.get("md_seconds", nan)),
     }
     try:
         t, sg = M.sigma_curve(e, "piv")
@@ -773,7 +817,7 @@ def experiments_summary(ex: list[dict]) -> dict:
     simulation at t = 0, front speeds; the sensitivity bands; kurtosis with its spread."""
     configs = [e["config"] for e in ex]
     s: dict = {
-        "data": SYNTHETIC,
+        "data": data_label(ex),
         "config": configs[0],
         "config_source": f"granpiv.pipeline.load_config({X.ANALYSIS_CONFIG!r})",
     }

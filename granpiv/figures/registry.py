@@ -31,6 +31,9 @@ class FigureEntry:
         Function of :mod:`granpiv.figures.paper` taking the data dict.
     description : str
         One line for the help.
+    synthetic : bool
+        Needs the synthetic experiments' videos or simulations (not drawn from analysed
+        results alone, ``--experiments``).
     """
 
     name: str
@@ -39,13 +42,14 @@ class FigureEntry:
     needs: tuple[str, ...]
     maker: str
     description: str
+    synthetic: bool = False
 
 
 FIGURES: tuple[FigureEntry, ...] = (
     FigureEntry("binary", 2, "fig2_binary_collisions.png", ("binary",), "make_binary",
                 "binary collisions: p and L after vs before (15 MD collisions)"),
     FigureEntry("frames", 3, "fig3_cluster_frames.png", ("experiments",), "make_frames",
-                "frames of a synthetic experiment video and its MD coloured by spin"),
+                "frames of a synthetic experiment video and its MD coloured by spin", True),
     FigureEntry("energy", 4, "fig4_energy.png", ("experiments",), "make_energy",
                 "E_T/E0 of the experiments (PIV); E_T, E_R of their simulations"),
     FigureEntry("montage", 5, "fig5_velocity_montage.png", ("experiments",), "make_montage",
