@@ -352,3 +352,20 @@ def test_figures_from_analysed_results_are_labelled_experiments(experiment, tmp_
     assert "synthetic" in capsys.readouterr().err
     assert main(["figures", "--out", str(out), str(res)]) == 2  # results without --experiments
     assert "--experiments" in capsys.readouterr().err
+
+
+def test_residual_energy_is_e_norm_at_t_jam_and_sweep_time_follows_the_formula(experiment):
+    from granpiv.analysis.jamming import PHI_J
+    from granpiv.figures import measures as M
+
+    r = M.residual_energy([experiment])
+    en = experiment["result"]["energy"]
+    tj = M.t_jam_of(experiment, "share", "piv")
+    k = int(np.searchsorted(en["time"], tj))
+    lo, hi = sorted((en["E_T_norm"][k - 1], en["E_T_norm"][k]))
+    assert lo <= r["experiments"]["piv_share"]["each"][0] <= hi  # interpolated between pairs
+    assert r["n_disks_per_run"] == [2 * TINY.n_per_cluster]
+    ja = experiment["result"]["jamming"]["attrs"]
+    want = 2 * ja["a"] * (PHI_J - ja["phi0"]) / (PHI_J * ja["v0_com"])
+    if ja["phi0"] < PHI_J:
+        assert M.sweep_time(experiment) == pytest.approx(want, rel=1e-6)

@@ -233,3 +233,63 @@ def kurtosis_spread(exps: list[dict]) -> list[dict]:
             }
         out.append(row)
     return out
+
+
+def sweep_time(exp: dict) -> float:
+    """The predicted time (s) for the front to cross a cluster, ``2 a (φ_J − φ0) / (φ_J v0)``,
+    from the result's measured a, φ0 and v0 (NaN for an over-dense φ0)."""
+    ja = exp["result"]["jamming"]["attrs"]
+    a, phi0, v0, pj = (float(ja[k]) for k in ("a", "phi0", "v0_com", "phi_j"))
+    if not (0 < phi0 < pj) or v0 <= 0:
+        return float("nan")
+    return 2.0 * a * (pj - phi0) / (pj * v0)
+
+
+def residual_at(t: np.ndarray, e_norm: np.ndarray, t_at: float) -> float:
+    """E_T/E0 at ``t_at`` (linear interpolation; NaN outside the samples or undefined)."""
+    t = np.asarray(t, dtype=np.float64)
+    e = np.asarray(e_norm, dtype=np.float64)
+    if not np.isfinite(t_at) or t_at < t[0] or t_at > t[-1]:
+        return float("nan")
+    return float(np.interp(t_at, t, e))
+
+
+def residual_energy(exps: list[dict], ellipses: list[dict] | None = None) -> dict:
+    """The energy left when the front has passed ("5–20 % of E0 left after the front"): E_T/E0
+    at t_jam of each definition, PIV and MD, per run, with mean and sd over the runs."""
+
+    def stats(v):
+        v = np.asarray([x for x in v if x is not None and np.isfinite(x)])
+        return {"mean": _num(v.mean()) if v.size else None,
+                "sd": _num(v.std(ddof=1)) if v.size > 1 else None, "n": int(v.size)}  # fmt: skip
+
+    rows = {}
+    for kind in ("share", "front"):
+        for who in ("piv", "md"):
+            each = []
+            for e in exps:
+                tj = t_jam_of(e, kind, who)
+                if who == "piv":
+                    en = e["result"]["energy"]
+                    each.append(residual_at(en["time"], en["E_T_norm"], tj))
+                elif e.get("sim") is not None:
+                    s = e["sim"]
+                    each.append(residual_at(s["time"], np.asarray(s["E_T"]) / float(s["E0"]), tj))
+            rows[f"{who}_{kind}"] = {"each": [_num(v) for v in each], **stats(each)}
+    out = {
+        "n_disks_per_run": [int(np.asarray(e["sim"]["snap_positions"]).shape[1])
+                            if e.get("sim") is not None else None for e in exps],
+        "experiments": rows,
+        "definition": "E_T/E0 at t_jam (share or front), interpolated; piv: the analysis, md: "
+        "the direct simulation",
+    }  # fmt: skip
+    if ellipses:
+        out["ellipses_share"] = [
+            {"aspect_b_over_a": _num(d["aspect"]), "n_disks": int(len(d["initial_positions"])),
+             "E_T_norm_at_t_jam": _num(residual_at(d["time"], 1.0 - np.asarray(d["sigma"]),
+                                                   float(d["t_jam"])))}
+            for d in ellipses
+        ]  # fmt: skip
+        out["ellipses_note"] = "front-based t_jam is not computed for the ellipse runs (their "
+        out["ellipses_note"] += "snapshots are not kept)"
+    return out

@@ -757,7 +757,7 @@ def figure_summary(data: dict) -> dict:
             "energy_ratio_range": [_num(b["energy_ratio"].min()), _num(b["energy_ratio"].max())],
         }
     if "experiments" in data:
-        s.update(experiments_summary(data["experiments"]))
+        s.update(experiments_summary(data["experiments"], data.get("ellipses")))
     if "ellipses" in data:
         s["ellipses"] = []
         for d in data["ellipses"]:
@@ -798,6 +798,7 @@ def _each_experiment(e: dict, fit_tau) -> dict:
         "E_T_norm_md_start": _num(sm.get("E_T_norm_md_start", nan)),
         "contact_gap_md_sigma": _num(sm.get("contact_gap_sigma", nan)),
         "front_speed": M.front_speeds(e),
+        "t_sweep_predicted_s": _num(M.sweep_time(e)),
         "md_seconds": _num(sm.get("md_seconds", nan)),
     }
     try:
@@ -811,7 +812,7 @@ def _each_experiment(e: dict, fit_tau) -> dict:
     return out
 
 
-def experiments_summary(ex: list[dict]) -> dict:
+def experiments_summary(ex: list[dict], ellipses: list[dict] | None = None) -> dict:
     """The experiments' numbers for ``summary.json`` (JSON-safe): the effective analysis
     config, per experiment t_jam (both definitions, PIV and MD), exponents, E_T/E0 of the
     simulation at t = 0, front speeds; the sensitivity bands; kurtosis with its spread."""
@@ -843,6 +844,7 @@ def experiments_summary(ex: list[dict]) -> dict:
     ]  # fmt: skip
     s["gamma_band"] = [*M.gamma_band(ex, who="piv"), *M.gamma_band(ex, who="md")]
     s["kurtosis"] = M.kurtosis_spread(ex)
+    s["residual_energy"] = M.residual_energy(ex, ellipses)
     fl = [float(np.nanmax(e["result"]["distributions"]["floor"])) for e in ex]
     bw = float(np.diff(ex[0]["result"]["distributions"]["edges_vx"]).mean())
     s["one_particle_floor"] = {"value": _num(np.mean(fl)), "bin_width_v_over_v0": _num(bw),
