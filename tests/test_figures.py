@@ -369,3 +369,19 @@ def test_residual_energy_is_e_norm_at_t_jam_and_sweep_time_follows_the_formula(e
     want = 2 * ja["a"] * (PHI_J - ja["phi0"]) / (PHI_J * ja["v0_com"])
     if ja["phi0"] < PHI_J:
         assert M.sweep_time(experiment) == pytest.approx(want, rel=1e-6)
+
+
+def test_prefactor_verdict_names_the_closer_power_with_its_numbers():
+    from granpiv.figures.paper import prefactor_verdict
+
+    t = np.geomspace(1.0, 100.0, 30)
+    base = {"v0": 1e-3, "a": 10.0, "phi0": 0.71, "t_sweep": 100.0, "aspect": 1.0,
+            "initial_positions": np.zeros((40, 2))}  # fmt: skip
+    from granpiv.analysis.jamming import sigma_prediction
+
+    runs = []
+    for p in (1.5, 1.5):  # data made from the 3/2 form
+        s = sigma_prediction(t, v0=1e-3, a=10.0, phi0=0.71, density_exponent=p)
+        runs.append({**base, "time": t, "sigma": s})
+    v = prefactor_verdict(runs)
+    assert "power 1.5" in v.split(":")[0] and "0.000" in v and "2 of 2" in v

@@ -776,7 +776,32 @@ def figure_summary(data: dict) -> dict:
                     "md_seconds": _num(d["seconds"]),
                 }
             )
+        s["prefactor_verdict"] = prefactor_verdict(data["ellipses"])
     return s
+
+
+def prefactor_verdict(ellipses: list[dict]) -> str:
+    """A sentence: which density-factor power (1 printed, 3/2 derived) the ellipse runs'
+    Σ(t) follow more closely (RMS of log10 Σ/prediction over FIT_SWEEP), with the numbers."""
+    rms = [D.ellipse_prediction_rms(d) for d in ellipses]
+    per = {p: [r[p] for r in rms] for p in rms[0]}
+    mean = {p: float(np.mean(v)) for p, v in per.items()}
+    best = min(mean, key=mean.get)
+    other = max(mean, key=mean.get)
+    wins = sum(r[best] < r[other] for r in rms)
+    each = "; ".join(
+        f"b/a = {float(d['aspect']):g}: " + ", ".join(f"{r[p]:.3f} (^{p:g})" for p in per)
+        for d, r in zip(ellipses, rms, strict=True)
+    )
+    n = int(len(ellipses[0]["initial_positions"]) // 2)
+    return (
+        f"The ellipse runs ({len(ellipses)} geometries, one seed each, {n} disks per cluster) "
+        f"favour the density factor to the power {best:g}: mean RMS of log10(Sigma/prediction) "
+        f"over t in [{D.FIT_SWEEP[0]:g}, {D.FIT_SWEEP[1]:g}] x the sweep time {mean[best]:.3f} "
+        f"against {mean[other]:.3f} for the power {other:g}, closer in {wins} of "
+        f"{len(ellipses)} geometries ({each}). One seed per geometry: no interval; the "
+        "8-seed study of issue 16 section 4 is not run."
+    )
 
 
 def _each_experiment(e: dict, fit_tau) -> dict:
