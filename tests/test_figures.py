@@ -385,3 +385,25 @@ def test_prefactor_verdict_names_the_closer_power_with_its_numbers():
         runs.append({**base, "time": t, "sigma": s})
     v = prefactor_verdict(runs)
     assert "power 1.5" in v.split(":")[0] and "0.000" in v and "2 of 2" in v
+
+
+def test_sigma_study_runs_small_resumes_from_its_cache_and_states_a_verdict(tmp_path):
+    from granpiv.figures.study import run_study
+
+    spec = dataclasses.replace(D.QUICK_SPECS.ellipse, n_per_cluster=60, n_snapshots=40,
+                               aspects=(1.0,))  # fmt: skip
+    res = run_study("sigma", tmp_path, seeds=2, spec=spec)
+    g = res["geometries"][0]
+    assert g["seeds"] == 2
+    d = g["rms_difference_1_minus_1.5"]
+    r1, r15 = g["rms_log10_power_1"]["mean"], g["rms_log10_power_1.5"]["mean"]
+    assert d["mean"] == pytest.approx(r1 - r15, rel=1e-9, abs=1e-12)
+    assert d["ci"][0] <= d["mean"] <= d["ci"][1]
+    assert "favour" in res["verdict"] or "do not decide" in res["verdict"]
+    assert (tmp_path / "study_sigma.png").stat().st_size > 1000
+    cached = sorted((tmp_path / "data").rglob("*.npz"))
+    assert len(cached) == 2
+    mtimes = [p.stat().st_mtime_ns for p in cached]
+    again = run_study("sigma", tmp_path, seeds=2, spec=spec)  # resumes: nothing recomputed
+    assert [p.stat().st_mtime_ns for p in cached] == mtimes
+    assert again["geometries"] == res["geometries"]

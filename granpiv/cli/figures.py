@@ -49,8 +49,26 @@ def _log(msg: str) -> None:
     "instead of synthetic experiments; they are labelled 'experiments' and have no direct "
     "simulations.",
 )
+@click.option(
+    "--study",
+    "study",
+    type=click.Choice(["sigma"]),
+    default=None,
+    help="Instead of the figures, run an ensemble study into OUT (study_NAME.json and .png): "
+    "sigma = which density-factor power (1 printed, 3/2 derived) the ellipse runs' Sigma(t) "
+    "follow, over --seeds seeds per geometry (paper sizes: hours; with --quick: minutes). "
+    "Each run is cached: an interrupted study resumes.",
+)
+@click.option(
+    "--seeds",
+    "seeds",
+    type=click.IntRange(min=2),
+    default=8,
+    show_default=True,
+    help="Seeds per geometry for --study.",
+)
 @click.argument("results", nargs=-1, type=click.Path(exists=True, dir_okay=False))
-def command(out, only, quick, jobs, from_results, results) -> None:
+def command(out, only, quick, jobs, from_results, study, seeds, results) -> None:
     """Regenerate the paper's data figures into OUT (or from your RESULTS, --experiments).
 
     Binary collisions and the ellipse collisions are simulated by the MD engine; the four
@@ -62,6 +80,13 @@ def command(out, only, quick, jobs, from_results, results) -> None:
     """
     from granpiv.figures.paper import make_figures
 
+    if study is not None:
+        from granpiv.figures.study import run_study
+
+        res = run_study(study, out, seeds=seeds, quick=quick, jobs=jobs, log=_log)
+        click.echo(res["verdict"])
+        click.echo(f"  {out}/study_{study}.json\n  {out}/study_{study}.png")
+        return
     if bool(results) != bool(from_results):
         raise click.UsageError("give result files with --experiments (and only then)")
     res = make_figures(out, only=only, quick=quick, jobs=jobs, log=_log,
