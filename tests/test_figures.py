@@ -16,6 +16,7 @@ import pytest
 from click.testing import CliRunner
 
 from granpiv.errors import InputError
+from granpiv.figures import experiment as X
 from granpiv.figures import paper_data as D
 
 #: Momentum and angular momentum of free binary collisions are conserved to round-off.
@@ -74,8 +75,22 @@ def test_binary_figure_png(binary, tmp_path):
 @pytest.fixture(scope="module")
 def experiment(tmp_path_factory):
     root = tmp_path_factory.mktemp("exp")
-    (data,) = D.experiments(TINY, root, jobs=1, verbose=False)
+    (data,) = X.experiments(TINY, root, jobs=1)
     return data
+
+
+def test_library_code_does_not_print():
+    import ast
+    from pathlib import Path
+
+    import granpiv.figures
+
+    for p in Path(granpiv.figures.__file__).parent.glob("*.py"):
+        calls = [
+            n for n in ast.walk(ast.parse(p.read_text()))
+            if isinstance(n, ast.Call) and getattr(n.func, "id", None) == "print"
+        ]  # fmt: skip
+        assert not calls, f"{p.name} calls print"
 
 
 def test_experiment_simulation_physics(experiment):
@@ -99,23 +114,79 @@ def test_experiment_simulation_physics(experiment):
     assert abs(float(s["v0"]) - TINY.v0_cm_s) < 0.1 * TINY.v0_cm_s
 
 
+#: PIV's E_T of a pair against the truth of what the pair can see (each disk's displacement
+#: over the pair), with the paper config (16/8 windows): issue 5's bounds for the ``paper``
+#: preset, measured on sample_frames/ (tests/piv/test_collision_energy.py).
+BEFORE_TOL = 0.05
+AFTER_TOL = 0.25
+
+
 def test_experiment_piv_result_matches_simulation(experiment):
+    from granpiv.synth.truth import pair_truth, read_collision_truth
+
     r = experiment["result"]
     en = r["energy"]
     pre = en["time"] < 0
     assert pre.sum() >= 2
-    assert np.all(np.abs(en["E_T_norm"][pre] - 1.0) < PLATEAU_TOL)
     # PIV's contact instant is within two frames of the MD's
     t0_md = float(experiment["sim"]["t_contact_video"])
-    assert abs(float(en["attrs"]["t0"]) - t0_md) <= 2.0 / TINY.fps + 1e-9
-    # PIV sees the same energy loss as the MD at the end of the video
-    s = experiment["sim"]
-    end_md = s["E_T"][-1] / s["E0"]
-    assert abs(en["E_T_norm"][-1] - end_md) < 0.15
+    t0 = float(en["attrs"]["t0"])
+    assert abs(t0 - t0_md) <= 2.0 / TINY.fps + 1e-9
+    # every pair's E_T (absolute units) against the pair truth, to the last pair of the video
+    pt = pair_truth(read_collision_truth(experiment["folder"] / "truth.h5"))
+    tv = np.asarray(en["time"]) + t0
+    idx = np.array([int(np.argmin(np.abs(pt.t_mid - x))) for x in tv])
+    assert np.allclose(pt.t_mid[idx], tv, atol=1e-9)
+    ratio = np.asarray(en["E_T"]) / pt.energy[idx]
+    before = pt.t_mid[idx] < pt.t0 - 0.5 * pt.dt  # both frames before the contact frame
+    assert before.sum() >= 2
+    assert np.all(np.abs(ratio[before] - 1.0) <= BEFORE_TOL)
+    assert np.all(np.abs(ratio[~before] - 1.0) <= AFTER_TOL)
     di = r["distributions"]
     widths = np.diff(di["edges_vx"])
     for P in (di["P_vx"], di["P_vy"]):
         assert np.allclose((P * widths).sum(axis=1), 1.0, atol=NORM_TOL)
+
+
+def test_experiments_are_analysed_with_exactly_the_paper_config(experiment):
+    from granpiv.figures.paper import experiments_summary
+    from granpiv.pipeline import load_config
+
+    s = json.loads(json.dumps(experiments_summary([experiment])))
+    want = json.loads(json.dumps(load_config("paper")[0]))
+    assert s["config"] == want
+    assert s["data"] == "synthetic experiments"
+    e = s["experiments"][0]
+    for key in ("t_jam", "t_jam_front", "sigma_exponent", "gamma", "E_T_norm_md_start"):
+        assert key in e
+    assert {"range", "exponent", "ci"} <= set(s["sigma_exponent_band"][0])
+    assert {"range", "exponent", "ci"} <= set(s["gamma_band"][0])
+
+
+#: E_T/E0 of a simulation before the contact instant: the clusters fly freely (only the 3 %
+#: velocity noise can make neighbours touch), so E_T is E0 to well within this (issue 16).
+START_TOL = 0.005
+#: The contact instant from straight-line flight is exact up to round-off in the gap (σ).
+CONTACT_GAP_TOL = 1e-9
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3, 4])
+def test_simulated_energy_starts_at_one_at_the_exact_contact_instant(seed):
+    from granpiv.synth.truth import inter_cluster_gap
+
+    # the paper's stiffness (c = 3e5 cm/s): a first contact lasts ~20 µs, far below 1 ms
+    spec = dataclasses.replace(TINY, c_cm_s=3.0e5, duration_s=0.03, dense_s=0.03, seeds=(seed,))
+    sim = X.simulate_experiment(spec, seed)
+    tr = sim.traj
+    kc = sim.k_contact
+    assert tr.time[kc] == sim.t_contact
+    assert abs(sim.contact_gap) < CONTACT_GAP_TOL
+    gaps = inter_cluster_gap(tr.positions[:kc], sim.n_left, 2.0)
+    assert np.all(gaps > 0)  # no sample before the instant has the clusters touching
+    e = tr.E_T / tr.E_T[kc]
+    assert np.all(np.abs(e[:kc] - 1.0) < START_TOL)
+    # at the next millisecond sample the collision has begun (energy lost)
+    assert e[kc + 1 :].min() < 1.0 - START_TOL
 
 
 def test_pipeline_figures_and_their_data(experiment, tmp_path):
@@ -142,7 +213,7 @@ def test_pipeline_figures_and_their_data(experiment, tmp_path):
 def test_experiment_cache_is_reused(experiment):
     folder = experiment["folder"]
     mtime = (folder / "result.h5").stat().st_mtime_ns
-    (again,) = D.experiments(TINY, folder.parent, jobs=1, verbose=False)
+    (again,) = X.experiments(TINY, folder.parent, jobs=1)
     assert (folder / "result.h5").stat().st_mtime_ns == mtime
     assert np.array_equal(again["sim"]["E_T"], experiment["sim"]["E_T"])
 
@@ -192,19 +263,147 @@ def test_data_module_does_not_import_matplotlib():
     assert subprocess.run([sys.executable, "-c", code], timeout=120).returncode == 0
 
 
-#: A planar front sweeping a circular cluster's cap gives Σ ∝ t^{3/2} (DESIGN §6); a small,
-#: fast cluster bends the power law, so the measured exponent only has to lie in this band.
-CIRCLE_EXPONENT_BAND = (1.0, 1.8)
+#: A planar front sweeping a convex cluster removes Σ in proportion to the swept area: a slab
+#: of constant cross-section gives exponent 1, a circle's cap A(h) ∝ h^{3/2} as h → 0 and
+#: less deeper in (1.435 over h/a ∈ [0.1, 1], the fit window FIT_SWEEP); so a circular
+#: cluster's exponent lies in (1, 3/2).  Small clusters (150 disks) measure 1.2–1.36 here:
+#: the paper-scale test of 3/2 (5000 disks, issue 16 section 4) is not a unit test.
+SLAB_EXPONENT = 1.0
+CAP_EXPONENT_LIMIT = 1.5
 
 
-def test_circular_cluster_sigma_follows_a_power_law_near_three_halves():
+def test_circular_cluster_sigma_grows_between_a_slab_and_a_cap():
     spec = dataclasses.replace(D.QUICK_SPECS.ellipse, n_per_cluster=150, n_snapshots=50)
     run = D.ellipse_run(spec, 1.0, threads=1)
     sigma = run["sigma"]
     assert np.all(sigma >= -1e-9) and np.all(sigma <= 1.0)
     fit = D.ellipse_exponent(run)
-    lo, hi = CIRCLE_EXPONENT_BAND
-    assert lo < fit.exponent < hi
+    assert fit.exponent_ci[0] > SLAB_EXPONENT
+    assert fit.exponent_ci[1] < CAP_EXPONENT_LIMIT
     # the jammed share grows with Σ and most of the clusters end jammed
     assert run["jammed_share"][-1] > 0.8
     assert np.all(run["E_R"] < 0.2)
+
+
+def test_figure_registry_drives_the_cli_help_and_the_makers():
+    from granpiv.cli import cli
+    from granpiv.figures import paper as F
+    from granpiv.figures.registry import FIGURES
+
+    res = CliRunner().invoke(cli, ["figures", "--help"], terminal_width=2000)
+    assert res.exit_code == 0
+    for f in FIGURES:
+        assert f.name in res.output
+        assert callable(getattr(F, f.maker))
+    assert F.parse_only(None) == [f.name for f in FIGURES]
+
+
+def test_result_stores_both_t_jam_and_the_front_one_matches_the_figures(experiment, tmp_path):
+    from granpiv.figures import measures as M
+    from granpiv.io.results import open_result, summary
+    from granpiv.pipeline import analyze_video, load_config
+
+    ja = experiment["result"]["jamming"]["attrs"]
+    assert str(ja["t_jam_definition"]) == "share"
+    assert float(ja["t_jam"]) == float(ja["t_jam_share"])
+    assert float(ja["t_jam_front"]) == pytest.approx(M.piv_t_jam_front(experiment), rel=1e-12)
+    # the paper's definition selected: it becomes the result's t_jam
+    cfg, text = load_config("paper", overrides={"jamming": {"t_jam": "front"}})
+    out = tmp_path / "front.h5"
+    analyze_video(experiment["folder"] / "video.cine", out=out, config=cfg, config_text=text,
+                  jobs=1)  # fmt: skip
+    with open_result(out) as f:
+        s = summary(f)
+    assert s["t_jam_definition"] == "front"
+    assert s["t_jam"] == pytest.approx(float(ja["t_jam_front"]), rel=1e-12)
+    assert s["t_jam_front"] == s["t_jam"]
+
+
+def test_unknown_t_jam_definition_is_refused():
+    from granpiv.errors import ConfigError
+    from granpiv.pipeline import load_config
+
+    with pytest.raises(ConfigError, match="jamming.t_jam"):
+        load_config(None, overrides={"jamming": {"t_jam": "sweep"}})
+
+
+def test_figures_from_analysed_results_are_labelled_experiments(experiment, tmp_path, capsys):
+    from granpiv.cli import cli
+    from granpiv.pipeline import load_config
+
+    res = experiment["folder"] / "result.h5"  # a synthetic .cine analysed with -c paper
+    out = tmp_path / "figs"
+    r = CliRunner().invoke(cli, ["figures", "--out", str(out), "--only",
+                                 "energy,montage,decay,distributions", "--experiments",
+                                 str(res), str(res)])  # fmt: skip
+    assert r.exit_code == 0, r.output
+    for name in ("fig4_energy.png", "fig5_velocity_montage.png", "fig7_late_decay.png",
+                 "fig8_distributions.png"):  # fmt: skip
+        assert (out / name).stat().st_size > 1000
+    s = json.loads((out / "summary.json").read_text())
+    assert s["data"] == "experiments"
+    assert s["config"] == json.loads(json.dumps(load_config("paper")[0]))
+    assert len(s["experiments"]) == 2 and s["experiments"][0]["E_T_norm_md_start"] is None
+    assert s["experiments"][0]["t_jam"] == experiment["result"]["summary"]["t_jam"]
+    # Fig. 3 needs a synthetic run's frames and MD: one line, exit 1
+    from granpiv.cli import main
+
+    assert main(["figures", "--out", str(out), "--only", "frames", "--experiments", str(res)]) == 1
+    assert "synthetic" in capsys.readouterr().err
+    assert main(["figures", "--out", str(out), str(res)]) == 2  # results without --experiments
+    assert "--experiments" in capsys.readouterr().err
+
+
+def test_residual_energy_is_e_norm_at_t_jam_and_sweep_time_follows_the_formula(experiment):
+    from granpiv.analysis.jamming import PHI_J
+    from granpiv.figures import measures as M
+
+    r = M.residual_energy([experiment])
+    en = experiment["result"]["energy"]
+    tj = M.t_jam_of(experiment, "share", "piv")
+    k = int(np.searchsorted(en["time"], tj))
+    lo, hi = sorted((en["E_T_norm"][k - 1], en["E_T_norm"][k]))
+    assert lo <= r["experiments"]["piv_share"]["each"][0] <= hi  # interpolated between pairs
+    assert r["n_disks_per_run"] == [2 * TINY.n_per_cluster]
+    ja = experiment["result"]["jamming"]["attrs"]
+    want = 2 * ja["a"] * (PHI_J - ja["phi0"]) / (PHI_J * ja["v0_com"])
+    if ja["phi0"] < PHI_J:
+        assert M.sweep_time(experiment) == pytest.approx(want, rel=1e-6)
+
+
+def test_prefactor_verdict_names_the_closer_power_with_its_numbers():
+    from granpiv.figures.paper import prefactor_verdict
+
+    t = np.geomspace(1.0, 100.0, 30)
+    base = {"v0": 1e-3, "a": 10.0, "phi0": 0.71, "t_sweep": 100.0, "aspect": 1.0,
+            "initial_positions": np.zeros((40, 2))}  # fmt: skip
+    from granpiv.analysis.jamming import sigma_prediction
+
+    runs = []
+    for p in (1.5, 1.5):  # data made from the 3/2 form
+        s = sigma_prediction(t, v0=1e-3, a=10.0, phi0=0.71, density_exponent=p)
+        runs.append({**base, "time": t, "sigma": s})
+    v = prefactor_verdict(runs)
+    assert "power 1.5" in v.split(":")[0] and "0.000" in v and "2 of 2" in v
+
+
+def test_sigma_study_runs_small_resumes_from_its_cache_and_states_a_verdict(tmp_path):
+    from granpiv.figures.study import run_study
+
+    spec = dataclasses.replace(D.QUICK_SPECS.ellipse, n_per_cluster=60, n_snapshots=40,
+                               aspects=(1.0,))  # fmt: skip
+    res = run_study("sigma", tmp_path, seeds=2, spec=spec)
+    g = res["geometries"][0]
+    assert g["seeds"] == 2
+    d = g["rms_difference_1_minus_1.5"]
+    r1, r15 = g["rms_log10_power_1"]["mean"], g["rms_log10_power_1.5"]["mean"]
+    assert d["mean"] == pytest.approx(r1 - r15, rel=1e-9, abs=1e-12)
+    assert d["ci"][0] <= d["mean"] <= d["ci"][1]
+    assert "favour" in res["verdict"] or "do not decide" in res["verdict"]
+    assert (tmp_path / "study_sigma.png").stat().st_size > 1000
+    cached = sorted((tmp_path / "data").rglob("*.npz"))
+    assert len(cached) == 2
+    mtimes = [p.stat().st_mtime_ns for p in cached]
+    again = run_study("sigma", tmp_path, seeds=2, spec=spec)  # resumes: nothing recomputed
+    assert [p.stat().st_mtime_ns for p in cached] == mtimes
+    assert again["geometries"] == res["geometries"]

@@ -129,6 +129,13 @@ class JammingSettings:
         lengths=tuple(range(1, 9)),
         items="[0, 10]",
     )
+    t_jam: str = setting(
+        "share",
+        "t_jam's definition: 'share' = the jammed share of the mass reaches jammed_fraction; "
+        "'front' = the paper's, the jamming front has swept each cluster to its rear edge "
+        "(both are stored)",
+        choices=("share", "front"),
+    )
 
     def __post_init__(self) -> None:
         check_fields(self)

@@ -8,7 +8,10 @@ a folder without ``__init__.py`` (e.g. ``tests/faults/``) is still collected and
 - ``scenes_image``: smooth disk fields for the binarization tests.
 - ``iohelpers``: sizes and frame generators of the small reader test videos.
 - ``toy``: a kinematic toy collision with exact truth (t0, t_jam, E_T), as a frame source.
-- ``collision_truth``: ground truth of a synthetic MD collision at what a frame pair sees.
 - ``md_reference``: slow NumPy/SciPy references for the MD kernels.
 - ``synth``: a hand-made straight-line trajectory in paper units.
+- ``disk_scenes``: rendered disk scenes with known centres for the detection tests.
+- ``campaign``: toy collisions as .cine files and PNG folders for the campaign tests.
+
+A collision's ground truth is public: ``granpiv.synth.truth``.
 """

@@ -33,7 +33,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.helpers.collision_truth import MemorySource, pair_truth, read_truth
+from granpiv.io import ArrayFrames
+from granpiv.synth.truth import pair_truth
+from granpiv.synth.truth import read_collision_truth as read_truth
 
 REPO = Path(__file__).resolve().parents[2]
 SAMPLE = REPO / "sample_frames"
@@ -79,7 +81,7 @@ def ratio(request, truth, pairs):
 
     preset, seed = request.param
     frames = _render(truth, preset, seed=seed)
-    run = piv_video(MemorySource(frames, truth["time"]), {"run": {"workers": 1}})
+    run = piv_video(ArrayFrames(frames, times=truth["time"]), {"run": {"workers": 1}})
     ppc = truth["px_per_cm"]
     e_piv = translational_energy(run.weight, run.u / ppc, run.v / ppc)
     return preset, e_piv / pairs.energy

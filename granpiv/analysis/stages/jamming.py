@@ -40,6 +40,9 @@ class JammingResult(StageResult):
     predictions: dict = datasets_named("prediction_p", "1")
     t_jam: float = attribute()
     t_jam_units: str = attribute()
+    t_jam_definition: str = attribute()
+    t_jam_share: float = attribute()
+    t_jam_front: float = attribute()
     exponent: float = attribute()
     exponent_ci: tuple = attribute()
     exponent_n: int = attribute()
@@ -117,7 +120,9 @@ class JammingStage(PairStage):
         t, m = ctx.t, ctx.n_pairs
         speeds = ctx.shared["cluster_speeds"]
         geo = ctx.results["geometry"]
-        t_jam = jamming_time(t, self.share, cj.jammed_fraction)
+        t_jam_share = jamming_time(t, self.share, cj.jammed_fraction)
+        t_jam_fr = self._t_jam_front(t, geo, speeds)
+        t_jam = t_jam_fr if cj.t_jam == "front" else t_jam_share
         sigma = 1.0 - ctx.results["energy"].E_T_norm
         tau = t / t_jam if np.isfinite(t_jam) and t_jam > 0 else np.full(m, np.nan)
         exps = tuple(float(p) for p in cj.density_exponents)
@@ -142,6 +147,9 @@ class JammingStage(PairStage):
             predictions=preds,
             t_jam=t_jam,
             t_jam_units="s",
+            t_jam_definition=cj.t_jam,
+            t_jam_share=t_jam_share,
+            t_jam_front=t_jam_fr,
             **fit,
             fit_tau=tuple(cj.fit_tau),
             phi0=shape["phi0"],
@@ -163,6 +171,22 @@ class JammingStage(PairStage):
             front_speed_units="cm/s",
             directions=speeds.directions,
         )
+
+    def _t_jam_front(self, t, geo, speeds) -> float:
+        """The paper's t_jam (:func:`granpiv.analysis.jamming.t_jam_front`): each front at its
+        cluster's rear edge, which moves on at the cluster's pre-contact velocity."""
+        from granpiv.analysis.jamming import t_jam_front
+
+        side = [s.decode() if isinstance(s, bytes) else str(s) for s in geo.side]
+        left = side.index("left") if "left" in side else 0
+        right = 1 - left
+        return t_jam_front(
+            t, self.fl, self.fr,
+            rear_left=float(geo.x_cm[left] - geo.a_cm[left]),
+            rear_right=float(geo.x_cm[right] + geo.a_cm[right]),
+            u_left=float(speeds.mean_u[left]), u_right=float(speeds.mean_u[right]),
+            tolerance=0.5 * self.ctx.settings.piv.window / self.ctx.px_per_cm,
+        ).t_jam  # fmt: skip
 
     def _fit(self, t, sigma, t_jam, exps, shape) -> dict:
         """The Sigma(tau) power-law fit and the predictions' misfit (NaN with a note)."""
