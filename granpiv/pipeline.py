@@ -38,7 +38,7 @@ import numpy as np
 from granpiv.analysis.settings import SECTIONS, AnalysisSettings
 from granpiv.analysis.stages import scan_contact
 from granpiv.config import schema_of
-from granpiv.errors import InputError
+from granpiv.errors import ConfigError, InputError
 
 #: the analyze configuration: section -> key -> default, derived from the settings dataclasses
 #: (:data:`granpiv.analysis.settings.SECTIONS`; configs/default.toml documents each)

@@ -97,9 +97,7 @@ def collision_truth(truth_path, cfg: dict) -> dict:
     right = vel[0, :, 0] > vel[0, :, 0].mean()
     if right.all() or not right.any():
         raise InputError("the synthetic video shows no two clusters moving towards each other")
-    gap = np.array(
-        [np.min(np.linalg.norm(p[right, None] - p[None, ~right], axis=2)) for p in pos]
-    )
+    gap = np.array([np.min(np.linalg.norm(p[right, None] - p[None, ~right], axis=2)) for p in pos])
     touching = np.flatnonzero(gap - 2 * radius <= cfg["contact"]["touch_px"])
     if touching.size == 0:
         raise InputError("the synthetic clusters never touch: the video ends before contact")

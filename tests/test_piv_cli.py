@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import h5py
@@ -27,9 +26,8 @@ TRUTH_V0_RTOL = 0.05
 
 @pytest.fixture(scope="module")
 def toy_video(tmp_path_factory):
-    from tests.helpers.toy import make_toy
-
     from granpiv.io.cine_writer import write_cine
+    from tests.helpers.toy import make_toy
 
     toy = make_toy(cols=6, front_speed=60.0, n_frames=24)
     d = tmp_path_factory.mktemp("pivcli")

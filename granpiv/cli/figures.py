@@ -78,9 +78,7 @@ def _silent(msg: str) -> None:
     help="Seeds per geometry for --study.",
 )
 @click.argument("results", nargs=-1, type=click.Path(exists=True, dir_okay=False))
-def command(
-    out, only, quick, jobs, quiet, overwrite, from_results, study, seeds, results
-) -> None:
+def command(out, only, quick, jobs, quiet, overwrite, from_results, study, seeds, results) -> None:
     """Regenerate the paper's data figures into OUT (or from your RESULTS, --experiments).
 
     Binary collisions and the ellipse collisions are simulated by the MD engine; the four

@@ -122,7 +122,9 @@ def export_fields(
             "velocity_units": vu,
             "length_units": lu,
             "inverted": bool(getattr(src, "inverted", False)),
-            "binarization_level": float("nan") if binarization.level is None else binarization.level,
+            "binarization_level": (
+                float("nan") if binarization.level is None else binarization.level
+            ),
             "config_piv": repr(cfg),
         }
         speeds: list[np.ndarray] = []

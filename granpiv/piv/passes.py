@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
@@ -36,7 +35,6 @@ from granpiv.errors import InputError
 from granpiv.piv.correlate import correlation_planes, fit_peaks
 from granpiv.piv.field import VelocityField
 from granpiv.piv.grid import Grid, make_grid
-from granpiv.piv.settings import PIVSettings  # the [piv] settings: one definition
 from granpiv.piv.prepare import (  # noqa: F401  (re-exported: the preparation lived here)
     PreparedFrame,
     _reduce,
@@ -45,6 +43,7 @@ from granpiv.piv.prepare import (  # noqa: F401  (re-exported: the preparation l
     soft_floor,
     soft_image,
 )
+from granpiv.piv.settings import PIVSettings  # the [piv] settings: one definition
 from granpiv.piv.validate import MEDIAN_EPS, MEDIAN_THRESHOLD, normalized_median_test
 from granpiv.piv.validate import replace_outliers as _replace
 

@@ -8,7 +8,6 @@ from dataclasses import dataclass
 import h5py
 import numpy as np
 import pytest
-from tests.helpers.toy import ArraySource, make_toy
 
 from granpiv.analysis import stages
 from granpiv.analysis.stages import (
@@ -21,6 +20,7 @@ from granpiv.analysis.stages import (
     dataset,
 )
 from granpiv.pipeline import analyze_video, load_config
+from tests.helpers.toy import ArraySource, make_toy
 
 
 # ---- the worked example of docs/architecture.md ("Adding a stage"), as a test

@@ -7,7 +7,6 @@ import json
 import h5py
 import numpy as np
 import pytest
-from tests.helpers.toy import ArraySource, make_toy
 
 from granpiv.analysis.warnings import (
     MIN_DECAY_FACTOR,
@@ -22,6 +21,7 @@ from granpiv.analysis.warnings import (
 from granpiv.cli import main
 from granpiv.errors import ConfigError
 from granpiv.pipeline import analyze_video, load_config
+from tests.helpers.toy import ArraySource, make_toy
 
 
 def test_a_fit_whose_interval_contains_zero_or_exceeds_its_value():

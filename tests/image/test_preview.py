@@ -104,7 +104,8 @@ def test_preview_reads_the_analyze_settings_binarize_and_roi(tmp_path, capsys):
     assert main(["preview", pattern, "--out", str(tmp_path / "q.png")]) == 0
     whole = int(re.search(r"white mass (\d+)", capsys.readouterr().out).group(1))
     assert 0 < half < whole  # the ROI keeps the left half of the frame only
-    assert whole == white_mass(binarize(frames[0], method="otsu"))
+    bz = video_binarization(open_frames(pattern), load_config()[0], 0, 2)
+    assert whole == white_mass(_binarizer(bz.options, bz.level)(frames[0]))
     cfg.write_text("[binarize]\nblock_size = 50\n")
     assert main(["preview", pattern, "-c", str(cfg), "--out", str(tmp_path / "r.png")]) == 1
     err = capsys.readouterr().err
