@@ -92,7 +92,9 @@ def _outside(rng):
     return [v for v in (lo, hi) if abs(v) != float("inf")]
 
 
-@pytest.mark.parametrize(("section", "field"), list(_numeric_fields()), ids=lambda v: str(v))
+@pytest.mark.parametrize(
+    ("section", "field"), list(_numeric_fields()), ids=lambda v: getattr(v, "name", str(v))
+)
 def test_each_numeric_setting_refuses_values_outside_its_range_naming_key_and_range(section, field):
     rng = field.metadata["range"]
     key = f"{section}.{field.name}"
