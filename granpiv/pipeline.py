@@ -339,7 +339,7 @@ def analyze_video(
     from granpiv.io.base import NO_RATE
     from granpiv.io.provenance import input_sha256, utc_now
     from granpiv.io.results import ResultWriter, partial_path, summary
-    from granpiv.io.safe import check_output
+    from granpiv.io.safe import check_output, output_lock
 
     # a partial config (any subset of the sections and keys) takes the defaults for the rest
     cfg = check_config(merge(SCHEMA, config or {}))
@@ -349,6 +349,8 @@ def analyze_video(
     open_options = dict(open_options or {})
     in_path = video if isinstance(video, str | os.PathLike) else None
     check_output(out, overwrite=overwrite, inputs=[in_path], what="result")
+    with output_lock(out):  # a second run on the same output is refused before any work
+        pass
     src, opened = as_frame_source(video, **open_options)
     path = str(video) if opened else None
     if cfg["binarize"]["invert"]:  # dark particles on a bright plate

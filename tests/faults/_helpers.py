@@ -31,7 +31,8 @@ FRAMES = "0:40"
 
 
 #: analyze's progress line (every 5 s on a pipe): status, not a message
-PROGRESS = re.compile(r"^PIV \d+/\d+ pairs ")
+#: granpiv.progress lines (stage start, stage end, tqdm's meter in logs): not error output
+PROGRESS = re.compile(r"^[A-Za-z][\w ,/()-]*( \.\.\.| done in [\d.]+ s|: .*\[\d+:\d\d.*\])$")
 
 
 @dataclass
