@@ -104,6 +104,56 @@ def _binarizer(opts: dict, level: float | None):
 # --------------------------------------------------------------------------- the run
 
 
+def _checked_fps(video, src, fps, cfg) -> float | None:
+    """The frame rate that sets the frame times (``--fps``, then ``[scale] fps``), or None for
+    the frames' own timestamps; refuses an unknown or non-positive rate."""
+    from granpiv.io.base import NO_RATE
+
+    fps_eff = fps if fps is not None else (cfg["scale"]["fps"] or None)
+    if fps_eff is None and (getattr(src, "meta", None) or {}).get("time_source") == NO_RATE:
+        raise InputError(
+            f"{video}: the frame rate is unknown: give --fps, set [scale] fps in the config, "
+            "or put fps = ... in a granpiv.toml beside the frames"
+        )
+    if fps_eff is not None and not (math.isfinite(fps_eff) and fps_eff > 0):
+        raise InputError(f"fps must be a positive number, got {fps_eff}")
+    return fps_eff
+
+
+def _fingerprint(src, path, frames, scale, fps_eff, cfg) -> str:
+    """What a ``--resume`` must match: input, range, scale, rate, the settings that shape the
+    stored numbers ([pipeline] jobs does not), the pipeline revision, the frames' shape."""
+    return json.dumps(
+        {
+            "input": str(Path(path).resolve()) if path else repr(src),
+            "frames": list(frames),
+            "px_per_cm": scale,
+            "fps": fps_eff,
+            "config": {k: v for k, v in cfg.items() if k != "pipeline"},
+            "chunk_pairs": cfg["pipeline"]["chunk_pairs"],
+            "method": PIPELINE_REVISION,
+            "n": len(src),
+            "shape": list(src.shape),
+        },
+        sort_keys=True,
+        default=str,
+    )
+
+
+def _content_hash(src, path, provenance) -> str | None:
+    """SHA-256 of the input file or image folder (None for frames in memory); a campaign's
+    own hash (``provenance["input_sha256"]``) is taken as is."""
+    from granpiv.io.provenance import input_sha256
+
+    if (provenance or {}).get("input_sha256"):
+        return str(provenance["input_sha256"])
+    src_file = getattr(src, "path", None) if path is None else path
+    files = getattr(getattr(src, "parent", src), "files", None)  # through --invert
+    if isinstance(src_file, str | Path) and (Path(src_file).is_file() or files):
+        return input_sha256(src_file, files=files if not Path(src_file).is_file() else None)
+    return None
+
+
 def _provenance(src, writer, extra, content, binarization) -> dict:
     """Provenance root attributes (issue 13): software, host, input hash, resumed pairs,
     binarization level and floor, camera, UTC start."""
@@ -336,8 +386,7 @@ def analyze_video(
 
     from granpiv.config import merge
     from granpiv.io.arrays import InvertedFrames, as_frame_source
-    from granpiv.io.base import NO_RATE
-    from granpiv.io.provenance import input_sha256, utc_now
+    from granpiv.io.provenance import utc_now
     from granpiv.io.results import ResultWriter, partial_path, summary
     from granpiv.io.safe import check_output, output_lock
 
@@ -360,14 +409,7 @@ def analyze_video(
         if n == 0:
             raise InputError(f"{video}: no frames")
         a, b = _parse_frames(frames, n)
-        fps_eff = fps if fps is not None else (cfg["scale"]["fps"] or None)
-        if fps_eff is None and (getattr(src, "meta", None) or {}).get("time_source") == NO_RATE:
-            raise InputError(
-                f"{video}: the frame rate is unknown: give --fps, set [scale] fps in the config, "
-                "or put fps = ... in a granpiv.toml beside the frames"
-            )
-        if fps_eff is not None and not (math.isfinite(fps_eff) and fps_eff > 0):
-            raise InputError(f"fps must be a positive number, got {fps_eff}")
+        fps_eff = _checked_fps(video, src, fps, cfg)
         times, full_times = _frame_times(src, a, b, fps_eff)
         scale = _resolve_scale(px_per_cm, cfg, getattr(src, "meta", {}) or {})
         notes: list[str] = []
@@ -390,33 +432,10 @@ def analyze_video(
         for msg in settings_errors(window=window, step=step, particle_diameter_px=diameter):
             raise ConfigError(msg)
 
-        fingerprint = json.dumps(
-            {
-                "input": str(Path(path).resolve()) if path else repr(src),
-                "frames": [a, b],
-                "px_per_cm": scale,
-                "fps": fps_eff,
-                # what shapes the stored numbers; [pipeline] jobs does not
-                "config": {k: v for k, v in cfg.items() if k != "pipeline"},
-                "chunk_pairs": cfg["pipeline"]["chunk_pairs"],
-                "method": PIPELINE_REVISION,
-                "n": n,
-                "shape": list(src.shape),
-            },
-            sort_keys=True,
-            default=str,
-        )
-        src_file = getattr(src, "path", None) if path is None else path
-        files = getattr(getattr(src, "parent", src), "files", None)  # through --invert
-        if (provenance or {}).get("input_sha256"):  # hashed by the caller (a campaign)
-            content = str(provenance["input_sha256"])
-        elif isinstance(src_file, str | Path) and (Path(src_file).is_file() or files):
-            content = input_sha256(src_file, files=files if not Path(src_file).is_file() else None)
-        else:
-            content = None
+        content = _content_hash(src, path, provenance)
         writer = ResultWriter(
             out,
-            fingerprint=fingerprint,
+            fingerprint=_fingerprint(src, path, (a, b), scale, fps_eff, cfg),
             resume=resume,
             input_sha256=content,
             overwrite=overwrite,

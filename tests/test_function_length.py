@@ -47,7 +47,7 @@ def function_lengths(root: Path = PACKAGE) -> list[tuple[int, str, bool]]:
 
 #: over the limit today, being split by another change (remove the entry when it lands):
 #: path and function name -> who splits it
-PENDING = {"granpiv/figures/paper_data.py run_experiment": "issue 12.3 (figures/paper_data split)"}
+PENDING: dict[str, str] = {}  # "path name": "why, and the issue that will shorten it"
 
 
 def _name(where: str) -> str:

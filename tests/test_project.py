@@ -28,9 +28,11 @@ def test_readme_opens_with_the_two_commands_and_ci_runs_the_test_one():
     assert "granpiv analyze sample_frames/" in cmds[0]
     assert "[test]" in cmds[1] and "pytest" in cmds[1]
     ci = (REPO / ".ci" / "run").read_text()
-    pattern = re.search(r'grep -m1 -E "(.+?)" README.md', ci).group(1)
-    matches = [ln for ln in text.splitlines() if re.search(pattern, ln)]
-    assert matches[0] == cmds[1], "CI must run exactly README's test command"
+    patterns = re.findall(r'grep -m1 -E "(.+?)" README.md', ci)
+    assert len(patterns) == 2, "CI must pick README's two lines"
+    for pattern, cmd in zip(patterns, cmds, strict=True):  # in README's order
+        matches = [ln for ln in text.splitlines() if re.search(pattern, ln)]
+        assert matches[0] == cmd, f"CI must run exactly README's line {cmd!r}"
 
 
 def test_test_modules_have_unique_basenames():

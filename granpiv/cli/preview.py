@@ -120,7 +120,7 @@ def command(
     with open_frames(video) as raw_src:
         if not -len(raw_src) <= index < len(raw_src):
             raise InputError(
-                f"--frame {index} is past the end: {video} has {len(raw_src)} frames "
+                f"--frame {index} is out of range: {video} has {len(raw_src)} frames "
                 f"(0 to {len(raw_src) - 1})"
             )
         src = inverted(raw_src) if b["invert"] else raw_src
