@@ -449,13 +449,11 @@ PEAK_LOCK_PAIRS = 100
 
 def _binary(source, cfg: dict, index: int) -> np.ndarray:
     """Frame ``index`` binarized exactly as the analysis does (one level for the video)."""
-    from granpiv.image import binarize
+    from granpiv.pipeline import _binarizer
     from granpiv.piv.video import video_binarization
 
-    opts, level, _floor = video_binarization(source, cfg, 0, len(source))
-    if level is not None:
-        opts = {**opts, "method": "fixed", "threshold": level}
-    return binarize(source.read(index), **opts)
+    bz = video_binarization(source, cfg, 0, len(source))
+    return _binarizer(bz.options, bz.level)(source.read(index))
 
 
 def subpixel_displacements(result_path, window: int, truth: dict | None = None):

@@ -53,11 +53,15 @@ def assert_same_numbers(p1: Path, p2: Path) -> None:
                 else:
                     assert np.array_equal(x, y), n
             assert set(oa.attrs) == set(ob.attrs), n
-            for k in oa.attrs:
+            for k in set(oa.attrs) - DIMENSION_ATTRS:  # these hold references into their file
                 _same_attr(oa.attrs[k], ob.attrs[k], f"{n}@{k}")
         assert set(a.attrs) - RUN_ATTRS == set(b.attrs) - RUN_ATTRS
         for k in set(a.attrs) - RUN_ATTRS:
             _same_attr(a.attrs[k], b.attrs[k], f"/@{k}")
+
+
+#: HDF5 dimension-scale bookkeeping (object references, unequal across files by nature)
+DIMENSION_ATTRS = {"DIMENSION_LIST", "REFERENCE_LIST"}
 
 
 def _same_attr(x, y, where):
