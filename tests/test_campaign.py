@@ -200,7 +200,7 @@ def test_an_existing_dask_scheduler_by_address(serial, inputs, tmp_path):
     _, out = serial
     with distributed.LocalCluster(
         n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1",
-        dashboard_address=None,
+        dashboard_address=":0",
     ) as cluster:  # fmt: skip
         addr = cluster.scheduler_address
         assert addr.startswith("tcp://127.0.0.1:")

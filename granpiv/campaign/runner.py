@@ -436,7 +436,7 @@ def _run_dask(jobs, out, scheduler, n_jobs, overwrite, plots, finished) -> None:
             threads_per_worker=1,
             processes=True,
             host="127.0.0.1",
-            dashboard_address=None,
+            dashboard_address=":0",  # a free port: 8787 may be taken
         )
         client = Client(cluster)
     elif scheduler.startswith("tcp://"):
