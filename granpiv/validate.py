@@ -4,10 +4,12 @@
 
 1. analyses the user's video with the user's config (or reads ``--result``);
 2. measures its look (:func:`granpiv.synth.look.estimate_realism`) on a pre-contact frame;
-3. builds a truth whose answer is known — a two-cluster collision of the measured geometry
-   (disk radius, cluster size and area fraction, speed v0, contact time), simulated by the
-   bundled MD engine and filmed with the video's camera (size, px/cm, fps, bit depth) and the
-   measured realism, with ``seeds`` render seeds;
+3. builds a truth whose answer is known (:func:`build_truth`): the **experiment's twin**, the
+   bundled MD engine started from the particles measured in a pre-contact frame
+   (:mod:`granpiv.synth.twin`), or, when no twin can be built (or ``truth="generic"``), a
+   two-cluster collision of the measured geometry (disk radius, cluster size and area
+   fraction, speed v0, contact time); it is filmed with the video's camera (size, px/cm, fps,
+   bit depth) and the measured realism, with ``seeds`` render seeds;
 4. analyses each synthetic video with exactly the user's config and compares it with its
    truth (:func:`collision_errors`).
 
@@ -21,7 +23,8 @@ pair, E_T with m = disk area in px, as PIV's mass):
 - ``E_T_norm_max_abs``: max |E_T/E0 (PIV) − E_T/E0 (truth)|, each with its own E0;
 - ``t0_frames``, ``t_jam_frames``: PIV minus truth, in frames;
 - ``sigma_exponent``, ``gamma``: PIV minus truth, both fitted by the same functions and ranges;
-- ``v0_rel``: v0(PIV)/v0(truth) − 1; ``phi0``: PIV minus truth;
+- ``v0_rel``: v0(PIV)/v0(truth) − 1; ``phi0``: PIV minus truth, the truth by the analysis'
+  outline definition on exactly drawn disks (:func:`outline_phi0`);
 - ``piv_bias_px``, ``piv_rms_px``: mean and rms of the displacement error of valid vectors in
   windows at least ``MASS_SHARE`` full, against the truth's mass-weighted window velocity;
   ``outlier_share``: share of those vectors off by more than ``OUTLIER_PX``.
@@ -70,68 +73,48 @@ def _nan_to_none(x):
 # --------------------------------------------------------------------------- the truth
 
 
-def collision_truth(truth_path, cfg: dict) -> dict:
-    """Per-pair truth of a synthetic two-cluster collision (granpiv truth file).
+def synthetic_truth(truth_path, cfg: dict) -> dict:
+    """Per-pair truth of a synthetic two-cluster collision (a granpiv truth file).
 
-    Uses the analysis' own definitions and settings: contact when two disks of different
-    clusters are within ``[contact] touch_px`` edge to edge, E0 the mean of the last
-    ``[energy] plateau_pairs`` pairs before it, the jammed share and t_jam of ``[jamming]``.
-    The clusters are told apart by the sign of each particle's first x velocity relative to
-    the centre of mass.
+    :func:`granpiv.synth.truth.pair_truth` with the analysis' own settings (contact within
+    ``[contact] touch_px``, E0 over ``[energy] plateau_pairs``, ``[jamming]``'s fractions);
+    the clusters are told apart by the sign of each particle's first x velocity relative to
+    the centre of mass (a twin's particles come in detection order).  Returns a dict of the
+    pair truth's fields with the particles' positions and per-pair velocities (cm/s).
     """
-    import h5py
+    import warnings
 
-    from granpiv.analysis.jamming import jammed_share, jamming_time
+    from granpiv.synth.truth import left_by_first_velocity, pair_truth, read_collision_truth
 
-    with h5py.File(truth_path, "r") as f:
-        pos = f["positions_px"][()]
-        t = f["time"][()]
-        mass = float(f.attrs["mass_px"])
-        radius = float(f.attrs["radius_px"])
-        scale = float(f.attrs["px_per_cm"])
-        phi0 = float(f.attrs["phi0"]) if "phi0" in f.attrs else None
-    dt = np.diff(t)
-    vel = np.diff(pos, axis=0) / dt[:, None, None] / scale  # cm/s, per pair
-    energy = 0.5 * mass * np.sum(vel**2, axis=(1, 2))
-    # the clusters: which way each particle first moves along x (relative to the centre of mass)
-    right = vel[0, :, 0] > vel[0, :, 0].mean()
-    if right.all() or not right.any():
-        raise InputError("the synthetic video shows no two clusters moving towards each other")
-    gap = np.array([np.min(np.linalg.norm(p[right, None] - p[None, ~right], axis=2)) for p in pos])
-    touching = np.flatnonzero(gap - 2 * radius <= cfg["contact"]["touch_px"])
-    if touching.size == 0:
-        raise InputError("the synthetic clusters never touch: the video ends before contact")
-    k0 = int(touching[0])
-    t_mid = 0.5 * (t[1:] + t[:-1])
-    t0 = float(t[k0])
-    before = energy[t_mid < t0]
-    if before.size == 0:
-        raise InputError("the synthetic collision starts in contact: no pair before it")
-    e0 = float(before[-cfg["energy"]["plateau_pairs"] :].mean())
-    dirs = np.where(right, 1.0, -1.0)
-    v0 = float(np.mean(np.abs(vel[0, :, 0])))
+    raw = read_collision_truth(truth_path)
+    left = left_by_first_velocity(raw)
     cj = cfg["jamming"]
-    share = np.array(
-        [jammed_share(v[:, 0] * dirs, np.ones(dirs.size), v0, cj["velocity_fraction"]) for v in vel]
-    )
-    t_jam = jamming_time(t_mid - t0, share, cj["jammed_fraction"])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # no pre-contact pair: refused below
+        pt = pair_truth(raw, left=left, touch_px=cfg["contact"]["touch_px"],
+                        plateau_pairs=cfg["energy"]["plateau_pairs"],
+                        velocity_fraction=cj["velocity_fraction"],
+                        jammed_fraction=cj["jammed_fraction"])  # fmt: skip
+    if not np.isfinite(pt.e0):
+        raise InputError("the synthetic collision starts in contact: no pair before it")
+    pos, t = raw["positions_px"], raw["time"]
     return {
         "t": t,
-        "t_mid": t_mid,
+        "t_mid": pt.t_mid,
         "positions_px": pos,
-        "velocities": vel,
-        "energy": energy,
-        "e0": e0,
-        "t0": t0,
-        "contact_frame": k0,
-        "share": share,
-        "t_jam": t_jam,
-        "v0": v0,
-        "radius_px": radius,
-        "px_per_cm": scale,
-        "mass_px": mass,
-        "phi0": phi0,
-        "directions": dirs,
+        "velocities": np.diff(pos, axis=0) / np.diff(t)[:, None, None] / raw["px_per_cm"],
+        "energy": pt.energy,
+        "e0": pt.e0,
+        "t0": pt.t0,
+        "contact_frame": pt.contact_frame,
+        "share": pt.share,
+        "t_jam": pt.t_jam,
+        "v0": pt.v0,
+        "radius_px": raw["radius_px"],
+        "px_per_cm": raw["px_per_cm"],
+        "mass_px": raw["mass_px"],
+        "phi0": raw["phi0"],
+        "directions": np.where(left, 1.0, -1.0),
     }
 
 
@@ -200,7 +183,7 @@ def collision_errors(result_path, truth_path, cfg: dict) -> dict:
     """The errors of one analysed synthetic collision against its truth (module docstring)."""
     from granpiv.io.results import open_result, summary
 
-    tr = collision_truth(truth_path, cfg)
+    tr = synthetic_truth(truth_path, cfg)
     with open_result(result_path) as f:
         s = summary(f)
         a = int(f.attrs["frame_range"][0])
@@ -231,11 +214,7 @@ def collision_errors(result_path, truth_path, cfg: dict) -> dict:
     s_true, g_true = _fits(t_true_from_t0, e_true / tr["e0"], tr["t_jam"], 1 / fps, cfg)
     t_piv_from_t0 = t_mid - t0
     s_piv, g_piv = _fits(t_piv_from_t0, e_piv / e0, s["t_jam"] or np.nan, 1 / fps, cfg)
-    phi0_true = tr["phi0"]
-    if phi0_true is None:  # no recorded lattice density: the first frame's right-moving cluster
-        left = tr["positions_px"][0][tr["directions"] > 0]
-        hull = _cluster_area_px(left, tr["radius_px"])
-        phi0_true = len(left) * math.pi * tr["radius_px"] ** 2 / hull
+    phi0_true = outline_phi0(tr, cfg, (h, w))  # the same definition, on exact disks
     norm = np.hypot(err[:, 0], err[:, 1]) if err.size else np.empty(0)
     return {
         "E_T_rel_before_max": float(rel[before].max()) if before.any() else None,
@@ -252,6 +231,7 @@ def collision_errors(result_path, truth_path, cfg: dict) -> dict:
         "outlier_share": float(np.mean(norm > OUTLIER_PX)) if norm.size else None,
         "n_vectors": int(norm.size),
         "truth": {"t0": tr["t0"], "t_jam": _nan_to_none(tr["t_jam"]), "v0_cm_s": tr["v0"],
+                  "phi0": phi0_true, "phi0_nominal": tr["phi0"],
                   "sigma_exponent": _nan_to_none(s_true), "gamma": _nan_to_none(g_true)},
     }  # fmt: skip
 
@@ -265,12 +245,34 @@ def _compared_pairs(n_pairs: int, truth: dict, first: int) -> list[int]:
     return sorted(i for i in wanted if 0 <= i < n_pairs)
 
 
-def _cluster_area_px(pos: np.ndarray, r: float) -> float:
-    """Area of a cluster's convex hull grown by one radius (its outline), px²."""
-    from scipy.spatial import ConvexHull
+def outline_phi0(truth: dict, cfg: dict, shape: tuple[int, int]) -> float:
+    """phi0 of a truth by the analysis' own definition, on exact disks.
 
-    hull = ConvexHull(pos)
-    return float(hull.volume + hull.area * r + math.pi * r * r)
+    Each cluster's disks in the last frame before contact are drawn exactly (pixels whose
+    centre lies inside a disk), filled by :func:`granpiv.analysis.geometry.filled_outline`
+    with ``[geometry] fill_radius_px`` (0: one radius) and weighed by their white pixels, as
+    the geometry stage does.  The truth of ``phi0`` errors: a lattice's nominal phi0 (which a
+    twin lacks) differs from it by the outline's definition, not by anything in the images.
+    """
+    from granpiv.analysis.geometry import filled_outline
+
+    h, w = shape
+    r = truth["radius_px"]
+    pos = truth["positions_px"][max(truth["contact_frame"] - 1, 0)]
+    fill = cfg["geometry"]["fill_radius_px"] or r
+    yy, xx = np.mgrid[0:h, 0:w]
+    xc, yc = xx + 0.5, h - yy - 0.5
+    white = outline = 0.0
+    for side in (1.0, -1.0):
+        mask = np.zeros(shape, dtype=bool)
+        for x, y in pos[truth["directions"] == side]:
+            c0, c1 = max(int(x - r) - 1, 0), min(int(x + r) + 2, w)
+            r0, r1 = max(int(h - y - r) - 1, 0), min(int(h - y + r) + 2, h)
+            sub = (xc[r0:r1, c0:c1] - x) ** 2 + (yc[r0:r1, c0:c1] - y) ** 2 < r * r
+            mask[r0:r1, c0:c1] |= sub
+        white += mask.sum()
+        outline += filled_outline(mask, fill).sum()
+    return float(white / outline) if outline else float("nan")
 
 
 # --------------------------------------------------------------------------- the twin
@@ -313,7 +315,177 @@ def generic_collision(summary: dict, look, src_shape, *, px_per_cm, fps, bit_dep
     return setup, cam, phi0
 
 
+#: the experiment's particles are measured this many frames after the first analysed one (the
+#: linking of granpiv.synth.twin looks two frames back), at the latest two frames before contact
+TWIN_MEASURE_AFTER_FIRST = 2
+TRUTHS = ("auto", "twin", "generic")
+
+
+def experiment_twin(src, exp: dict, cfg: dict) -> tuple:
+    """The experiment's twin: an MD run from the particles measured in its video.
+
+    :func:`granpiv.synth.twin.measure_particles` on a pre-contact frame (linked velocities),
+    carried back in straight lines to the first analysed frame (free flight: at most
+    ``TWIN_MEASURE_AFTER_FIRST`` frames, so that the twin's film has the experiment's
+    pre-contact frames), :func:`~granpiv.synth.twin.twin_setup` (walls: the ``[roi]`` or the
+    image bounds, the paper's contact model) and :func:`~granpiv.synth.twin.run_twin` to the
+    end of the analysed frames, sampled at the video's frame times.  ``exp`` is
+    :func:`_experiment`'s.
+
+    Returns
+    -------
+    trajectory, camera, units, info
+        ``info``: start frame (twin frame 0 is this frame of the video), measured frame,
+        particles, the largest overlap-removal move (σ) and the setup's notes.
+    """
+    from granpiv.synth import Camera
+    from granpiv.synth import twin as T
+
+    k0, first = exp["t0_frame"], exp["first"]
+    ref = min(first + TWIN_MEASURE_AFTER_FIRST, k0 - 2)
+    if ref < first:
+        raise InputError(f"no pre-contact frame to start the twin from (contact at frame {k0})")
+    mask = None
+    if any(cfg.get("roi", {}).values()):
+        from granpiv.image import roi_from_config, roi_mask
+
+        roi = roi_from_config(cfg["roi"])
+        mask = None if roi is None else roi_mask(roi, src.shape)
+    times = exp["t0"] + (np.arange(len(src)) - k0) / exp["fps"]
+    m = T.measure_particles(src, ref, px_per_cm=exp["px_per_cm"], last_frame=k0 - 1, mask=mask,
+                            times=times)  # fmt: skip
+    m = _carried_back(m, first, float(times[first]))
+    walls = T.walls_from_roi(cfg.get("roi"), src.shape)
+    setup = T.twin_setup(m, t0_s=exp["t0"], fps=exp["fps"], walls_px=walls)
+    run = T.run_twin(setup, t_end_s=float(times[exp["last"]] - exp["t0"]))
+    h, w = src.shape
+    cam = Camera(px_per_cm=exp["px_per_cm"], width=int(w), height=int(h), fps=exp["fps"],
+                 bit_depth=max(8, min(exp["bit_depth"], 16)), origin_px=walls[:2],
+                 sigma_cm=setup.units.sigma_cm)  # fmt: skip
+    info = {"start_frame": int(first), "measured_frame": int(ref), "n_particles": int(len(m)),
+            "moved_sigma": float(setup.moved_sigma), "notes": list(setup.notes),
+            "md_seconds": float(run.seconds)}  # fmt: skip
+    return run.trajectory, cam, setup.units, info
+
+
+def _carried_back(m, frame: int, time_s: float):
+    """Measured particles moved in straight lines to an earlier pre-contact ``frame``; those
+    without a linked velocity take their nearest linked neighbour's."""
+    import dataclasses
+
+    from scipy.spatial import cKDTree
+
+    xy = np.column_stack([m.x_px, m.y_px])
+    v = np.column_stack([m.vx_cm_s, m.vy_cm_s])
+    ok = np.all(np.isfinite(v), axis=1)
+    if not ok.any():
+        raise InputError("no particle velocity could be measured in the pre-contact frames")
+    if not ok.all():
+        v[~ok] = v[ok][cKDTree(xy[ok]).query(xy[~ok])[1]]
+    back = (time_s - m.time_s) * v * m.px_per_cm
+    x, y = xy[:, 0] + back[:, 0], xy[:, 1] + back[:, 1]
+    return dataclasses.replace(m, frame=int(frame), time_s=time_s, x_px=x, y_px=y,
+                               vx_cm_s=v[:, 0], vy_cm_s=v[:, 1])  # fmt: skip
+
+
+def _generic_twin(src, exp: dict, look) -> tuple:
+    """:func:`generic_collision`, simulated: trajectory, camera, units, info."""
+    from granpiv.md import simulate
+
+    n_frames = exp["last"] - exp["first"] + 1
+    summ = {**exp["summary"], "t0": exp["t0"] - exp["first"] / exp["fps"]}
+    setup, cam, phi0 = generic_collision(summ, look, src.shape, px_per_cm=exp["px_per_cm"],
+                                         fps=exp["fps"], bit_depth=exp["bit_depth"] or 8,
+                                         n_frames=n_frames)  # fmt: skip
+    times = cam.md_snapshot_times(n_frames, setup.units)
+    traj = simulate(setup.state, box=setup.box, model=setup.model, t_end=float(times[-1]),
+                    snapshot_times=times)  # fmt: skip
+    info = {"start_frame": exp["first"], "n_particles": int(setup.state.n), "phi0": phi0}
+    return traj, cam, setup.units, info
+
+
+def build_truth(video, exp: dict, cfg: dict, look, truth: str = "auto", log=lambda _m: None):
+    """The collision whose truth is known, filmed later with the video's look.
+
+    ``truth``: "twin" (the experiment's twin, :func:`experiment_twin`), "generic" (a
+    collision of the measured geometry, :func:`generic_collision`) or "auto" (the twin, and
+    the generic collision when the twin cannot be built, with the reason).
+
+    Returns ``(trajectory, camera, units, info)``; ``info["truth"]`` says which was built.
+    """
+    from granpiv.io import open_frames
+
+    if truth not in TRUTHS:
+        raise InputError(f"--truth must be one of {', '.join(TRUTHS)}, got {truth!r}")
+    src = open_frames(video)
+    try:
+        if truth != "generic":
+            try:
+                log("measuring the particles of a pre-contact frame; simulating the twin")
+                traj, cam, units, info = experiment_twin(src, exp, cfg)
+                return traj, cam, units, {"truth": "twin", **info,
+                    "kind": "the experiment's twin (MD from its measured start)"}  # fmt: skip
+            except InputError as exc:
+                if truth == "twin":
+                    raise
+                reason = f"no twin: {exc}"
+                log(f"{reason}; using a generic collision with the measured geometry")
+        else:
+            reason = "asked for (--truth generic)"
+        traj, cam, units, info = _generic_twin(src, exp, look)
+    finally:
+        src.close()
+    return traj, cam, units, {"truth": "generic", **info, "reason": reason,
+                              "kind": "generic collision with the measured geometry"}  # fmt: skip
+
+
 # --------------------------------------------------------------------------- the command
+
+
+def _experiment(result) -> dict:
+    """What validate needs of the video's analyze result (times on the video's clock, s)."""
+    from granpiv.io.results import open_result, summary
+
+    with open_result(result) as f:
+        fr = f["frames"].attrs
+        a, b = (int(x) for x in f.attrs["frame_range"])
+        return {
+            "summary": summary(f),
+            "px_per_cm": float(f.attrs["px_per_cm"]),
+            "fps": float(fr["fps"]),
+            "bit_depth": int(fr["bit_depth"]) or 8,
+            "first": a,
+            "last": b - 1,
+            "t0": float(f["energy"].attrs["t0"]),
+            "t0_frame": int(f["energy"].attrs["t0_frame"]),
+        }
+
+
+def _aggregate(per_seed: list[dict]) -> dict:
+    """Mean and worst (largest magnitude) over the seeds of every error key."""
+    errors = {}
+    for key in ERROR_KEYS:
+        vals = [e[key] for e in per_seed if e[key] is not None]
+        errors[key] = {
+            "mean": float(np.mean(vals)) if vals else None,
+            "worst": float(max(vals, key=abs)) if vals else None,
+        }
+    return errors
+
+
+def _outputs(out: Path, seeds: int, *, result, video, overwrite: bool) -> dict:
+    """Every file the run writes, checked before any work (no file replaced silently)."""
+    from granpiv.io.safe import check_output
+
+    paths = {"report": out / "validate.json", "page": out / "index.html"}
+    if result is None:
+        paths["result"] = out / "experiment.result.h5"
+    for k in range(seeds):
+        for kind, ext in (("video", "cine"), ("truth", "truth.h5"), ("result", "result.h5")):
+            paths[f"{kind}_{k}"] = out / f"twin_{k}.{ext}"
+    for p in paths.values():
+        check_output(p, overwrite=overwrite, inputs=[video, result])
+    return paths
 
 
 def validate_video(
@@ -324,6 +496,7 @@ def validate_video(
     config_text: str = "",
     result=None,
     seeds: int = 3,
+    truth: str = "auto",
     px_per_cm: float | None = None,
     fps: float | None = None,
     overwrite: bool = False,
@@ -331,106 +504,83 @@ def validate_video(
 ) -> dict:
     """Validate the analysis of ``video`` on synthetic twins; write ``out_dir/validate.json``.
 
-    Returns the report (also written as JSON): ``realism`` (the measured look), ``errors``
-    (per key: ``mean`` and ``worst`` over the seeds, and ``per_seed``), ``experiment`` (the
+    Returns the report (also written as JSON): ``realism`` (the measured look), ``truth``
+    ("twin" or "generic", :func:`build_truth`), ``twin`` (what was simulated), ``errors``
+    (per key: ``mean`` and ``worst`` over the seeds), ``per_seed``, ``experiment`` (the
     video's own summary), the settings used and the files written.
     """
-    from granpiv.io import open_frames
-    from granpiv.io.results import open_result, summary
-    from granpiv.io.safe import atomic_output, check_output
+    from granpiv.io.safe import atomic_output
     from granpiv.pipeline import analyze_video
-    from granpiv.synth.look import estimate_realism
+    from granpiv.synth.video import make_video
 
     if isinstance(seeds, bool) or not isinstance(seeds, int) or not 1 <= seeds <= 20:
         raise InputError(f"--seeds must be a whole number from 1 to 20, got {seeds!r}")
+    if truth not in TRUTHS:
+        raise InputError(f"--truth must be one of {', '.join(TRUTHS)}, got {truth!r}")
     out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out {out} is a file, not a folder")
     out.mkdir(parents=True, exist_ok=True)
-    report_path = check_output(out / "validate.json", overwrite=overwrite, inputs=[video])
+    paths = _outputs(out, seeds, result=result, video=video, overwrite=overwrite)
     if result is None:
-        result = out / "experiment.result.h5"
-        check_output(result, overwrite=overwrite, inputs=[video])
+        result = paths["result"]
         log("analysing the video with your settings")
         analyze_video(video, out=result, config=config, config_text=config_text,
                       px_per_cm=px_per_cm, fps=fps)  # fmt: skip
-    with open_result(result) as f:
-        exp = summary(f)
-        scale = float(f.attrs["px_per_cm"])
-        fr = f["frames"].attrs
-        cam_fps = float(fr["fps"])
-        bit_depth = int(fr["bit_depth"]) or 8
-        first, k0 = int(f.attrs["frame_range"][0]), int(f["energy"].attrs["t0_frame"])
-        n_frames = int(fr["count"])
-    src = open_frames(video)
-    try:
-        look_frame = max(k0 - LOOK_FRAMES_BEFORE_T0, first)
-        realism, look = estimate_realism(src, frame=look_frame)
-        real_frame = src.read(look_frame)
-    finally:
-        src.close()
+    exp = _experiment(result)
+    look_frame = max(exp["t0_frame"] - LOOK_FRAMES_BEFORE_T0, exp["first"])
+    realism, look = _measure_look(video, look_frame)
     log(f"measured look: radius {look.radius_px:.2f} px, noise {look.noise_sd:.4f}, "
         f"blur {look.blur_px:.2f} px")  # fmt: skip
-    exp_t0 = exp["t0"] - first / cam_fps
-    setup, cam, phi0_md = generic_collision({**exp, "t0": exp_t0}, look, real_frame.shape,
-                                   px_per_cm=scale, fps=cam_fps, bit_depth=bit_depth,
-                                   n_frames=n_frames)  # fmt: skip
-    from granpiv.md import simulate
-    from granpiv.synth.video import make_video
-
-    log(f"simulating the twin: {setup.state.n} disks over {(n_frames - 1) / cam_fps:.3g} s")
-    traj = simulate(setup.state, box=setup.box, model=setup.model,
-                    t_end=float(cam.md_snapshot_times(n_frames, setup.units)[-1]),
-                    snapshot_times=cam.md_snapshot_times(n_frames, setup.units))  # fmt: skip
-    per_seed = []
-    files = {}
+    traj, cam, units, twin = build_truth(video, exp, config, look, truth, log)
+    per_seed, files = [], {}
     syn_cfg = json.loads(json.dumps(config))
-    syn_cfg["scale"].update(px_per_cm=scale, fps=cam_fps)
+    syn_cfg["scale"].update(px_per_cm=exp["px_per_cm"], fps=exp["fps"])
+    attrs = {"phi0": twin["phi0"]} if "phi0" in twin else None
     for k in range(seeds):
-        vid = out / f"twin_{k}.cine"
-        truth = out / f"twin_{k}.truth.h5"
-        res = out / f"twin_{k}.result.h5"
-        for p in (vid, truth, res):
-            check_output(p, overwrite=overwrite, inputs=[video])
+        vid, tru, res = paths[f"video_{k}"], paths[f"truth_{k}"], paths[f"result_{k}"]
         log(f"seed {k + 1}/{seeds}: filming the twin and analysing it with your settings")
-        make_video(traj, cam, vid, realism=realism, truth_path=truth, units=setup.units,
-                   seed=1000 + k, overwrite=overwrite,
-                   truth_attrs={"phi0": phi0_md})  # fmt: skip
+        make_video(traj, cam, vid, realism=realism, truth_path=tru, units=units, seed=1000 + k,
+                   overwrite=overwrite, truth_attrs=attrs)  # fmt: skip
         analyze_video(vid, out=res, config=syn_cfg, config_text=config_text)
-        per_seed.append(collision_errors(res, truth, syn_cfg))
-        files[f"seed_{k}"] = {"video": vid.name, "truth": truth.name, "result": res.name}
-    errors = {}
-    for key in ERROR_KEYS:
-        vals = [e[key] for e in per_seed if e[key] is not None]
-        errors[key] = {
-            "mean": float(np.mean(vals)) if vals else None,
-            "worst": float(max(vals, key=abs)) if vals else None,
-        }
+        per_seed.append(collision_errors(res, tru, syn_cfg))
+        files[f"seed_{k}"] = {"video": vid.name, "truth": tru.name, "result": res.name}
     report = {
         "video": str(video),
         "result": str(result),
-        "realism": {
-            "radius_px": look.radius_px,
-            "brightness_mean": look.brightness_mean,
-            "brightness_sd": look.brightness_sd,
-            "background": look.background,
-            "background_unevenness": look.background_unevenness,
-            "noise_sd": look.noise_sd,
-            "blur_px": look.blur_px,
-            "specks_per_mpx": look.specks_per_mpx,
-            "look_frame": look_frame,
-        },
-        "twin": {"kind": "generic collision with the measured geometry",
-                 "n_per_cluster": int(setup.state.n // 2), "seeds": seeds},
-        "errors": errors,
+        "realism": _look_dict(look),
+        "look_frame": look_frame,
+        "truth": twin["truth"],
+        "twin": {**twin, "seeds": seeds},
+        "errors": _aggregate(per_seed),
         "per_seed": per_seed,
-        "experiment": exp,
+        "experiment": exp["summary"],
         "definitions": {"after_floor": AFTER_FLOOR, "mass_share": MASS_SHARE,
                         "outlier_px": OUTLIER_PX},
         "config_effective": config,
         "files": files,
     }  # fmt: skip
-    with atomic_output(report_path) as tmp:
+    with atomic_output(paths["report"]) as tmp:
         tmp.write_text(json.dumps(report, indent=2, default=_json_default))
     return report
+
+
+def _measure_look(video, frame: int):
+    """(Realism, Look) of ``frame`` of the video (:func:`granpiv.synth.look.estimate_realism`)."""
+    from granpiv.io import open_frames
+    from granpiv.synth.look import estimate_realism
+
+    src = open_frames(video)
+    try:
+        return estimate_realism(src, frame=frame)
+    finally:
+        src.close()
+
+
+def _look_dict(look) -> dict:
+    keys = ("radius_px", "brightness_mean", "brightness_sd", "background",
+            "background_unevenness", "noise_sd", "blur_px", "specks_per_mpx")  # fmt: skip
+    return {k: getattr(look, k) for k in keys}
 
 
 def _json_default(o: Any):
@@ -459,7 +609,7 @@ def _binary(source, cfg: dict, index: int) -> np.ndarray:
 def subpixel_displacements(result_path, window: int, truth: dict | None = None):
     """Sub-pixel part (px, in [-0.5, 0.5)) of the valid, well-filled windows' displacements.
 
-    With the twin's ``truth`` (:func:`collision_truth`), also the same of the truth's window
+    With the twin's ``truth`` (:func:`synthetic_truth`), also the same of the truth's window
     displacements, so that peak locking shows as a measured histogram peaked where the true one
     is not.  Returns ``(measured, true)`` (``true`` empty without a truth).
     """
@@ -499,7 +649,7 @@ def page_data(report: dict, out_dir, cfg: dict) -> dict:
     syn_cfg = json.loads(json.dumps(cfg))
     runs = []
     for k, files in enumerate(report["files"].values()):
-        tr = collision_truth(out / files["truth"], syn_cfg)
+        tr = synthetic_truth(out / files["truth"], syn_cfg)
         with open_result(out / files["result"]) as f:
             e = f["piv"]["E_T"][()]
             e0 = float(f["energy"].attrs["E0"])
@@ -521,15 +671,16 @@ def page_data(report: dict, out_dir, cfg: dict) -> dict:
     with open_result(report["result"]) as f:
         experiment = {"t": f["energy"]["time"][()], "e_norm": f["energy"]["E_T_norm"][()]}
     first = report["files"]["seed_0"]
-    look_frame = int(report["realism"]["look_frame"])
+    look_frame = int(report["look_frame"])
     real_src = open_frames(report["video"])
     twin_src = open_frames(out / first["video"])
-    try:
+    try:  # the twin's frame 0 is the video's frame start_frame
+        k = int(np.clip(look_frame - report["twin"]["start_frame"], 0, len(twin_src) - 1))
         frames = {
             "real": real_src.read(look_frame),
-            "synthetic": twin_src.read(min(look_frame, len(twin_src) - 1)),
+            "synthetic": twin_src.read(k),
             "real_bin": _binary(real_src, cfg, look_frame),
-            "syn_bin": _binary(twin_src, syn_cfg, min(look_frame, len(twin_src) - 1)),
+            "syn_bin": _binary(twin_src, syn_cfg, k),
         }
     finally:
         real_src.close()
@@ -543,7 +694,7 @@ def page_data(report: dict, out_dir, cfg: dict) -> dict:
             zip(
                 ("twin", "twin_truth"),
                 subpixel_displacements(
-                    out / first["result"], window, collision_truth(out / first["truth"], syn_cfg)
+                    out / first["result"], window, synthetic_truth(out / first["truth"], syn_cfg)
                 ),
                 strict=True,
             ),

@@ -55,17 +55,32 @@ def _experiment(tmp, spec):
     return video, truth
 
 
+_MADE: dict = {}
+
+
+def _validated(name, tmp_path_factory):
+    """An experiment, its analysis, its actual errors and its validation (made once)."""
+    if name not in _MADE:
+        tmp = tmp_path_factory.mktemp(name)
+        video, truth = _experiment(tmp, EXPERIMENTS[name])
+        cfg, text = load_config("paper")
+        result = tmp / "exp.result.h5"
+        analyze_video(video, out=result, config=cfg, config_text=text)
+        actual = collision_errors(result, truth, cfg)
+        report = validate_video(video, out_dir=tmp / "val", config=cfg, config_text=text,
+                                result=result, seeds=2)  # fmt: skip
+        _MADE[name] = (tmp, actual, report, cfg)
+    return _MADE[name]
+
+
 @pytest.fixture(scope="module", params=sorted(EXPERIMENTS))
 def validated(request, tmp_path_factory):
-    tmp = tmp_path_factory.mktemp(request.param)
-    video, truth = _experiment(tmp, EXPERIMENTS[request.param])
-    cfg, text = load_config("paper")
-    result = tmp / "exp.result.h5"
-    analyze_video(video, out=result, config=cfg, config_text=text)
-    actual = collision_errors(result, truth, cfg)
-    report = validate_video(video, out_dir=tmp / "val", config=cfg, config_text=text,
-                            result=result, seeds=2)  # fmt: skip
-    return tmp, actual, report, cfg
+    return _validated(request.param, tmp_path_factory)
+
+
+@pytest.fixture(scope="module")
+def small(tmp_path_factory):
+    return _validated("small", tmp_path_factory)
 
 
 def _agree(pred: float, act: float, floor: float) -> bool:
@@ -82,11 +97,34 @@ def test_the_predicted_errors_are_the_errors_made_on_the_experiment(validated):
     assert _agree(pred["t_jam_frames"]["worst"], actual["t_jam_frames"], T_JAM_FLOOR_FRAMES)
 
 
+def test_the_truth_is_the_experiments_twin_started_where_the_experiment_is(validated):
+    """The twin's first frame holds the experiment's particles (measured, within a fraction of
+    a pixel), and it touches within a frame of when the experiment does."""
+    from scipy.spatial import cKDTree
+
+    from granpiv.synth.truth import read_collision_truth
+
+    tmp, _actual, report, cfg = validated
+    assert report["truth"] == "twin" and report["twin"]["truth"] == "twin"
+    twin = read_collision_truth(tmp / "val" / report["files"]["seed_0"]["truth"])
+    exp = read_collision_truth(tmp / "exp.truth.h5")
+    k = report["twin"]["start_frame"]
+    assert twin["positions_px"].shape[1] == exp["positions_px"].shape[1]
+    d, _ = cKDTree(exp["positions_px"][k]).query(twin["positions_px"][0])
+    assert d.max() < 0.5
+    from granpiv.validate import synthetic_truth
+
+    k_twin = synthetic_truth(tmp / "val" / report["files"]["seed_0"]["truth"], cfg)
+    k_exp = synthetic_truth(tmp / "exp.truth.h5", cfg)
+    assert abs(k_twin["contact_frame"] + k - k_exp["contact_frame"]) <= 1
+
+
 def test_the_report_holds_the_measured_look_and_every_error(validated):
     tmp, _actual, report, _cfg = validated
     on_disk = json.loads((tmp / "val" / "validate.json").read_text())
-    assert set(REALISM_KEYS) <= set(on_disk["realism"])
-    assert set(ERROR_KEYS) <= set(on_disk["errors"])
+    # exactly the issue's keys (and the specks, measured where they show)
+    assert set(on_disk["realism"]) == {*REALISM_KEYS, "specks_per_mpx"}
+    assert set(on_disk["errors"]) == set(ERROR_KEYS)
     for key in ERROR_KEYS:
         assert set(on_disk["errors"][key]) == {"mean", "worst"}
     assert len(on_disk["per_seed"]) == 2
@@ -102,8 +140,10 @@ def test_an_earlier_report_is_kept_without_overwrite(validated):
     with pytest.raises(InputError, match="--overwrite"):
         validate_video(report["video"], out_dir=tmp / "val", config=cfg, result=report["result"])
     assert (tmp / "val" / "validate.json").read_bytes() == before
-    with pytest.raises(InputError, match="seeds"):
-        validate_video(report["video"], out_dir=tmp / "other", config=cfg, seeds=0)
+    for bad in (0, 21, True, 2.5):
+        with pytest.raises(InputError, match="seeds"):
+            validate_video(report["video"], out_dir=tmp / "other", config=cfg, seeds=bad)
+    assert not (tmp / "other" / "validate.json").exists()
 
 
 def test_the_page_shows_the_tables_and_plots_in_a_real_browser(validated):
@@ -126,3 +166,51 @@ def test_the_page_shows_the_tables_and_plots_in_a_real_browser(validated):
     for key in ERROR_KEYS + REALISM_KEYS:
         assert f"<td>{key}</td>" in dom
     assert np.isfinite(report["errors"]["piv_rms_px"]["mean"])
+
+
+def test_auto_falls_back_to_a_generic_collision_and_says_why(small, monkeypatch):
+    import granpiv.validate as V
+
+    tmp, actual, _report, cfg = small
+
+    def no_twin(*_a, **_k):
+        raise InputError("no disks found in frame 2")
+
+    monkeypatch.setattr(V, "experiment_twin", no_twin)
+    rep = validate_video(tmp / "exp.cine", out_dir=tmp / "generic", config=cfg,
+                         result=tmp / "exp.result.h5", seeds=1)  # fmt: skip
+    assert rep["truth"] == "generic" and "no disks found" in rep["twin"]["reason"]
+    assert json.loads((tmp / "generic" / "validate.json").read_text())["truth"] == "generic"
+    # the generic collision predicts the experiment's errors too
+    pred = rep["errors"]
+    assert _agree(pred["E_T_norm_max_abs"]["worst"], actual["E_T_norm_max_abs"], E_NORM_FLOOR)
+    assert _agree(pred["t_jam_frames"]["worst"], actual["t_jam_frames"], T_JAM_FLOOR_FRAMES)
+    with pytest.raises(InputError, match="no disks"):
+        validate_video(tmp / "exp.cine", out_dir=tmp / "twin_only", config=cfg,
+                       result=tmp / "exp.result.h5", seeds=1, truth="twin")  # fmt: skip
+
+
+def _cli(args, capsys):
+    from granpiv.cli import main
+
+    code = main(["validate", *map(str, args)])
+    return code, capsys.readouterr()
+
+
+def test_the_command_errors_in_one_line_and_overwrites_only_when_told(small, capsys):
+    tmp, _actual, _report, _cfg = small
+    val = tmp / "cli"
+    shutil.copytree(tmp / "val", val)
+    before = (val / "validate.json").read_bytes()
+    base = [tmp / "exp.cine", "-c", "paper", "--result", tmp / "exp.result.h5", "--out", val]
+    for extra in (["--seeds", "1"], ["--seeds", "0"]):
+        code, out = _cli([*base, *extra, "-q"], capsys)
+        lines = out.err.strip().splitlines()
+        assert code == 1 and len(lines) == 1 and lines[0].startswith("granpiv: error:")
+        assert "--overwrite" in lines[0] or "seeds" in lines[0]
+    assert (val / "validate.json").read_bytes() == before
+    code, out = _cli([*base, "--seeds", "1", "--truth", "generic", "--overwrite", "-q"], capsys)
+    assert code == 0, out.err
+    rep = json.loads((val / "validate.json").read_text())
+    assert rep["truth"] == "generic" and len(rep["per_seed"]) == 1
+    assert "truth: generic collision" in out.out and (val / "index.html").stat().st_size > 0

@@ -36,11 +36,20 @@ import click
     type=int,
     help="Render seeds of the synthetic twin (1-20).",
 )
+@click.option(
+    "--truth",
+    type=click.Choice(["auto", "twin", "generic"]),
+    default="auto",
+    show_default=True,
+    help="What the synthetic truth is: the experiment's twin (MD from the particles measured "
+    "in a pre-contact frame), a generic collision of the measured geometry, or auto (the "
+    "twin, else the generic collision, with the reason in validate.json).",
+)
 @click.option("--px-per-cm", type=float, default=None, help="Image scale, px/cm.")
 @click.option("--fps", type=float, default=None, help="Frame rate, frames/s.")
 @click.option("--overwrite", is_flag=True, help="Replace files of an earlier run in DIR.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress lines.")
-def command(video, config_path, result, out_dir, seeds, px_per_cm, fps, overwrite, quiet):
+def command(video, config_path, result, out_dir, seeds, truth, px_per_cm, fps, overwrite, quiet):
     """Measure VIDEO's look, film a synthetic twin that looks the same, analyse it with your
     settings and report the errors (E_T before/after contact, t0 and t_jam in frames, Sigma
     exponent, gamma, v0, phi0, PIV bias/rms in px, outliers) in DIR/validate.json and a
@@ -56,11 +65,12 @@ def command(video, config_path, result, out_dir, seeds, px_per_cm, fps, overwrit
     cfg, text = load_config(config_path)
     log = (lambda _m: None) if quiet else (lambda m: click.echo(m, err=True))
     report = validate_video(video, out_dir=out_dir, config=cfg, config_text=text, result=result,
-                            seeds=seeds, px_per_cm=px_per_cm, fps=fps, overwrite=overwrite,
-                            log=log)  # fmt: skip
+                            seeds=seeds, truth=truth, px_per_cm=px_per_cm, fps=fps,
+                            overwrite=overwrite, log=log)  # fmt: skip
     page = Path(out_dir) / "index.html"
     make_page(report, page_data(report, out_dir, cfg), page)
     e = report["errors"]
+    click.echo(f"truth: {report['twin']['kind']}")
     for key in ("E_T_norm_max_abs", "t_jam_frames", "t0_frames", "piv_rms_px"):
         click.echo(f"{key:22s} mean {e[key]['mean']}  worst {e[key]['worst']}")
     click.echo(f"report: {Path(out_dir) / 'validate.json'}, {page}")

@@ -112,6 +112,10 @@ def _fmt(v) -> str:
     return f"{v:.3g}" if isinstance(v, float) else str(v)
 
 
+def _reason(twin: dict) -> str:
+    return f"; {twin['reason']}" if twin.get("reason") else ""
+
+
 def write_page(path: str | Path, report: dict, images: dict[str, str]) -> None:
     """Write the self-contained page (``images``: caption -> data URI)."""
     from granpiv.io.safe import atomic_output
@@ -136,9 +140,9 @@ figure {{ display: inline-block; margin: 0.5em; }} img {{ max-width: 100%; }}
 footer {{ color: #777; font-size: small; margin-top: 2em; }}
 </style></head><body>
 <h1>How accurate are the numbers of <code>{html.escape(Path(report["video"]).name)}</code>?</h1>
-<p>A synthetic twin ({html.escape(report["twin"]["kind"])}, {report["twin"]["n_per_cluster"]}
-disks per cluster) was rendered with the look measured on frame
-{real.get("look_frame")} of your video and the same camera, with
+<p>A synthetic twin ({html.escape(report["twin"]["kind"])}, {report["twin"]["n_particles"]}
+disks{html.escape(_reason(report["twin"]))}) was rendered with the look measured on frame
+{report.get("look_frame")} of your video and the same camera, with
 {report["twin"]["seeds"]} render seeds, and analysed with exactly your settings. The errors
 below are those of the method on images like yours, against a truth known exactly.</p>
 <h2>Measured look</h2>

@@ -472,7 +472,8 @@ def read_collision_truth(path) -> dict:
     """The arrays and scales of a truth file (:mod:`granpiv.io.truth`) a pair truth needs.
 
     Returns a dict: ``positions_px`` (T, N, 2), ``time`` (T,) s, ``angle`` (T, N) rad,
-    ``radius_px``, ``px_per_cm``, ``mass_px`` and ``camera`` (the Camera's fields).
+    ``radius_px``, ``px_per_cm``, ``mass_px``, ``camera`` (the Camera's fields) and ``phi0``
+    (the clusters' area fraction when the file records it, else None).
     """
     import json
 
@@ -485,6 +486,7 @@ def read_collision_truth(path) -> dict:
         out.update({k: float(a[k]) for k in ("radius_px", "px_per_cm", "mass_px")})
         synth = a.get("synth")
         out["camera"] = json.loads(synth)["camera"] if isinstance(synth, str) else None
+        out["phi0"] = float(a["phi0"]) if "phi0" in a else None
     except KeyError as exc:
         raise InputError(f"{path}: truth file lacks {exc}") from None
     return out
@@ -504,17 +506,21 @@ class PairTruth:
     t_mid : ndarray (T − 1,), s
         Midpoint of each pair (video clock).
     contact_frame : int
-        First frame in which two disks of different clusters touch (edge gap ≤ TOUCH_PX).
+        First frame in which two disks of different clusters touch (edge gap ≤ ``touch_px``).
     t0 : float, s
         Time of that frame.
     share : ndarray (T − 1,)
         Jammed share of the particles in each pair.
     e0 : float
-        Mean energy of the last PLATEAU_PAIRS pairs with midpoint before t0.
+        Mean energy of the last ``plateau_pairs`` pairs with midpoint before t0.
     t_jam : float, s from t0
-        First crossing of JAMMED_FRACTION by ``share`` (linear interpolation).
+        First crossing of ``jammed_fraction`` by ``share`` (linear interpolation).
     dt : float, s
         Median frame interval.
+    v0 : float, cm/s
+        Mean |x velocity| of the particles in the first pair.
+    left : ndarray (N,) bool or None
+        The left cluster's particles (moving +x).
     """
 
     energy: np.ndarray
@@ -525,31 +531,64 @@ class PairTruth:
     e0: float
     t_jam: float
     dt: float
+    v0: float = float("nan")
+    left: np.ndarray | None = None
 
     @property
     def e_norm(self) -> np.ndarray:
         return self.energy / self.e0
 
 
-def pair_truth(truth: dict) -> PairTruth:
-    """:class:`PairTruth` of a dict from :func:`read_collision_truth` (first half of the
-    particles: the left cluster)."""
+def left_by_first_velocity(truth: dict) -> np.ndarray:
+    """The left cluster of a truth dict: particles whose first x displacement exceeds the
+    mean (moving +x relative to the centre of mass); for files whose particles are not
+    ordered left cluster first (a twin started from detections)."""
+    pos, t = truth["positions_px"], truth["time"]
+    vx = (pos[1, :, 0] - pos[0, :, 0]) / (t[1] - t[0])
+    left = vx > vx.mean()
+    if left.all() or not left.any():
+        raise InputError("the truth shows no two clusters moving towards each other")
+    return left
+
+
+def pair_truth(
+    truth: dict,
+    *,
+    left: np.ndarray | None = None,
+    touch_px: float = TOUCH_PX,
+    plateau_pairs: int = PLATEAU_PAIRS,
+    velocity_fraction: float = VELOCITY_FRACTION,
+    jammed_fraction: float = JAMMED_FRACTION,
+) -> PairTruth:
+    """:class:`PairTruth` of a dict from :func:`read_collision_truth`.
+
+    ``left`` (bool (N,)) marks the left cluster (default: the first half of the particles,
+    :func:`left_by_first_velocity` for unordered ones); the other settings are those of the
+    analysis' ``[contact]``, ``[energy]`` and ``[jamming]`` (defaults: the pipeline's).
+    """
     from granpiv.analysis.jamming import jamming_time
 
     pos, t = truth["positions_px"], truth["time"]
-    n = pos.shape[1] // 2
+    n_all = pos.shape[1]
+    if left is None:
+        left = np.arange(n_all) < n_all // 2
+    left = np.asarray(left, dtype=bool)
+    order = np.concatenate([np.flatnonzero(left), np.flatnonzero(~left)])
+    pos = pos[:, order]  # left cluster first, as the helpers above take it
+    n = int(left.sum())
     vel = np.diff(pos, axis=0) / np.diff(t)[:, None, None] / truth["px_per_cm"]
     energy = 0.5 * truth["mass_px"] * np.sum(vel**2, axis=(1, 2))
     gap = inter_cluster_gap(pos, n, 2.0 * float(truth["radius_px"]))
-    touching = np.flatnonzero(gap <= TOUCH_PX)
+    touching = np.flatnonzero(gap <= touch_px)
     if touching.size == 0:
         raise InputError("the clusters never touch in this truth file")
     k0 = int(touching[0])
-    dirs = cluster_directions(n, pos.shape[1])
+    dirs = cluster_directions(n, n_all)
     v0 = float(np.mean(np.abs(vel[0, :, 0])))
-    share = jammed_share_particles(vel[:, :, 0], dirs, v0, VELOCITY_FRACTION)
+    share = jammed_share_particles(vel[:, :, 0], dirs, v0, velocity_fraction)
     t_mid = 0.5 * (t[1:] + t[:-1])
     t0 = float(t[k0])
-    e0 = float(energy[t_mid < t0][-PLATEAU_PAIRS:].mean())
-    t_jam = jamming_time(t_mid - t0, share, JAMMED_FRACTION)
-    return PairTruth(energy, t_mid, k0, t0, share, e0, t_jam, float(np.median(np.diff(t))))
+    e0 = float(energy[t_mid < t0][-plateau_pairs:].mean())
+    t_jam = jamming_time(t_mid - t0, share, jammed_fraction)
+    dt = float(np.median(np.diff(t)))
+    return PairTruth(energy, t_mid, k0, t0, share, e0, t_jam, dt, v0, left)
