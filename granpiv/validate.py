@@ -48,6 +48,10 @@ AFTER_FLOOR = 0.02
 MASS_SHARE = 0.25
 #: a PIV vector is an outlier when its displacement is off by more than this (px)
 OUTLIER_PX = 1.0
+#: t_jam is ill-conditioned where the jammed share lingers within this band of jammed_fraction
+SHARE_BAND = 0.02
+#: ... for more than this many pairs (then a warning says so)
+SHARE_BAND_PAIRS = 4
 #: the look is measured this many frames before first contact (clear of the contact's blur)
 LOOK_FRAMES_BEFORE_T0 = 2
 ERROR_KEYS = (
@@ -116,6 +120,33 @@ def synthetic_truth(truth_path, cfg: dict) -> dict:
         "phi0": raw["phi0"],
         "directions": np.where(left, 1.0, -1.0),
     }
+
+
+def share_band_pairs(share, fraction: float, band: float = SHARE_BAND) -> int:
+    """Pairs whose jammed share lies within ``band`` of ``fraction`` (t_jam's conditioning).
+
+    t_jam is the share's first crossing of ``fraction``: where the share lingers near it, a
+    small error in the share moves t_jam by up to this many frames, whatever the images.
+    """
+    s = np.asarray(share, dtype=np.float64)
+    return int(np.sum(np.abs(s[np.isfinite(s)] - fraction) < band))
+
+
+def validate_warnings(report: dict, experiment_share, fraction: float) -> list[str]:
+    """What the report's numbers cannot support, as sentences (empty when all is well)."""
+    out = []
+    n_exp = share_band_pairs(experiment_share, fraction)
+    n_twin = max((e["t_jam_band_pairs"] for e in report["per_seed"]), default=0)
+    if max(n_exp, n_twin) > SHARE_BAND_PAIRS:
+        out.append(
+            f"t_jam is ill-conditioned: the jammed share stays within {SHARE_BAND} of "
+            f"{fraction} for {n_exp} pair(s) in your video and {n_twin} in the twin's truth, so "
+            f"t_jam errors of that many frames come from the definition, not the images"
+        )
+    if report["truth"] == "generic":
+        out.append(f"the truth is a generic collision, not your experiment's twin "
+                   f"({report['twin'].get('reason', '')})")  # fmt: skip
+    return out
 
 
 def _fits(t_from_t0, e_norm, t_jam, dt, cfg) -> tuple[float, float]:
@@ -230,6 +261,7 @@ def collision_errors(result_path, truth_path, cfg: dict) -> dict:
         "piv_rms_px": float(np.sqrt(np.mean(norm**2))) if norm.size else None,
         "outlier_share": float(np.mean(norm > OUTLIER_PX)) if norm.size else None,
         "n_vectors": int(norm.size),
+        "t_jam_band_pairs": share_band_pairs(tr["share"], cfg["jamming"]["jammed_fraction"]),
         "truth": {"t0": tr["t0"], "t_jam": _nan_to_none(tr["t_jam"]), "v0_cm_s": tr["v0"],
                   "phi0": phi0_true, "phi0_nominal": tr["phi0"],
                   "sigma_exponent": _nan_to_none(s_true), "gamma": _nan_to_none(g_true)},
@@ -458,6 +490,7 @@ def _experiment(result) -> dict:
             "last": b - 1,
             "t0": float(f["energy"].attrs["t0"]),
             "t0_frame": int(f["energy"].attrs["t0_frame"]),
+            "share": f["jamming"]["jammed_share"][()],
         }
 
 
@@ -560,6 +593,8 @@ def validate_video(
         "config_effective": config,
         "files": files,
     }  # fmt: skip
+    report["warnings"] = validate_warnings(report, exp["share"],
+                                           config["jamming"]["jammed_fraction"])  # fmt: skip
     with atomic_output(paths["report"]) as tmp:
         tmp.write_text(json.dumps(report, indent=2, default=_json_default))
     return report

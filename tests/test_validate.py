@@ -214,3 +214,21 @@ def test_the_command_errors_in_one_line_and_overwrites_only_when_told(small, cap
     rep = json.loads((val / "validate.json").read_text())
     assert rep["truth"] == "generic" and len(rep["per_seed"]) == 1
     assert "truth: generic collision" in out.out and (val / "index.html").stat().st_size > 0
+
+
+def test_the_collision_truth_does_not_depend_on_the_particles_order(small):
+    """A twin's particles come in detection order: told apart by their first x velocity, the
+    shuffled truth is the ordered one (granpiv.synth.truth.pair_truth, left cluster first)."""
+    from granpiv.synth.truth import left_by_first_velocity, pair_truth, read_collision_truth
+
+    tmp = small[0]
+    d = read_collision_truth(tmp / "exp.truth.h5")
+    ordered = pair_truth(d)
+    perm = np.random.default_rng(5).permutation(d["positions_px"].shape[1])
+    shuffled = {**d, "positions_px": d["positions_px"][:, perm]}
+    left = left_by_first_velocity(shuffled)
+    assert np.array_equal(left, perm < d["positions_px"].shape[1] // 2)
+    again = pair_truth(shuffled, left=left)
+    assert again.contact_frame == ordered.contact_frame and again.t_jam == ordered.t_jam
+    np.testing.assert_allclose(again.energy, ordered.energy, rtol=1e-12)
+    np.testing.assert_array_equal(again.share, ordered.share)

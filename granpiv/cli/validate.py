@@ -69,8 +69,16 @@ def command(video, config_path, result, out_dir, seeds, truth, px_per_cm, fps, o
                             overwrite=overwrite, log=log)  # fmt: skip
     page = Path(out_dir) / "index.html"
     make_page(report, page_data(report, out_dir, cfg), page)
-    e = report["errors"]
-    click.echo(f"truth: {report['twin']['kind']}")
-    for key in ("E_T_norm_max_abs", "t_jam_frames", "t0_frames", "piv_rms_px"):
-        click.echo(f"{key:22s} mean {e[key]['mean']}  worst {e[key]['worst']}")
+    click.echo(f"truth: {report['twin']['kind']}, {seeds} render seed(s)")
+    click.echo(f"{'error (PIV - truth)':22s} {'mean':>10s} {'worst':>10s}")
+    for key, e in report["errors"].items():
+        click.echo(f"{key:22s} {_fmt(e['mean']):>10s} {_fmt(e['worst']):>10s}")
+    for w in report.get("warnings", []):
+        click.echo(f"WARNING: {w}")
     click.echo(f"report: {Path(out_dir) / 'validate.json'}, {page}")
+
+
+def _fmt(v) -> str:
+    if v is None:
+        return "n/a"
+    return "0" if abs(v) < 1e-9 else f"{v:+.3g}"

@@ -112,6 +112,13 @@ def _fmt(v) -> str:
     return f"{v:.3g}" if isinstance(v, float) else str(v)
 
 
+def _warnings(lines: list[str]) -> str:
+    if not lines:
+        return ""
+    items = "".join(f"<li>{html.escape(w)}</li>" for w in lines)
+    return f'<ul class="warnings">{items}</ul>'
+
+
 def _reason(twin: dict) -> str:
     return f"; {twin['reason']}" if twin.get("reason") else ""
 
@@ -137,6 +144,7 @@ table {{ border-collapse: collapse; margin: 0.5em 0 1.5em; }}
 td, th {{ border: 1px solid #bbb; padding: 3px 8px; text-align: right; }}
 th {{ background: #eee; }} td:first-child {{ text-align: left; font-family: monospace; }}
 figure {{ display: inline-block; margin: 0.5em; }} img {{ max-width: 100%; }}
+.warnings {{ color: #a40; }}
 footer {{ color: #777; font-size: small; margin-top: 2em; }}
 </style></head><body>
 <h1>How accurate are the numbers of <code>{html.escape(Path(report["video"]).name)}</code>?</h1>
@@ -145,7 +153,7 @@ disks{html.escape(_reason(report["twin"]))}) was rendered with the look measured
 {report.get("look_frame")} of your video and the same camera, with
 {report["twin"]["seeds"]} render seeds, and analysed with exactly your settings. The errors
 below are those of the method on images like yours, against a truth known exactly.</p>
-<h2>Measured look</h2>
+{_warnings(report.get("warnings", []))}<h2>Measured look</h2>
 {_table(rows, ("quantity", "value"))}
 <h2>Errors (PIV − truth)</h2>
 {_table(errs, ("error", "mean over seeds", "worst seed"))}

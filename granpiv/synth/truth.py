@@ -574,7 +574,8 @@ def pair_truth(
         left = np.arange(n_all) < n_all // 2
     left = np.asarray(left, dtype=bool)
     order = np.concatenate([np.flatnonzero(left), np.flatnonzero(~left)])
-    pos = pos[:, order]  # left cluster first, as the helpers above take it
+    if np.any(order != np.arange(n_all)):
+        pos = pos[:, order]  # left cluster first, as the helpers above take it
     n = int(left.sum())
     vel = np.diff(pos, axis=0) / np.diff(t)[:, None, None] / truth["px_per_cm"]
     energy = 0.5 * truth["mass_px"] * np.sum(vel**2, axis=(1, 2))

@@ -93,3 +93,34 @@ def test_rendering_with_the_measured_realism_measures_the_same():
     assert again.brightness_mean == pytest.approx(first.brightness_mean, rel=BRIGHTNESS_REL)
     assert abs(again.blur_px - first.blur_px) <= BLUR_PX
     assert abs(again.background - first.background) * 255 <= BACKGROUND_COUNTS
+
+
+# inputs the measurement was not tuned on: other radii, seeds, sizes and looks, the disks found
+# by granpiv.image.detect_disks (estimate_realism's default path) instead of known centres
+UNTUNED = {
+    "r8_dim_blurred": (8.0, 21, (440, 560), PAPER.replace(noise=0.035, blur=1.0,
+                                                          brightness=0.65, background=0.1)),
+    "r12_sharp": (12.0, 33, (640, 480), PAPER.replace(noise=0.02, blur=0.4, brightness=0.9,
+                                                      brightness_spread=0.08)),
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("name", sorted(UNTUNED))
+def test_the_look_is_measured_back_through_detection_on_untuned_inputs(name):
+    from granpiv.synth.look import estimate_realism
+
+    radius_px, seed, shape, rz = UNTUNED[name]
+    centers = _scene(radius_px, seed, shape=shape)
+    ren = Renderer(shape, radius_px, len(centers), realism=rz, seed=200 + seed)
+    frame = np.round(ren.render(centers, frame_index=1) * 255).astype(np.uint8)
+    realism, look = estimate_realism(frame)
+    apparent, bg = _truth(ren, centers)
+    assert look.radius_px == pytest.approx(radius_px, rel=RADIUS_REL)
+    assert abs(look.background - bg) * 255 <= BACKGROUND_COUNTS
+    noise_true = np.sqrt(rz.noise**2 + rz.shot_noise**2 * bg)
+    assert look.noise_sd == pytest.approx(noise_true, rel=NOISE_REL)
+    assert look.brightness_mean == pytest.approx(apparent.mean(), rel=BRIGHTNESS_REL)
+    spread_true = apparent.std() / apparent.mean()
+    assert look.brightness_sd == pytest.approx(spread_true, rel=SPREAD_REL)
+    assert abs(look.blur_px - rz.blur) <= BLUR_PX
+    assert realism.noise == pytest.approx(look.noise_sd) and realism.blur == look.blur_px
