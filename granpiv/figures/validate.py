@@ -148,11 +148,12 @@ figure {{ display: inline-block; margin: 0.5em; }} img {{ max-width: 100%; }}
 footer {{ color: #777; font-size: small; margin-top: 2em; }}
 </style></head><body>
 <h1>How accurate are the numbers of <code>{html.escape(Path(report["video"]).name)}</code>?</h1>
-<p>A synthetic twin ({html.escape(report["twin"]["kind"])}, {report["twin"]["n_particles"]}
-disks{html.escape(_reason(report["twin"]))}) was rendered with the look measured on frame
-{report.get("look_frame")} of your video and the same camera, with
-{report["twin"]["seeds"]} render seeds, and analysed with exactly your settings. The errors
-below are those of the method on images like yours, against a truth known exactly.</p>
+<p>The truth: {html.escape(report["twin"]["kind"])}, {report["twin"]["n_particles"]}
+disks{html.escape(_reason(report["twin"]))}.
+It was filmed with the look measured on frame {report.get("look_frame")} of your video and the
+same camera, with {report["twin"]["seeds"]} render seeds, and analysed with exactly your
+settings. The errors below are those of the method on images like yours, against a truth
+known exactly (times in frames, displacements in px, the rest relative or as the quantity).</p>
 {_warnings(report.get("warnings", []))}<h2>Measured look</h2>
 {_table(rows, ("quantity", "value"))}
 <h2>Errors (PIV − truth)</h2>
