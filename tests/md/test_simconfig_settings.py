@@ -19,7 +19,9 @@ def _numeric():
                 yield section, f
 
 
-@pytest.mark.parametrize(("section", "field"), list(_numeric()), ids=lambda v: getattr(v, "name", str(v)))
+@pytest.mark.parametrize(
+    ("section", "field"), list(_numeric()), ids=lambda v: getattr(v, "name", str(v))
+)
 def test_each_numeric_key_refuses_values_outside_its_range(section, field):
     rng = field.metadata["range"]
     assert rng is not None
