@@ -91,7 +91,7 @@ def _share(k, rr, cc, cx, cy, owner, owner2):
 
 
 @nb.njit(cache=True)
-def refine_step(img, bg, owner, owner2, cx, cy, rad, reach, core_px, use_core, out):
+def refine_step(img, bg, owner, owner2, cx, cy, rad, reach, core_px, use_core, scored, out):
     """One refinement step of every disk: centroid and area of its soft coverage.
 
     For disk k, over its share of the pixels within ``reach[k]`` (:func:`_share`): its
@@ -124,16 +124,19 @@ def refine_step(img, bg, owner, owner2, cx, cy, rad, reach, core_px, use_core, o
         sq = 0.0
         sqq = 0.0
         sqi = 0.0
-        sbg = 0.0
-        nbg = 0
-        for rr in range(r0, r1 + 1):
+        g = bg[k]
+        i0 = max(int(math.floor(cy[k] - inner)), 0)
+        i1 = min(int(math.floor(cy[k] + inner)), h - 1)
+        j0 = max(int(math.floor(cx[k] - inner)), 0)
+        j1 = min(int(math.floor(cx[k] + inner)), w - 1)
+        for rr in range(i0, i1 + 1):
             dy = rr + 0.5 - cy[k]
-            for cc in range(c0, c1 + 1):
+            for cc in range(j0, j1 + 1):
                 if owner[rr, cc] != k:
                     continue
                 dx = cc + 0.5 - cx[k]
                 if dx * dx + dy * dy <= inner2:
-                    v = img[rr, cc]
+                    v = float(img[rr, cc])
                     sb += v
                     nb_ += 1
                     sxi += v * dx
@@ -144,9 +147,7 @@ def refine_step(img, bg, owner, owner2, cx, cy, rad, reach, core_px, use_core, o
                     sq += q
                     sqq += q * q
                     sqi += q * v
-                sbg += bg[rr, cc]
-                nbg += 1
-        if nb_ < 3 or nbg == 0:
+        if nb_ < 3:
             out[k, 0] = cx[k]
             out[k, 1] = cy[k]
             out[k, 2] = 0.0
@@ -163,7 +164,6 @@ def refine_step(img, bg, owner, owner2, cx, cy, rad, reach, core_px, use_core, o
         mq = sq / nb_
         vq = sqq / nb_ - mq * mq
         b2 = (sqi / nb_ - mq * b) / vq if vq > 0 else 0.0
-        g = sbg / nbg
         span = b - g
         if span <= 1e-12:
             out[k, 0] = cx[k]
@@ -188,10 +188,10 @@ def refine_step(img, bg, owner, owner2, cx, cy, rad, reach, core_px, use_core, o
                 if use_core and d2 < core2:
                     c = 1.0
                 else:
-                    loc = b + b2 * (d2 - mq) + gx * dx + gy * dy - bg[rr, cc]
+                    loc = b + b2 * (d2 - mq) + gx * dx + gy * dy - g
                     if loc < 0.25 * span:
                         loc = 0.25 * span
-                    c = (img[rr, cc] - bg[rr, cc]) / loc
+                    c = (img[rr, cc] - g) / loc
                     if c < 0.0:
                         c = 0.0
                     elif c > 1.0:
@@ -210,6 +210,12 @@ def refine_step(img, bg, owner, owner2, cx, cy, rad, reach, core_px, use_core, o
         nx = cx[k] + sx / s
         ny = cy[k] + sy / s
         rk = math.sqrt(s / math.pi)
+        out[k, 0] = nx
+        out[k, 1] = ny
+        out[k, 2] = rk
+        out[k, 4] = b
+        if not scored:
+            continue
         # score: soft IoU against an ideal disk of radius rk at the new centre
         inter = 0.0
         union = 0.0
@@ -228,10 +234,10 @@ def refine_step(img, bg, owner, owner2, cx, cy, rad, reach, core_px, use_core, o
                     ideal = 1.0
                 ex = cc + 0.5 - cx[k]
                 ey = rr + 0.5 - cy[k]
-                loc = b + b2 * (ex * ex + ey * ey - mq) + gx * ex + gy * ey - bg[rr, cc]
+                loc = b + b2 * (ex * ex + ey * ey - mq) + gx * ex + gy * ey - g
                 if loc < 0.25 * span:
                     loc = 0.25 * span
-                c = (img[rr, cc] - bg[rr, cc]) / loc
+                c = (img[rr, cc] - g) / loc
                 if c < 0.0:
                     c = 0.0
                 elif c > 1.0:
@@ -247,3 +253,66 @@ def refine_step(img, bg, owner, owner2, cx, cy, rad, reach, core_px, use_core, o
         out[k, 2] = rk
         out[k, 3] = inter / union if union > 0 else 0.0
         out[k, 4] = b
+
+
+@nb.njit(cache=True)
+def nms(x, y, height, dmin, order):
+    """Greedy non-maximum suppression: visit ``order`` (highest first), keep a point unless a
+    kept one is closer than ``dmin``.  A grid of ``dmin`` cells makes it O(N).  Returns a
+    boolean keep mask."""
+    n = x.shape[0]
+    keep = np.zeros(n, np.bool_)
+    if n == 0:
+        return keep
+    x0 = x.min()
+    y0 = y.min()
+    nxc = int((x.max() - x0) / dmin) + 1
+    nyc = int((y.max() - y0) / dmin) + 1
+    head = np.full(nxc * nyc, -1, np.int64)
+    nxt = np.full(n, -1, np.int64)
+    d2 = dmin * dmin
+    for t in range(n):
+        i = order[t]
+        cxi = int((x[i] - x0) / dmin)
+        cyi = int((y[i] - y0) / dmin)
+        ok = True
+        for gy in range(max(cyi - 1, 0), min(cyi + 2, nyc)):
+            for gx in range(max(cxi - 1, 0), min(cxi + 2, nxc)):
+                j = head[gy * nxc + gx]
+                while j >= 0:
+                    if (x[j] - x[i]) ** 2 + (y[j] - y[i]) ** 2 < d2:
+                        ok = False
+                        break
+                    j = nxt[j]
+                if not ok:
+                    break
+            if not ok:
+                break
+        if ok:
+            keep[i] = True
+            c = cyi * nxc + cxi
+            nxt[i] = head[c]
+            head[c] = i
+    return keep
+
+
+@nb.njit(cache=True)
+def local_maxima(dist, idx, half):
+    """Which flat indices ``idx`` of ``dist`` are maxima of their (2 half + 1)² neighbourhood
+    (ties count as maxima; NMS thins plateaus later)."""
+    h, w = dist.shape
+    out = np.zeros(idx.shape[0], np.bool_)
+    for t in range(idx.shape[0]):
+        r = idx[t] // w
+        c = idx[t] - r * w
+        v = dist[r, c]
+        ok = True
+        for rr in range(max(r - half, 0), min(r + half + 1, h)):
+            for cc in range(max(c - half, 0), min(c + half + 1, w)):
+                if dist[rr, cc] > v:
+                    ok = False
+                    break
+            if not ok:
+                break
+        out[t] = ok
+    return out

@@ -62,8 +62,11 @@ MIN_SCORE = 0.6
 RADIUS_RANGE = (0.5, 1.6)
 #: Smoothing before thresholding, px (noise would punch holes in the binary disks).
 SMOOTH_PX = 1.0
-#: Background: mean of dark pixels in a box of this many radii.
+#: Background: mean of dark pixels in a box of this many radii, sampled every this many px.
 BACKGROUND_BOX_RADII = 8
+BACKGROUND_STEP = 4
+#: Otsu's level from every this-many-th pixel of each axis (the histogram hardly changes).
+LEVEL_STEP = 4
 
 
 @dataclass(frozen=True)
@@ -144,35 +147,37 @@ def estimate_radius(binary: np.ndarray, dist: np.ndarray | None = None) -> float
     return float(np.median(peaks) + 0.5)
 
 
-def _background(img: np.ndarray, level: float, radius: float) -> np.ndarray:
+def _background_at(img: np.ndarray, level: float, radius: float, cx, cy) -> np.ndarray:
+    """The plate's grey level at each disk: the mean of the clearly dark pixels (below the
+    midpoint between the plate's median and ``level``) within ~BACKGROUND_BOX_RADII radii,
+    from every BACKGROUND_STEP-th pixel (a smooth illumination needs no more), so it costs
+    little whatever the frame size."""
     import cv2
 
-    below = img < level
-    if not below.any():
-        return np.full_like(img, float(img.min()))
-    g = float(np.median(img[below][:: max(1, below.sum() // 200_000)]))
-    dark = (img < 0.5 * (g + level)).astype(np.float32)
-    k = int(2 * round(BACKGROUND_BOX_RADII * radius / 2) + 1)
-    num = cv2.blur(img * dark, (k, k), borderType=cv2.BORDER_REFLECT)
+    s = BACKGROUND_STEP
+    sub = np.ascontiguousarray(img[::s, ::s], dtype=np.float32)
+    below = sub[sub < level]
+    if below.size == 0:
+        return np.full(np.size(cx), float(img.min()))
+    g = float(np.median(below))
+    dark = (sub < 0.5 * (g + level)).astype(np.float32)
+    k = 2 * int(round(BACKGROUND_BOX_RADII * radius / s / 2)) + 1
+    num = cv2.blur(sub * dark, (k, k), borderType=cv2.BORDER_REFLECT)
     den = cv2.blur(dark, (k, k), borderType=cv2.BORDER_REFLECT)
-    return np.where(den > 1e-3, num / np.maximum(den, 1e-3), g).astype(np.float32)
+    bg = np.where(den > 1e-3, num / np.maximum(den, 1e-3), g)
+    ri = np.clip((np.asarray(cy) / s).astype(np.intp), 0, sub.shape[0] - 1)
+    ci = np.clip((np.asarray(cx) / s).astype(np.intp), 0, sub.shape[1] - 1)
+    return bg[ri, ci].astype(np.float64)
 
 
 def _nms(x: np.ndarray, y: np.ndarray, height: np.ndarray, dmin: float) -> np.ndarray:
     """Indices kept by greedy non-maximum suppression (highest first) at distance ``dmin``."""
-    from scipy.spatial import cKDTree
+    from granpiv.image import _detect_kernels as K
 
-    order = np.argsort(-height, kind="stable")
-    tree = cKDTree(np.column_stack([x, y]))
-    alive = np.ones(x.size, bool)
-    keep = []
-    for i in order:
-        if not alive[i]:
-            continue
-        keep.append(i)
-        for j in tree.query_ball_point((x[i], y[i]), dmin):
-            alive[j] = False
-    return np.asarray(keep, dtype=np.intp)
+    x = np.ascontiguousarray(x, dtype=np.float64)
+    y = np.ascontiguousarray(y, dtype=np.float64)
+    order = np.argsort(-np.asarray(height, dtype=np.float64), kind="stable")
+    return np.flatnonzero(K.nms(x, y, height, float(dmin), order))
 
 
 def detect_disks(
@@ -212,7 +217,8 @@ def detect_disks(
     from granpiv.image import _detect_kernels as K
 
     arr = check_frame(frame)
-    img = _as_float(arr)
+    img = arr if arr.dtype in (np.uint8, np.uint16, np.float32) else _as_float(arr)
+    img = np.ascontiguousarray(img)
     h, w = img.shape
     if radius_px is not None:
         r = float(radius_px)
@@ -226,37 +232,41 @@ def detect_disks(
         mask = np.asarray(mask, dtype=bool)
         if mask.shape != (h, w):
             raise InputError(f"mask has shape {mask.shape}, the frame {(h, w)}")
-    smooth = cv2.GaussianBlur(img, (0, 0), SMOOTH_PX, borderType=cv2.BORDER_REFLECT)
-    lev = threshold_otsu(smooth) if level is None else float(level)
+    smooth = cv2.GaussianBlur(img, (5, 5), SMOOTH_PX, borderType=cv2.BORDER_REFLECT)
+    lev = threshold_otsu(smooth[::LEVEL_STEP, ::LEVEL_STEP]) if level is None else float(level)
     binary = smooth > lev
     if mask is not None:
         binary &= mask
     b8 = binary.astype(np.uint8)
-    dist = cv2.distanceTransform(b8, cv2.DIST_L2, 5)
+    dist = cv2.distanceTransform(b8, cv2.DIST_L2, 3)
     estimated = radius_px is None
     r = estimate_radius(binary, dist) if estimated else float(radius_px)
     empty = Disks(*(np.zeros(0) for _ in range(4)), r, estimated, (h, w))
 
     # candidates: distance-transform peaks, thinned
-    peak = (dist >= cv2.dilate(dist, np.ones((5, 5), np.uint8))) & (dist >= PEAK_MIN * r)
-    rows, cols = np.nonzero(peak)
-    if rows.size == 0:
+    high = np.flatnonzero(dist.ravel() >= PEAK_MIN * r)
+    high = high[K.local_maxima(dist, high, 2)]
+    if high.size == 0:
         return empty
+    rows, cols = np.divmod(high, w)
     keep = _nms(cols + 0.5, rows + 0.5, dist[rows, cols], NMS_RADII * r)
     cx = (cols[keep] + 0.5).astype(np.float64)
     cy = (rows[keep] + 0.5).astype(np.float64)
     rad = np.full(cx.size, r)
 
-    bg = _background(smooth, lev, r)
-    owner = np.empty((h, w), np.int32)
-    owner2 = np.empty((h, w), np.int32)
+    bg = _background_at(smooth, lev, r, cx, cy)
+    owner = np.full((h, w), -1, np.int32)  # every label ever read is -1 or a valid index
+    owner2 = np.full((h, w), -1, np.int32)
     dist2 = np.empty((h, w), np.float64)
     dist2b = np.empty((h, w), np.float64)
     out = np.zeros((cx.size, 5))
     for p in range(passes):
         reach = np.clip(rad, RADIUS_RANGE[0] * r, RADIUS_RANGE[1] * r) + REACH_PX
-        K.owners(h, w, cx, cy, reach, owner, owner2, dist2, dist2b)
-        K.refine_step(img, bg, owner, owner2, cx, cy, rad, reach, CORE_PX, p > 0, out)
+        if p < 2:  # later passes move centres by < 0.1 px; the shares follow them anyway
+            K.owners(h, w, cx, cy, reach, owner, owner2, dist2, dist2b)
+        K.refine_step(
+            img, bg, owner, owner2, cx, cy, rad, reach, CORE_PX, p > 0, p == passes - 1, out
+        )
         good = out[:, 2] > 0
         cx = np.where(good, out[:, 0], cx)
         cy = np.where(good, out[:, 1], cy)
