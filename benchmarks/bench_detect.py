@@ -4,8 +4,10 @@
 ``experiment``: two clusters of 150 touching disks each (rows of touching disks at φ ≈ 0.7,
 the size of the paper's collisions); ``dense``: ~2000 disks in two large touching clusters
 (a worst case for the per-disk refinement).  For each detector: ms per frame (median and
-range of ``--repeat`` runs), the ratio to HoughCircles, recall, precision and the median
-centre error against the rendered truth.  Target (issue 14): ≤ 50 ms per 1200² frame.
+range of ``--repeat`` runs, and the CPU time of the process -- with ``--cv2-threads 1`` and
+one numba thread, the single-core cost, less sensitive to a loaded machine than the wall
+time), the ratio to HoughCircles (per repeat, the detectors alternating), recall, precision
+and the median centre error against the rendered truth.  Target (issue 14): ≤ 50 ms per 1200² frame.
 
     python benchmarks/bench_detect.py [--repeat 7]
 """
@@ -22,9 +24,10 @@ os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np  # noqa: E402
-from tests.helpers.disk_scenes import render_scene, touching_chains  # noqa: E402
 
 from granpiv.image import detect_disks, match_disks  # noqa: E402
+from granpiv.image.detect import _nms  # noqa: E402
+from tests.helpers.disk_scenes import render_scene, touching_chains  # noqa: E402
 
 SHAPE = (1200, 1200)
 RADIUS = 10.0
@@ -51,11 +54,9 @@ def dt_peaks(frame):
 
     f = frame.astype(np.float32)
     b = (cv2.GaussianBlur(f, (0, 0), 1.0) > threshold_otsu(f)).astype(np.uint8)
-    d = cv2.distanceTransform(b, cv2.DIST_L2, 5)
+    d = cv2.distanceTransform(b, cv2.DIST_L2, 3)
     pk = (d >= cv2.dilate(d, np.ones((5, 5), np.uint8))) & (d >= 0.5 * RADIUS)
     r, c = np.nonzero(pk)
-    from granpiv.image.detect import _nms
-
     keep = _nms(c + 0.5, r + 0.5, d[r, c], 1.2 * RADIUS)
     return np.column_stack([c[keep] + 0.5, frame.shape[0] - r[keep] - 0.5])
 
@@ -68,14 +69,19 @@ def scene(kind, seed=0):
     return render_scene(x, size=SHAPE, realism="paper", seed=seed)
 
 
-def timed(fn, frame, repeat):
-    fn(frame)  # compile / warm
-    ts = []
+def timed(fns, frame, repeat):
+    """ms per call of each detector, the detectors alternating within every repeat (a load
+    change on the shared machine then hits them all alike), and each one's last output."""
+    outs = {name: fn(frame) for name, fn in fns.items()}  # compile / warm
+    ts = {name: [] for name in fns}
+    cpu = {name: [] for name in fns}
     for _ in range(repeat):
-        t = time.perf_counter()
-        out = fn(frame)
-        ts.append(time.perf_counter() - t)
-    return np.array(ts) * 1e3, out
+        for name, fn in fns.items():
+            t, c = time.perf_counter(), time.process_time()
+            outs[name] = fn(frame)
+            ts[name].append(time.perf_counter() - t)
+            cpu[name].append(time.process_time() - c)
+    return {name: (np.array(ts[name]) * 1e3, np.array(cpu[name]) * 1e3, outs[name]) for name in fns}
 
 
 def accuracy(xy, truth):
@@ -85,11 +91,19 @@ def accuracy(xy, truth):
 
 
 def main() -> None:
+    import cv2
+
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=7)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--cv2-threads", type=int, default=None, help="default: OpenCV's own")
     args = ap.parse_args()
+    if args.cv2_threads is not None:
+        cv2.setNumThreads(args.cv2_threads)
+    print(f"load average {os.getloadavg()}, cv2 threads {cv2.getNumThreads()}, "
+          f"numba threads {os.environ['NUMBA_NUM_THREADS']}")  # fmt: skip
     for kind in ("experiment", "dense"):
-        frame, truth = scene(kind)
+        frame, truth = scene(kind, args.seed)
         print(f"{kind}: {len(truth)} disks in a {SHAPE[1]} x {SHAPE[0]} px frame (paper realism)")
         rows = {
             "granpiv detect_disks": lambda f: detect_disks(f, radius_px=RADIUS).xy_px,
@@ -97,15 +111,16 @@ def main() -> None:
             "distance-transform peaks": dt_peaks,
             "cv2.HoughCircles": hough,
         }
-        res = {}
-        for name, fn in rows.items():
-            ms, xy = timed(fn, frame, args.repeat)
-            res[name] = (ms, accuracy(xy, truth))
-        ref = np.median(res["cv2.HoughCircles"][0])
-        for name, (ms, (rec, prec, med)) in res.items():
+        res = timed(rows, frame, args.repeat)
+        ref = res["cv2.HoughCircles"][0]
+        for name, (ms, cpu, xy) in res.items():
+            rec, prec, med = accuracy(xy, truth)
+            ratio = ms / ref  # per repeat: the two ran back to back
             print(f"  {name:28s} {np.median(ms):7.1f} ms [{ms.min():.1f}, {ms.max():.1f}]"
-                  f"  x{np.median(ms) / ref:5.2f} of Hough   recall {rec:.3f}"
-                  f"  precision {prec:.3f}  median centre error {med:.3f} px")  # fmt: skip
+                  f" (CPU {np.median(cpu):6.1f} ms)"
+                  f"  x{np.median(ratio):5.2f} [{ratio.min():.2f}, {ratio.max():.2f}] of Hough"
+                  f"   recall {rec:.3f}  precision {prec:.3f}"
+                  f"  median centre error {med:.3f} px")  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -13,12 +13,13 @@ import numpy as np
 
 
 @nb.njit(cache=True)
-def owners(shape_h, shape_w, cx, cy, reach, owner, owner2, dist2, dist2b):
+def owners(shape_h, shape_w, cx, cy, reach, owner, owner2):
     """Nearest and second-nearest centres of the pixels within ``reach[k]`` of disk k.
 
     ``owner`` / ``owner2`` (H, W) int32 get the indices (-1: none) of the nearest and the
-    second-nearest centre, ``dist2`` / ``dist2b`` are scratch of the same shape.  Only the
-    disks' boxes are touched, so the cost is O(N r²).
+    second-nearest centre.  Only the disks' boxes are written (first reset to -1), so the
+    arrays need no initialisation and the cost is O(N r²); the distances to the current
+    owners are recomputed from the centres rather than stored.
     """
     n = cx.shape[0]
     for k in range(n):
@@ -31,8 +32,6 @@ def owners(shape_h, shape_w, cx, cy, reach, owner, owner2, dist2, dist2b):
             for cc in range(c0, c1 + 1):
                 owner[rr, cc] = -1
                 owner2[rr, cc] = -1
-                dist2[rr, cc] = np.inf
-                dist2b[rr, cc] = np.inf
     for k in range(n):
         r = reach[k]
         r2 = r * r
@@ -41,19 +40,25 @@ def owners(shape_h, shape_w, cx, cy, reach, owner, owner2, dist2, dist2b):
         r0 = max(int(math.floor(cy[k] - r)), 0)
         r1 = min(int(math.floor(cy[k] + r)), shape_h - 1)
         for rr in range(r0, r1 + 1):
-            dy = rr + 0.5 - cy[k]
+            py = rr + 0.5
+            dy = py - cy[k]
             for cc in range(c0, c1 + 1):
-                dx = cc + 0.5 - cx[k]
+                px = cc + 0.5
+                dx = px - cx[k]
                 d2 = dx * dx + dy * dy
                 if d2 > r2:
                     continue
-                if d2 < dist2[rr, cc]:
-                    dist2b[rr, cc] = dist2[rr, cc]
-                    owner2[rr, cc] = owner[rr, cc]
-                    dist2[rr, cc] = d2
+                o1 = owner[rr, cc]
+                if o1 < 0:
                     owner[rr, cc] = k
-                elif d2 < dist2b[rr, cc]:
-                    dist2b[rr, cc] = d2
+                    continue
+                d1 = (px - cx[o1]) ** 2 + (py - cy[o1]) ** 2
+                if d2 < d1:
+                    owner2[rr, cc] = o1
+                    owner[rr, cc] = k
+                    continue
+                o2 = owner2[rr, cc]
+                if o2 < 0 or d2 < (px - cx[o2]) ** 2 + (py - cy[o2]) ** 2:
                     owner2[rr, cc] = k
 
 
@@ -90,6 +95,94 @@ def _share(k, rr, cc, cx, cy, owner, owner2):
     return f
 
 
+@nb.njit(cache=True, inline="always")
+def _box(x, y, r, h, w):
+    """Rows r0..r1 and columns c0..c1 of the pixels whose index is within ``r`` of (x, y)."""
+    r0 = max(int(math.floor(y - r)), 0)
+    r1 = min(int(math.floor(y + r)), h - 1)
+    c0 = max(int(math.floor(x - r)), 0)
+    c1 = min(int(math.floor(x + r)), w - 1)
+    return r0, r1, c0, c1
+
+
+@nb.njit(cache=True)
+def _brightness(img, owner, k, x, y, inner):
+    """Disk k's brightness ``b + gx dx + gy dy + b2 (rho² − <rho²>)``, least squares over its
+    own pixels closer than ``inner`` to (x, y) (a symmetric region, so the normal equations
+    decouple).  Returns (pixels used, b, gx, gy, b2, <rho²>)."""
+    h, w = img.shape
+    inner2 = inner * inner
+    sb = sxi = sxx = syi = syy = sq = sqq = sqi = 0.0
+    n = 0
+    i0, i1, j0, j1 = _box(x, y, inner, h, w)
+    for rr in range(i0, i1 + 1):
+        dy = rr + 0.5 - y
+        for cc in range(j0, j1 + 1):
+            if owner[rr, cc] != k:
+                continue
+            dx = cc + 0.5 - x
+            q = dx * dx + dy * dy
+            if q <= inner2:
+                v = float(img[rr, cc])
+                sb += v
+                n += 1
+                sxi += v * dx
+                sxx += dx * dx
+                syi += v * dy
+                syy += dy * dy
+                sq += q
+                sqq += q * q
+                sqi += q * v
+    if n < 3:
+        return n, 0.0, 0.0, 0.0, 0.0, 0.0
+    b = sb / n
+    gx = sxi / sxx if sxx > 0 else 0.0
+    gy = syi / syy if syy > 0 else 0.0
+    mq = sq / n
+    vq = sqq / n - mq * mq
+    b2 = (sqi / n - mq * b) / vq if vq > 0 else 0.0
+    return n, b, gx, gy, b2, mq
+
+
+@nb.njit(cache=True, inline="always")
+def _coverage(v, g, b, gx, gy, b2, mq, dx, dy, span):
+    """Soft coverage of a pixel of grey level ``v``: (v − plate) / (local brightness − plate),
+    clipped to [0, 1] (the local brightness no lower than a quarter of the span)."""
+    loc = b + b2 * (dx * dx + dy * dy - mq) + gx * dx + gy * dy - g
+    if loc < 0.25 * span:
+        loc = 0.25 * span
+    c = (v - g) / loc
+    if c < 0.0:
+        return 0.0
+    if c > 1.0:
+        return 1.0
+    return c
+
+
+@nb.njit(cache=True)
+def _soft_iou(cov, wts, ex, ey, m, ox, oy, rk):
+    """Soft intersection-over-union of the ``m`` buffered coverages (weights ``wts``, offsets
+    ``ex, ey`` from the old centre) with an ideal disk of radius ``rk`` at offset (ox, oy)."""
+    inter = 0.0
+    union = 0.0
+    for t in range(m):
+        dx = ex[t] - ox
+        dy = ey[t] - oy
+        ideal = rk + 0.5 - math.sqrt(dx * dx + dy * dy)
+        if ideal < 0.0:
+            ideal = 0.0
+        elif ideal > 1.0:
+            ideal = 1.0
+        c = cov[t]
+        if c < ideal:
+            inter += wts[t] * c
+            union += wts[t] * ideal
+        else:
+            inter += wts[t] * ideal
+            union += wts[t] * c
+    return inter / union if union > 0 else 0.0
+
+
 @nb.njit(cache=True)
 def refine_step(img, bg, owner, owner2, cx, cy, rad, reach, core_px, use_core, scored, out):
     """One refinement step of every disk: centroid and area of its soft coverage.
@@ -100,83 +193,44 @@ def refine_step(img, bg, owner, owner2, cx, cy, rad, reach, core_px, use_core, s
     otherwise shift the centroid, a darker rim shrink the radius); a pixel's coverage is
     ``clip((I − bg)/(b(p) − bg), 0, 1)``, and exactly 1 closer than ``rad[k] − core_px`` to
     the centre when ``use_core`` (so the inner brightness pattern does not pull the
-    centroid).  Writes ``out[k]`` = (x, y, radius, score, brightness); the score is the soft
-    intersection-over-union of the coverage with an ideal disk of the measured radius.
+    centroid).  ``bg[k]`` is the plate's level at disk k.  Writes ``out[k]`` = (x, y,
+    radius, score, brightness); radius 0 marks a disk that could not be measured.  With
+    ``scored``, the score is the soft intersection-over-union of the (uncored) coverage with
+    an ideal disk of the measured radius at the new centre; otherwise it is left as it was.
     """
     h, w = img.shape
     n = cx.shape[0]
+    m = 1
     for k in range(n):
-        r = reach[k]
-        c0 = max(int(math.floor(cx[k] - r)), 0)
-        c1 = min(int(math.floor(cx[k] + r)), w - 1)
-        r0 = max(int(math.floor(cy[k] - r)), 0)
-        r1 = min(int(math.floor(cy[k] + r)), h - 1)
-        inner = rad[k] - 1.5
-        if inner < 0.6 * rad[k]:
-            inner = 0.6 * rad[k]
-        inner2 = inner * inner
-        sb = 0.0
-        nb_ = 0
-        sxi = 0.0
-        sxx = 0.0
-        syi = 0.0
-        syy = 0.0
-        sq = 0.0
-        sqq = 0.0
-        sqi = 0.0
-        g = bg[k]
-        i0 = max(int(math.floor(cy[k] - inner)), 0)
-        i1 = min(int(math.floor(cy[k] + inner)), h - 1)
-        j0 = max(int(math.floor(cx[k] - inner)), 0)
-        j1 = min(int(math.floor(cx[k] + inner)), w - 1)
-        for rr in range(i0, i1 + 1):
-            dy = rr + 0.5 - cy[k]
-            for cc in range(j0, j1 + 1):
-                if owner[rr, cc] != k:
-                    continue
-                dx = cc + 0.5 - cx[k]
-                if dx * dx + dy * dy <= inner2:
-                    v = float(img[rr, cc])
-                    sb += v
-                    nb_ += 1
-                    sxi += v * dx
-                    sxx += dx * dx
-                    syi += v * dy
-                    syy += dy * dy
-                    q = dx * dx + dy * dy
-                    sq += q
-                    sqq += q * q
-                    sqi += q * v
-        if nb_ < 3:
-            out[k, 0] = cx[k]
-            out[k, 1] = cy[k]
-            out[k, 2] = 0.0
+        side = 2 * int(math.ceil(reach[k])) + 2
+        m = max(m, side * side)
+    cov = np.empty(m)
+    wts = np.empty(m)
+    ex = np.empty(m)
+    ey = np.empty(m)
+    for k in range(n):
+        out[k, 0] = cx[k]
+        out[k, 1] = cy[k]
+        out[k, 2] = 0.0
+        if scored:
             out[k, 3] = 0.0
+        inner = min(max(rad[k] - 1.5, 0.6 * rad[k]), reach[k])
+        nb_, b, gx, gy, b2, mq = _brightness(img, owner, k, cx[k], cy[k], inner)
+        if nb_ < 3:
             out[k, 4] = 0.0
             continue
-        # brightness: b + gx dx + gy dy + b2 (rho² - <rho²>) fitted inside (a symmetric
-        # region, so the normal equations decouple); gradient and radial fall-off (limb
-        # darkening) are divided out of the edge pixels
-        b = sb / nb_
-        gx = sxi / sxx if sxx > 0 else 0.0
-        gy = syi / syy if syy > 0 else 0.0
-        # radial term (limb darkening): b + b2 (rho² - <rho²>)
-        mq = sq / nb_
-        vq = sqq / nb_ - mq * mq
-        b2 = (sqi / nb_ - mq * b) / vq if vq > 0 else 0.0
+        out[k, 4] = b
+        g = bg[k]
         span = b - g
         if span <= 1e-12:
-            out[k, 0] = cx[k]
-            out[k, 1] = cy[k]
-            out[k, 2] = 0.0
-            out[k, 3] = 0.0
-            out[k, 4] = b
             continue
         core = rad[k] - core_px
-        core2 = core * core if core > 0 else 0.0
+        core2 = core * core if (use_core and core > 0) else -1.0
         s = 0.0
         sx = 0.0
         sy = 0.0
+        nbuf = 0
+        r0, r1, c0, c1 = _box(cx[k], cy[k], reach[k], h, w)
         for rr in range(r0, r1 + 1):
             dy = rr + 0.5 - cy[k]
             for cc in range(c0, c1 + 1):
@@ -184,75 +238,29 @@ def refine_step(img, bg, owner, owner2, cx, cy, rad, reach, core_px, use_core, s
                 if wk <= 0.0:
                     continue
                 dx = cc + 0.5 - cx[k]
-                d2 = dx * dx + dy * dy
-                if use_core and d2 < core2:
+                cored = dx * dx + dy * dy < core2
+                c = 1.0
+                if scored or not cored:
+                    c = _coverage(float(img[rr, cc]), g, b, gx, gy, b2, mq, dx, dy, span)
+                if scored:
+                    cov[nbuf] = c
+                    wts[nbuf] = wk
+                    ex[nbuf] = dx
+                    ey[nbuf] = dy
+                    nbuf += 1
+                if cored:
                     c = 1.0
-                else:
-                    loc = b + b2 * (d2 - mq) + gx * dx + gy * dy - g
-                    if loc < 0.25 * span:
-                        loc = 0.25 * span
-                    c = (img[rr, cc] - g) / loc
-                    if c < 0.0:
-                        c = 0.0
-                    elif c > 1.0:
-                        c = 1.0
-                c *= wk
-                s += c
-                sx += c * dx
-                sy += c * dy
+                s += c * wk
+                sx += c * wk * dx
+                sy += c * wk * dy
         if s <= 0:
-            out[k, 0] = cx[k]
-            out[k, 1] = cy[k]
-            out[k, 2] = 0.0
-            out[k, 3] = 0.0
-            out[k, 4] = b
             continue
-        nx = cx[k] + sx / s
-        ny = cy[k] + sy / s
         rk = math.sqrt(s / math.pi)
-        out[k, 0] = nx
-        out[k, 1] = ny
+        out[k, 0] = cx[k] + sx / s
+        out[k, 1] = cy[k] + sy / s
         out[k, 2] = rk
-        out[k, 4] = b
-        if not scored:
-            continue
-        # score: soft IoU against an ideal disk of radius rk at the new centre
-        inter = 0.0
-        union = 0.0
-        for rr in range(r0, r1 + 1):
-            dy = rr + 0.5 - ny
-            for cc in range(c0, c1 + 1):
-                wk = _share(k, rr, cc, cx, cy, owner, owner2)
-                if wk <= 0.0:
-                    continue
-                dx = cc + 0.5 - nx
-                d = math.sqrt(dx * dx + dy * dy)
-                ideal = rk + 0.5 - d
-                if ideal < 0.0:
-                    ideal = 0.0
-                elif ideal > 1.0:
-                    ideal = 1.0
-                ex = cc + 0.5 - cx[k]
-                ey = rr + 0.5 - cy[k]
-                loc = b + b2 * (ex * ex + ey * ey - mq) + gx * ex + gy * ey - g
-                if loc < 0.25 * span:
-                    loc = 0.25 * span
-                c = (img[rr, cc] - g) / loc
-                if c < 0.0:
-                    c = 0.0
-                elif c > 1.0:
-                    c = 1.0
-                if c < ideal:
-                    inter += wk * c
-                    union += wk * ideal
-                else:
-                    inter += wk * ideal
-                    union += wk * c
-        out[k, 0] = nx
-        out[k, 1] = ny
-        out[k, 2] = rk
-        out[k, 3] = inter / union if union > 0 else 0.0
-        out[k, 4] = b
+        if scored:
+            out[k, 3] = _soft_iou(cov, wts, ex, ey, nbuf, sx / s, sy / s, rk)
 
 
 @nb.njit(cache=True)

@@ -4,11 +4,14 @@ Built for the case that matters in the paper's videos: white disks of one size o
 plate, packed into dense clusters (area fraction ~0.7) where neighbours touch and the binary
 image has no gap between them.  The steps (:func:`detect_disks`):
 
-1. **Level and background.**  Otsu's level of the lightly smoothed frame separates disks from
-   plate; the plate's level is the local mean of the clearly dark pixels (a box of ~8 radii),
-   so a smooth illumination gradient does not matter.
-2. **Radius** (when not given): the median equivalent radius of isolated, round blobs of the
-   binary image; without any, the median height of the distance-transform peaks.
+1. **Level and background.**  The binary image's level is 0.6 of the way from the plate
+   (the median of the pixels below Otsu's level) to Otsu's level of the lightly smoothed
+   frame: the particles' brightness varies, and a dim one near Otsu's level would break into
+   pieces.  The plate's level at each disk is the local mean of the clearly dark pixels (a
+   box of ~8 radii), so a smooth illumination gradient does not matter.
+2. **Radius** (when not given): a rough value, the median height of the distance-transform
+   peaks (:func:`estimate_radius`), for the search; the reported radius is then the median
+   of the measured radii (the search repeated with it when they differ by more than 5 %).
 3. **Candidates**: local maxima of the distance transform of the binary image higher than
    half a radius -- in a touching cluster the transform still peaks once per disk, at its
    centre, because the contact is a point -- thinned by non-maximum suppression at 1.2 radii.
@@ -54,12 +57,16 @@ DUPLICATE_RADII = 0.5
 REACH_PX = 2.5
 #: After the first pass, coverage is 1 closer than radius - CORE_PX to the centre.
 CORE_PX = 1.0
-#: Refinement passes.
+#: Refinement passes, and how many of the first recompute the pixels' owners.
 PASSES = 3
+OWNER_PASSES = 2
 #: Default lowest score kept (a clean disk scores > 0.9; a speck or a smear < 0.5).
 MIN_SCORE = 0.6
 #: Measured radii accepted, as a fraction of ``radius_px``.
 RADIUS_RANGE = (0.5, 1.6)
+#: With the radius estimated, the search is repeated with the median measured radius when
+#: that differs from the rough estimate by more than this fraction.
+RERUN_REL = 0.05
 #: Smoothing before thresholding, px (noise would punch holes in the binary disks).
 SMOOTH_PX = 1.0
 #: Background: mean of dark pixels in a box of this many radii, sampled every this many px.
@@ -67,6 +74,11 @@ BACKGROUND_BOX_RADII = 8
 BACKGROUND_STEP = 4
 #: Otsu's level from every this-many-th pixel of each axis (the histogram hardly changes).
 LEVEL_STEP = 4
+#: The binary image's level, as a fraction of the way from the plate to Otsu's level: the
+#: particles' brightness varies (transparency), and a dim one near Otsu's level breaks into
+#: pieces with no distance-transform peak.  0.6-0.7 found every disk of 50 paper-realism
+#: scenes (seeds 40-89 of docs/measurements.md) where Otsu's level itself missed 0.2 %.
+LEVEL_FRACTION = 0.6
 
 
 @dataclass(frozen=True)
@@ -112,17 +124,24 @@ def _as_float(frame: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(frame, dtype=np.float32)
 
 
-def _disk_kernel(r: int) -> np.ndarray:
-    y, x = np.mgrid[-r : r + 1, -r : r + 1]
-    return (x * x + y * y <= r * r).astype(np.uint8)
+def _dt_peaks(dist: np.ndarray, lowest: float) -> np.ndarray:
+    """Flat indices of the local maxima (5 × 5) of the distance transform at least ``lowest``
+    high (ties kept)."""
+    from granpiv.image import _detect_kernels as K
+
+    idx = np.flatnonzero(dist.ravel() >= lowest)
+    return idx[K.local_maxima(dist, idx, 2)]
 
 
 def estimate_radius(binary: np.ndarray, dist: np.ndarray | None = None) -> float:
-    """Disk radius (px) from a binary frame: median equivalent radius of isolated round blobs.
+    """Rough disk radius (px) of a binary frame: the median height of its distance-transform
+    peaks (+0.5 px, the pixel-centre offset).
 
-    A blob counts when its bounding box is square within 2 px and its area is 80-110 % of
-    the disk inscribed in the box.  Without at least three such blobs, the median height of
-    the distance-transform peaks (+0.5 px, the pixel-centre offset) is used.
+    Every disk, isolated or touching its neighbours at points, has one peak at its centre as
+    high as its radius; peaks lower than half the first median (specks, rims) are dropped
+    and the median taken again.  Good to a few per cent (the transform's metric is the
+    approximate 3 × 3 one); :func:`detect_disks` then reports the median of the measured
+    radii.
 
     Raises
     ------
@@ -131,20 +150,23 @@ def estimate_radius(binary: np.ndarray, dist: np.ndarray | None = None) -> float
     """
     import cv2
 
-    b8 = binary.astype(np.uint8)
-    n, _, stats, _ = cv2.connectedComponentsWithStats(b8, connectivity=8)
-    w, h, area = stats[1:, cv2.CC_STAT_WIDTH], stats[1:, cv2.CC_STAT_HEIGHT], stats[1:, 4]
-    d = 0.5 * (w + h)
-    fill = area / (np.pi * (d / 2) ** 2 + 1e-12)
-    round_ = (np.abs(w - h) <= 2) & (fill > 0.8) & (fill < 1.1) & (area >= 12)
-    if np.count_nonzero(round_) >= 3:
-        return float(np.sqrt(np.median(area[round_]) / np.pi))
     if dist is None:
-        dist = cv2.distanceTransform(b8, cv2.DIST_L2, 5)
-    peaks = dist[(dist >= cv2.dilate(dist, np.ones((3, 3), np.uint8))) & (dist >= 2.0)]
-    if peaks.size == 0:
+        dist = cv2.distanceTransform(binary.astype(np.uint8), cv2.DIST_L2, 3)
+    heights = dist.ravel()[_dt_peaks(dist, 2.0)]
+    if heights.size == 0:
         raise InputError("no disks in the frame: nothing brighter than the plate is round")
-    return float(np.median(peaks) + 0.5)
+    heights = heights[heights >= PEAK_MIN * np.median(heights)]
+    return float(np.median(heights) + 0.5)
+
+
+def _level(smooth: np.ndarray) -> float:
+    """The binarization level: LEVEL_FRACTION of the way from the plate (median of the pixels
+    below Otsu's level) to Otsu's level, from every LEVEL_STEP-th pixel of each axis."""
+    sub = smooth[::LEVEL_STEP, ::LEVEL_STEP]
+    otsu = threshold_otsu(sub)
+    below = sub[sub < otsu]
+    plate = float(np.median(below)) if below.size else otsu
+    return plate + LEVEL_FRACTION * (otsu - plate)
 
 
 def _background_at(img: np.ndarray, level: float, radius: float, cx, cy) -> np.ndarray:
@@ -196,10 +218,14 @@ def detect_disks(
     frame : ndarray of shape (H, W)
         Grey image, any numeric dtype; disks bright on a dark plate.
     radius_px : float, optional
-        Disk radius, px.  Default: estimated from the frame (:func:`estimate_radius`).
+        Disk radius, px.  Default: estimated from the frame -- a rough value from the
+        distance-transform peaks (:func:`estimate_radius`) for the search, then the median of
+        the measured radii (the search repeated with it when the two differ by more than
+        RERUN_REL).
     level : float, optional
-        Grey level separating disks from the plate, in the frame's units.  Default: Otsu's
-        level of the frame smoothed by SMOOTH_PX.
+        Grey level separating disks from the plate (for the candidates), in the frame's
+        units.  Default: LEVEL_FRACTION of the way from the plate to Otsu's level of the
+        frame smoothed by SMOOTH_PX.
     min_score : float
         Lowest score kept, in [0, 1] (see the module docstring).
     mask : ndarray of shape (H, W), bool, optional
@@ -213,8 +239,6 @@ def detect_disks(
         Centres in px with x right and y up from the bottom-left corner.
     """
     import cv2
-
-    from granpiv.image import _detect_kernels as K
 
     arr = check_frame(frame)
     img = arr if arr.dtype in (np.uint8, np.uint16, np.float32) else _as_float(arr)
@@ -233,37 +257,49 @@ def detect_disks(
         if mask.shape != (h, w):
             raise InputError(f"mask has shape {mask.shape}, the frame {(h, w)}")
     smooth = cv2.GaussianBlur(img, (5, 5), SMOOTH_PX, borderType=cv2.BORDER_REFLECT)
-    lev = threshold_otsu(smooth[::LEVEL_STEP, ::LEVEL_STEP]) if level is None else float(level)
+    lev = _level(smooth) if level is None else float(level)
     binary = smooth > lev
     if mask is not None:
         binary &= mask
-    b8 = binary.astype(np.uint8)
-    dist = cv2.distanceTransform(b8, cv2.DIST_L2, 3)
-    estimated = radius_px is None
-    r = estimate_radius(binary, dist) if estimated else float(radius_px)
-    empty = Disks(*(np.zeros(0) for _ in range(4)), r, estimated, (h, w))
+    dist = cv2.distanceTransform(binary.astype(np.uint8), cv2.DIST_L2, 3)
+    if radius_px is not None:
+        found = _search(img, smooth, dist, lev, float(radius_px), min_score, passes)
+        return _as_disks(found, mask, float(radius_px), False, (h, w))
+    r = estimate_radius(binary, dist)
+    for _ in range(2):
+        found = _search(img, smooth, dist, lev, r, min_score, passes)
+        if found[0].size == 0:
+            break
+        measured = float(np.median(found[2]))
+        rerun = abs(measured / r - 1) > RERUN_REL
+        r = measured
+        if not rerun:
+            break
+    return _as_disks(found, mask, r, True, (h, w))
 
-    # candidates: distance-transform peaks, thinned
-    high = np.flatnonzero(dist.ravel() >= PEAK_MIN * r)
-    high = high[K.local_maxima(dist, high, 2)]
+
+def _search(img, smooth, dist, lev, r, min_score, passes):
+    """(cx, cy, radius, score) of the disks of radius ~``r``, image coordinates (y down)."""
+    from granpiv.image import _detect_kernels as K
+
+    h, w = img.shape
+    high = _dt_peaks(dist, PEAK_MIN * r)
     if high.size == 0:
-        return empty
+        return tuple(np.zeros(0) for _ in range(4))
     rows, cols = np.divmod(high, w)
     keep = _nms(cols + 0.5, rows + 0.5, dist[rows, cols], NMS_RADII * r)
     cx = (cols[keep] + 0.5).astype(np.float64)
     cy = (rows[keep] + 0.5).astype(np.float64)
     rad = np.full(cx.size, r)
-
     bg = _background_at(smooth, lev, r, cx, cy)
-    owner = np.full((h, w), -1, np.int32)  # every label ever read is -1 or a valid index
+    # every label ever read is -1 or a valid index (later passes read around moved centres)
+    owner = np.full((h, w), -1, np.int32)
     owner2 = np.full((h, w), -1, np.int32)
-    dist2 = np.empty((h, w), np.float64)
-    dist2b = np.empty((h, w), np.float64)
     out = np.zeros((cx.size, 5))
     for p in range(passes):
-        reach = np.clip(rad, RADIUS_RANGE[0] * r, RADIUS_RANGE[1] * r) + REACH_PX
-        if p < 2:  # later passes move centres by < 0.1 px; the shares follow them anyway
-            K.owners(h, w, cx, cy, reach, owner, owner2, dist2, dist2b)
+        if p < OWNER_PASSES:  # later passes move centres by < 0.1 px: the shares still hold
+            reach = np.clip(rad, RADIUS_RANGE[0] * r, RADIUS_RANGE[1] * r) + REACH_PX
+            K.owners(h, w, cx, cy, reach, owner, owner2)
         K.refine_step(
             img, bg, owner, owner2, cx, cy, rad, reach, CORE_PX, p > 0, p == passes - 1, out
         )
@@ -285,6 +321,13 @@ def detect_disks(
     if cx.size > 1:
         keep = np.sort(_nms(cx, cy, score, DUPLICATE_RADII * r))
         cx, cy, rad, score = cx[keep], cy[keep], rad[keep], score[keep]
+    return cx, cy, rad, score
+
+
+def _as_disks(found, mask, r, estimated, shape) -> Disks:
+    """The search's disks inside ``mask``, y turned up, sorted by x then y."""
+    h, w = shape
+    cx, cy, rad, score = found
     if mask is not None and cx.size:
         ci = np.clip(cx.astype(np.intp), 0, w - 1)
         ri = np.clip(cy.astype(np.intp), 0, h - 1)
@@ -297,7 +340,7 @@ def detect_disks(
         y_px=y_up[order],
         r_px=rad[order],
         score=score[order],
-        radius_px=r,
+        radius_px=float(r),
         radius_estimated=estimated,
         shape=(h, w),
     )
