@@ -59,8 +59,11 @@ def format_comparison(data: dict, cmp: dict) -> str:
         f"c = {a['c_cm_per_s']:.4g} cm/s, model {a['model']}",
         f"start               t = {a['t_start']:+.4f} s from t0 (frame "
         f"{data['attrs'].get('frame', '?')}), velocities by {data['attrs'].get('velocities', '?')}",
-        f"t_jam               experiment {f(cmp['t_jam_experiment'], '{:.4f}')} s, "
-        f"twin {f(cmp['t_jam_twin'], '{:.4f}')} s",
+        f"t_jam ({a.get('t_jam_definition', 'share')})".ljust(20)
+        + f"experiment {f(cmp['t_jam_experiment'], '{:.4f}')} s, "
+        f"twin {f(cmp['t_jam_twin'], '{:.4f}')} s "
+        f"(twin's share/front: {f(a.get('t_jam_share'), '{:.4f}')}/"
+        f"{f(a.get('t_jam_front'), '{:.4f}')} s)",
         f"E_T/E0 at t_jam     experiment {f(cmp['E_at_tjam_experiment'])}, "
         f"twin {f(cmp['E_at_tjam_twin'])}",
         f"E_T/E0 at the end   experiment {f(cmp['E_end_experiment'])}, "
@@ -116,61 +119,18 @@ def command(result, out, config_path, frame, t_end, velocities, radius_px, sourc
     /energy/time: the experiment's t0), /twin/E_T_norm, /twin/E_R_norm (E0 = the twin's
     pre-contact E_T), /twin/jammed_share and t_jam by analyze's definitions.
     """
-    import numpy as np
-
     from granpiv.errors import InputError
     from granpiv.io.safe import atomic_output, check_output
     from granpiv.synth import twin as T
 
     res_path = Path(result)
-    import h5py
-
-    if res_path.exists():
-        try:
-            with h5py.File(res_path, "r") as f:
-                is_twin = f.attrs.get("kind") == T.TWIN_KIND
-        except OSError:
-            is_twin = False
-        if is_twin:
-            data = T.read_twin(res_path)
-            click.echo(format_comparison(data, T.comparison(data)))
-            if plots:
-                from granpiv.figures.twin import write_twin_plot
-
-                click.echo(f"plot: {write_twin_plot(data, plots)}")
-            return
-
-    from granpiv.io import open_frames
-    from granpiv.io.results import open_result
-
-    with open_result(res_path) as f:
-        stored_video = str(f.attrs["input"])
-        px_per_cm = float(f.attrs["px_per_cm"])
-        cfg = json.loads(f.attrs["config_effective"])
-        fa = dict(f["frames"].attrs)
-        t0 = float(f["energy"].attrs["t0"])
-        k0 = int(f["energy"].attrs["t0_frame"])
-        x_contact = float(f["geometry"].attrs["x_contact"])
-        exp = {
-            "time": f["energy"]["time"][:],
-            "E_T_norm": f["energy"]["E_T_norm"][:],
-            "jammed_share": f["jamming"]["jammed_share"][:],
-            "front_left": f["jamming"]["front_left"][:],
-            "front_right": f["jamming"]["front_right"][:],
-            "t_jam": float(f["jamming"].attrs["t_jam"]),
-            "t0": t0,
-        }
-        piv_t = f["piv"]["time"][:]
-        gx, gy = f["piv"]["x"][:], f["piv"]["y"][:]
-        first = int(fa.get("first", 0))
-        ref = k0 - 2 if frame is None else int(frame)
-        piv = None
-        if velocities == "piv":
-            i = int(np.clip(ref - first, 0, piv_t.size - 1))
-            piv = {"x": gx, "y": gy, "u": f["piv"]["u"][i], "v": f["piv"]["v"][i]}
+    if _report_existing_twin(res_path, plots):
+        return
+    exp, info, piv = _read_result(res_path, frame, velocities)
+    ref, k0, first = info["ref"], info["k0"], info["first"]
     if out is None:
         out = str(res_path.with_name(res_path.stem.removesuffix(".result") + ".twin.h5"))
-    video = _video_path(stored_video, res_path, source)
+    video = _video_path(info["video"], res_path, source)
     check_output(out, overwrite=overwrite, inputs=[result, video, config_path])
     truth_out = None
     if video_out is not None:
@@ -185,10 +145,126 @@ def command(result, out, config_path, frame, t_end, velocities, radius_px, sourc
         raise InputError(f"--frame {ref} is not before the first contact (frame {k0})")
     if ref < first:
         raise InputError(f"--frame {ref} is before the analysed range (from frame {first})")
+    m, cam = _measure(video, info, radius_px, velocities, piv)
+    t_end_s = cam["t_last_video"] - exp["t0"] if t_end is None else float(t_end)
+    setup = T.twin_setup(m, t0_s=exp["t0"], fps=cam["fps"], walls_px=cam["walls"], model=model,
+                         c_cm_per_s=c)  # fmt: skip
+    click.echo(
+        f"{len(m)} disks in frame {ref} (t = {setup.t_start_s:+.4f} s from t0), sigma = "
+        f"{setup.units.sigma_cm:.4f} cm; simulating to {t_end_s:.3f} s ...",
+        err=True,
+    )
+    run = T.run_twin(setup, t_end_s=t_end_s, threads=threads)
+    cfg = info["cfg"]
+    jc = cfg["jamming"]
+    jam = T.twin_jamming(run, x_contact_cm=info["x_contact"],
+                         velocity_fraction=jc["velocity_fraction"],
+                         jammed_fraction=jc["jammed_fraction"], grid_x_cm=info["gx"],
+                         grid_y_cm=info["gy"], window_cm=cfg["piv"]["window"] / info["px_per_cm"],
+                         definition=jc.get("t_jam", "share"),
+                         radius_cm=setup.units.sigma_cm)  # fmt: skip
+    attrs = {
+        "command": " ".join(["granpiv", "twin", *sys.argv[2:]]),
+        "result": str(result),
+        "video": str(video),
+        "frame": int(ref),
+        "velocities": velocities,
+        "t0": exp["t0"],
+    }
+    with atomic_output(out) as tmp:
+        T.write_twin(tmp, run, jam, setup, m, experiment=exp, attrs=attrs)
+    data = T.read_twin(out)
+    click.echo(format_comparison(data, T.comparison(data)))
+    click.echo(f"twin: {out} ({run.seconds:.1f} s of MD)")
+    if video_out is not None:
+        _film(run, setup, cam, video_out, truth_out, realism, overwrite, result)
+    if plots:
+        from granpiv.figures.twin import write_twin_plot
 
+        click.echo(f"plot: {write_twin_plot(data, plots)}")
+
+
+def _report_existing_twin(path: Path, plots) -> bool:
+    """When ``path`` is a twin file: print its comparison (and draw it) and return True."""
+    import h5py
+
+    from granpiv.synth import twin as T
+
+    if not path.exists():
+        return False
+    try:
+        with h5py.File(path, "r") as f:
+            is_twin = f.attrs.get("kind") == T.TWIN_KIND
+    except OSError:
+        return False
+    if not is_twin:
+        return False
+    data = T.read_twin(path)
+    click.echo(format_comparison(data, T.comparison(data)))
+    if plots:
+        from granpiv.figures.twin import write_twin_plot
+
+        click.echo(f"plot: {write_twin_plot(data, plots)}")
+    return True
+
+
+def _read_result(path: Path, frame, velocities) -> tuple[dict, dict, dict | None]:
+    """(the experiment's curves, what the twin needs of the result, the PIV field of the
+    start frame's pair when ``velocities`` is "piv")."""
+    import numpy as np
+
+    from granpiv.io.results import open_result
+
+    with open_result(path) as f:
+        fa = dict(f["frames"].attrs)
+        ja = f["jamming"].attrs
+        k0 = int(f["energy"].attrs["t0_frame"])
+        first = int(fa.get("first", 0))
+        ref = k0 - 2 if frame is None else int(frame)
+        info = {
+            "video": str(f.attrs["input"]),
+            "px_per_cm": float(f.attrs["px_per_cm"]),
+            "cfg": json.loads(f.attrs["config_effective"]),
+            "fps": float(fa.get("fps", float("nan"))),
+            "k0": k0,
+            "first": first,
+            "ref": ref,
+            "x_contact": float(f["geometry"].attrs["x_contact"]),
+            "gx": f["piv"]["x"][:],
+            "gy": f["piv"]["y"][:],
+        }
+        exp = {
+            "time": f["energy"]["time"][:],
+            "E_T_norm": f["energy"]["E_T_norm"][:],
+            "jammed_share": f["jamming"]["jammed_share"][:],
+            "front_left": f["jamming"]["front_left"][:],
+            "front_right": f["jamming"]["front_right"][:],
+            "t_jam": float(ja["t_jam"]),
+            "t_jam_share": float(ja.get("t_jam_share", ja["t_jam"])),
+            "t_jam_front": float(ja.get("t_jam_front", float("nan"))),
+            "t_jam_definition": str(ja.get("t_jam_definition", "share")),
+            "t0": float(f["energy"].attrs["t0"]),
+        }
+        piv = None
+        if velocities == "piv":
+            piv_t = f["piv"]["time"][:]
+            i = int(np.clip(ref - first, 0, piv_t.size - 1))
+            piv = {"x": info["gx"], "y": info["gy"], "u": f["piv"]["u"][i],
+                   "v": f["piv"]["v"][i]}  # fmt: skip
+    return exp, info, piv
+
+
+def _measure(video, info, radius_px, velocities, piv):
+    """The measured start (granpiv.synth.twin.measure_particles) and the camera's facts."""
+    import numpy as np
+
+    from granpiv.io import open_frames
+    from granpiv.synth import twin as T
+
+    cfg = info["cfg"]
     src = open_frames(video)
     try:
-        fps = float(fa.get("fps", float("nan")))
+        fps = info["fps"]
         times = np.asarray(src.times, dtype=np.float64)
         if not fps > 0:
             fps = float(1.0 / np.median(np.diff(times)))
@@ -198,53 +274,32 @@ def command(result, out, config_path, frame, t_end, velocities, radius_px, sourc
 
             roi = roi_from_config(cfg["roi"])
             mask = None if roi is None else roi_mask(roi, src.shape)
-        m = T.measure_particles(src, ref, px_per_cm=px_per_cm, last_frame=k0 - 1,
-                                radius_px=radius_px, velocities=velocities, piv=piv,
-                                mask=mask)  # fmt: skip
-        walls = T.walls_from_roi(cfg.get("roi"), src.shape)
-        t_last = float(times[-1] - t0)
-        shape = src.shape
-        bit_depth = int(getattr(src, "bit_depth", 8) or 8)
+        m = T.measure_particles(src, info["ref"], px_per_cm=info["px_per_cm"],
+                                last_frame=info["k0"] - 1, radius_px=radius_px,
+                                velocities=velocities, piv=piv, mask=mask)  # fmt: skip
+        cam = {
+            "fps": fps,
+            "walls": T.walls_from_roi(cfg.get("roi"), src.shape),
+            "t_last_video": float(times[-1]),
+            "shape": src.shape,
+            "bit_depth": int(getattr(src, "bit_depth", 8) or 8),
+        }
     finally:
         src.close()
-    t_end_s = t_last if t_end is None else float(t_end)
-    setup = T.twin_setup(m, t0_s=t0, fps=fps, walls_px=walls, model=model, c_cm_per_s=c)
-    click.echo(
-        f"{len(m)} disks in frame {ref} (t = {setup.t_start_s:+.4f} s from t0), sigma = "
-        f"{setup.units.sigma_cm:.4f} cm; simulating to {t_end_s:.3f} s ...",
-        err=True,
-    )
-    run = T.run_twin(setup, t_end_s=t_end_s, threads=threads)
-    jc = cfg["jamming"]
-    jam = T.twin_jamming(run, x_contact_cm=x_contact, velocity_fraction=jc["velocity_fraction"],
-                         jammed_fraction=jc["jammed_fraction"], grid_x_cm=gx, grid_y_cm=gy,
-                         window_cm=cfg["piv"]["window"] / px_per_cm)  # fmt: skip
-    attrs = {
-        "command": " ".join(["granpiv", "twin", *sys.argv[2:]]),
-        "result": str(result),
-        "video": str(video),
-        "frame": int(ref),
-        "velocities": velocities,
-        "t0": t0,
-    }
-    with atomic_output(out) as tmp:
-        T.write_twin(tmp, run, jam, setup, m, experiment=exp, attrs=attrs)
-    data = T.read_twin(out)
-    click.echo(format_comparison(data, T.comparison(data)))
-    click.echo(f"twin: {out} ({run.seconds:.1f} s of MD)")
-    if video_out is not None:
-        from granpiv.synth import Camera
-        from granpiv.synth.video import make_video
+    return m, cam
 
-        cam = Camera(px_per_cm=px_per_cm, width=int(shape[1]), height=int(shape[0]), fps=fps,
-                     bit_depth=max(8, min(bit_depth, 16)),
-                     origin_px=(setup.walls_px[0], setup.walls_px[1]),
-                     sigma_cm=setup.units.sigma_cm)  # fmt: skip
-        extra = {"twin_of": str(result), "t0_twin": setup.t_start_s}
-        vr = make_video(run.trajectory, cam, video_out, realism=realism, truth_path=truth_out,
-                        units=setup.units, overwrite=overwrite, truth_attrs=extra)  # fmt: skip
-        click.echo(f"video: {vr.path} ({vr.n_frames} frames), truth {truth_out}")
-    if plots:
-        from granpiv.figures.twin import write_twin_plot
 
-        click.echo(f"plot: {write_twin_plot(data, plots)}")
+def _film(run, setup, cam, video_out, truth_out, realism, overwrite, result) -> None:
+    """--video: the twin filmed with the experiment's camera (size, px/cm, fps)."""
+    from granpiv.synth import Camera
+    from granpiv.synth.video import make_video
+
+    shape = cam["shape"]
+    camera = Camera(px_per_cm=setup.px_per_cm, width=int(shape[1]), height=int(shape[0]),
+                    fps=cam["fps"], bit_depth=max(8, min(cam["bit_depth"], 16)),
+                    origin_px=(setup.walls_px[0], setup.walls_px[1]),
+                    sigma_cm=setup.units.sigma_cm)  # fmt: skip
+    extra = {"twin_of": str(result), "t0_twin": setup.t_start_s}
+    vr = make_video(run.trajectory, camera, video_out, realism=realism, truth_path=truth_out,
+                    units=setup.units, overwrite=overwrite, truth_attrs=extra)  # fmt: skip
+    click.echo(f"video: {vr.path} ({vr.n_frames} frames), truth {truth_out}")

@@ -159,14 +159,15 @@ def estimate_radius(binary: np.ndarray, dist: np.ndarray | None = None) -> float
     return float(np.median(heights) + 0.5)
 
 
-def _level(smooth: np.ndarray) -> float:
-    """The binarization level: LEVEL_FRACTION of the way from the plate (median of the pixels
-    below Otsu's level) to Otsu's level, from every LEVEL_STEP-th pixel of each axis."""
+def _levels(smooth: np.ndarray) -> tuple[float, float]:
+    """(binarization level, Otsu's level) of a smoothed frame, from every LEVEL_STEP-th pixel
+    of each axis: the binarization level is LEVEL_FRACTION of the way from the plate (median
+    of the pixels below Otsu's level) to Otsu's level."""
     sub = smooth[::LEVEL_STEP, ::LEVEL_STEP]
     otsu = threshold_otsu(sub)
     below = sub[sub < otsu]
     plate = float(np.median(below)) if below.size else otsu
-    return plate + LEVEL_FRACTION * (otsu - plate)
+    return plate + LEVEL_FRACTION * (otsu - plate), otsu
 
 
 def _background_at(img: np.ndarray, level: float, radius: float, cx, cy) -> np.ndarray:
@@ -257,17 +258,17 @@ def detect_disks(
         if mask.shape != (h, w):
             raise InputError(f"mask has shape {mask.shape}, the frame {(h, w)}")
     smooth = cv2.GaussianBlur(img, (5, 5), SMOOTH_PX, borderType=cv2.BORDER_REFLECT)
-    lev = _level(smooth) if level is None else float(level)
+    lev, otsu = _levels(smooth) if level is None else (float(level), float(level))
     binary = smooth > lev
     if mask is not None:
         binary &= mask
     dist = cv2.distanceTransform(binary.astype(np.uint8), cv2.DIST_L2, 3)
     if radius_px is not None:
-        found = _search(img, smooth, dist, lev, float(radius_px), min_score, passes)
+        found = _search(img, smooth, dist, otsu, float(radius_px), min_score, passes)
         return _as_disks(found, mask, float(radius_px), False, (h, w))
     r = estimate_radius(binary, dist)
     for _ in range(2):
-        found = _search(img, smooth, dist, lev, r, min_score, passes)
+        found = _search(img, smooth, dist, otsu, r, min_score, passes)
         if found[0].size == 0:
             break
         measured = float(np.median(found[2]))
@@ -279,7 +280,8 @@ def detect_disks(
 
 
 def _search(img, smooth, dist, lev, r, min_score, passes):
-    """(cx, cy, radius, score) of the disks of radius ~``r``, image coordinates (y down)."""
+    """(cx, cy, radius, score) of the disks of radius ~``r``, image coordinates (y down);
+    ``lev`` separates disks from plate for the plate's level (:func:`_background_at`)."""
     from granpiv.image import _detect_kernels as K
 
     h, w = img.shape

@@ -537,7 +537,11 @@ def run_twin(
 
 @dataclass
 class TwinJamming:
-    """Jammed share, fronts and t_jam of a particle run, by analyze's definitions."""
+    """Jammed share, fronts and t_jam of a particle run, by analyze's definitions.
+
+    ``t_jam`` is ``t_jam_share`` or ``t_jam_front`` as ``definition`` says (analyze's
+    ``[jamming] t_jam``); both are kept, as analyze keeps both.
+    """
 
     share: np.ndarray
     front_left: np.ndarray
@@ -546,6 +550,9 @@ class TwinJamming:
     v0: float
     u_cm: float
     directions: tuple[float, float]
+    t_jam_share: float = float("nan")
+    t_jam_front: float = float("nan")
+    definition: str = "share"
 
 
 def particle_windows(x, y, u, mass, grid_x, grid_y, window):
@@ -588,6 +595,8 @@ def twin_jamming(
     grid_x_cm,
     grid_y_cm,
     window_cm: float,
+    definition: str = "share",
+    radius_cm: float = 0.0,
 ) -> TwinJamming:
     """The jamming front of a twin (or any particle run) as ``granpiv analyze`` measures it.
 
@@ -596,10 +605,17 @@ def twin_jamming(
     granpiv.analysis.jamming.jamming_state is applied unchanged: the clusters are the
     particles left and right of the contact point at the start, v0 and the centre-of-mass
     velocity are those of the initial state, and the contact plane moves with the centre of
-    mass, as in analyze.
+    mass, as in analyze.  t_jam by both of analyze's definitions
+    (:func:`granpiv.analysis.jamming.jamming_time` of the share, and
+    :func:`granpiv.analysis.jamming.t_jam_front` with each cluster's rear edge -- its
+    rearmost particle's edge, ``radius_cm`` beyond its centre -- moving on at the cluster's
+    initial velocity, and half a window of tolerance); ``definition`` ("share" or "front",
+    analyze's ``[jamming] t_jam``) picks ``t_jam``.
     """
-    from granpiv.analysis.jamming import jamming_state, jamming_time
+    from granpiv.analysis.jamming import jamming_state, jamming_time, t_jam_front
 
+    if definition not in ("share", "front"):
+        raise InputError(f"definition must be 'share' or 'front', got {definition!r}")
     x = run.positions_cm[..., 0]
     y = run.positions_cm[..., 1]
     u = run.velocities_cm_s[..., 0]
@@ -627,8 +643,16 @@ def twin_jamming(
             u_cm=u_cm,
         )
         share[k], fl[k], fr[k] = st.share, st.front_left, st.front_right
-    t_jam = jamming_time(run.time, share, jammed_fraction)
-    return TwinJamming(share, fl, fr, t_jam, v0, u_cm, directions)
+    t_share = jamming_time(run.time, share, jammed_fraction)
+    t0 = float(run.time[0])  # the rear edges at contact (t = 0), extrapolated from the start
+    t_front = t_jam_front(
+        run.time, fl, fr,
+        rear_left=float(x[0, left].min()) - radius_cm - mean_l * t0,
+        rear_right=float(x[0, ~left].max()) + radius_cm - mean_r * t0,
+        u_left=mean_l, u_right=mean_r, tolerance=0.5 * window_cm,
+    ).t_jam  # fmt: skip
+    t_jam = t_front if definition == "front" else t_share
+    return TwinJamming(share, fl, fr, t_jam, v0, u_cm, directions, t_share, t_front, definition)
 
 
 # --------------------------------------------------------------------------- configuration
@@ -750,6 +774,9 @@ def write_twin(
                 "time_origin": "the experiment's t0 (first contact), as /energy/time of its result",
                 "t_jam": jam.t_jam,
                 "t_jam_units": "s",
+                "t_jam_definition": jam.definition,
+                "t_jam_share": jam.t_jam_share,
+                "t_jam_front": jam.t_jam_front,
                 "E0": run.E0,
                 "E0_note": "E_T of the measured (pre-contact) initial state",
                 "v0": jam.v0,
@@ -783,7 +810,9 @@ def write_twin(
             for k in ("time", "E_T_norm", "jammed_share", "front_left", "front_right"):
                 if k in experiment:
                     e.create_dataset(k, data=np.asarray(experiment[k], dtype=np.float64))
-            e.attrs["t_jam"] = float(experiment.get("t_jam", np.nan))
+            for k in ("t_jam", "t_jam_share", "t_jam_front"):
+                e.attrs[k] = float(experiment.get(k, np.nan))
+            e.attrs["t_jam_definition"] = str(experiment.get("t_jam_definition", "share"))
             e.attrs["t0"] = float(experiment.get("t0", np.nan))
 
 

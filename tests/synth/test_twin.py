@@ -14,7 +14,7 @@ import pytest
 
 from granpiv.errors import InputError
 from granpiv.io.base import FrameSource
-from granpiv.md import Box, ContactModel, Units, simulate
+from granpiv.md import Box, ContactModel, State, Units, simulate
 from granpiv.md.clusters import two_cluster_collision
 from granpiv.piv.grid import make_grid
 from granpiv.synth import Camera, Renderer
@@ -41,6 +41,8 @@ LINK_VELOCITY_TOL = 0.01 * V0_CM_S
 # [jamming] defaults of analyze
 VELOCITY_FRACTION, JAMMED_FRACTION = 0.5, 0.95
 WINDOW_PX, STEP_PX = 16, 8
+# particles' own velocities (rms, fraction of v0) in the linking-vs-PIV test
+JITTER = 0.1
 
 
 class _Memory(FrameSource):
@@ -60,13 +62,20 @@ class _Memory(FrameSource):
         return self.frames[i]
 
 
-def _collision(seed, n=40, width=48.0, height=30.0, t_end_s=0.3):
-    """MD truth, its rendered frames, the first touching frame, camera and units."""
+def _collision(seed, n=40, width=48.0, height=30.0, t_end_s=0.3, jitter=0.0):
+    """MD truth, its rendered frames, the first touching frame, camera and units.
+
+    ``jitter``: each particle's velocity gets a random part of this rms (a fraction of v0)
+    on top of its cluster's (otherwise the clusters translate rigidly)."""
     units = Units()
+    rng = np.random.default_rng(seed)
     st = two_cluster_collision(
         n, 0.7, V0_CM_S / units.c_cm_per_s, gap=4.0, disorder=0.5,
-        rng=np.random.default_rng(seed), center=(width / 2, height / 2),
+        rng=rng, center=(width / 2, height / 2),
     )  # fmt: skip
+    if jitter:
+        v = st.velocities + rng.normal(0, jitter * V0_CM_S / units.c_cm_per_s, st.velocities.shape)
+        st = State(st.positions, v)
     cam = Camera(width=int(width * 10), height=int(height * 10), px_per_cm=PX_PER_CM, fps=FPS)
     nf = int(round(t_end_s * FPS)) + 1
     traj = simulate(st, box=Box(width, height), model=ContactModel(),
@@ -141,17 +150,16 @@ def test_twin_follows_the_truth_energy_other_seeds(seed):
     assert _twin_error(_collision(seed))[3] < ENERGY_TOL
 
 
-def test_linked_velocities_beat_piv(collision):
-    """Velocities by linking against the PIV field at the particle, both against the truth."""
+def _velocity_errors(c):
+    """|v measured - v true| (cm/s) of each disk of the twin's start frame: linked, and the
+    PIV field of the frame's pair at the particle."""
+    from granpiv.image import match_disks
     from granpiv.piv import piv_pair
 
-    c = collision
     src = _Memory(c["frames"], c["times"])
     ref = c["k0"] - 2
     m = measure_particles(src, ref, px_per_cm=PX_PER_CM, last_frame=c["k0"] - 1)
     true_v = c["traj"].velocities[ref] * c["units"].c_cm_per_s
-    from granpiv.image import match_disks
-
     ia, ib = match_disks(np.column_stack([m.x_px, m.y_px]), c["pos_px"][ref], 5.0)
     err_link = np.hypot(m.vx_cm_s[ia] - true_v[ib, 0], m.vy_cm_s[ia] - true_v[ib, 1])
     f = piv_pair(c["frames"][ref], c["frames"][ref + 1], window=WINDOW_PX, step=STEP_PX)
@@ -159,8 +167,26 @@ def test_linked_velocities_beat_piv(collision):
     vx, vy = velocities_from_piv(m.x_cm, m.y_cm, f.x / PX_PER_CM, f.y / PX_PER_CM,
                                  f.u * conv, f.v * conv)  # fmt: skip
     err_piv = np.hypot(vx[ia] - true_v[ib, 0], vy[ia] - true_v[ib, 1])
+    return err_link, err_piv
+
+
+def test_linked_and_piv_velocities_of_rigid_clusters(collision):
+    """Clusters translating rigidly (the paper's pre-contact state): both ways measure every
+    particle's velocity to well under 1 % of v0 (they agree within ~10 % of each other:
+    ~0.12 cm/s each at 50 cm/s, docs/twin.md)."""
+    err_link, err_piv = _velocity_errors(collision)
     assert np.median(err_link) < LINK_VELOCITY_TOL
-    assert np.median(err_link) < np.median(err_piv)
+    assert np.median(err_piv) < LINK_VELOCITY_TOL
+
+
+@pytest.mark.slow
+def test_linking_resolves_particle_velocities_piv_averages():
+    """Particles with their own velocities (rms 10 % of v0 on top of the clusters'): linking
+    still measures each one, the PIV field (16 px windows, about a particle) averages
+    neighbours and is several times worse."""
+    err_link, err_piv = _velocity_errors(_collision(seed=4, t_end_s=0.1, jitter=JITTER))
+    assert np.median(err_link) < LINK_VELOCITY_TOL
+    assert np.median(err_piv) > 2 * np.median(err_link)
 
 
 def test_link_velocities_straight_tracks():
