@@ -93,6 +93,12 @@ def test_twin_of_the_sample_analysis(tmp_path, capsys):
         assert g["positions_cm"].shape == (t.size, N_DISKS, 2)
         assert {"E_R_norm", "jammed_share", "front_left", "front_right"} <= set(g)
         assert np.isfinite(g.attrs["t_jam"])
+        # t_jam by the result's own definition (analyze's [jamming] t_jam), both stored
+        ja = r["jamming"].attrs
+        assert g.attrs["t_jam_definition"] == ja["t_jam_definition"]
+        assert g.attrs["t_jam"] == g.attrs["t_jam_" + str(ja["t_jam_definition"])]
+        assert np.isfinite(g.attrs["t_jam_front"]) and np.isfinite(g.attrs["t_jam_share"])
+        assert f["experiment"].attrs["t_jam"] == pytest.approx(float(ja["t_jam"]))
         # against the sample's own truth (its MD run, instantaneous E_T)
         e_md = np.asarray(tr.attrs["E_T_md"])[frame : frame + t.size]
         e_md = e_md / e_md[0]

@@ -103,14 +103,16 @@ def _truth_run(c, t0):
                    seconds=0.0)  # fmt: skip
 
 
-def _jamming(run, c):
+def _jamming(run, c, definition="share"):
     grid = make_grid(c["cam"].shape, WINDOW_PX, STEP_PX)
     n = c["n"]
     p = c["pos_px"][0]
     x_contact = 0.5 * (p[:n, 0].max() + p[n:, 0].min()) / PX_PER_CM
     return twin_jamming(run, x_contact_cm=x_contact, velocity_fraction=VELOCITY_FRACTION,
                         jammed_fraction=JAMMED_FRACTION, grid_x_cm=grid.x / PX_PER_CM,
-                        grid_y_cm=grid.y / PX_PER_CM, window_cm=WINDOW_PX / PX_PER_CM)  # fmt: skip
+                        grid_y_cm=grid.y / PX_PER_CM, window_cm=WINDOW_PX / PX_PER_CM,
+                        definition=definition,
+                        radius_cm=c["cam"].radius_px / PX_PER_CM)  # fmt: skip
 
 
 def _twin_error(c, velocities="link"):
@@ -126,6 +128,23 @@ def _twin_error(c, velocities="link"):
     e_truth = truth.E_T[ref:] / truth.E_T[ref]
     win = (tw.time >= 0) & (tw.time <= 2 * t_jam)
     return m, setup, tw, np.max(np.abs(tw.E_T_norm - e_truth)[win]), t_jam
+
+
+def test_twin_t_jam_by_both_of_analyzes_definitions(collision):
+    """t_jam of the twin by the jammed share and by the front reaching the rear edges
+    (analyze's [jamming] t_jam = "share" | "front"): each within one frame of the truth's."""
+    c = collision
+    _, _, tw, _, _ = _twin_error(c)
+    truth = _truth_run(c, c["times"][c["k0"]])
+    jt, jw = _jamming(truth, c, "front"), _jamming(tw, c, "front")
+    assert jw.t_jam == jw.t_jam_front and jw.definition == "front"
+    assert _jamming(tw, c).t_jam == jw.t_jam_share
+    for a, b in ((jw.t_jam_share, jt.t_jam_share), (jw.t_jam_front, jt.t_jam_front)):
+        assert np.isfinite(a) and abs(a - b) <= 1 / FPS
+    # the front has swept the clusters before the share of jammed mass reaches 95 %
+    assert jw.t_jam_front < jw.t_jam_share
+    with pytest.raises(InputError):
+        _jamming(tw, c, "half")
 
 
 def test_twin_follows_the_truth_energy(collision):
