@@ -24,6 +24,10 @@ MATCH_PX = 0.5 * RADIUS_PX  # a detection farther than half a radius is not that
 # an exactly rendered (ideal) isolated disk: the soft-coverage centroid is exact up to the
 # clipping of coverage in [0, 1] and the brightness fit on pixelated edges
 IDEAL_ISOLATED_MAX_PX = 0.05
+# dim disks: contrast against the plate as a fraction of the others'; their centres are
+# measured to ~0.1-0.15 px (half the signal, twice the relative noise)
+DIM_CONTRAST = 0.45
+DIM_CENTRE_MAX_PX = 0.25
 
 
 def _score(found, truth_xy):
@@ -57,6 +61,43 @@ def test_touching_clusters_at_phi_07(seed):
     assert s["precision"] >= PRECISION_MIN
     assert s["median"] <= CENTRE_MEDIAN_MAX_PX
     assert np.all(s["radius_rel"] <= RADIUS_REL_TOL)
+
+
+@pytest.mark.parametrize(("seed", "radius"), [(2, 7.0), (3, 13.5)])
+def test_touching_clusters_other_scales(seed, radius):
+    """Other disk sizes (and seeds) than the scenes the detector was built on; the radius is
+    estimated from the frame."""
+    frame, truth = render_scene(
+        touching_chains(seed=seed), size=(int(36 * radius), int(64 * radius)),
+        realism="paper", seed=seed, radius_px=radius,
+    )  # fmt: skip
+    found = detect_disks(frame)
+    assert found.radius_px == pytest.approx(radius, rel=RADIUS_REL_TOL)
+    ia, ib = match_disks(found.xy_px, truth, 0.5 * radius)
+    err = np.hypot(*(found.xy_px[ia] - truth[ib]).T)
+    assert ia.size / len(truth) >= RECALL_MIN and ia.size / len(found) >= PRECISION_MIN
+    assert np.median(err) <= CENTRE_MEDIAN_MAX_PX
+    assert np.all(np.abs(found.r_px[ia] / radius - 1) <= RADIUS_REL_TOL)
+
+
+def test_dim_disks_inside_touching_clusters_are_found():
+    """Particles of uneven brightness (the paper's partly transparent ice): four disks at 45 %
+    of the others' contrast, below Otsu's level, are found and measured."""
+    frame, truth = render_scene(touching_chains(seed=7), realism="paper", seed=7)
+    h, w = frame.shape
+    f = frame.astype(np.float64)
+    plate = np.median(f[f < 60])
+    rows, cols = np.mgrid[0:h, 0:w]
+    dim = [20, 45, 70, 100]
+    for j in dim:
+        near = np.hypot(cols + 0.5 - truth[j, 0], h - rows - 0.5 - truth[j, 1]) < RADIUS_PX + 2.5
+        f[near] = plate + DIM_CONTRAST * (f[near] - plate)
+    found = detect_disks(np.clip(np.round(f), 0, 255).astype(np.uint8), radius_px=RADIUS_PX)
+    ia, ib = match_disks(found.xy_px, truth, MATCH_PX)
+    assert ia.size == len(truth) == len(found)
+    k = np.isin(ib, dim)
+    assert np.all(np.hypot(*(found.xy_px[ia[k]] - truth[ib[k]]).T) < DIM_CENTRE_MAX_PX)
+    assert np.all(np.abs(found.r_px[ia[k]] / RADIUS_PX - 1) <= RADIUS_REL_TOL)
 
 
 def test_disordered_lattice_and_estimated_radius():
