@@ -67,7 +67,7 @@ def particle_columns(x_px, y_px, r_px, score, px_per_cm, vx=None, vy=None) -> di
     "radius_px",
     type=float,
     default=None,
-    help="Disk radius, px [default: estimated from isolated disks of the frame].",
+    help="Disk radius, px [default: estimated from the frame].",
 )
 @click.option(
     "--velocities",
@@ -89,7 +89,8 @@ def command(video, frame, out, config_path, px_per_cm, radius_px, velocities, mi
     share of the light, with the particle's brightness pattern divided out).  Columns:
     x_cm, y_cm (x right, y up from the image's bottom-left), r_cm, x_px, y_px, score (0-1),
     and vx_cm_s, vy_cm_s with --velocities.  On the project's synthetic videos (paper
-    realism) the median centre error is ~0.05 px and radii are within 0.5 %.
+    realism, touching clusters at area fraction 0.7) the median centre error is 0.05-0.09 px
+    and every radius is within 3 % (docs/twin.md).
     """
     from granpiv.errors import InputError
     from granpiv.io import open_frames

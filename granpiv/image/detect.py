@@ -4,11 +4,13 @@ Built for the case that matters in the paper's videos: white disks of one size o
 plate, packed into dense clusters (area fraction ~0.7) where neighbours touch and the binary
 image has no gap between them.  The steps (:func:`detect_disks`):
 
-1. **Level and background.**  The binary image's level is 0.6 of the way from the plate
-   (the median of the pixels below Otsu's level) to Otsu's level of the lightly smoothed
-   frame: the particles' brightness varies, and a dim one near Otsu's level would break into
-   pieces.  The plate's level at each disk is the local mean of the clearly dark pixels (a
-   box of ~8 radii), so a smooth illumination gradient does not matter.
+1. **Levels and background.**  Otsu's level of the lightly smoothed frame separates disks
+   from plate; a second binary image, 0.6 of the way from the plate (the median of the
+   pixels below Otsu's level) to Otsu's level, adds candidates for dim particles (the ice's
+   brightness varies; one near Otsu's level breaks into pieces), only where the first has
+   none (that lower level closes the gap between three touching disks).  The plate's level
+   at each disk is the local mean of the clearly dark pixels (a box of ~8 radii), so a
+   smooth illumination gradient does not matter.
 2. **Radius** (when not given): a rough value, the median height of the distance-transform
    peaks (:func:`estimate_radius`), for the search; the reported radius is then the median
    of the measured radii (the search repeated with it when they differ by more than 5 %).
@@ -18,8 +20,8 @@ image has no gap between them.  The steps (:func:`detect_disks`):
 4. **Sub-pixel refinement** (numba, :mod:`granpiv.image._detect_kernels`): each pixel is
    owned by its nearest candidate (a Voronoi partition: for touching equal disks the boundary
    is the common tangent), and each disk's centre is the centroid of its *soft coverage*
-   ``clip((I - plate)/(b - plate), 0, 1)`` over its own pixels, b its brightness (mean inside
-   0.6 radii).  After the first pass the inner part (closer than radius − 1 px) counts as
+   ``clip((I - plate)/(b - plate), 0, 1)`` over its own pixels, b its brightness (fitted
+   inside radius − 1.5 px: mean, gradient and radial fall-off).  After the first pass the inner part (closer than radius − 1 px) counts as
    fully covered, so a particle's brightness pattern (texture, transparency) does not pull
    the centroid: only its outline does.  Three passes; the radius is √(coverage / π).
 5. **Score**: soft intersection-over-union of the coverage with an ideal disk of the measured
@@ -74,11 +76,11 @@ BACKGROUND_BOX_RADII = 8
 BACKGROUND_STEP = 4
 #: Otsu's level from every this-many-th pixel of each axis (the histogram hardly changes).
 LEVEL_STEP = 4
-#: The binary image's level, as a fraction of the way from the plate to Otsu's level: the
-#: particles' brightness varies (transparency), and a dim one near Otsu's level breaks into
-#: pieces with no distance-transform peak.  0.6-0.7 found every disk of 50 paper-realism
-#: scenes (seeds 40-89 of docs/measurements.md) where Otsu's level itself missed 0.2 %.
-LEVEL_FRACTION = 0.6
+#: A second binary image's level, as a fraction of the way from the plate to Otsu's level:
+#: the particles' brightness varies (transparency), and a dim one near Otsu's level breaks
+#: into pieces with no distance-transform peak.  Its peaks are candidates only where Otsu's
+#: have none (:func:`_candidates`).  See docs/twin.md for how 0.6 was chosen.
+LOW_LEVEL_FRACTION = 0.6
 
 
 @dataclass(frozen=True)
@@ -160,14 +162,14 @@ def estimate_radius(binary: np.ndarray, dist: np.ndarray | None = None) -> float
 
 
 def _levels(smooth: np.ndarray) -> tuple[float, float]:
-    """(binarization level, Otsu's level) of a smoothed frame, from every LEVEL_STEP-th pixel
-    of each axis: the binarization level is LEVEL_FRACTION of the way from the plate (median
-    of the pixels below Otsu's level) to Otsu's level."""
+    """(Otsu's level, the dim disks' level) of a smoothed frame, from every LEVEL_STEP-th
+    pixel of each axis; the second is LOW_LEVEL_FRACTION of the way from the plate (median of
+    the pixels below Otsu's level) to Otsu's level."""
     sub = smooth[::LEVEL_STEP, ::LEVEL_STEP]
     otsu = threshold_otsu(sub)
     below = sub[sub < otsu]
     plate = float(np.median(below)) if below.size else otsu
-    return plate + LEVEL_FRACTION * (otsu - plate), otsu
+    return otsu, plate + LOW_LEVEL_FRACTION * (otsu - plate)
 
 
 def _background_at(img: np.ndarray, level: float, radius: float, cx, cy) -> np.ndarray:
@@ -225,8 +227,8 @@ def detect_disks(
         RERUN_REL).
     level : float, optional
         Grey level separating disks from the plate (for the candidates), in the frame's
-        units.  Default: LEVEL_FRACTION of the way from the plate to Otsu's level of the
-        frame smoothed by SMOOTH_PX.
+        units.  Default: Otsu's level of the frame smoothed by SMOOTH_PX, with a second,
+        lower level (LOW_LEVEL_FRACTION) for dim disks; a given level is used alone.
     min_score : float
         Lowest score kept, in [0, 1] (see the module docstring).
     mask : ndarray of shape (H, W), bool, optional
@@ -258,17 +260,16 @@ def detect_disks(
         if mask.shape != (h, w):
             raise InputError(f"mask has shape {mask.shape}, the frame {(h, w)}")
     smooth = cv2.GaussianBlur(img, (5, 5), SMOOTH_PX, borderType=cv2.BORDER_REFLECT)
-    lev, otsu = _levels(smooth) if level is None else (float(level), float(level))
-    binary = smooth > lev
-    if mask is not None:
-        binary &= mask
-    dist = cv2.distanceTransform(binary.astype(np.uint8), cv2.DIST_L2, 3)
+    lev, low = _levels(smooth) if level is None else (float(level), None)
+    dists = [_distance(smooth > lev, mask)]
+    if low is not None:  # the dim disks' candidates, where the first level has none
+        dists.append(_distance(smooth > low, mask))
     if radius_px is not None:
-        found = _search(img, smooth, dist, otsu, float(radius_px), min_score, passes)
+        found = _search(img, smooth, dists, lev, float(radius_px), min_score, passes)
         return _as_disks(found, mask, float(radius_px), False, (h, w))
-    r = estimate_radius(binary, dist)
+    r = estimate_radius(dists[0] > 0, dists[0])
     for _ in range(2):
-        found = _search(img, smooth, dist, otsu, r, min_score, passes)
+        found = _search(img, smooth, dists, lev, r, min_score, passes)
         if found[0].size == 0:
             break
         measured = float(np.median(found[2]))
@@ -279,19 +280,44 @@ def detect_disks(
     return _as_disks(found, mask, r, True, (h, w))
 
 
-def _search(img, smooth, dist, lev, r, min_score, passes):
+def _distance(binary: np.ndarray, mask) -> np.ndarray:
+    """Distance transform (3 × 3 metric) of a binary frame inside ``mask``."""
+    import cv2
+
+    if mask is not None:
+        binary &= mask
+    return cv2.distanceTransform(binary.astype(np.uint8), cv2.DIST_L2, 3)
+
+
+def _candidates(dists, r: float) -> tuple[np.ndarray, np.ndarray]:
+    """(rows, cols) of the candidate centres: the distance-transform peaks of the first
+    binary image, then those of the others (lower levels) where the first has none within
+    NMS_RADII radii -- a lower level finds dim disks, but closes the gap between three
+    touching disks into one blob whose peak lies between them."""
+    w = dists[0].shape[1]
+    rows, cols, rank = [], [], []
+    for i, d in enumerate(dists):
+        idx = _dt_peaks(d, PEAK_MIN * r)
+        rr, cc = np.divmod(idx, w)
+        rows.append(rr)
+        cols.append(cc)
+        rank.append(d[rr, cc] - i * (d.shape[0] + d.shape[1]))  # every peak of one first
+    rows, cols, rank = np.concatenate(rows), np.concatenate(cols), np.concatenate(rank)
+    keep = _nms(cols + 0.5, rows + 0.5, rank, NMS_RADII * r)
+    return rows[keep], cols[keep]
+
+
+def _search(img, smooth, dists, lev, r, min_score, passes):
     """(cx, cy, radius, score) of the disks of radius ~``r``, image coordinates (y down);
     ``lev`` separates disks from plate for the plate's level (:func:`_background_at`)."""
     from granpiv.image import _detect_kernels as K
 
     h, w = img.shape
-    high = _dt_peaks(dist, PEAK_MIN * r)
-    if high.size == 0:
+    rows, cols = _candidates(dists, r)
+    if rows.size == 0:
         return tuple(np.zeros(0) for _ in range(4))
-    rows, cols = np.divmod(high, w)
-    keep = _nms(cols + 0.5, rows + 0.5, dist[rows, cols], NMS_RADII * r)
-    cx = (cols[keep] + 0.5).astype(np.float64)
-    cy = (rows[keep] + 0.5).astype(np.float64)
+    cx = (cols + 0.5).astype(np.float64)
+    cy = (rows + 0.5).astype(np.float64)
     rad = np.full(cx.size, r)
     bg = _background_at(smooth, lev, r, cx, cy)
     # every label ever read is -1 or a valid index (later passes read around moved centres)

@@ -117,9 +117,10 @@ def test_disordered_lattice_and_estimated_radius():
     assert np.all(s["radius_rel"] <= RADIUS_REL_TOL)
 
 
-@pytest.mark.parametrize("k", [0, 6, 20])
+@pytest.mark.parametrize("k", [0, 6, 20, 33])
 def test_sample_video_frames(k):
-    """sample_frames/: 110 disks at φ0 = 0.75, before contact (0, 6) and jammed after (20)."""
+    """sample_frames/: 110 disks at φ0 = 0.75, before contact (0, 6) and jammed after (20,
+    33: triangles of mutually touching disks, whose gap a lower level would close)."""
     if not (SAMPLE / "truth.h5").exists():
         pytest.skip("sample_frames/ is absent")
     import cv2
