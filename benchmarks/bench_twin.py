@@ -101,10 +101,17 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--warm", action="store_true", help="one untimed run first (compiles)")
     args = ap.parse_args()
-    print(f"load average {os.getloadavg()}, MD threads {args.threads}")
-    one_run(args.seed + 100, args.threads)  # compile
-    rows = [one_run(args.seed + k, args.threads) for k in range(args.repeat)]
+    print(f"load average {os.getloadavg()}, MD threads {args.threads}", flush=True)
+    if args.warm:
+        one_run(args.seed + 100, args.threads)
+    rows = []
+    for k in range(args.repeat):
+        rows.append(one_run(args.seed + k, args.threads))
+        print(f"run {k}: " + ", ".join(f"{key} {v[0]:.2f} s (CPU {v[1]:.2f})"
+                                       for key, v in rows[-1].items() if isinstance(v, tuple)),
+              flush=True)  # fmt: skip
     r0 = rows[0]
     print(f"{r0['disks']} disks measured, {r0['samples']} samples over {r0['span_s']:.3f} s")
     for key in ("measure", "md", "jamming", "write", "twin total", "truth MD (peer, 1 s)"):
