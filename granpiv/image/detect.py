@@ -21,9 +21,10 @@ image has no gap between them.  The steps (:func:`detect_disks`):
    owned by its nearest candidate (a Voronoi partition: for touching equal disks the boundary
    is the common tangent), and each disk's centre is the centroid of its *soft coverage*
    ``clip((I - plate)/(b - plate), 0, 1)`` over its own pixels, b its brightness (fitted
-   inside radius − 1.5 px: mean, gradient and radial fall-off).  After the first pass the inner part (closer than radius − 1 px) counts as
-   fully covered, so a particle's brightness pattern (texture, transparency) does not pull
-   the centroid: only its outline does.  Three passes; the radius is √(coverage / π).
+   inside radius − 1.5 px: mean, gradient and radial fall-off).  After the first pass the
+   inner part (closer than radius − 1 px) counts as fully covered, so a particle's
+   brightness pattern (texture, transparency) does not pull the centroid: only its outline
+   does.  Three passes; the radius is √(coverage / π).
 5. **Score**: soft intersection-over-union of the coverage with an ideal disk of the measured
    radius (1 = a perfect disk; a speck, a blob of two half-seen disks or a smear score low);
    duplicates (centres closer than half a radius) keep the best score.
