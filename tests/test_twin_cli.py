@@ -111,7 +111,8 @@ def test_twin_of_the_sample_analysis(tmp_path, capsys):
         assert v.shape == s.shape and v.fps == pytest.approx(s.fps)
         assert len(v) == t.size
         first = v.read(0)
-    assert (tmp_path / "twin.truth.h5").exists()
+    with h5py.File(tmp_path / "twin.truth.h5", "r") as tt, h5py.File(SAMPLE / "truth.h5") as st:
+        assert float(tt.attrs["px_per_cm"]) == pytest.approx(float(st.attrs["px_per_cm"]))
     from granpiv.image import detect_disks
 
     assert len(detect_disks(first)) == N_DISKS
