@@ -8,6 +8,10 @@ step's wall and CPU time, several runs; the peer timed in the same run is the tr
 MD run over the same second (the twin can be no faster than the engine).
 
     python benchmarks/bench_twin.py [--repeat 3] [--seed 0] [--threads 2]
+
+On a machine whose cores are busy with other jobs, use ``--threads 1``: the engine's
+2-thread barrier then stalls (0.02 s of video took 38 s wall on 2 threads against 0.8 s on
+one, load 15 over 2 cores, 2026-12-23).
 """
 
 from __future__ import annotations
@@ -79,7 +83,7 @@ def one_run(seed, threads):
     m, t_meas, c_meas = timed(lambda: T.measure_particles(src, k0 - 2, px_per_cm=PX_PER_CM,
                                                           last_frame=k0 - 1))  # fmt: skip
     setup = T.twin_setup(m, t0_s=t0, fps=FPS)
-    t_end = 1.0 - (k0 - 2) / FPS + setup.t_start_s  # 1 s of video from the start frame
+    t_end = setup.t_start_s + 1.0  # 1 s of video from the start frame
     run, t_run, c_run = timed(lambda: T.run_twin(setup, t_end_s=t_end, threads=threads))
     grid = make_grid(cam.shape, 32, 16)
     x_c = 0.5 * (pos_px[k0 - 2][:n, 0].max() + pos_px[k0 - 2][n:, 0].min()) / PX_PER_CM
