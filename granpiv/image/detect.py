@@ -4,21 +4,27 @@ Built for the case that matters in the paper's videos: white disks of one size o
 plate, packed into dense clusters (area fraction ~0.7) where neighbours touch and the binary
 image has no gap between them.  The steps (:func:`detect_disks`):
 
-1. **Level and background.**  Otsu's level of the lightly smoothed frame separates disks from
-   plate; the plate's level is the local mean of the clearly dark pixels (a box of ~8 radii),
-   so a smooth illumination gradient does not matter.
-2. **Radius** (when not given): the median equivalent radius of isolated, round blobs of the
-   binary image; without any, the median height of the distance-transform peaks.
+1. **Levels and background.**  Otsu's level of the lightly smoothed frame separates disks
+   from plate; a second binary image, 0.6 of the way from the plate (the median of the
+   pixels below Otsu's level) to Otsu's level, adds candidates for dim particles (the ice's
+   brightness varies; one near Otsu's level breaks into pieces), only where the first has
+   none (that lower level closes the gap between three touching disks).  The plate's level
+   at each disk is the local mean of the clearly dark pixels (a box of ~8 radii), so a
+   smooth illumination gradient does not matter.
+2. **Radius** (when not given): a rough value, the median height of the distance-transform
+   peaks (:func:`estimate_radius`), for the search; the reported radius is then the median
+   of the measured radii (the search repeated with it when they differ by more than 5 %).
 3. **Candidates**: local maxima of the distance transform of the binary image higher than
    half a radius -- in a touching cluster the transform still peaks once per disk, at its
    centre, because the contact is a point -- thinned by non-maximum suppression at 1.2 radii.
 4. **Sub-pixel refinement** (numba, :mod:`granpiv.image._detect_kernels`): each pixel is
    owned by its nearest candidate (a Voronoi partition: for touching equal disks the boundary
    is the common tangent), and each disk's centre is the centroid of its *soft coverage*
-   ``clip((I - plate)/(b - plate), 0, 1)`` over its own pixels, b its brightness (mean inside
-   0.6 radii).  After the first pass the inner part (closer than radius − 1 px) counts as
-   fully covered, so a particle's brightness pattern (texture, transparency) does not pull
-   the centroid: only its outline does.  Three passes; the radius is √(coverage / π).
+   ``clip((I - plate)/(b - plate), 0, 1)`` over its own pixels, b its brightness (fitted
+   inside radius − 1.5 px: mean, gradient and radial fall-off).  After the first pass the
+   inner part (closer than radius − 1 px) counts as fully covered, so a particle's
+   brightness pattern (texture, transparency) does not pull the centroid: only its outline
+   does.  Three passes; the radius is √(coverage / π).
 5. **Score**: soft intersection-over-union of the coverage with an ideal disk of the measured
    radius (1 = a perfect disk; a speck, a blob of two half-seen disks or a smear score low);
    duplicates (centres closer than half a radius) keep the best score.
@@ -54,16 +60,28 @@ DUPLICATE_RADII = 0.5
 REACH_PX = 2.5
 #: After the first pass, coverage is 1 closer than radius - CORE_PX to the centre.
 CORE_PX = 1.0
-#: Refinement passes.
+#: Refinement passes, and how many of the first recompute the pixels' owners.
 PASSES = 3
+OWNER_PASSES = 2
 #: Default lowest score kept (a clean disk scores > 0.9; a speck or a smear < 0.5).
 MIN_SCORE = 0.6
 #: Measured radii accepted, as a fraction of ``radius_px``.
 RADIUS_RANGE = (0.5, 1.6)
+#: With the radius estimated, the search is repeated with the median measured radius when
+#: that differs from the rough estimate by more than this fraction.
+RERUN_REL = 0.05
 #: Smoothing before thresholding, px (noise would punch holes in the binary disks).
 SMOOTH_PX = 1.0
-#: Background: mean of dark pixels in a box of this many radii.
+#: Background: mean of dark pixels in a box of this many radii, sampled every this many px.
 BACKGROUND_BOX_RADII = 8
+BACKGROUND_STEP = 4
+#: Otsu's level from every this-many-th pixel of each axis (the histogram hardly changes).
+LEVEL_STEP = 4
+#: A second binary image's level, as a fraction of the way from the plate to Otsu's level:
+#: the particles' brightness varies (transparency), and a dim one near Otsu's level breaks
+#: into pieces with no distance-transform peak.  Its peaks are candidates only where Otsu's
+#: have none (:func:`_candidates`).  See docs/twin.md for how 0.6 was chosen.
+LOW_LEVEL_FRACTION = 0.6
 
 
 @dataclass(frozen=True)
@@ -109,17 +127,24 @@ def _as_float(frame: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(frame, dtype=np.float32)
 
 
-def _disk_kernel(r: int) -> np.ndarray:
-    y, x = np.mgrid[-r : r + 1, -r : r + 1]
-    return (x * x + y * y <= r * r).astype(np.uint8)
+def _dt_peaks(dist: np.ndarray, lowest: float) -> np.ndarray:
+    """Flat indices of the local maxima (5 × 5) of the distance transform at least ``lowest``
+    high (ties kept)."""
+    from granpiv.image import _detect_kernels as K
+
+    idx = np.flatnonzero(dist.ravel() >= lowest)
+    return idx[K.local_maxima(dist, idx, 2)]
 
 
 def estimate_radius(binary: np.ndarray, dist: np.ndarray | None = None) -> float:
-    """Disk radius (px) from a binary frame: median equivalent radius of isolated round blobs.
+    """Rough disk radius (px) of a binary frame: the median height of its distance-transform
+    peaks (+0.5 px, the pixel-centre offset).
 
-    A blob counts when its bounding box is square within 2 px and its area is 80-110 % of
-    the disk inscribed in the box.  Without at least three such blobs, the median height of
-    the distance-transform peaks (+0.5 px, the pixel-centre offset) is used.
+    Every disk, isolated or touching its neighbours at points, has one peak at its centre as
+    high as its radius; peaks lower than half the first median (specks, rims) are dropped
+    and the median taken again.  Good to a few per cent (the transform's metric is the
+    approximate 3 × 3 one); :func:`detect_disks` then reports the median of the measured
+    radii.
 
     Raises
     ------
@@ -128,51 +153,57 @@ def estimate_radius(binary: np.ndarray, dist: np.ndarray | None = None) -> float
     """
     import cv2
 
-    b8 = binary.astype(np.uint8)
-    n, _, stats, _ = cv2.connectedComponentsWithStats(b8, connectivity=8)
-    w, h, area = stats[1:, cv2.CC_STAT_WIDTH], stats[1:, cv2.CC_STAT_HEIGHT], stats[1:, 4]
-    d = 0.5 * (w + h)
-    fill = area / (np.pi * (d / 2) ** 2 + 1e-12)
-    round_ = (np.abs(w - h) <= 2) & (fill > 0.8) & (fill < 1.1) & (area >= 12)
-    if np.count_nonzero(round_) >= 3:
-        return float(np.sqrt(np.median(area[round_]) / np.pi))
     if dist is None:
-        dist = cv2.distanceTransform(b8, cv2.DIST_L2, 5)
-    peaks = dist[(dist >= cv2.dilate(dist, np.ones((3, 3), np.uint8))) & (dist >= 2.0)]
-    if peaks.size == 0:
+        dist = cv2.distanceTransform(binary.astype(np.uint8), cv2.DIST_L2, 3)
+    heights = dist.ravel()[_dt_peaks(dist, 2.0)]
+    if heights.size == 0:
         raise InputError("no disks in the frame: nothing brighter than the plate is round")
-    return float(np.median(peaks) + 0.5)
+    heights = heights[heights >= PEAK_MIN * np.median(heights)]
+    return float(np.median(heights) + 0.5)
 
 
-def _background(img: np.ndarray, level: float, radius: float) -> np.ndarray:
+def _levels(smooth: np.ndarray) -> tuple[float, float]:
+    """(Otsu's level, the dim disks' level) of a smoothed frame, from every LEVEL_STEP-th
+    pixel of each axis; the second is LOW_LEVEL_FRACTION of the way from the plate (median of
+    the pixels below Otsu's level) to Otsu's level."""
+    sub = smooth[::LEVEL_STEP, ::LEVEL_STEP]
+    otsu = threshold_otsu(sub)
+    below = sub[sub < otsu]
+    plate = float(np.median(below)) if below.size else otsu
+    return otsu, plate + LOW_LEVEL_FRACTION * (otsu - plate)
+
+
+def _background_at(img: np.ndarray, level: float, radius: float, cx, cy) -> np.ndarray:
+    """The plate's grey level at each disk: the mean of the clearly dark pixels (below the
+    midpoint between the plate's median and ``level``) within ~BACKGROUND_BOX_RADII radii,
+    from every BACKGROUND_STEP-th pixel (a smooth illumination needs no more), so it costs
+    little whatever the frame size."""
     import cv2
 
-    below = img < level
-    if not below.any():
-        return np.full_like(img, float(img.min()))
-    g = float(np.median(img[below][:: max(1, below.sum() // 200_000)]))
-    dark = (img < 0.5 * (g + level)).astype(np.float32)
-    k = int(2 * round(BACKGROUND_BOX_RADII * radius / 2) + 1)
-    num = cv2.blur(img * dark, (k, k), borderType=cv2.BORDER_REFLECT)
+    s = BACKGROUND_STEP
+    sub = np.ascontiguousarray(img[::s, ::s], dtype=np.float32)
+    below = sub[sub < level]
+    if below.size == 0:
+        return np.full(np.size(cx), float(img.min()))
+    g = float(np.median(below))
+    dark = (sub < 0.5 * (g + level)).astype(np.float32)
+    k = 2 * int(round(BACKGROUND_BOX_RADII * radius / s / 2)) + 1
+    num = cv2.blur(sub * dark, (k, k), borderType=cv2.BORDER_REFLECT)
     den = cv2.blur(dark, (k, k), borderType=cv2.BORDER_REFLECT)
-    return np.where(den > 1e-3, num / np.maximum(den, 1e-3), g).astype(np.float32)
+    bg = np.where(den > 1e-3, num / np.maximum(den, 1e-3), g)
+    ri = np.clip((np.asarray(cy) / s).astype(np.intp), 0, sub.shape[0] - 1)
+    ci = np.clip((np.asarray(cx) / s).astype(np.intp), 0, sub.shape[1] - 1)
+    return bg[ri, ci].astype(np.float64)
 
 
 def _nms(x: np.ndarray, y: np.ndarray, height: np.ndarray, dmin: float) -> np.ndarray:
     """Indices kept by greedy non-maximum suppression (highest first) at distance ``dmin``."""
-    from scipy.spatial import cKDTree
+    from granpiv.image import _detect_kernels as K
 
-    order = np.argsort(-height, kind="stable")
-    tree = cKDTree(np.column_stack([x, y]))
-    alive = np.ones(x.size, bool)
-    keep = []
-    for i in order:
-        if not alive[i]:
-            continue
-        keep.append(i)
-        for j in tree.query_ball_point((x[i], y[i]), dmin):
-            alive[j] = False
-    return np.asarray(keep, dtype=np.intp)
+    x = np.ascontiguousarray(x, dtype=np.float64)
+    y = np.ascontiguousarray(y, dtype=np.float64)
+    order = np.argsort(-np.asarray(height, dtype=np.float64), kind="stable")
+    return np.flatnonzero(K.nms(x, y, height, float(dmin), order))
 
 
 def detect_disks(
@@ -191,10 +222,14 @@ def detect_disks(
     frame : ndarray of shape (H, W)
         Grey image, any numeric dtype; disks bright on a dark plate.
     radius_px : float, optional
-        Disk radius, px.  Default: estimated from the frame (:func:`estimate_radius`).
+        Disk radius, px.  Default: estimated from the frame -- a rough value from the
+        distance-transform peaks (:func:`estimate_radius`) for the search, then the median of
+        the measured radii (the search repeated with it when the two differ by more than
+        RERUN_REL).
     level : float, optional
-        Grey level separating disks from the plate, in the frame's units.  Default: Otsu's
-        level of the frame smoothed by SMOOTH_PX.
+        Grey level separating disks from the plate (for the candidates), in the frame's
+        units.  Default: Otsu's level of the frame smoothed by SMOOTH_PX, with a second,
+        lower level (LOW_LEVEL_FRACTION) for dim disks; a given level is used alone.
     min_score : float
         Lowest score kept, in [0, 1] (see the module docstring).
     mask : ndarray of shape (H, W), bool, optional
@@ -209,10 +244,9 @@ def detect_disks(
     """
     import cv2
 
-    from granpiv.image import _detect_kernels as K
-
     arr = check_frame(frame)
-    img = _as_float(arr)
+    img = arr if arr.dtype in (np.uint8, np.uint16, np.float32) else _as_float(arr)
+    img = np.ascontiguousarray(img)
     h, w = img.shape
     if radius_px is not None:
         r = float(radius_px)
@@ -226,37 +260,78 @@ def detect_disks(
         mask = np.asarray(mask, dtype=bool)
         if mask.shape != (h, w):
             raise InputError(f"mask has shape {mask.shape}, the frame {(h, w)}")
-    smooth = cv2.GaussianBlur(img, (0, 0), SMOOTH_PX, borderType=cv2.BORDER_REFLECT)
-    lev = threshold_otsu(smooth) if level is None else float(level)
-    binary = smooth > lev
+    smooth = cv2.GaussianBlur(img, (5, 5), SMOOTH_PX, borderType=cv2.BORDER_REFLECT)
+    lev, low = _levels(smooth) if level is None else (float(level), None)
+    dists = [_distance(smooth > lev, mask)]
+    if low is not None:  # the dim disks' candidates, where the first level has none
+        dists.append(_distance(smooth > low, mask))
+    if radius_px is not None:
+        found = _search(img, smooth, dists, lev, float(radius_px), min_score, passes)
+        return _as_disks(found, mask, float(radius_px), False, (h, w))
+    r = estimate_radius(dists[0] > 0, dists[0])
+    for _ in range(2):
+        found = _search(img, smooth, dists, lev, r, min_score, passes)
+        if found[0].size == 0:
+            break
+        measured = float(np.median(found[2]))
+        rerun = abs(measured / r - 1) > RERUN_REL
+        r = measured
+        if not rerun:
+            break
+    return _as_disks(found, mask, r, True, (h, w))
+
+
+def _distance(binary: np.ndarray, mask) -> np.ndarray:
+    """Distance transform (3 × 3 metric) of a binary frame inside ``mask``."""
+    import cv2
+
     if mask is not None:
         binary &= mask
-    b8 = binary.astype(np.uint8)
-    dist = cv2.distanceTransform(b8, cv2.DIST_L2, 5)
-    estimated = radius_px is None
-    r = estimate_radius(binary, dist) if estimated else float(radius_px)
-    empty = Disks(*(np.zeros(0) for _ in range(4)), r, estimated, (h, w))
+    return cv2.distanceTransform(binary.astype(np.uint8), cv2.DIST_L2, 3)
 
-    # candidates: distance-transform peaks, thinned
-    peak = (dist >= cv2.dilate(dist, np.ones((5, 5), np.uint8))) & (dist >= PEAK_MIN * r)
-    rows, cols = np.nonzero(peak)
+
+def _candidates(dists, r: float) -> tuple[np.ndarray, np.ndarray]:
+    """(rows, cols) of the candidate centres: the distance-transform peaks of the first
+    binary image, then those of the others (lower levels) where the first has none within
+    NMS_RADII radii -- a lower level finds dim disks, but closes the gap between three
+    touching disks into one blob whose peak lies between them."""
+    w = dists[0].shape[1]
+    rows, cols, rank = [], [], []
+    for i, d in enumerate(dists):
+        idx = _dt_peaks(d, PEAK_MIN * r)
+        rr, cc = np.divmod(idx, w)
+        rows.append(rr)
+        cols.append(cc)
+        rank.append(d[rr, cc] - i * (d.shape[0] + d.shape[1]))  # every peak of one first
+    rows, cols, rank = np.concatenate(rows), np.concatenate(cols), np.concatenate(rank)
+    keep = _nms(cols + 0.5, rows + 0.5, rank, NMS_RADII * r)
+    return rows[keep], cols[keep]
+
+
+def _search(img, smooth, dists, lev, r, min_score, passes):
+    """(cx, cy, radius, score) of the disks of radius ~``r``, image coordinates (y down);
+    ``lev`` separates disks from plate for the plate's level (:func:`_background_at`)."""
+    from granpiv.image import _detect_kernels as K
+
+    h, w = img.shape
+    rows, cols = _candidates(dists, r)
     if rows.size == 0:
-        return empty
-    keep = _nms(cols + 0.5, rows + 0.5, dist[rows, cols], NMS_RADII * r)
-    cx = (cols[keep] + 0.5).astype(np.float64)
-    cy = (rows[keep] + 0.5).astype(np.float64)
+        return tuple(np.zeros(0) for _ in range(4))
+    cx = (cols + 0.5).astype(np.float64)
+    cy = (rows + 0.5).astype(np.float64)
     rad = np.full(cx.size, r)
-
-    bg = _background(smooth, lev, r)
-    owner = np.empty((h, w), np.int32)
-    owner2 = np.empty((h, w), np.int32)
-    dist2 = np.empty((h, w), np.float64)
-    dist2b = np.empty((h, w), np.float64)
+    bg = _background_at(smooth, lev, r, cx, cy)
+    # every label ever read is -1 or a valid index (later passes read around moved centres)
+    owner = np.full((h, w), -1, np.int32)
+    owner2 = np.full((h, w), -1, np.int32)
     out = np.zeros((cx.size, 5))
     for p in range(passes):
-        reach = np.clip(rad, RADIUS_RANGE[0] * r, RADIUS_RANGE[1] * r) + REACH_PX
-        K.owners(h, w, cx, cy, reach, owner, owner2, dist2, dist2b)
-        K.refine_step(img, bg, owner, owner2, cx, cy, rad, reach, CORE_PX, p > 0, out)
+        if p < OWNER_PASSES:  # later passes move centres by < 0.1 px: the shares still hold
+            reach = np.clip(rad, RADIUS_RANGE[0] * r, RADIUS_RANGE[1] * r) + REACH_PX
+            K.owners(h, w, cx, cy, reach, owner, owner2)
+        K.refine_step(
+            img, bg, owner, owner2, cx, cy, rad, reach, CORE_PX, p > 0, p == passes - 1, out
+        )
         good = out[:, 2] > 0
         cx = np.where(good, out[:, 0], cx)
         cy = np.where(good, out[:, 1], cy)
@@ -275,6 +350,13 @@ def detect_disks(
     if cx.size > 1:
         keep = np.sort(_nms(cx, cy, score, DUPLICATE_RADII * r))
         cx, cy, rad, score = cx[keep], cy[keep], rad[keep], score[keep]
+    return cx, cy, rad, score
+
+
+def _as_disks(found, mask, r, estimated, shape) -> Disks:
+    """The search's disks inside ``mask``, y turned up, sorted by x then y."""
+    h, w = shape
+    cx, cy, rad, score = found
     if mask is not None and cx.size:
         ci = np.clip(cx.astype(np.intp), 0, w - 1)
         ri = np.clip(cy.astype(np.intp), 0, h - 1)
@@ -287,7 +369,7 @@ def detect_disks(
         y_px=y_up[order],
         r_px=rad[order],
         score=score[order],
-        radius_px=r,
+        radius_px=float(r),
         radius_estimated=estimated,
         shape=(h, w),
     )
