@@ -407,3 +407,130 @@ def test_sigma_study_runs_small_resumes_from_its_cache_and_states_a_verdict(tmp_
     again = run_study("sigma", tmp_path, seeds=2, spec=spec)  # resumes: nothing recomputed
     assert [p.stat().st_mtime_ns for p in cached] == mtimes
     assert again["geometries"] == res["geometries"]
+
+
+def _campaign_folder(experiment, tmp_path):
+    """A `granpiv batch`-like folder: two finished results (copies of the fixture's)."""
+    import shutil
+
+    d = tmp_path / "campaign"
+    d.mkdir()
+    for name in ("a", "b"):
+        shutil.copy(experiment["folder"] / "result.h5", d / f"{name}.result.h5")
+    return d
+
+
+def test_figures_from_a_campaign_folder_hold_the_ensemble_and_every_summary_key(
+    experiment, tmp_path
+):
+    from granpiv.cli import cli
+
+    camp = _campaign_folder(experiment, tmp_path)
+    out = tmp_path / "figs"
+    r = CliRunner().invoke(cli, ["figures", "--out", str(out), "--only", "energy,decay",
+                                 "--campaign", str(camp)])  # fmt: skip
+    assert r.exit_code == 0, r.output
+    assert (out / "fig4_energy.png").stat().st_size > 1000
+    s = json.loads((out / "summary.json").read_text())
+    assert s["data"] == "experiments" and len(s["experiments"]) == 2
+    for key in ("config", "sigma_exponent_band", "gamma_band", "prefactor_verdict",
+                "residual_energy"):  # fmt: skip
+        assert key in s, key
+    for key in ("t_jam", "t_jam_front", "sigma_exponent", "gamma", "E_T_norm_md_start"):
+        assert key in s["experiments"][0], key
+    assert "not computed" in s["prefactor_verdict"]  # no ellipse runs, no study: said so
+    ens = s["ensemble"]
+    assert ens["n_members"] == 2
+    # two copies of one result: the ensemble's t_jam is that result's, with no spread
+    assert ens["t_jam_mean"] == pytest.approx(s["experiments"][0]["t_jam"], rel=1e-12)
+    assert ens["t_jam_sd"] == pytest.approx(0.0, abs=1e-12)
+    for band in s["gamma_band"] + s["sigma_exponent_band"]:
+        assert {"range", "exponent", "ci"} <= set(band)
+
+
+def test_figures_with_twins_use_the_twin_command_and_cache_its_file(experiment, tmp_path):
+    from granpiv.cli import cli
+
+    res = experiment["folder"] / "result.h5"
+    cfg = tmp_path / "twin.toml"
+    cfg.write_text("[md]\nc_cm_per_s = 3.0e4\n")  # the tiny experiment's softer material
+    out = tmp_path / "figs"
+    args = ["figures", "--out", str(out), "--only", "energy", "--experiments", str(res),
+            "--twins", "--twin-config", str(cfg)]  # fmt: skip
+    r = CliRunner().invoke(cli, args)
+    assert r.exit_code == 0, r.output
+    s = json.loads((out / "summary.json").read_text())
+    (tw,) = s["twins"]
+    from granpiv.synth.twin import read_twin
+
+    d = read_twin(tw)  # a real `granpiv twin` file
+    assert d["attrs"]["result"] == str(res)
+    e = s["experiments"][0]
+    # before contact nothing dissipates: the twin's E_T/E0 at the last frame before t0 is ~1
+    assert e["E_T_norm_md_start"] == pytest.approx(1.0, abs=0.01)
+    assert e["t_jam_md"] == pytest.approx(float(d["twin"]["attrs"]["t_jam"]))
+    mtime = __import__("os").stat(tw).st_mtime_ns
+    r = CliRunner().invoke(cli, [*args, "--overwrite"])
+    assert r.exit_code == 0, r.output
+    assert __import__("os").stat(tw).st_mtime_ns == mtime  # reused, not recomputed
+
+
+def test_sim_label_names_twins_and_data_label_names_synthetic_runs(experiment):
+    from granpiv.figures.paper import data_label, sim_label
+
+    assert data_label([experiment]) == "synthetic experiments"
+    assert sim_label([experiment]) == "simulations"
+    real = {**experiment, "synthetic": False, "sim": {**experiment["sim"], "kind": "twin"}}
+    assert data_label([real]) == "experiments"
+    assert sim_label([real]).startswith("twins")
+
+
+def test_residual_study_reads_e_norm_at_each_t_jam_and_resumes(tmp_path):
+    from granpiv.figures import measures as M
+    from granpiv.figures.study import run_study
+
+    spec = dataclasses.replace(D.QUICK_SPECS.ellipse, n_per_cluster=60, n_snapshots=40,
+                               aspects=(1.0,))  # fmt: skip
+    res = run_study("residual", tmp_path, seeds=2, spec=spec, experiment_spec=TINY)
+    small, ell = res["systems"]
+    assert small["n_disks"] == 2 * TINY.n_per_cluster and small["runs"] == 2
+    assert ell["n_disks"] == 120 and ell["runs"] == 2
+    for row, keys in ((small, ("at_t_jam_share", "at_t_jam_front")),
+                      (ell, ("at_t_jam_share", "at_t_sweep_predicted"))):  # fmt: skip
+        for k in keys:
+            st = row[k]
+            assert st["n"] == 2 and 0.0 < st["mean"] < 1.0  # energy left, less than E0
+            assert st["range"][0] <= st["mean"] <= st["range"][1]
+    # the MD runs hold the truth: the table is E_T/E0 interpolated at each run's t_jam
+    (p,) = [q for q in (tmp_path / "data").rglob("md-1.npz")]
+    with np.load(p) as z:
+        want = M.residual_at(z["time"], z["E_T_norm"], float(z["t_jam"]))
+    assert small["at_t_jam_share"]["each"][0] == pytest.approx(want, rel=1e-12)
+    assert "5-20 %" in res["verdict"]
+    mt = {q: q.stat().st_mtime_ns for q in (tmp_path / "data").rglob("*.npz")}
+    again = run_study("residual", tmp_path, seeds=2, spec=spec, experiment_spec=TINY)
+    assert {q: q.stat().st_mtime_ns for q in mt} == mt and again["systems"] == res["systems"]
+
+
+def test_gamma_study_of_experiments_states_each_gamma_and_the_band(experiment):
+    from granpiv.figures.study import gamma_study
+
+    res = gamma_study([experiment, experiment])
+    g = experiment["result"]["summary"]["gamma"]
+    assert res["gamma_each"] == [g, g]
+    if g is not None:
+        assert res["gamma"]["mean"] == pytest.approx(g)
+    assert {b["source"] for b in res["gamma_band"]} == {"piv", "md"}
+    assert "1.8 +- 0.2" in res["verdict"]
+
+
+@pytest.mark.slow
+def test_study_on_a_dask_local_cluster_equals_the_serial_study(tmp_path):
+    pytest.importorskip("distributed")
+    from granpiv.figures.study import run_study
+
+    spec = dataclasses.replace(D.QUICK_SPECS.ellipse, n_per_cluster=40, n_snapshots=30,
+                               aspects=(1.0,))  # fmt: skip
+    serial = run_study("sigma", tmp_path / "a", seeds=2, spec=spec)
+    dask = run_study("sigma", tmp_path / "b", seeds=2, spec=spec, scheduler="local", jobs=2)
+    assert dask["geometries"] == serial["geometries"]  # the MD is deterministic per seed

@@ -57,17 +57,41 @@ def _silent(msg: str) -> None:
     is_flag=True,
     help="Draw Figs. 4-8 from the analysed videos RESULTS (granpiv analyze outputs, .h5) "
     "instead of synthetic experiments; they are labelled 'experiments' and have no direct "
-    "simulations.",
+    "simulations unless --twins.",
+)
+@click.option(
+    "--campaign",
+    "campaign",
+    type=click.Path(exists=True, file_okay=False),
+    default=None,
+    help="Draw Figs. 4-8 from a `granpiv batch` output folder: its finished results, with "
+    "the campaign's ensemble (mean +- sd in Fig. 4a, its statistics in summary.json).",
+)
+@click.option(
+    "--twins",
+    is_flag=True,
+    help="With --experiments/--campaign: each result's twin (`granpiv twin`, from its "
+    "measured start) is its direct simulation; twins are computed once into OUT/data/twins "
+    "and reused.",
+)
+@click.option(
+    "--twin-config",
+    "twin_config",
+    type=click.Path(exists=True, dir_okay=False),
+    default=None,
+    help="TOML with an [md] table for the twins (`granpiv twin -c`).",
 )
 @click.option(
     "--study",
     "study",
-    type=click.Choice(["sigma"]),
+    type=click.Choice(["sigma", "residual", "gamma"]),
     default=None,
     help="Instead of the figures, run an ensemble study into OUT (study_NAME.json and .png): "
     "sigma = which density-factor power (1 printed, 3/2 derived) the ellipse runs' Sigma(t) "
-    "follow, over --seeds seeds per geometry (paper sizes: hours; with --quick: minutes). "
-    "Each run is cached: an interrupted study resumes.",
+    "follow; residual = E_T/E0 left at t_jam (both definitions) for the 160-disk "
+    "experiments and the ellipse runs; gamma = the late-decay exponent of --seeds synthetic "
+    "experiments with its band. Paper sizes: hours; --quick: minutes. Each run is cached: "
+    "an interrupted study resumes.",
 )
 @click.option(
     "--seeds",
@@ -75,10 +99,20 @@ def _silent(msg: str) -> None:
     type=click.IntRange(min=2),
     default=8,
     show_default=True,
-    help="Seeds per geometry for --study.",
+    help="Seeds per geometry (sigma, residual) and synthetic experiments (residual, gamma) "
+    "for --study.",
+)
+@click.option(
+    "--scheduler",
+    "scheduler",
+    default=None,
+    metavar="ADDRESS",
+    help="Run --study's runs on Dask: tcp://HOST:PORT (workers sharing OUT's file system) "
+    "or 'local' (a LocalCluster of --jobs workers), as `granpiv batch --scheduler`.",
 )
 @click.argument("results", nargs=-1, type=click.Path(exists=True, dir_okay=False))
-def command(out, only, quick, jobs, quiet, overwrite, from_results, study, seeds, results) -> None:
+def command(out, only, quick, jobs, quiet, overwrite, from_results, campaign, twins,
+            twin_config, study, seeds, scheduler, results) -> None:  # fmt: skip
     """Regenerate the paper's data figures into OUT (or from your RESULTS, --experiments).
 
     Binary collisions and the ellipse collisions are simulated by the MD engine; the four
@@ -88,7 +122,7 @@ def command(out, only, quick, jobs, quiet, overwrite, from_results, study, seeds
     OUT/data, so a rerun (e.g. with --only) only re-plots.  Without --quick the paper's sizes
     are used: expect tens of minutes.
     """
-    from granpiv.figures.paper import FIGURES, make_figures, parse_only
+    from granpiv.figures.paper import FIGURES, figure_names, make_figures
     from granpiv.io.safe import check_folder_output
 
     log = _silent if quiet else _log
@@ -97,19 +131,72 @@ def command(out, only, quick, jobs, quiet, overwrite, from_results, study, seeds
 
         names = [f"study_{study}.json", f"study_{study}.png"]
         check_folder_output(out, names=names, overwrite=overwrite, what="figures folder")
-        res = run_study(study, out, seeds=seeds, quick=quick, jobs=jobs, log=log)
+        res = run_study(study, out, seeds=seeds, quick=quick, jobs=jobs, scheduler=scheduler,
+                        log=log)  # fmt: skip
         click.echo(res["verdict"])
         click.echo(f"  {out}/study_{study}.json\n  {out}/study_{study}.png")
         return
+    if scheduler is not None:
+        raise click.UsageError("--scheduler is for --study (the figures' runs are local)")
     if bool(results) != bool(from_results):
         raise click.UsageError("give result files with --experiments (and only then)")
-    names = [FIGURES[n].filename for n in parse_only(only)] + ["summary.json"]
-    check_folder_output(
-        out, names=names, overwrite=overwrite, inputs=list(results), what="figures folder"
-    )
+    if campaign is not None and results:
+        raise click.UsageError("give either --campaign DIR or --experiments RESULTS, not both")
+    ensemble = None
+    if campaign is not None:
+        results, ensemble = _campaign(campaign)
+    if (twins or twin_config) and not results:
+        raise click.UsageError("--twins needs --experiments RESULTS or --campaign DIR")
+    names = figure_names(only, from_results=bool(results))
+    files = [FIGURES[n].filename for n in names] + ["summary.json"]
+    check_folder_output(out, names=files, overwrite=overwrite, inputs=list(results),
+                        what="figures folder")  # fmt: skip
+    twin_files = _twins(results, out, twin_config, log) if twins else None
     res = make_figures(out, only=only, quick=quick, jobs=jobs, log=log,
-                       experiments=list(results) or None)  # fmt: skip
+                       experiments=list(results) or None, twins=twin_files,
+                       ensemble=ensemble)  # fmt: skip
     click.echo(f"{len(res['paths'])} figures in {out} ({res['seconds']:.0f} s)")
     for p in res["paths"]:
         click.echo(f"  {p}")
     click.echo(f"  {out}/summary.json")
+
+
+def _campaign(folder: str) -> tuple[list[str], dict]:
+    """A campaign folder's finished results and their ensemble (granpiv.campaign.ensemble)."""
+    from granpiv.campaign.ensemble import campaign_members, compute_ensemble, read_member
+
+    paths = [str(p) for p in campaign_members(folder)]
+    return paths, compute_ensemble([read_member(p) for p in paths])
+
+
+def twin_path(out: str, result: str, config: str | None = None):
+    """Where ``--twins`` keeps the twin of ``result``: OUT/data/twins/<stem>-<id>.twin.h5,
+    the id from the result's absolute path, size and modification time and the twin
+    config's text (a re-analysed result or another [md] gets a new twin)."""
+    import hashlib
+    from pathlib import Path
+
+    p = Path(result).resolve()
+    st = p.stat()
+    cfg = Path(config).read_text() if config else ""
+    tag = hashlib.sha1(f"{p}|{st.st_size}|{st.st_mtime_ns}|{cfg}".encode()).hexdigest()[:10]
+    stem = p.name.removesuffix(".h5").removesuffix(".result")
+    return Path(out) / "data" / "twins" / f"{stem}-{tag}.twin.h5"
+
+
+def _twins(results, out: str, config: str | None, log) -> list[str]:
+    """Each result's twin: reused when OUT/data/twins holds it, else `granpiv twin`."""
+    from granpiv.cli.twin import command as twin_command
+
+    paths = []
+    for r in results:
+        tp = twin_path(out, r, config)
+        if tp.exists():
+            log(f"twin of {r}: cached in {tp}")
+        else:
+            tp.parent.mkdir(parents=True, exist_ok=True)
+            log(f"twin of {r}: granpiv twin -> {tp}")
+            args = [str(r), "--out", str(tp)] + (["-c", str(config)] if config else [])
+            twin_command.main(args, standalone_mode=False)
+        paths.append(str(tp))
+    return paths

@@ -253,9 +253,12 @@ def analysis_config(spec: ExperimentSpec) -> tuple[dict, str]:
     The synthetic camera must be the one the paper config describes (its ``[scale]``);
     a spec with another camera is refused rather than analysed with altered settings.
     """
+    from importlib.resources import files
+
     from granpiv.pipeline import load_config
 
-    cfg, text = load_config(ANALYSIS_CONFIG)
+    # the packaged file itself: a bare "paper" would read ./paper if the working folder had one
+    cfg, text = load_config(Path(str(files("granpiv.configs") / f"{ANALYSIS_CONFIG}.toml")))
     sc = cfg["scale"]
     if not (
         math.isclose(float(sc["px_per_cm"]), spec.px_per_cm)
@@ -298,6 +301,34 @@ def analyse_experiment(
     return result
 
 
+def _truth(sim: SimulatedExperiment, spec: ExperimentSpec):
+    """(positions cm, velocities cm/s, :class:`granpiv.synth.truth.CollisionTruth`)."""
+    from granpiv.synth.truth import collision_truth
+
+    u, tr, kc = sim.units, sim.traj, sim.k_contact
+    pos = u.length_to_cm(tr.positions)
+    vel = u.velocity_to_cm_per_s(tr.velocities)
+    truth = collision_truth(
+        u.time_to_s(tr.time), pos, vel, n_left=sim.n_left, radius=spec.sigma_cm,
+        t_contact=float(u.time_to_s(sim.t_contact)), contact_positions=pos[kc],
+        contact_velocities=vel[kc],
+    )  # fmt: skip
+    return pos, vel, truth
+
+
+def md_record(spec: ExperimentSpec, seed: int, *, log: LogFn = _quiet) -> dict:
+    """The MD of one experiment without film or PIV: its collision truth (s, t = 0 at the
+    exact contact): ``time``, ``E_T_norm`` (E0 at the contact instant), ``t_jam``,
+    ``t_jam_front``, ``n_disks``, ``md_seconds``."""
+    sim = simulate_experiment(spec, seed, log=log)
+    _, _, truth = _truth(sim, spec)
+    return {
+        "time": truth.time, "E_T_norm": truth.E_T / truth.E0,
+        "t_jam": np.float64(truth.t_jam), "t_jam_front": np.float64(truth.t_jam_front),
+        "n_disks": np.int64(2 * spec.n_per_cluster), "md_seconds": np.float64(sim.md_seconds),
+    }  # fmt: skip
+
+
 def simulation_record(sim: SimulatedExperiment, video: str | Path, spec: ExperimentSpec) -> dict:
     """The small arrays the figures draw of a simulated experiment (cm, s, t = 0 at contact).
 
@@ -309,19 +340,10 @@ def simulation_record(sim: SimulatedExperiment, video: str | Path, spec: Experim
     """
     from granpiv.io import open_frames
     from granpiv.md.model import INERTIA
-    from granpiv.synth.truth import collision_truth
 
     u, tr, cam = sim.units, sim.traj, sim.camera
-    kc = sim.k_contact
-    pos = u.length_to_cm(tr.positions)
-    vel = u.velocity_to_cm_per_s(tr.velocities)
+    pos, vel, truth = _truth(sim, spec)
     om = u.omega_to_rad_per_s(tr.omega)
-    t_s = u.time_to_s(tr.time)
-    truth = collision_truth(
-        t_s, pos, vel, n_left=sim.n_left, radius=spec.sigma_cm,
-        t_contact=float(u.time_to_s(sim.t_contact)), contact_positions=pos[kc],
-        contact_velocities=vel[kc],
-    )  # fmt: skip
     t = truth.time
     E_R = 0.5 * INERTIA * spec.sigma_cm**2 * np.sum(om**2, axis=1)
     is_frame = sim.is_frame
@@ -356,7 +378,8 @@ def simulation_record(sim: SimulatedExperiment, video: str | Path, spec: Experim
 def experiment_key(spec: ExperimentSpec, seed: int) -> dict:
     """What an experiment folder depends on: the spec, the seed and the analysis settings."""
     cfg, _ = analysis_config(spec)
-    return {"spec": spec, "seed": seed, "analysis": cfg}
+    # the other seeds of the spec do not change this one: studies share the figures' folders
+    return {"spec": dataclasses.replace(spec, seeds=()), "seed": seed, "analysis": cfg}
 
 
 def run_experiment(

@@ -37,23 +37,26 @@ def _num(x) -> float | None:
     return v if np.isfinite(v) else None
 
 
-def piv_t_jam_front(exp: dict) -> float:
+def piv_t_jam_front(exp: dict, fronts: tuple | None = None) -> float:
     """The "front" t_jam (s) of an analysed experiment, from its fronts and geometry.
 
     The rear edges are the clusters' centroids at the contact frame minus/plus their
     semi-axis along the motion (``/geometry``); the rear moves with its cluster's mean
     pre-contact velocity; a front (a window-column centre) has reached the edge within half
-    a PIV window.
+    a PIV window.  ``fronts``: other ``(time, front_left, front_right)`` on the same geometry
+    (a twin's), instead of the result's.
     """
     from granpiv.analysis.jamming import t_jam_front
 
     r = exp["result"]
     g, jm = r["geometry"], r["jamming"]
+    t, fl, fr = fronts if fronts is not None else (jm["time"], jm["front_left"],
+                                                   jm["front_right"])  # fmt: skip
     side = [s.decode() if isinstance(s, bytes) else str(s) for s in g["side"]]
     il, ir = side.index("left"), side.index("right")
     half_window = 0.5 * float(exp["config"]["piv"]["window"]) / float(r["px_per_cm"])
     return t_jam_front(
-        jm["time"], jm["front_left"], jm["front_right"],
+        t, fl, fr,
         rear_left=float(g["x_cm"][il] - g["a_cm"][il]),
         rear_right=float(g["x_cm"][ir] + g["a_cm"][ir]),
         u_left=float(g["mean_u"][il]), u_right=float(g["mean_u"][ir]), tolerance=half_window,

@@ -50,6 +50,13 @@ def data_label(exps: list[dict]) -> str:
     return REAL if exps and not any(e.get("synthetic", True) for e in exps) else SYNTHETIC
 
 
+def sim_label(exps: list[dict]) -> str:
+    """How the figures name the direct simulations: the twins (``--twins``) or granpiv's own
+    MD runs of the synthetic experiments."""
+    kinds = {str((e.get("sim") or {}).get("kind", "md")) for e in exps if e.get("sim") is not None}
+    return "twins (MD from the measured start)" if kinds == {"twin"} else "simulations"
+
+
 def _sims(exps: list[dict]) -> list[dict]:
     return [e["sim"] for e in exps if e.get("sim") is not None]
 
@@ -190,10 +197,18 @@ def fig_frames(exp: dict):
 # =========================================================================== Fig. 4
 
 
-def fig_energy(exps: list[dict]):
-    """Fig. 4: (a) E_T/E0 of the experiments (PIV), (b) E_T (solid) and E_R (dashed) of the MD."""
+def fig_energy(exps: list[dict], ensemble: dict | None = None):
+    """Fig. 4: (a) E_T/E0 of the experiments (PIV; with ``ensemble``, a campaign's
+    :func:`granpiv.campaign.ensemble.compute_ensemble`, its mean ± sd), (b) E_T (solid) and
+    E_R (dashed) of the MD."""
     fig = _figure(9.0, 3.6)
     a, b = fig.subplots(1, 2, sharex=True)
+    if ensemble is not None:
+        g = ensemble["energy"]
+        m, sd = np.asarray(g["E_T_norm_mean"]), np.asarray(g["E_T_norm_sd"])
+        a.fill_between(g["time"], m - sd, m + sd, color="0.8", lw=0, zorder=0,
+                       label=f"ensemble mean ± sd ({int(np.max(g['n']))} runs)")  # fmt: skip
+        a.plot(g["time"], m, "-", color="k", lw=1.4, zorder=3)
     for i, e in enumerate(exps):
         c = COLORS[i % len(COLORS)]
         en = e["result"]["energy"]
@@ -207,7 +222,7 @@ def fig_energy(exps: list[dict]):
         b.plot(s["time"][fr], s["E_R"][fr] / s["E0"], "--", lw=0.9, color=c)
     if not _sims(exps):
         b.text(0.5, 0.5, "no direct simulations", transform=b.transAxes, ha="center")
-    for ax, lab in ((a, f"(a) {data_label(exps)} (PIV)"), (b, "(b) simulations")):
+    for ax, lab in ((a, f"(a) {data_label(exps)} (PIV)"), (b, f"(b) {sim_label(exps)}")):
         ax.axvline(0, color="0.6", lw=0.6, ls=":")
         ax.set_xlabel("t (s)")
         ax.set_ylim(-0.05, 1.3)
@@ -313,7 +328,7 @@ def fig_sigma(exps: list[dict], ellipses: list[dict]):
         ok = np.isfinite(sd["sim_lo"]) & (sd["sim_hi"] > 0)
         early = ", ".join(f"{v:.2f}" for v in sd["sim_early_exponents"])
         lab = (
-            f"simulations (min–max), exponent {sd['sim_fit'].exponent:.2f}; "
+            f"{sim_label(exps)} (min–max), exponent {sd['sim_fit'].exponent:.2f}; "
             f"τ ∈ [{D.FIT_TAU_EARLY[0]:g}, {D.FIT_TAU_EARLY[1]:g}]: {early}"
         )
         a.fill_between(sd["tau_sim"][ok], np.maximum(sd["sim_lo"][ok], 1e-4), sd["sim_hi"][ok],
@@ -444,7 +459,7 @@ def fig_decay(exps: list[dict]):
         ok = np.isfinite(d["sim_lo"]) & (d["sim_hi"] > 0)
         ax.fill_between(t[ok], np.maximum(d["sim_lo"][ok], 1e-5), d["sim_hi"][ok],
                         color="tab:red", alpha=0.4, lw=0,
-                        label="simulations (min–max)" + (
+                        label=f"{sim_label(exps)} (min–max)" + (
                             f", γ = {d['sim_fit'].gamma:.2f}" if d["sim_fit"] else ""))  # fmt: skip
     ok = np.isfinite(d["mean"]) & (d["mean"] > 0)
     ax.errorbar(t[ok], d["mean"][ok], yerr=np.nan_to_num(d["sd"][ok]), fmt="o", ms=3,
@@ -528,7 +543,7 @@ def fig_distributions(exps: list[dict]):
     c = 0.5 * (e[1:] + e[:-1])
     fig = _figure(11.0, 6.0)
     axs = fig.subplots(2, 4)
-    for row, (who, lab) in enumerate((("exp", data_label(exps)), ("sim", "simulations"))):
+    for row, (who, lab) in enumerate((("exp", data_label(exps)), ("sim", sim_label(exps)))):
         if f"{who}_times" not in d:
             for ax in axs[row]:
                 ax.text(0.5, 0.5, "no direct simulations", transform=ax.transAxes, ha="center")
@@ -591,7 +606,7 @@ def make_frames(data: dict):
 
 
 def make_energy(data: dict):
-    return fig_energy(data["experiments"])
+    return fig_energy(data["experiments"], data.get("ensemble"))
 
 
 def make_montage(data: dict):
@@ -633,6 +648,19 @@ def parse_only(only: str | None) -> list[str]:
     return names
 
 
+def figure_names(only: str | None, *, from_results: bool = False) -> list[str]:
+    """The figures to make: ``--only``'s names; from analysed results (``--experiments``)
+    without those that need a synthetic run's videos and MD (refused when named)."""
+    names = parse_only(only)
+    if not from_results:
+        return names
+    no_sim = [n for n in names if FIGURES[n].synthetic]
+    if only and no_sim:
+        raise InputError(f"figure {', '.join(no_sim)} needs the synthetic experiments' "
+                         "videos and simulations, not analysed results")  # fmt: skip
+    return [n for n in names if n not in no_sim]
+
+
 def make_figures(
     out: str | Path,
     *,
@@ -642,6 +670,8 @@ def make_figures(
     log: Callable[[str], None] = X._quiet,
     specs: D.FigureSpecs | None = None,
     experiments: list | None = None,
+    twins: list | None = None,
+    ensemble: dict | None = None,
 ) -> dict:
     """Compute (or read from the cache) the data the chosen figures need, and write them.
 
@@ -664,19 +694,19 @@ def make_figures(
         ``granpiv analyze`` results of the user's videos: Figs. 4–8 are drawn from them
         (labelled "experiments", without direct simulations) instead of the synthetic
         experiments; Fig. 3 (frames and MD of a synthetic run) is left out.
+    twins : list of paths, optional
+        One ``granpiv twin`` file per result of ``experiments`` (same order): the twins are
+        drawn and summarised as the experiments' direct simulations.
+    ensemble : dict, optional
+        ``granpiv.campaign.ensemble.compute_ensemble`` of the experiments (``--campaign``):
+        its mean ± sd is drawn in Fig. 4a and its statistics go to ``summary.json``.
 
     Returns
     -------
     dict
         ``paths`` (the PNGs written), ``summary`` (JSON-safe numbers), ``seconds``.
     """
-    names = parse_only(only)
-    if experiments:
-        no_sim = [n for n in names if "experiments" in FIGURES[n].needs and FIGURES[n].synthetic]
-        if only and no_sim:
-            raise InputError(f"figure {', '.join(no_sim)} needs the synthetic experiments' "
-                             "videos and simulations, not analysed results")  # fmt: skip
-        names = [n for n in names if n not in no_sim]
+    names = figure_names(only, from_results=bool(experiments))
     if not isinstance(jobs, int) or jobs < 1:
         raise InputError(f"--jobs must be a whole number ≥ 1, got {jobs!r}")
     specs = specs or (D.QUICK_SPECS if quick else D.PAPER_SPECS)
@@ -702,6 +732,13 @@ def make_figures(
     if "experiments" in need and experiments:
         data["experiments"] = [X.load_result(p) for p in experiments]
         log(f"experiments: {len(experiments)} analysed results")
+        if twins:
+            from granpiv.figures.twin import twin_as_simulation
+
+            for e, tw in zip(data["experiments"], twins, strict=True):
+                e["sim"] = twin_as_simulation(tw, e)
+        if ensemble is not None:
+            data["ensemble"] = ensemble
     elif "experiments" in need:
         t = _time.perf_counter()
         log(f"experiments: {len(specs.experiment.seeds)} runs in {cache}")
@@ -724,10 +761,13 @@ def make_figures(
         paths.append(p)
         log(f"wrote {p}")
     summary = figure_summary(data)
+    summary.update(study_results(out, summary))
     summary["timings_s"] = {k: round(v, 2) for k, v in timings.items()}
     summary["quick"] = specs == D.QUICK_SPECS
     if experiments:
         summary["results"] = [str(p) for p in experiments]
+    if twins:
+        summary["twins"] = [str(p) for p in twins]
     (out / "summary.json").write_text(json.dumps(summary, indent=2, default=_json_default))
     return {"paths": paths, "summary": summary, "seconds": _time.perf_counter() - t0}
 
@@ -758,6 +798,8 @@ def figure_summary(data: dict) -> dict:
         }
     if "experiments" in data:
         s.update(experiments_summary(data["experiments"], data.get("ellipses")))
+    if "ensemble" in data:
+        s["ensemble"] = ensemble_summary(data["ensemble"])
     if "ellipses" in data:
         s["ellipses"] = []
         for d in data["ellipses"]:
@@ -778,6 +820,37 @@ def figure_summary(data: dict) -> dict:
             )
         s["prefactor_verdict"] = prefactor_verdict(data["ellipses"])
     return s
+
+
+def study_results(out: Path, summary: dict) -> dict:
+    """``prefactor_verdict`` and the residual-energy and γ studies from ``--study`` runs in
+    ``out`` (``study_<name>.json``), where the figures' own data did not give them; without
+    either, a sentence saying what to run."""
+    add: dict = {}
+    st = {}
+    for name in ("sigma", "residual", "gamma"):
+        p = out / f"study_{name}.json"
+        if p.exists():
+            try:
+                st[name] = json.loads(p.read_text())
+            except ValueError:
+                continue
+    if "sigma" in st:
+        add["prefactor_verdict_study"] = st["sigma"]["verdict"]
+        if "prefactor_verdict" not in summary:
+            add["prefactor_verdict"] = st["sigma"]["verdict"] + " (study_sigma.json)"
+    elif "prefactor_verdict" not in summary:
+        add["prefactor_verdict"] = ("not computed: the ellipse runs were not part of this run "
+                                    "(make Fig. 6, --only sigma, or run --study sigma into "
+                                    "this folder)")  # fmt: skip
+    if "residual" in st:
+        base = dict(summary.get("residual_energy") or {})
+        base["study"] = {k: st["residual"][k] for k in ("systems", "verdict", "quick")}
+        add["residual_energy"] = base
+    if "gamma" in st:
+        add["gamma_study"] = {k: st["gamma"][k] for k in ("gamma", "gamma_band", "verdict",
+                                                          "quick", "experiments")}  # fmt: skip
+    return add
 
 
 def prefactor_verdict(ellipses: list[dict]) -> str:
@@ -837,6 +910,27 @@ def _each_experiment(e: dict, fit_tau) -> dict:
     return out
 
 
+def ensemble_summary(ens: dict) -> dict:
+    """The campaign ensemble's statistics (``compute_ensemble``'s attributes), JSON-safe."""
+    a = ens["attrs"]
+
+    def plain(v):
+        if isinstance(v, str):
+            return v
+        arr = np.asarray(v)
+        if arr.dtype.kind in "fiu":
+            return [_num(x) for x in arr.ravel()] if arr.ndim else _num(arr)
+        return [str(x) for x in arr.ravel()] if arr.ndim else str(v)
+
+    out = {k: plain(v) for k, v in a.items() if k not in ("flags", "notes")}
+    out["flags"] = [str(f) for f in a.get("flags", [])]
+    out["notes"] = [str(n) for n in a.get("notes", [])]
+    out["definition"] = ("granpiv.campaign.ensemble.compute_ensemble: Sigma exponent fitted to "
+                         "the mean Sigma(tau) over fit_tau (tau = t / each member's t_jam), "
+                         "gamma to the mean E_T/E0 against t - t_jam")  # fmt: skip
+    return out
+
+
 def experiments_summary(ex: list[dict], ellipses: list[dict] | None = None) -> dict:
     """The experiments' numbers for ``summary.json`` (JSON-safe): the effective analysis
     config, per experiment t_jam (both definitions, PIV and MD), exponents, E_T/E0 of the
@@ -861,7 +955,8 @@ def experiments_summary(ex: list[dict], ellipses: list[dict] | None = None) -> d
         "pipeline's automatic range; gamma_band: the experiments pooled, from each start "
         "to the end of the video",
         "E_T_norm_md_start": "the simulation's E_T/E0 at its last regular sample before the "
-        "contact instant (E0: E_T at the exact contact instant)",
+        "contact instant (E0: E_T at the exact contact instant); for a twin (--twins): its "
+        "E_T/E0 at the last frame before the experiment's t0 (E0: its measured start's E_T)",
     }
     s["sigma_exponent_band"] = [
         *M.sigma_band(ex, kind="front", who="piv"), *M.sigma_band(ex, kind="share", who="piv"),

@@ -81,3 +81,43 @@ def write_twin_plot(data: dict, out_dir) -> Path:
     path = out / "twin_comparison.png"
     plot_twin(data).savefig(path, dpi=120)
     return path
+
+
+def twin_as_simulation(path, exp: dict) -> dict:
+    """A twin file (``granpiv twin``) as the "direct simulation" of its experiment ``exp``
+    (:func:`granpiv.figures.experiment.load_result`): the keys of the synthetic experiments'
+    simulation records the figures and :mod:`granpiv.figures.measures` read.
+
+    Energies are the twin's (E0: its measured pre-contact E_T; ``E_T_norm_md_start`` is its
+    E_T/E0 at the last frame before the experiment's t0, the first frame in which the clusters
+    touch, so contact lies between the two); ``t_jam`` by analyze's share definition (the twin's own),
+    ``t_jam_front`` from the twin's fronts on the experiment's pre-contact geometry; the
+    velocities at the last pre-contact frame, 0.5 s and 9 s (clipped to the run) for Fig. 8.
+    """
+    import h5py
+
+    from granpiv.figures.measures import piv_t_jam_front
+    from granpiv.synth.twin import read_twin
+
+    d = read_twin(path)
+    tw = d["twin"]
+    t = np.asarray(tw["time"], dtype=np.float64)
+    pre = np.flatnonzero(t < 0)
+    idx = [int(pre[-1]) if pre.size else 0] + [int(np.argmin(np.abs(t - w))) for w in (0.5, 9.0)]
+    with h5py.File(path, "r") as f:
+        vel = np.stack([f["twin"]["velocities_cm_s"][i] for i in idx])
+        pos0 = f["twin"]["positions_cm"][0]
+    E0 = float(tw["attrs"]["E0"])
+    fronts = (t, np.asarray(tw["front_left"]), np.asarray(tw["front_right"]))
+    geo = exp["result"]["geometry"]["attrs"]
+    return {
+        "time": t, "is_frame": np.ones(t.size, bool), "E_T": np.asarray(tw["E_T"]),
+        "E_R": np.asarray(tw["E_R"]), "E0": E0, "t_jam": float(tw["attrs"]["t_jam"]),
+        "t_jam_front": piv_t_jam_front(exp, fronts), "front_left": fronts[1],
+        "front_right": fronts[2], "v0": float(tw["attrs"]["v0"]),
+        "x_contact": float(geo.get("x_contact", np.nan)),
+        "E_T_norm_md_start": float(tw["E_T_norm"][idx[0]]),
+        "dist_time": t[idx], "dist_velocities": vel, "snap_positions": pos0[None],
+        "md_seconds": float(tw["attrs"].get("run_seconds", np.nan)), "kind": "twin",
+        "path": str(path),
+    }  # fmt: skip
