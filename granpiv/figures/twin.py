@@ -90,9 +90,10 @@ def twin_as_simulation(path, exp: dict) -> dict:
 
     Energies are the twin's (E0: its measured pre-contact E_T; ``E_T_norm_md_start`` is its
     E_T/E0 at the last frame before the experiment's t0, the first frame in which the clusters
-    touch, so contact lies between the two); ``t_jam`` by analyze's share definition (the twin's own),
-    ``t_jam_front`` from the twin's fronts on the experiment's pre-contact geometry; the
-    velocities at the last pre-contact frame, 0.5 s and 9 s (clipped to the run) for Fig. 8.
+    touch, so contact lies between the two); ``t_jam`` by analyze's share definition (the
+    twin's own), ``t_jam_front`` from the twin's fronts on the experiment's pre-contact
+    geometry; the velocities at the last pre-contact frame, 0.5 s and 9 s (clipped to the
+    run) for Fig. 8.
     """
     import h5py
 
