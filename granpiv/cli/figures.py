@@ -45,6 +45,15 @@ def _silent(msg: str) -> None:
     show_default=True,
     help="Processes for the experiments, threads for the large MD runs.",
 )
+@click.option(
+    "--ellipse-disks",
+    "ellipse_disks",
+    type=click.IntRange(min=20),
+    default=None,
+    metavar="N",
+    help="Disks per cluster of the ellipse runs (Fig. 6b, --study sigma|residual) [paper: "
+    "5000; --quick: 200]; fewer run much faster (stated on the figure and in the JSON).",
+)
 @click.option("-q", "--quiet", is_flag=True, help="No progress lines.")
 @click.option(
     "--overwrite",
@@ -111,8 +120,8 @@ def _silent(msg: str) -> None:
     "or 'local' (a LocalCluster of --jobs workers), as `granpiv batch --scheduler`.",
 )
 @click.argument("results", nargs=-1, type=click.Path(exists=True, dir_okay=False))
-def command(out, only, quick, jobs, quiet, overwrite, from_results, campaign, twins,
-            twin_config, study, seeds, scheduler, results) -> None:  # fmt: skip
+def command(out, only, quick, ellipse_disks, jobs, quiet, overwrite, from_results, campaign,
+            twins, twin_config, study, seeds, scheduler, results) -> None:  # fmt: skip
     """Regenerate the paper's data figures into OUT (or from your RESULTS, --experiments).
 
     Binary collisions and the ellipse collisions are simulated by the MD engine; the four
@@ -131,8 +140,16 @@ def command(out, only, quick, jobs, quiet, overwrite, from_results, campaign, tw
 
         names = [f"study_{study}.json", f"study_{study}.png"]
         check_folder_output(out, names=names, overwrite=overwrite, what="figures folder")
+        spec = None
+        if ellipse_disks is not None:
+            import dataclasses
+
+            from granpiv.figures import paper_data as D
+
+            base = (D.QUICK_SPECS if quick else D.PAPER_SPECS).ellipse
+            spec = dataclasses.replace(base, n_per_cluster=ellipse_disks)
         res = run_study(study, out, seeds=seeds, quick=quick, jobs=jobs, scheduler=scheduler,
-                        log=log)  # fmt: skip
+                        log=log, spec=spec)  # fmt: skip
         click.echo(res["verdict"])
         click.echo(f"  {out}/study_{study}.json\n  {out}/study_{study}.png")
         return
@@ -154,7 +171,7 @@ def command(out, only, quick, jobs, quiet, overwrite, from_results, campaign, tw
     twin_files = _twins(results, out, twin_config, log) if twins else None
     res = make_figures(out, only=only, quick=quick, jobs=jobs, log=log,
                        experiments=list(results) or None, twins=twin_files,
-                       ensemble=ensemble)  # fmt: skip
+                       ensemble=ensemble, ellipse_disks=ellipse_disks)  # fmt: skip
     click.echo(f"{len(res['paths'])} figures in {out} ({res['seconds']:.0f} s)")
     for p in res["paths"]:
         click.echo(f"  {p}")

@@ -21,6 +21,7 @@ name                      fig.   content
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import time as _time
 from collections.abc import Callable
@@ -374,6 +375,10 @@ def fig_sigma(exps: list[dict], ellipses: list[dict]):
     b.plot([], [], "--", color="0.3", label="prediction, density factor$^1$ (printed)")
     b.plot([], [], ":", color="0.3", label="prediction, density factor$^{3/2}$ (derived)")
     b.set_ylim(1e-3, 1.5)
+    if ellipses:
+        n_c = len(ellipses[0]["initial_positions"]) // 2
+        b.set_title(f"ellipse runs: {n_c} disks per cluster (paper: 5000), one seed each",
+                    fontsize=8)  # fmt: skip
     b.set_xlabel(r"t ($\sigma/c$)")
     b.set_ylabel(r"$\Sigma$")
     b.legend(frameon=False, fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
@@ -672,6 +677,7 @@ def make_figures(
     experiments: list | None = None,
     twins: list | None = None,
     ensemble: dict | None = None,
+    ellipse_disks: int | None = None,
 ) -> dict:
     """Compute (or read from the cache) the data the chosen figures need, and write them.
 
@@ -700,6 +706,9 @@ def make_figures(
     ensemble : dict, optional
         ``granpiv.campaign.ensemble.compute_ensemble`` of the experiments (``--campaign``):
         its mean ± sd is drawn in Fig. 4a and its statistics go to ``summary.json``.
+    ellipse_disks : int, optional
+        Disks per cluster of the ellipse runs (Fig. 6b) instead of the size's own (paper:
+        5000); cached apart (``data/<size>/ellipses-<n>``), the other data unchanged.
 
     Returns
     -------
@@ -710,6 +719,12 @@ def make_figures(
     if not isinstance(jobs, int) or jobs < 1:
         raise InputError(f"--jobs must be a whole number ≥ 1, got {jobs!r}")
     specs = specs or (D.QUICK_SPECS if quick else D.PAPER_SPECS)
+    ell_sub = None
+    if ellipse_disks is not None and ellipse_disks != specs.ellipse.n_per_cluster:
+        if ellipse_disks < 20:
+            raise InputError(f"--ellipse-disks must be at least 20, got {ellipse_disks}")
+        ell_sub = f"ellipses-{ellipse_disks}"
+        ell_spec = dataclasses.replace(specs.ellipse, n_per_cluster=int(ellipse_disks))
     out = Path(out)
     if specs == D.QUICK_SPECS:
         label = "quick"
@@ -747,8 +762,10 @@ def make_figures(
     if "ellipses" in need:
         t = _time.perf_counter()
         # numba's parallel loops only pay off for thousands of disks
-        threads = jobs if 2 * specs.ellipse.n_per_cluster >= PARALLEL_MIN_DISKS else 1
-        data["ellipses"] = D.ellipse_runs(specs.ellipse, cache, threads=threads, log=log)
+        es = specs.ellipse if ell_sub is None else ell_spec
+        threads = jobs if 2 * es.n_per_cluster >= PARALLEL_MIN_DISKS else 1
+        data["ellipses"] = D.ellipse_runs(es, cache if ell_sub is None else cache / ell_sub,
+                                          threads=threads, log=log)  # fmt: skip
         timings["ellipses_s"] = _time.perf_counter() - t
     import importlib
 
@@ -764,6 +781,11 @@ def make_figures(
     summary.update(study_results(out, summary))
     summary["timings_s"] = {k: round(v, 2) for k, v in timings.items()}
     summary["quick"] = specs == D.QUICK_SPECS
+    if ell_sub is not None and "ellipses" in data:
+        summary["ellipse_n_per_cluster"] = int(ellipse_disks)
+        summary["ellipse_note"] = (f"the ellipse runs have {ellipse_disks} disks per cluster "
+                                   f"(--ellipse-disks), not the size's "
+                                   f"{specs.ellipse.n_per_cluster}")  # fmt: skip
     if experiments:
         summary["results"] = [str(p) for p in experiments]
     if twins:

@@ -92,10 +92,13 @@ def sigma_runs(
     scheduler: str | None = None,
     log: LogFn = _quiet,
 ) -> dict[float, list[dict]]:
-    """Every (geometry, seed) ellipse run, each cached as ``study-sigma/<b/a>-<seed>.npz``."""
+    """Every (geometry, seed) ellipse run, each cached as
+    ``study-sigma/<disks per cluster>-<b/a>-<seed>.npz``."""
     cache = Path(cache_dir) / "study-sigma"
-    todo = [(dataclasses.replace(spec, seed=int(seed)), q, str(cache / f"{q:g}-{seed}.npz"),
-             threads) for q in spec.aspects for seed in seeds]  # fmt: skip
+    n = spec.n_per_cluster
+    todo = [(dataclasses.replace(spec, seed=int(seed)), q,
+             str(cache / f"{n}-{q:g}-{seed}.npz"), threads)
+            for q in spec.aspects for seed in seeds]  # fmt: skip
     run_tasks(_ellipse_task, todo, jobs=jobs, scheduler=scheduler, log=log,
               label=f"ellipse runs ({2 * spec.n_per_cluster} disks)")  # fmt: skip
     out: dict[float, list[dict]] = {}
