@@ -534,3 +534,21 @@ def test_study_on_a_dask_local_cluster_equals_the_serial_study(tmp_path):
     serial = run_study("sigma", tmp_path / "a", seeds=2, spec=spec)
     dask = run_study("sigma", tmp_path / "b", seeds=2, spec=spec, scheduler="local", jobs=2)
     assert dask["geometries"] == serial["geometries"]  # the MD is deterministic per seed
+
+
+@pytest.mark.parametrize(
+    "args, words",
+    [
+        (["--scheduler", "local"], "--study"),
+        (["--twins"], "--experiments"),
+        (["--campaign", "."], "results"),  # a folder without finished results: one line
+    ],
+    ids=["scheduler-without-study", "twins-without-results", "empty-campaign"],
+)
+def test_figures_option_misuse_is_one_clear_line(args, words, tmp_path, monkeypatch, capsys):
+    from granpiv.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    assert main(["figures", "--out", str(tmp_path / "o"), *args]) != 0
+    err = capsys.readouterr().err
+    assert words in err and "Traceback" not in err
