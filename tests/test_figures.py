@@ -399,7 +399,8 @@ def test_sigma_study_runs_small_resumes_from_its_cache_and_states_a_verdict(tmp_
     r1, r15 = g["rms_log10_power_1"]["mean"], g["rms_log10_power_1.5"]["mean"]
     assert d["mean"] == pytest.approx(r1 - r15, rel=1e-9, abs=1e-12)
     assert d["ci"][0] <= d["mean"] <= d["ci"][1]
-    assert "favour" in res["verdict"] or "do not decide" in res["verdict"]
+    assert "favours the power" in res["verdict"] or "does not decide" in res["verdict"]
+    assert g["favours"] in res["verdict"]
     assert (tmp_path / "study_sigma.png").stat().st_size > 1000
     cached = sorted((tmp_path / "data").rglob("*.npz"))
     assert len(cached) == 2

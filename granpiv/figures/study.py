@@ -132,20 +132,36 @@ def sigma_study(runs: dict[float, list[dict]]) -> dict:
         geoms.append(row)
     allv = np.concatenate(diffs_all)
     m, lo, hi = _t_interval(allv)
-    nums = f"RMS(1) - RMS(3/2) = {m:.3f} [{lo:.3f}, {hi:.3f}]"
-    if np.isfinite(lo) and lo > 0:
-        v = f"the data favour the power 3/2 (derived): {nums}"
-    elif np.isfinite(hi) and hi < 0:
-        v = f"the data favour the power 1 (printed): {nums}"
-    else:
-        v = f"the data do not decide: {nums}"
+    v = f"pooled, {_favour(m, lo, hi)}"
+    each = []
+    for g in geoms:
+        d = g["rms_difference_1_minus_1.5"]
+        g["favours"] = _favour(d["mean"], *d["ci"])
+        each.append(f"b/a = {g['aspect_b_over_a']:g}: {g['favours']}")
+    votes = {w: sum(g["favours"].startswith(f"favours the power {w} ") for g in geoms)
+             for w in ("3/2", "1")}  # fmt: skip
+    split = votes["3/2"] and votes["1"]
     n = int(len(next(iter(runs.values()))[0]["initial_positions"]) // 2)
     return {
         "geometries": geoms,
-        "verdict": f"Over {allv.size} runs ({len(runs)} geometries, {n} disks per cluster), "
-        f"{v} ({int(100 * CONFIDENCE)} % interval over the runs; RMS of log10(Sigma/prediction) "
-        f"over t in [{D.FIT_SWEEP[0]:g}, {D.FIT_SWEEP[1]:g}] x the sweep time).",
+        "pooled_rms_difference_1_minus_1.5": {"mean": m, "ci": [lo, hi], "n": int(allv.size)},
+        "verdict": f"Over {allv.size} runs ({len(runs)} geometries, {n} disks per cluster; "
+        f"{int(100 * CONFIDENCE)} % intervals over the seeds of the RMS of log10(Sigma/"
+        f"prediction) over t in [{D.FIT_SWEEP[0]:g}, {D.FIT_SWEEP[1]:g}] x the sweep time): "
+        + "; ".join(each) + f"; {v}."
+        + (" The geometries disagree: the density-factor power alone does not describe all "
+           "three." if split else ""),
     }
+
+
+def _favour(m: float, lo: float, hi: float) -> str:
+    """Which power a difference RMS(1) − RMS(3/2) with its interval favours, with numbers."""
+    nums = f"RMS(1) - RMS(3/2) = {m:.3f} [{lo:.3f}, {hi:.3f}]"
+    if np.isfinite(lo) and lo > 0:
+        return f"favours the power 3/2 (derived), {nums}"
+    if np.isfinite(hi) and hi < 0:
+        return f"favours the power 1 (printed), {nums}"
+    return f"does not decide, {nums}"
 
 
 def fig_sigma_study(runs: dict[float, list[dict]]):
