@@ -865,9 +865,12 @@ def study_results(out: Path, summary: dict) -> dict:
         add["prefactor_verdict"] = ("not computed: the ellipse runs were not part of this run "
                                     "(make Fig. 6, --only sigma, or run --study sigma into "
                                     "this folder)")  # fmt: skip
+    base = dict(summary.get("residual_energy") or {})
     if "residual" in st:
-        base = dict(summary.get("residual_energy") or {})
         base["study"] = {k: st["residual"][k] for k in ("systems", "verdict", "quick")}
+    if "gamma" in st and "residual_energy" in st["gamma"]:
+        base["gamma_study_experiments"] = st["gamma"]["residual_energy"]
+    if base:
         add["residual_energy"] = base
     if "gamma" in st:
         add["gamma_study"] = {k: st["gamma"][k] for k in ("gamma", "gamma_band", "verdict",

@@ -302,8 +302,9 @@ def _experiment_task(spec, seed: int, folder: str) -> str:
 
 
 def gamma_study(exps: list[dict]) -> dict:
-    """γ of every experiment (the pipeline's range) with the mean's interval, and the pooled
-    sensitivity band over the fit start (PIV and MD)."""
+    """γ of every experiment (the pipeline's range) with the mean's interval, the pooled
+    sensitivity band over the fit start (PIV and MD), and the same experiments' residual
+    energy at t_jam (:func:`granpiv.figures.measures.residual_energy`)."""
     from granpiv.figures import measures as M
 
     each = [e["result"]["summary"]["gamma"] for e in exps]
@@ -324,6 +325,7 @@ def gamma_study(exps: list[dict]) -> dict:
         "gamma_fit_range_each_s_after_t_jam": ranges,
         "gamma": st,
         "gamma_band": band,
+        "residual_energy": M.residual_energy(exps),
         "duration_s_after_contact": float(
             min(np.max(e["result"]["energy"]["time"]) for e in exps)
         ),  # fmt: skip
