@@ -897,8 +897,9 @@ def prefactor_verdict(ellipses: list[dict]) -> str:
         f"favour the density factor to the power {best:g}: mean RMS of log10(Sigma/prediction) "
         f"over t in [{D.FIT_SWEEP[0]:g}, {D.FIT_SWEEP[1]:g}] x the sweep time {mean[best]:.3f} "
         f"against {mean[other]:.3f} for the power {other:g}, closer in {wins} of "
-        f"{len(ellipses)} geometries ({each}). One seed per geometry: no interval; the "
-        "8-seed study of issue 16 section 4 is not run."
+        f"{len(ellipses)} geometries ({each}). One seed per geometry: no interval (the "
+        "ensemble with intervals: granpiv figures --study sigma, prefactor_verdict_study "
+        "when it was run into this folder)."
     )
 
 
