@@ -97,3 +97,20 @@ def finish_folder(folder: str | Path, key) -> None:
     tmp = stamp.with_name(stamp.name + ".partial")
     tmp.write_text(key_text(key))
     os.replace(tmp, stamp)
+
+
+def json_default(x):
+    """``json.dumps`` ``default``: numpy scalars and arrays as numbers and lists, else str."""
+    if isinstance(x, np.generic):
+        return x.item()
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    return str(x)
+
+
+def write_json(path: str | Path, data) -> None:
+    """Write ``data`` as indented JSON to ``path`` under a temporary name, then rename."""
+    p = Path(path)
+    tmp = p.with_name(p.name + ".partial")
+    tmp.write_text(json.dumps(data, indent=2, default=json_default))
+    os.replace(tmp, p)

@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from granpiv.errors import InputError
+from granpiv.figures import cache as C
 from granpiv.figures import experiment as X
 from granpiv.figures import measures as M
 from granpiv.figures import paper_data as D
@@ -790,16 +791,8 @@ def make_figures(
         summary["results"] = [str(p) for p in experiments]
     if twins:
         summary["twins"] = [str(p) for p in twins]
-    (out / "summary.json").write_text(json.dumps(summary, indent=2, default=_json_default))
+    C.write_json(out / "summary.json", summary)
     return {"paths": paths, "summary": summary, "seconds": _time.perf_counter() - t0}
-
-
-def _json_default(x):
-    if isinstance(x, np.generic):
-        return x.item()
-    if isinstance(x, np.ndarray):
-        return x.tolist()
-    return str(x)
 
 
 def _num(x) -> float | None:

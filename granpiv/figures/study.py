@@ -148,9 +148,13 @@ def sigma_study(runs: dict[float, list[dict]]) -> dict:
         "verdict": f"Over {allv.size} runs ({len(runs)} geometries, {n} disks per cluster; "
         f"{int(100 * CONFIDENCE)} % intervals over the seeds of the RMS of log10(Sigma/"
         f"prediction) over t in [{D.FIT_SWEEP[0]:g}, {D.FIT_SWEEP[1]:g}] x the sweep time): "
-        + "; ".join(each) + f"; {v}."
-        + (" The geometries disagree: the density-factor power alone does not describe all "
-           "three." if split else ""),
+        + "; ".join(each)
+        + f"; {v}."
+        + (
+            " The geometries disagree: the density-factor power alone does not describe all three."
+            if split
+            else ""
+        ),
     }
 
 
@@ -364,22 +368,6 @@ def fig_gamma_study(exps: list[dict], res: dict):
     return fig
 
 
-def _json_dump(path: Path, data: dict) -> None:
-    import json
-    import os
-
-    def safe(x):
-        if isinstance(x, np.generic):
-            return x.item()
-        if isinstance(x, np.ndarray):
-            return x.tolist()
-        return str(x)
-
-    tmp = path.with_name(path.name + ".partial")
-    tmp.write_text(json.dumps(data, indent=2, default=safe))
-    os.replace(tmp, path)
-
-
 def run_study(
     name: str,
     out: str | Path,
@@ -436,6 +424,6 @@ def run_study(
         res["experiment_spec"] = dataclasses.asdict(xspec)
     res["quick"] = bool(quick)
     res["seeds"] = seeds
-    _json_dump(out / f"study_{name}.json", res)
+    C.write_json(out / f"study_{name}.json", res)
     fig.savefig(out / f"study_{name}.png", dpi=110)
     return res
