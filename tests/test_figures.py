@@ -480,7 +480,7 @@ def test_sim_label_names_twins_and_data_label_names_synthetic_runs(experiment):
     from granpiv.figures.paper import data_label, sim_label
 
     assert data_label([experiment]) == "synthetic experiments"
-    assert sim_label([experiment]) == "simulations"
+    assert sim_label([experiment]) == "direct simulations (MD)"
     real = {**experiment, "synthetic": False, "sim": {**experiment["sim"], "kind": "twin"}}
     assert data_label([real]) == "experiments"
     assert sim_label([real]).startswith("twins")

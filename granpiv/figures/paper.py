@@ -56,7 +56,7 @@ def sim_label(exps: list[dict]) -> str:
     """How the figures name the direct simulations: the twins (``--twins``) or granpiv's own
     MD runs of the synthetic experiments."""
     kinds = {str((e.get("sim") or {}).get("kind", "md")) for e in exps if e.get("sim") is not None}
-    return "twins (MD from the measured start)" if kinds == {"twin"} else "simulations"
+    return "twins (MD from the measured start)" if kinds == {"twin"} else "direct simulations (MD)"
 
 
 def _sims(exps: list[dict]) -> list[dict]:
@@ -231,7 +231,7 @@ def fig_energy(exps: list[dict], ensemble: dict | None = None):
         _label(ax, lab)
     a.set_ylabel("$E_T(t)/E(t=0)$")
     b.set_ylabel("$E_T/E(0)$ (solid), $E_R/E(0)$ (dashed)")
-    a.legend(frameon=False, fontsize=7, loc="upper right")
+    a.legend(frameon=False, fontsize=7, loc="center right")
     return fig
 
 
