@@ -129,6 +129,11 @@ def sigma_study(runs: dict[float, list[dict]]) -> dict:
         row["rms_difference_1_minus_1.5"] = {"mean": m, "ci": [lo, hi]}
         m, lo, hi = _t_interval(expo)
         row["sigma_exponent"] = {"mean": m, "ci": [lo, hi], "each": expo.tolist()}
+        # the energy left when the front has passed (the residual study's ellipse rows)
+        row["E_T_norm_at_t_jam_share"] = _stats([_at(d["time"], 1.0 - d["sigma"], d["t_jam"])
+                                                 for d in rs])  # fmt: skip
+        row["E_T_norm_at_t_sweep_predicted"] = _stats(
+            [_at(d["time"], 1.0 - d["sigma"], d["t_sweep"]) for d in rs])  # fmt: skip
         geoms.append(row)
     allv = np.concatenate(diffs_all)
     m, lo, hi = _t_interval(allv)
