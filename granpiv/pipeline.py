@@ -70,7 +70,7 @@ PACKAGED_CONFIGS = ("paper",)
 def resolve_config_path(path: str | Path) -> Path:
     """A config file's path; a bare packaged name (``"paper"``) is the file shipped in
     ``granpiv/configs/``."""
-    if str(path) in PACKAGED_CONFIGS and not Path(path).exists():
+    if str(path) in PACKAGED_CONFIGS and not Path(path).is_file():
         from importlib.resources import files
 
         return Path(str(files("granpiv.configs") / f"{path}.toml"))
