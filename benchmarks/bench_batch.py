@@ -131,7 +131,10 @@ def main() -> None:
         else:
             print("dask-2: skipped (pip install -e '.[dask]')")
         # warm-up (not timed): numba's cache and the file system's, for every mode alike
-        run(["batch", str(m1), "--no-plots", "--out", str(tmp / "warm")])
+        warm = tmp / "warm.toml"  # one video is enough
+        head, first, *_ = m1.read_text().split("[[video]]")
+        warm.write_text(head + "[[video]]" + first)
+        run(["batch", str(warm), "--no-plots", "--out", str(tmp / "warm")])
         times: dict[str, list[float]] = {k: [] for k in modes}
         ref = None
         for r in range(opt.rounds):

@@ -337,7 +337,7 @@ def test_ensemble_of_identical_videos_has_sd_zero(serial, tmp_path, capsys):
     assert js["n_members"] == 2
     # the mean of identical curves is the member's curve: the same fit, to round-off
     assert js["sigma_exponent"] == pytest.approx(member_exp, rel=1e-9)
-    assert len(list((tmp_path / "plots").glob("ensemble_*.png"))) == 6
+    assert len(list((tmp_path / "plots").glob("ensemble_*.png"))) == 6  # ENSEMBLE_PLOTS
 
 
 def test_ensemble_of_a_campaign_is_the_mean_of_its_members(serial, tmp_path, capsys):
@@ -363,7 +363,7 @@ def test_ensemble_of_a_campaign_is_the_mean_of_its_members(serial, tmp_path, cap
 def test_ensemble_refuses_or_flags_incompatible_settings(serial, inputs, tmp_path, capsys):
     _, out = serial
     cfg = tmp_path / "vf.toml"
-    cfg.write_text("[jamming]\nvelocity_fraction = 0.4\n")
+    cfg.write_text('[jamming]\nvelocity_fraction = 0.4\nt_jam = "front"\n')
     other = tmp_path / "o"
     assert main(["batch", str(inputs / "a.cine"), "-c", str(cfg), "--px-per-cm", "12.5",
                  "--out", str(other), "--no-plots"]) == 0  # fmt: skip
@@ -372,9 +372,36 @@ def test_ensemble_refuses_or_flags_incompatible_settings(serial, inputs, tmp_pat
     assert main(["ensemble", *pair, "--out", str(tmp_path / "e.h5")]) == 1
     err = capsys.readouterr().err
     assert "jamming.velocity_fraction differs" in err and "--allow-mixed" in err
+    assert "jamming.t_jam (t_jam's definition) differs (b_pngs=share, a=front)" in err
+    assert not (tmp_path / "e.h5").exists()
     assert main(["ensemble", *pair, "--out", str(tmp_path / "e.h5"), "--allow-mixed"]) == 0
     with h5py.File(tmp_path / "e.h5", "r") as f:
-        assert "velocity_fraction" in f["ensemble"].attrs["flags"]
+        flags = json.loads(f["ensemble"].attrs["flags"])
+    assert any("velocity_fraction" in x for x in flags) and any("t_jam" in x for x in flags)
+
+
+def test_ensemble_plots_are_never_replaced_without_overwrite(serial, tmp_path, capsys):
+    from granpiv.figures.campaign import ENSEMBLE_PLOTS
+
+    _, out = serial
+    ens, plots = tmp_path / "e.h5", tmp_path / "plots"
+    plots.mkdir()
+    (plots / "ensemble_sigma_tau.png").write_bytes(b"mine")
+    members = [str(out / "a.result.h5"), str(out / "b_pngs.result.h5")]
+    capsys.readouterr()
+    # refused before any work: neither the ensemble file nor any plot is written
+    assert main(["ensemble", *members, "--out", str(ens), "--plots", str(plots)]) == 1
+    assert "ensemble_sigma_tau.png exist" in capsys.readouterr().err
+    assert not ens.exists() and [p.name for p in plots.iterdir()] == ["ensemble_sigma_tau.png"]
+    assert main(["ensemble", *members, "--out", str(ens)]) == 0
+    assert main(["report", str(ens), "--plots", str(plots)]) == 1
+    assert "--overwrite" in capsys.readouterr().err
+    assert (plots / "ensemble_sigma_tau.png").read_bytes() == b"mine"
+    assert main(["report", str(ens), "--plots", str(plots), "--overwrite"]) == 0
+    assert sorted(p.name for p in plots.iterdir()) == sorted(f"{n}.png" for n in ENSEMBLE_PLOTS)
+    assert (plots / "ensemble_sigma_tau.png").read_bytes()[:4] == b"\x89PNG"
+    assert main(["report", str(ens), "--plots", str(plots / "svg"), "--plot-format", "svg"]) == 0
+    assert len(list((plots / "svg").glob("ensemble_*.svg"))) == len(ENSEMBLE_PLOTS)
 
 
 CHROMIUM = Path("/usr/bin/chromium")
@@ -423,3 +450,37 @@ def test_index_page_in_a_headless_browser(serial, tmp_path):
     res = subprocess.run([*cmd[:-2], f"--screenshot={shot}", "--window-size=1400,600",
                           page.as_uri()], capture_output=True, timeout=90)  # fmt: skip
     assert res.returncode == 0 and shot.stat().st_size > 5000
+
+
+def test_a_partial_of_the_same_key_is_resumed(inputs, tmp_path):
+    from granpiv.campaign import jobs_from_paths
+    from granpiv.io.provenance import input_sha256
+    from granpiv.io.results import partial_path
+    from granpiv.pipeline import analyze_video
+
+    cfg = tmp_path / "small_blocks.toml"
+    cfg.write_text("[pipeline]\nchunk_pairs = 8\n")
+    args = ["batch", str(inputs / "a.cine"), "-c", str(cfg), "--px-per-cm", "12.5", "--no-plots"]
+    assert main([*args, "--out", str(tmp_path / "ref")]) == 0
+    job = jobs_from_paths([inputs / "a.cine"], config=str(cfg), px_per_cm=12.5)[0]
+    out = tmp_path / "out"
+    out.mkdir()
+    sha = input_sha256(job.path)
+
+    class Stop(Exception):
+        pass
+
+    def stop_after_two_blocks(done, total):
+        if done >= 16:
+            raise Stop
+
+    with pytest.raises(Stop):  # an interrupted campaign task: 2 of 4 blocks stored
+        analyze_video(job.path, out=out / "a.result.h5", config=job.config, px_per_cm=12.5,
+                      config_text=job.config_text,
+                      progress=stop_after_two_blocks, resume=True,
+                      provenance={"input_sha256": sha, "campaign_key": job.key(sha)})  # fmt: skip
+    with h5py.File(partial_path(out / "a.result.h5"), "r") as f:
+        assert int(f.attrs["pairs_done"]) == 16
+    assert main([*args, "--out", str(out)]) == 0
+    assert _rows(out)["a"]["action"] == "resumed"
+    assert_same_numbers(tmp_path / "ref" / "a.result.h5", out / "a.result.h5")

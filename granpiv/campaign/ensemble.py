@@ -77,6 +77,7 @@ def read_member(path: str | Path) -> dict[str, Any]:
             "tau": jm["tau"][:],
             "sigma": jm["sigma"][:],
             "t_jam": float(jm.attrs["t_jam"]),
+            "t_jam_definition": s["t_jam_definition"],
             "fit_tau": tuple(np.asarray(jm.attrs["fit_tau"], dtype=float).ravel()),
             "dt": float(np.median(f["piv"]["dt"][:])),
             "edges": di["edges_vx"][:],
@@ -93,8 +94,14 @@ def _get(cfg: dict, sec: str, key: str):
 
 
 def incompatibilities(members: Sequence[dict]) -> list[str]:
-    """The settings (:data:`COMPATIBLE_KEYS`) on which the members differ, one line each."""
+    """The settings (:data:`COMPATIBLE_KEYS`), t_jam's definition (``[jamming] t_jam``, as
+    each result stored it) and the distribution bins on which the members differ, one line
+    each."""
     out = []
+    defs = [m.get("t_jam_definition", "share") for m in members]
+    if any(d != defs[0] for d in defs[1:]):
+        shown = ", ".join(f"{m['label']}={d}" for m, d in zip(members, defs, strict=True))
+        out.append(f"jamming.t_jam (t_jam's definition) differs ({shown})")
     for sec, key in COMPATIBLE_KEYS:
         vals = [_get(m["config"], sec, key) for m in members]
         if any(v != vals[0] for v in vals[1:]):
@@ -352,9 +359,17 @@ def format_ensemble(s: dict) -> str:
 
 
 def report_ensemble(
-    path: str | Path, *, as_json: bool, plots: str | None, echo: Callable[[str], None]
+    path: str | Path,
+    *,
+    as_json: bool,
+    plots: str | None,
+    echo: Callable[[str], None],
+    overwrite: bool = False,
+    fmt: str = "png",
 ) -> None:
-    """``granpiv report ENSEMBLE.h5 [--json] [--plots DIR]``."""
+    """``granpiv report ENSEMBLE.h5 [--json] [--plots DIR [--overwrite]]``."""
+    if plots:
+        check_ensemble_plots(plots, overwrite=overwrite, inputs=[path], fmt=fmt)
     s = ensemble_summary(path)
     if as_json:
         out = {k: s[k] for k in JSON_KEYS}
@@ -363,17 +378,35 @@ def report_ensemble(
     else:
         echo(format_ensemble(s))
     if plots:
-        written = write_ensemble_plots(path, plots)
+        written = write_ensemble_plots(path, plots, overwrite=overwrite, fmt=fmt)
         if not as_json:
-            echo(f"plots: {len(written)} PNG files in {plots}")
+            echo(f"plots: {len(written)} {fmt.upper()} files in {plots}")
 
 
-def write_ensemble_plots(path: str | Path, plots_dir: str | Path) -> list[Path]:
+def check_ensemble_plots(plots_dir, *, overwrite: bool, inputs=(), fmt: str = "png") -> Path:
+    """Refuse a plot folder that is (inside) an input or already holds ensemble plots,
+    unless ``overwrite`` (before any work)."""
+    from granpiv.figures.campaign import ENSEMBLE_PLOTS
+    from granpiv.io.safe import check_folder_output
+
+    names = [f"{n}.{fmt}" for n in ENSEMBLE_PLOTS]
+    return check_folder_output(plots_dir, names=names, overwrite=overwrite, inputs=inputs)
+
+
+def write_ensemble_plots(
+    path: str | Path, plots_dir: str | Path, *, overwrite: bool = False, fmt: str = "png"
+) -> list[Path]:
+    """The ensemble file's plots (png, pdf or svg) into ``plots_dir``, each file atomically
+    (rendered beside, moved into place when all are done); an existing plot only with
+    ``overwrite``.  Returns the final paths."""
     from granpiv.figures.campaign import ensemble_plots
+    from granpiv.io.safe import atomic_files
 
-    d = Path(plots_dir)
-    d.mkdir(parents=True, exist_ok=True)
-    return ensemble_plots(read_ensemble_plot_data(path), d)
+    check_ensemble_plots(plots_dir, overwrite=overwrite, inputs=[path], fmt=fmt)
+    data = read_ensemble_plot_data(path)
+    with atomic_files(plots_dir, overwrite=overwrite) as tmp:
+        names = [p.name for p in ensemble_plots(data, tmp, fmt=fmt)]
+    return [Path(plots_dir) / n for n in names]
 
 
 def campaign_members(folder: str | Path) -> list[Path]:

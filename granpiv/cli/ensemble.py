@@ -28,7 +28,9 @@ import click
     type=click.Path(file_okay=False),
     help="Write the ensemble's PNG plots into this folder.",
 )
-@click.option("--overwrite", is_flag=True, help="Replace an existing ensemble file.")
+@click.option(
+    "--overwrite", is_flag=True, help="Replace an existing ensemble file and its --plots."
+)
 @click.option(
     "--allow-mixed",
     "allow_mixed",
@@ -49,6 +51,7 @@ def command(results, out, campaign, plots, overwrite, allow_mixed) -> None:  # f
     from granpiv.campaign.ensemble import (
         build_ensemble,
         campaign_members,
+        check_ensemble_plots,
         ensemble_summary,
         format_ensemble,
         write_ensemble_plots,
@@ -61,9 +64,11 @@ def command(results, out, campaign, plots, overwrite, allow_mixed) -> None:  # f
         out = out or str(Path(campaign) / "ensemble.h5")
     if out is None:
         raise InputError("give --out ENSEMBLE.h5 (or --campaign DIR)")
+    if plots:  # before any work: no plot is replaced without --overwrite
+        check_ensemble_plots(plots, overwrite=overwrite, inputs=[*paths, out])
     path = build_ensemble(paths, out, overwrite=overwrite, allow_mixed=allow_mixed)
     click.echo(format_ensemble(ensemble_summary(path)))
     click.echo(f"ensemble: {path}")
     if plots:
-        written = write_ensemble_plots(path, plots)
+        written = write_ensemble_plots(path, plots, overwrite=overwrite)
         click.echo(f"plots: {len(written)} PNG files in {plots}")

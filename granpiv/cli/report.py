@@ -151,7 +151,10 @@ def command(
     from granpiv.io.results import open_result, summary
 
     if is_ensemble(result):  # granpiv ensemble's file (issue 13)
-        return report_ensemble(result, as_json=as_json, plots=plots, echo=click.echo)
+        return report_ensemble(
+            result, as_json=as_json, plots=plots, echo=click.echo, overwrite=overwrite,
+            fmt=plot_format,
+        )  # fmt: skip
     if plots:
         check_plots(plots, overwrite=overwrite, inputs=[result], fmt=plot_format)
     with open_result(result) as f:

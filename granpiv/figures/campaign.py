@@ -105,20 +105,32 @@ def plot_distribution(data: dict, comp: str):
     return fig
 
 
-def ensemble_plots(data: dict, out_dir: str | Path) -> list[Path]:
-    """Write the ensemble's PNG plots into ``out_dir``; returns their paths."""
+#: the plots :func:`ensemble_plots` writes, without suffix (checked by a test)
+ENSEMBLE_PLOTS = (
+    "ensemble_energy_linear",
+    "ensemble_energy_log",
+    "ensemble_sigma_tau",
+    "ensemble_late_decay",
+    "ensemble_P_vx",
+    "ensemble_P_vy",
+)
+
+
+def ensemble_plots(data: dict, out_dir: str | Path, *, fmt: str = "png") -> list[Path]:
+    """Write the ensemble's plots (:data:`ENSEMBLE_PLOTS`, png, pdf or svg) into the existing
+    folder ``out_dir``; returns their paths."""
     out = Path(out_dir)
-    figs = {
-        "ensemble_energy_linear.png": plot_energy(data),
-        "ensemble_energy_log.png": plot_energy(data, log=True),
-        "ensemble_sigma_tau.png": plot_sigma(data),
-        "ensemble_late_decay.png": plot_decay(data),
-        "ensemble_P_vx.png": plot_distribution(data, "P_vx"),
-        "ensemble_P_vy.png": plot_distribution(data, "P_vy"),
-    }
+    figs = (
+        plot_energy(data),
+        plot_energy(data, log=True),
+        plot_sigma(data),
+        plot_decay(data),
+        plot_distribution(data, "P_vx"),
+        plot_distribution(data, "P_vy"),
+    )
     paths = []
-    for name, fig in figs.items():
-        p = out / name
+    for name, fig in zip(ENSEMBLE_PLOTS, figs, strict=True):
+        p = out / f"{name}.{fmt}"
         fig.savefig(p, dpi=120)
         paths.append(p)
     return paths
