@@ -72,13 +72,23 @@ def make_campaign(folder: Path, n: int, n_frames: int, scene: str) -> tuple[Path
 
 
 def run(args: list[str]) -> float:
+    return run_cpu(args)[0]
+
+
+def run_cpu(args: list[str]) -> tuple[float, float]:
+    """``granpiv ARGS`` in a subprocess: (wall s, CPU s of its whole process tree: user +
+    system of every reaped descendant, workers included)."""
+    import resource
+
     cmd = [sys.executable, "-c", "import sys; from granpiv.cli import main; sys.exit(main())"]
+    r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t = time.perf_counter()
     res = subprocess.run([*cmd, *args], capture_output=True, text=True)
     dt = time.perf_counter() - t
+    r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
     if res.returncode != 0:
         raise SystemExit(f"granpiv {' '.join(args)} failed:\n{res.stderr[-3000:]}")
-    return dt
+    return dt, (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
 
 
 def numbers(out: Path) -> list:
@@ -136,20 +146,25 @@ def main() -> None:
         warm.write_text(head + "[[video]]" + first)
         run(["batch", str(warm), "--no-plots", "--out", str(tmp / "warm")])
         times: dict[str, list[float]] = {k: [] for k in modes}
+        cpu: dict[str, list[float]] = {k: [] for k in modes}
         ref = None
         for r in range(opt.rounds):
             for name, (_, args) in modes.items():
                 out = tmp / f"out_{name}_{r}"
-                times[name].append(run(["batch", *args, "--out", str(out)]))
+                wall, c = run_cpu(["batch", *args, "--out", str(out)])
+                times[name].append(wall)
+                cpu[name].append(c)
                 got = numbers(out)
                 if ref is None:
                     ref = got
                 elif got != ref:
                     raise SystemExit(f"{name}: numbers differ from the first run")
-                print(f"round {r + 1} {name:9s} {times[name][-1]:7.1f} s  "
+                print(f"round {r + 1} {name:9s} {wall:7.1f} s wall, {c:7.1f} s CPU  "
                       f"(load {os.getloadavg()[0]:.2f})", flush=True)  # fmt: skip
         print()
-        print(f"{'mode':10s} {'runs (s)':28s} {'median':>7s} {'videos/s':>9s} {'efficiency':>22s}")
+        print(f"{'mode':10s} {'runs (s)':28s} {'median':>7s} {'videos/s':>9s} {'efficiency':>22s}"
+              f" {'CPU s':>7s} {'CPU ratio':>9s}")  # fmt: skip
+        c1 = sorted(cpu["serial-1"])[len(cpu["serial-1"]) // 2]
         base = sorted(times["serial-1"])
         t1 = base[len(base) // 2]
         for name, (p, _) in modes.items():
@@ -159,9 +174,14 @@ def main() -> None:
             # efficiency of each round against the same round's serial-1 run (same load)
             effs = [a / (p * b) for a, b in zip(times["serial-1"], times[name], strict=True)]
             eff = f"{t1 / (p * med):.2f} ({min(effs):.2f}-{max(effs):.2f})"
-            print(f"{name:10s} {runs:28s} {med:7.1f} {opt.videos / med:9.2f} {eff:>22s}")
+            cmed = sorted(cpu[name])[len(cpu[name]) // 2]
+            print(f"{name:10s} {runs:28s} {med:7.1f} {opt.videos / med:9.2f} {eff:>22s}"
+                  f" {cmed:7.1f} {cmed / c1:9.2f}")  # fmt: skip
         print("\nefficiency = T(serial-1) / (workers x T): 1.00 is ideal; in brackets the range "
               "of per-round ratios (each against the same round's serial-1).")  # fmt: skip
+        print("CPU s: user + system of the command's process tree (median); CPU ratio = that /"
+              " serial-1's: the work parallelism adds, whatever the machine's load (on idle"
+              " cores the wall-time efficiency is at best 1 / CPU ratio).")  # fmt: skip
         print("all modes gave the same numbers for every video (summary.json).")
 
 
@@ -187,8 +207,11 @@ def large(n_frames: int) -> None:
         th = time.perf_counter() - t
         print(f"input_sha256: {size / 1e6:.0f} MB in {th:.2f} s = {size / th / 1e6:.0f} MB/s")
         out = tmp / "out"
-        wall = run(["batch", str(vids), "--px-per-cm", "12.5", "--out", str(out)])
+        wall, cpu = run_cpu(["batch", str(vids), "--px-per-cm", "12.5", "--out", str(out)])
         rows = json.loads((out / "summary.json").read_text())["videos"]
+        pairs = sum(r["n_pairs"] for r in rows)
+        print(f"CPU of the whole batch (user + system): {cpu:.1f} s = {1e3 * cpu / pairs:.1f} ms "
+              f"per pair (load-independent, unlike the wall times)")  # fmt: skip
         for r in rows:
             res = out / r["result"]
             print(f"{r['label']}: {r['seconds']:.1f} s ({r['n_pairs'] / r['seconds']:.1f} pairs/s "

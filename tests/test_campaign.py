@@ -152,6 +152,28 @@ def test_rerun_skips_and_changes_nothing(serial, inputs, capsys):
     assert "2 reused" in capsys.readouterr().out
 
 
+def test_rerun_completes_plots_a_kill_left_unfinished(serial, inputs, tmp_path):
+    """A batch killed while it wrote a video's plots left some missing (seen with
+    SIGKILL); the rerun reuses the result and writes only the missing plots."""
+    from granpiv.campaign.runner import PLOTS_COMPLETE
+
+    _, out = serial
+    work = tmp_path / "out"
+    shutil.copytree(out, work)
+    pd = work / "a.plots"
+    names = sorted(p.name for p in pd.glob("*.png"))
+    assert (pd / PLOTS_COMPLETE).exists() and "montage.png" in names
+    (pd / "montage.png").unlink()
+    (pd / PLOTS_COMPLETE).unlink()  # the state a kill between two plots leaves
+    kept = {p.name: p.stat().st_ino for p in pd.glob("*.png")}
+    assert main(["batch", str(inputs), "--px-per-cm", str(PX_PER_CM), "--out", str(work)]) == 1
+    assert _rows(work)["a"]["action"] == "skipped"
+    assert sorted(p.name for p in pd.glob("*.png")) == names
+    assert {n: (pd / n).stat().st_ino for n in kept} == kept  # none replaced
+    assert (pd / PLOTS_COMPLETE).exists()
+    assert 'href="a.plots/montage.png"' in (work / "index.html").read_text()
+
+
 def test_other_settings_are_not_reused_and_need_overwrite(serial, inputs, tmp_path):
     _, out = serial
     work = tmp_path / "out"
@@ -330,6 +352,7 @@ def test_ensemble_of_identical_videos_has_sd_zero(serial, tmp_path, capsys):
         assert np.array_equal(g["distributions"]["P_vx_mean"][:], r["distributions"]["P_vx"][:])
         assert list(f.attrs["member_input_sha256"]) == [r.attrs["input_sha256"]] * 2
         member_exp = float(r["jamming"].attrs["exponent"])
+        member_warned = [w for w in json.loads(r.attrs["warnings"]) if "late decay gamma" in w]
     capsys.readouterr()
     assert main(["report", str(ens), "--json"]) == 0
     js = json.loads(capsys.readouterr().out)
@@ -337,6 +360,9 @@ def test_ensemble_of_identical_videos_has_sd_zero(serial, tmp_path, capsys):
     assert js["n_members"] == 2
     # the mean of identical curves is the member's curve: the same fit, to round-off
     assert js["sigma_exponent"] == pytest.approx(member_exp, rel=1e-9)
+    # what the member's own gamma cannot support, the ensemble's cannot either (toy: short)
+    ens_warned = [w for w in js["warnings"] if "ensemble late decay gamma" in w]
+    assert bool(ens_warned) == bool(member_warned)
     assert len(list((tmp_path / "plots").glob("ensemble_*.png"))) == 6  # ENSEMBLE_PLOTS
 
 

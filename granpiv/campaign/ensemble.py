@@ -165,10 +165,10 @@ def compute_ensemble(members: Sequence[dict], *, allow_mixed: bool = False) -> d
     fr = members[0]["config"].get("decay", {}).get("fit_range") or None
     try:
         dfit = ens.decay_gamma(dec.grid, dec.mean, t_jam=t_jam_mean, dt=dt, fit_range=fr)
-        gamma, g_ci, g_range = dfit.gamma, dfit.gamma_ci, dfit.fit_range
+        gamma, g_ci, g_range, g_n = dfit.gamma, dfit.gamma_ci, dfit.fit_range, dfit.fit.n
     except GranpivError as exc:
         notes.append(f"late decay: {exc}")
-        gamma, g_ci, g_range = float("nan"), (float("nan"),) * 2, (float("nan"),) * 2
+        gamma, g_ci, g_range, g_n = float("nan"), (float("nan"),) * 2, (float("nan"),) * 2, 0
     k = min(np.asarray(m["P_vx"]).shape[0] for m in members)
     dist: dict[str, Any] = {"edges": np.asarray(members[0]["edges"])}
     for comp in ("P_vx", "P_vy"):
@@ -211,8 +211,23 @@ def compute_ensemble(members: Sequence[dict], *, allow_mixed: bool = False) -> d
             "n_members": len(members),
             "flags": flags,
             "notes": notes,
+            "warnings": _fit_warnings(s_exp, s_ci, gamma, g_ci, g_range, g_n),
         },
     }
+
+
+def _fit_warnings(s_exp, s_ci, gamma, g_ci, g_range, g_n) -> list[str]:
+    """What the ensemble's fits cannot support (:mod:`granpiv.analysis.warnings`, as for
+    one video)."""
+    from granpiv.analysis.warnings import decay_warnings, fit_warnings
+
+    out = fit_warnings("ensemble Sigma exponent", s_exp, s_ci)
+    out += fit_warnings("ensemble late decay gamma", gamma, g_ci)
+    out += [f"ensemble {w}" for w in decay_warnings(gamma, g_range, g_n)]
+    for name, v, ci in (("Sigma exponent", s_exp, s_ci), ("late decay gamma", gamma, g_ci)):
+        if np.isfinite(v) and not np.all(np.isfinite(ci)):
+            out.append(f"ensemble {name} = {v:.3g} has no 95 % interval: not a measurement")
+    return out
 
 
 _UNITS = {
@@ -268,6 +283,7 @@ def write_ensemble(
             g.attrs[key] = a[key]
         g.attrs["flags"] = json.dumps(a["flags"])
         g.attrs["notes"] = json.dumps(a["notes"])
+        g.attrs["warnings"] = json.dumps(a["warnings"])
         f.attrs["finished_utc"] = utc_now()
         f.attrs["complete"] = True
     return path
@@ -313,6 +329,7 @@ def ensemble_summary(path: str | Path) -> dict[str, Any]:
             "members": json.loads(_s(f.attrs["members"])),
             "flags": json.loads(_s(g.attrs["flags"])),
             "notes": json.loads(_s(g.attrs["notes"])),
+            "warnings": json.loads(_s(g.attrs.get("warnings", "[]"))),
             "common_time_range_s": [
                 _f(g["energy"]["time"][0]),
                 _f(g["energy"]["time"][-1]),
@@ -355,6 +372,7 @@ def format_ensemble(s: dict) -> str:
     ]
     lines += [f"flag: {x}" for x in s["flags"]]
     lines += [f"note: {x}" for x in s["notes"]]
+    lines += [f"WARNING: {x}" for x in s["warnings"]]
     return "\n".join(lines)
 
 
@@ -373,7 +391,8 @@ def report_ensemble(
     s = ensemble_summary(path)
     if as_json:
         out = {k: s[k] for k in JSON_KEYS}
-        out["details"] = {k: v for k, v in s.items() if k not in JSON_KEYS}
+        out["warnings"] = s["warnings"]
+        out["details"] = {k: v for k, v in s.items() if k not in (*JSON_KEYS, "warnings")}
         echo(json.dumps(out, indent=2))
     else:
         echo(format_ensemble(s))

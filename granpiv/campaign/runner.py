@@ -239,14 +239,7 @@ def run_job(
                         part.unlink()  # an unfinished run of other input/settings: start over
                 _analyze(job, res, sha, key, piv_jobs)
             if plots:
-                pd = plots_dir(out, job.label)
-                if action != "skipped" or not pd.is_dir():
-                    from granpiv.figures.analysis import write_plots
-                    from granpiv.io.results import open_result, read_plot_data
-
-                    pd.mkdir(exist_ok=True)
-                    with open_result(res) as f:
-                        write_plots(read_plot_data(f), pd)
+                _write_plots(res, plots_dir(out, job.label), reused=action == "skipped")
             row = row_from_result(res, label=job.label, video=job.path)
     except GranpivError as exc:
         return failed_row(
@@ -264,6 +257,33 @@ def run_job(
     if action == "skipped":  # the stored run's duration (1 s resolution), not this check's
         row["seconds"] = _stored_seconds(row) or row["seconds"]
     return row
+
+
+#: written into a video's plot folder once every plot of its result is there
+PLOTS_COMPLETE = ".complete"
+
+
+def _write_plots(res: Path, pd: Path, *, reused: bool) -> None:
+    """The video's PNG plots into ``pd``, each file atomically, then the folder's
+    :data:`PLOTS_COMPLETE` marker.  For a reused result an incomplete folder (a batch killed
+    while it wrote them) is completed: only the missing plots are written, none replaced."""
+    import tempfile
+
+    from granpiv.figures.analysis import write_plots
+    from granpiv.io.results import open_result, read_plot_data
+    from granpiv.io.safe import publish
+
+    marker = pd / PLOTS_COMPLETE
+    if reused and marker.exists():
+        return
+    pd.mkdir(exist_ok=True)
+    with open_result(res) as f:
+        data = read_plot_data(f)
+    with tempfile.TemporaryDirectory(prefix=".plots.", dir=pd.parent) as tmp:
+        for q in write_plots(data, tmp):
+            if not (reused and (pd / q.name).exists()):
+                publish(q, pd / q.name, overwrite=True)
+    marker.touch()
 
 
 def _stored_seconds(row: dict) -> float | None:
@@ -318,9 +338,19 @@ def _fmt_row(i: int, n: int, row: dict) -> str:
     head = f"[{i}/{n}] {row['label']}"
     if row["status"] == "failed":
         return f"{head}: FAILED: {row['error']}"
+
+    def g(key: str, fmt: str = "{:.3g}") -> str:
+        v = row.get(key)
+        return "n/a" if v is None or v != v else fmt.format(v)
+
+    took = (
+        f"skipped (its result reused; analysed in {row['seconds']:.0f} s)"
+        if row["action"] == "skipped"
+        else f"{row['action']} in {row['seconds']:.1f} s"
+    )
     return (
-        f"{head}: {row['action']} in {row['seconds']:.1f} s; t_jam {row['t_jam']}, "
-        f"Sigma exponent {row['sigma_exponent']}, gamma {row['gamma']}"
+        f"{head}: {took}; t_jam {g('t_jam', '{:.4f}')} s, "
+        f"Sigma exponent {g('sigma_exponent')}, gamma {g('gamma')}"
     )
 
 

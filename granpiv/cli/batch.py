@@ -91,16 +91,16 @@ def command(inputs, out, config_path, frames, px_per_cm, fps, n_jobs, scheduler,
             state = "result exists" if result.exists() else "to run"
             click.echo(f"{j.label}\t{j.path}\tframes {j.frames or 'all'}\t"
                        f"px_per_cm {j.px_per_cm or 'config/metadata'}\t{state}")  # fmt: skip
-        click.echo(f"{len(jobs)} videos (dry run: nothing analysed)")
+        click.echo(f"{_videos(len(jobs))} (dry run: nothing analysed)")
         return
     where = f" on {scheduler}" if scheduler else (f", {n_jobs} at once" if n_jobs else "")
-    default_log(f"granpiv batch: {len(jobs)} videos into {out}{where}")
+    default_log(f"granpiv batch: {_videos(len(jobs))} into {out}{where}")
     rows = run_campaign(jobs, out, n_jobs=n_jobs, scheduler=scheduler, overwrite=overwrite,
                         plots=not no_plots, log=default_log)  # fmt: skip
     n_bad = sum(r["status"] == "failed" for r in rows)
     counts = {a: sum(r.get("action") == a for r in rows) for a in ("ran", "resumed", "skipped")}
     click.echo(
-        f"{len(rows)} videos: {len(rows) - n_bad} ok ({counts['ran']} ran, {counts['resumed']} "
+        f"{_videos(len(rows))}: {len(rows) - n_bad} ok ({counts['ran']} ran, {counts['resumed']} "
         f"resumed, {counts['skipped']} reused), {n_bad} failed; summary: {out}/summary.csv, "
         f"page: {out}/index.html"
     )
@@ -108,4 +108,10 @@ def command(inputs, out, config_path, frames, px_per_cm, fps, n_jobs, scheduler,
         from granpiv.errors import GranpivError
 
         names = ", ".join(r["label"] for r in rows if r["status"] == "failed")
-        raise GranpivError(f"{n_bad} of {len(rows)} videos failed ({names}); see {out}/summary.csv")
+        raise GranpivError(
+            f"{n_bad} of {_videos(len(rows))} failed ({names}); see {out}/summary.csv"
+        )
+
+
+def _videos(n: int) -> str:
+    return f"{n} video" if n == 1 else f"{n} videos"
