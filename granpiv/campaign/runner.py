@@ -461,13 +461,19 @@ def _run_dask(jobs, out, scheduler, n_jobs, overwrite, plots, finished) -> None:
     logging.getLogger("distributed").setLevel(logging.ERROR)
     cluster = None
     if scheduler == "local":
-        cluster = LocalCluster(
-            n_workers=n_jobs or 2,
-            threads_per_worker=1,
-            processes=True,
-            host="127.0.0.1",
-            dashboard_address=None,
-        )
+        import dask
+
+        # Dask's nanny starts workers with MALLOC_TRIM_THRESHOLD_=65536, which turns off
+        # glibc's adaptive mmap threshold: every frame-sized array is then a fresh mmap,
+        # page-faulted in and returned, and a 1200^2 video cost 2.9x the CPU (measured)
+        with dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}):
+            cluster = LocalCluster(
+                n_workers=n_jobs or 2,
+                threads_per_worker=1,
+                processes=True,
+                host="127.0.0.1",
+                dashboard_address=None,
+            )
         client = Client(cluster)
     elif scheduler.startswith("tcp://"):
         try:
