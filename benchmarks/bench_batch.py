@@ -180,8 +180,8 @@ def main() -> None:
         print("\nefficiency = T(serial-1) / (workers x T): 1.00 is ideal; in brackets the range "
               "of per-round ratios (each against the same round's serial-1).")  # fmt: skip
         print("CPU s: user + system of the command's process tree (median); CPU ratio = that /"
-              " serial-1's: the work parallelism adds, whatever the machine's load (on idle"
-              " cores the wall-time efficiency is at best 1 / CPU ratio).")  # fmt: skip
+              " serial-1's: the work parallelism adds, far less load-dependent than wall time"
+              " (on idle cores the wall-time efficiency is at best 1 / CPU ratio).")  # fmt: skip
         print("all modes gave the same numbers for every video (summary.json).")
 
 
@@ -211,7 +211,7 @@ def large(n_frames: int) -> None:
         rows = json.loads((out / "summary.json").read_text())["videos"]
         pairs = sum(r["n_pairs"] for r in rows)
         print(f"CPU of the whole batch (user + system): {cpu:.1f} s = {1e3 * cpu / pairs:.1f} ms "
-              f"per pair (load-independent, unlike the wall times)")  # fmt: skip
+              f"per pair (less load-dependent than the wall times)")  # fmt: skip
         for r in rows:
             res = out / r["result"]
             print(f"{r['label']}: {r['seconds']:.1f} s ({r['n_pairs'] / r['seconds']:.1f} pairs/s "
