@@ -77,6 +77,7 @@ def read_member(path: str | Path) -> dict[str, Any]:
             "tau": jm["tau"][:],
             "sigma": jm["sigma"][:],
             "t_jam": float(jm.attrs["t_jam"]),
+            "t_jam_definition": s["t_jam_definition"],
             "fit_tau": tuple(np.asarray(jm.attrs["fit_tau"], dtype=float).ravel()),
             "dt": float(np.median(f["piv"]["dt"][:])),
             "edges": di["edges_vx"][:],
@@ -93,8 +94,14 @@ def _get(cfg: dict, sec: str, key: str):
 
 
 def incompatibilities(members: Sequence[dict]) -> list[str]:
-    """The settings (:data:`COMPATIBLE_KEYS`) on which the members differ, one line each."""
+    """The settings (:data:`COMPATIBLE_KEYS`), t_jam's definition (``[jamming] t_jam``, as
+    each result stored it) and the distribution bins on which the members differ, one line
+    each."""
     out = []
+    defs = [m.get("t_jam_definition", "share") for m in members]
+    if any(d != defs[0] for d in defs[1:]):
+        shown = ", ".join(f"{m['label']}={d}" for m, d in zip(members, defs, strict=True))
+        out.append(f"jamming.t_jam (t_jam's definition) differs ({shown})")
     for sec, key in COMPATIBLE_KEYS:
         vals = [_get(m["config"], sec, key) for m in members]
         if any(v != vals[0] for v in vals[1:]):
@@ -158,10 +165,10 @@ def compute_ensemble(members: Sequence[dict], *, allow_mixed: bool = False) -> d
     fr = members[0]["config"].get("decay", {}).get("fit_range") or None
     try:
         dfit = ens.decay_gamma(dec.grid, dec.mean, t_jam=t_jam_mean, dt=dt, fit_range=fr)
-        gamma, g_ci, g_range = dfit.gamma, dfit.gamma_ci, dfit.fit_range
+        gamma, g_ci, g_range, g_n = dfit.gamma, dfit.gamma_ci, dfit.fit_range, dfit.fit.n
     except GranpivError as exc:
         notes.append(f"late decay: {exc}")
-        gamma, g_ci, g_range = float("nan"), (float("nan"),) * 2, (float("nan"),) * 2
+        gamma, g_ci, g_range, g_n = float("nan"), (float("nan"),) * 2, (float("nan"),) * 2, 0
     k = min(np.asarray(m["P_vx"]).shape[0] for m in members)
     dist: dict[str, Any] = {"edges": np.asarray(members[0]["edges"])}
     for comp in ("P_vx", "P_vy"):
@@ -204,8 +211,23 @@ def compute_ensemble(members: Sequence[dict], *, allow_mixed: bool = False) -> d
             "n_members": len(members),
             "flags": flags,
             "notes": notes,
+            "warnings": _fit_warnings(s_exp, s_ci, gamma, g_ci, g_range, g_n),
         },
     }
+
+
+def _fit_warnings(s_exp, s_ci, gamma, g_ci, g_range, g_n) -> list[str]:
+    """What the ensemble's fits cannot support (:mod:`granpiv.analysis.warnings`, as for
+    one video)."""
+    from granpiv.analysis.warnings import decay_warnings, fit_warnings
+
+    out = fit_warnings("ensemble Sigma exponent", s_exp, s_ci)
+    out += fit_warnings("ensemble late decay gamma", gamma, g_ci)
+    out += [f"ensemble {w}" for w in decay_warnings(gamma, g_range, g_n)]
+    for name, v, ci in (("Sigma exponent", s_exp, s_ci), ("late decay gamma", gamma, g_ci)):
+        if np.isfinite(v) and not np.all(np.isfinite(ci)):
+            out.append(f"ensemble {name} = {v:.3g} has no 95 % interval: not a measurement")
+    return out
 
 
 _UNITS = {
@@ -261,6 +283,7 @@ def write_ensemble(
             g.attrs[key] = a[key]
         g.attrs["flags"] = json.dumps(a["flags"])
         g.attrs["notes"] = json.dumps(a["notes"])
+        g.attrs["warnings"] = json.dumps(a["warnings"])
         f.attrs["finished_utc"] = utc_now()
         f.attrs["complete"] = True
     return path
@@ -306,6 +329,7 @@ def ensemble_summary(path: str | Path) -> dict[str, Any]:
             "members": json.loads(_s(f.attrs["members"])),
             "flags": json.loads(_s(g.attrs["flags"])),
             "notes": json.loads(_s(g.attrs["notes"])),
+            "warnings": json.loads(_s(g.attrs.get("warnings", "[]"))),
             "common_time_range_s": [
                 _f(g["energy"]["time"][0]),
                 _f(g["energy"]["time"][-1]),
@@ -348,32 +372,60 @@ def format_ensemble(s: dict) -> str:
     ]
     lines += [f"flag: {x}" for x in s["flags"]]
     lines += [f"note: {x}" for x in s["notes"]]
+    lines += [f"WARNING: {x}" for x in s["warnings"]]
     return "\n".join(lines)
 
 
 def report_ensemble(
-    path: str | Path, *, as_json: bool, plots: str | None, echo: Callable[[str], None]
+    path: str | Path,
+    *,
+    as_json: bool,
+    plots: str | None,
+    echo: Callable[[str], None],
+    overwrite: bool = False,
+    fmt: str = "png",
 ) -> None:
-    """``granpiv report ENSEMBLE.h5 [--json] [--plots DIR]``."""
+    """``granpiv report ENSEMBLE.h5 [--json] [--plots DIR [--overwrite]]``."""
+    if plots:
+        check_ensemble_plots(plots, overwrite=overwrite, inputs=[path], fmt=fmt)
     s = ensemble_summary(path)
     if as_json:
         out = {k: s[k] for k in JSON_KEYS}
-        out["details"] = {k: v for k, v in s.items() if k not in JSON_KEYS}
+        out["warnings"] = s["warnings"]
+        out["details"] = {k: v for k, v in s.items() if k not in (*JSON_KEYS, "warnings")}
         echo(json.dumps(out, indent=2))
     else:
         echo(format_ensemble(s))
     if plots:
-        written = write_ensemble_plots(path, plots)
+        written = write_ensemble_plots(path, plots, overwrite=overwrite, fmt=fmt)
         if not as_json:
-            echo(f"plots: {len(written)} PNG files in {plots}")
+            echo(f"plots: {len(written)} {fmt.upper()} files in {plots}")
 
 
-def write_ensemble_plots(path: str | Path, plots_dir: str | Path) -> list[Path]:
+def check_ensemble_plots(plots_dir, *, overwrite: bool, inputs=(), fmt: str = "png") -> Path:
+    """Refuse a plot folder that is (inside) an input or already holds ensemble plots,
+    unless ``overwrite`` (before any work)."""
+    from granpiv.figures.campaign import ENSEMBLE_PLOTS
+    from granpiv.io.safe import check_folder_output
+
+    names = [f"{n}.{fmt}" for n in ENSEMBLE_PLOTS]
+    return check_folder_output(plots_dir, names=names, overwrite=overwrite, inputs=inputs)
+
+
+def write_ensemble_plots(
+    path: str | Path, plots_dir: str | Path, *, overwrite: bool = False, fmt: str = "png"
+) -> list[Path]:
+    """The ensemble file's plots (png, pdf or svg) into ``plots_dir``, each file atomically
+    (rendered beside, moved into place when all are done); an existing plot only with
+    ``overwrite``.  Returns the final paths."""
     from granpiv.figures.campaign import ensemble_plots
+    from granpiv.io.safe import atomic_files
 
-    d = Path(plots_dir)
-    d.mkdir(parents=True, exist_ok=True)
-    return ensemble_plots(read_ensemble_plot_data(path), d)
+    check_ensemble_plots(plots_dir, overwrite=overwrite, inputs=[path], fmt=fmt)
+    data = read_ensemble_plot_data(path)
+    with atomic_files(plots_dir, overwrite=overwrite) as tmp:
+        names = [p.name for p in ensemble_plots(data, tmp, fmt=fmt)]
+    return [Path(plots_dir) / n for n in names]
 
 
 def campaign_members(folder: str | Path) -> list[Path]:
