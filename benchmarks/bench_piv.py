@@ -140,9 +140,12 @@ def three_scene(rng, size=1200):
         disp.append(_cluster_motion(p, shift, om))
     occupied = np.vstack(pts)
     gas = _gas(rng, occupied, int(180 * (size / 1200) ** 2), size, 4 * 4.0)
+    n_cluster = len(occupied)
     pts.append(gas)
     disp.append(rng.uniform(-4.0, 4.0, gas.shape))
-    return _scene(np.vstack(pts), np.vstack(disp), size)
+    sc = _scene(np.vstack(pts), np.vstack(disp), size)
+    sc.n_cluster = n_cluster
+    return sc
 
 
 def spin_scene(rng, size=1200):
@@ -160,17 +163,44 @@ def spin_scene(rng, size=1200):
     gas = _gas(rng, occupied, int(120 * (size / 1200) ** 2), size, 4 * 4.0)
     ang = rng.uniform(0, 2 * np.pi, len(gas))
     speed = rng.uniform(1.0, 3.0, len(gas))
+    n_cluster = len(occupied)
     pts.append(gas)
     disp.append(np.c_[speed * np.cos(ang), speed * np.sin(ang)])
-    return _scene(np.vstack(pts), np.vstack(disp), size)
+    sc = _scene(np.vstack(pts), np.vstack(disp), size)
+    sc.n_cluster = n_cluster
+    return sc
 
 
 def pairs():
-    """The benchmark's three pairs: name -> Scene."""
-    return {
+    """The benchmark's three pairs: name -> Scene (the two made here with ``parts``: masks of
+    the scored windows holding only cluster disks and only gas disks)."""
+    out = {
         "project": _scenes.paper_scene(np.random.default_rng(2024)),
         "three": three_scene(np.random.default_rng(11)),
         "spin": spin_scene(np.random.default_rng(99)),
+    }
+    for sc in (out["three"], out["spin"]):
+        sc.parts = _parts(sc)
+    return out
+
+
+def _parts(sc):
+    """Masks over :func:`_errors`'s scored windows (32/16 grid): cluster disks only, gas only."""
+    from granpiv.piv.grid import make_grid
+
+    grid = make_grid(sc.a.shape, WINDOW, 16)
+    tu, _, cov = _scenes.window_truth(sc, grid.x, grid.y, WINDOW, return_coverage=True)
+    scored = np.isfinite(tu) & (cov >= MIN_COVERAGE)
+    shape = sc.a.shape
+    covs = []
+    for sel in (slice(0, sc.n_cluster), slice(sc.n_cluster, None)):
+        img = _scenes.render(sc.centers[sel], _scenes.RADIUS, shape).astype(np.float64)
+        part = _scenes.Scene(sc.a, sc.b, img, img, img, sc.centers[sel], sc.disp[sel])
+        covs.append(_scenes.window_truth(part, grid.x, grid.y, WINDOW, return_coverage=True)[2])
+    cl, gas = (c[scored] for c in covs)
+    return {
+        "cluster windows": gas < 1.0,
+        "gas windows (random motions)": cl < 1.0,
     }
 
 
@@ -348,7 +378,8 @@ def _u8(img):
 
 
 def stage_times(a, b, repeat=7):
-    """Median wall time (s) of each stage of one cold 32/16 pair, one thread."""
+    """Median CPU time (s) of each stage of one cold 32/16 pair, one thread (CPU time: on a
+    shared machine the wall time of a stage is mostly the other processes' turns)."""
     from granpiv.piv.energy import mass_and_weights
     from granpiv.piv.grid import make_grid
     from granpiv.piv.passes import PIVSettings, _cold_fit, _second_chance, _Windows
@@ -361,9 +392,9 @@ def stage_times(a, b, repeat=7):
         fn()
         ts = []
         for _ in range(repeat):
-            t0 = time.perf_counter()
+            t0 = time.process_time()
             r = fn()
-            ts.append(time.perf_counter() - t0)
+            ts.append(time.process_time() - t0)
         out[name] = float(np.median(ts))
         return r
 
@@ -424,12 +455,14 @@ def main(argv=None):
     if not args.skip_peers:
         methods.append(("fluidimage", run_fluidimage))
     times = {(p, m): [] for p in scenes for m, _ in methods}
+    cpus = {(p, m): [] for p in scenes for m, _ in methods}
     acc = {}
     for _ in range(args.runs):
         for pname, (sc, a, b) in scenes.items():
             for mname, fn in methods:
                 t, e = fn(a, b, sc, args.repeat)
                 times[pname, mname].append(t)
+                cpus[pname, mname].append(_time.cpu)
                 acc[pname, mname] = e
     for pname, (sc, _a, _b) in scenes.items():
         n_disks = len(sc.centers)
@@ -437,17 +470,32 @@ def main(argv=None):
         for mname, _ in methods:
             ts = np.array(times[pname, mname]) * 1e3
             rms, out = _score(acc[pname, mname], args.outlier)
+            cs = np.array(cpus[pname, mname]) * 1e3
             print(
-                f"  {mname:11s} {ts.min():7.1f}-{ts.max():7.1f} ms/pair   inlier RMS "
-                f"{rms:.3f} px   outliers {out * 100:5.2f} %   ({acc[pname, mname].size} windows)"
+                f"  {mname:11s} {ts.min():7.1f}-{ts.max():7.1f} ms/pair (CPU {cs.min():6.1f}-"
+                f"{cs.max():6.1f})   inlier RMS {rms:.3f} px   outliers {out * 100:5.2f} %   "
+                f"({acc[pname, mname].size} windows)"
             )
+            parts = getattr(sc, "parts", {}) if mname == "granpiv" else {}
+            for part, mask in parts.items():
+                rms_p, out_p = _score(acc[pname, mname][mask], args.outlier)
+                print(
+                    f"    {part:22s} inlier RMS {rms_p:.3f} px   outliers {out_p * 100:5.2f} %"
+                    f"   ({int(mask.sum())} windows)"
+                )
         if len(methods) > 1:
             ratio = np.array(times[pname, "fluidimage"]) / np.array(times[pname, "granpiv"])
             ok = "met" if ratio.min() >= args.target else "NOT met"
             print(
-                "  speed ratio fluidimage / granpiv per round: "
+                "  speed ratio fluidimage / granpiv per round (wall): "
                 + ", ".join(f"{x:.1f}" for x in ratio)
                 + f"  -> {ratio.min():.1f}-{ratio.max():.1f}x (target >= {args.target:g}x: {ok})"
+            )
+            cr = np.array(cpus[pname, "fluidimage"]) / np.array(cpus[pname, "granpiv"])
+            print(
+                "  speed ratio fluidimage / granpiv per round (CPU time): "
+                + ", ".join(f"{x:.1f}" for x in cr)
+                + f"  -> {cr.min():.1f}-{cr.max():.1f}x"
             )
     print(f"  load average after the pairs: {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs")
     if args.openpiv:
@@ -465,7 +513,7 @@ def main(argv=None):
     sc, a, b = scenes["project"]
     st = stage_times(a, b)
     total = sum(st.values())
-    print("stages of one cold 32/16 pair (project pair, one thread, median wall):")
+    print("stages of one cold 32/16 pair (project pair, one thread, median CPU time):")
     for k, v in st.items():
         print(f"  {k:24s} {v * 1e3:6.2f} ms  ({v / total * 100:4.1f} %)")
     print(f"  {'sum':24s} {total * 1e3:6.2f} ms")

@@ -18,6 +18,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import difflib
+import functools
 import math
 import re
 import textwrap
@@ -189,8 +190,15 @@ def setting(
 
 def _kind(cls: type, f: dataclasses.Field) -> type:
     """The base type of a field: int, float, bool, str or tuple."""
-    hint = typing.get_type_hints(cls)[f.name]
+    hint = _type_hints(cls)[f.name]
     return typing.get_origin(hint) or hint
+
+
+@functools.cache
+def _type_hints(cls: type) -> dict[str, Any]:
+    """``typing.get_type_hints(cls)``, evaluated once per class (the string annotations'
+    evaluation cost ~1 ms per settings object, paid on every ``piv_pair`` call)."""
+    return typing.get_type_hints(cls)
 
 
 def _describe(kind: type, meta: Mapping) -> str:

@@ -576,6 +576,25 @@ def lk_refine_blocks(a, b, r0, c0, win, g, org_r, org_c, dr, dc, n_iter, margin,
     Same output as :func:`lk_refine` (to round-off).
     """
     h, w = a.shape
+    args = (r0, c0, win, g, org_r, org_c, dr, dc, n_iter, margin, out)
+    return _refine_blocks(a, b, h, w, False, *args)
+
+
+@njit(cache=True, nogil=True)
+def lk_refine_blocks_t(at, bt, r0, c0, win, g, org_r, org_c, dr, dc, n_iter, margin, out):
+    """:func:`lk_refine_blocks` on the transposed images ``at = a.T``, ``bt = b.T`` (C-contiguous,
+    shape (w, h)): the same numbers (:func:`_block_sums_t`), several times faster; g <= 16."""
+    w, h = at.shape
+    args = (r0, c0, win, g, org_r, org_c, dr, dc, n_iter, margin, out)
+    return _refine_blocks(at, bt, h, w, True, *args)
+
+
+@njit(cache=True, nogil=True)
+def _refine_blocks(
+    a, b, h, w, transposed, r0, c0, win, g, org_r, org_c, dr, dc, n_iter, margin, out
+):
+    """The body of :func:`lk_refine_blocks` (images of shape (h, w), or transposed)."""
+    acc = np.zeros(80, np.float32)
     n = r0.shape[0]
     nbr = (h - org_r) // g + 1
     nbc = (w - org_c) // g + 1
@@ -613,19 +632,12 @@ def lk_refine_blocks(a, b, r0, c0, win, g, org_r, org_c, dr, dc, n_iter, margin,
                     if e < 0:
                         e = slot[p, q]
                         slot[p, q] = 1 - e
-                        _block_sums(
-                            af,
-                            bf,
-                            h,
-                            w,
-                            org_r + p * g,
-                            org_c + q * g,
-                            g,
-                            ir,
-                            ic,
-                            margin,
-                            tmp,
-                        )
+                        rb = org_r + p * g
+                        cb = org_c + q * g
+                        if transposed:
+                            _block_sums_t(af, bf, h, w, rb, cb, g, ir, ic, margin, tmp, acc)
+                        else:
+                            _block_sums(af, bf, h, w, rb, cb, g, ir, ic, margin, tmp)
                         for t in range(6):
                             val[p, q, e, t] = tmp[t]
                         key[p, q, e, 0] = ir
@@ -710,3 +722,87 @@ def drop_small(white, min_area, out):
             if not large:
                 removed += n
     return removed
+
+
+@njit(cache=True, nogil=True, inline="always", fastmath=_DETERMINISTIC_FASTMATH)
+def _pixel_terms_t(af, bf, qa, qb, h):
+    """:func:`_pixel_terms` on transposed images (flat index ``x * h + y``: a column of the
+    image is contiguous, so the column derivative steps by ``h`` and the row derivative by
+    1); the same expressions in the same order, so the same numbers."""
+    c8 = np.float32(8.0)
+    k = np.float32(1.0 / 24.0)
+    a0 = np.uint64(qa)
+    b0 = np.uint64(qb)
+    u1 = np.uint64(1)
+    u2 = np.uint64(2)
+    uh = np.uint64(h)
+    uh2 = np.uint64(2 * h)
+    gc = (
+        (af[a0 - uh2] - af[a0 + uh2])
+        + c8 * (af[a0 + uh] - af[a0 - uh])
+        + (bf[b0 - uh2] - bf[b0 + uh2])
+        + c8 * (bf[b0 + uh] - bf[b0 - uh])
+    ) * k
+    gr = (
+        (af[a0 - u2] - af[a0 + u2])
+        + c8 * (af[a0 + u1] - af[a0 - u1])
+        + (bf[b0 - u2] - bf[b0 + u2])
+        + c8 * (bf[b0 + u1] - bf[b0 - u1])
+    ) * k
+    return gr, gc, bf[b0] - af[a0]
+
+
+@njit(cache=True, nogil=True, fastmath=_DETERMINISTIC_FASTMATH)
+def _block_sums_t(at, bt, h, w, r, c, g, ir, ic, margin, s, acc):
+    """:func:`_block_sums` reading the transposed images ``at``, ``bt`` (flat, ``x * h + y``).
+
+    Each row's five float32 sums run over the block's columns in order, as in
+    :func:`_block_sums`, but the rows are summed side by side (one SIMD lane a row: a column
+    of the block is contiguous in the transposed image), and the rows' sums are then added up
+    in row order: the same operations in the same order as the row-major kernel (so the same
+    numbers), several times faster.  Needs g <= 16; ``acc``: float32 scratch of 80 values.
+    """
+    lr = ir // 2
+    lc = ic // 2
+    hr = ir - lr
+    hc = ic - lc
+    ya0 = r - lr
+    yb0 = r + hr
+    xa0 = c - lc
+    xb0 = c + hc
+    jlo = max(0, max(margin - xa0, margin - xb0))
+    jhi = min(g, min(w - margin - xa0, w - margin - xb0))
+    ilo = max(0, max(margin - ya0, margin - yb0))
+    ihi = min(g, min(h - margin - ya0, h - margin - yb0))
+    for q in range(80):
+        acc[q] = 0.0
+    if ihi > ilo:
+        n = np.uint64(ihi - ilo)
+        ug = np.uint64(16)  # a literal stride: the loop below is vectorized
+        for j in range(jlo, jhi):
+            pa = np.uint64((xa0 + j) * h + ya0 + ilo)
+            pb = np.uint64((xb0 + j) * h + yb0 + ilo)
+            for i in range(n):
+                gr, gc, it = _pixel_terms_t(at, bt, pa + i, pb + i, h)
+                acc[i] += gr * gr
+                acc[ug + i] += gr * gc
+                acc[2 * ug + i] += gc * gc
+                acc[3 * ug + i] += gr * it
+                acc[4 * ug + i] += gc * it
+    srr = 0.0
+    src = 0.0
+    scc = 0.0
+    srt = 0.0
+    sct = 0.0
+    for i in range(max(ihi - ilo, 0)):
+        srr += acc[i]
+        src += acc[16 + i]
+        scc += acc[32 + i]
+        srt += acc[48 + i]
+        sct += acc[64 + i]
+    s[0] = srr
+    s[1] = src
+    s[2] = scc
+    s[3] = srt
+    s[4] = sct
+    s[5] = max(ihi - ilo, 0) * max(jhi - jlo, 0)

@@ -132,15 +132,17 @@ def _lk(pa: PreparedFrame, pb: PreparedFrame, r0, c0, window, dr, dc, n_iter, ma
     out = np.empty((r0.size, 5), np.float64)
     if r0.size == 0:
         return out[:, 0], out[:, 1], out[:, 2], out[:, 4] > 0
-    imgs = (pa.smooth, pb.smooth)
     g = math.gcd(int(window), int(step)) if step else 0
     if g >= 8:
         org_r = int(r0[0] % g)
         org_c = int(c0[0] % g)
-        _kernels.lk_refine_blocks(
-            *imgs, r0, c0, int(window), g, org_r, org_c, dr, dc, int(n_iter), int(margin), out
-        )
+        args = (r0, c0, int(window), g, org_r, org_c, dr, dc, int(n_iter), int(margin), out)
+        if g <= 16:  # the same numbers from the transposed images, ~4x faster
+            _kernels.lk_refine_blocks_t(pa.smooth_t, pb.smooth_t, *args)
+        else:
+            _kernels.lk_refine_blocks(pa.smooth, pb.smooth, *args)
     else:
+        imgs = (pa.smooth, pb.smooth)
         _kernels.lk_refine(*imgs, r0, c0, int(window), dr, dc, int(n_iter), int(margin), out)
     return out[:, 0], out[:, 1], out[:, 2], out[:, 4] > 0
 

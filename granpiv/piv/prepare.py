@@ -116,10 +116,27 @@ class PreparedFrame:
     integral: np.ndarray | None = None
     #: which ACTIVE_TILE px tiles hold a white pixel (active-region path only)
     tiles: np.ndarray | None = None
+    _smooth_t: np.ndarray | None = None
+    #: a buffer of a recycled frame for :attr:`smooth_t`
+    _smooth_t_spare: np.ndarray | None = None
 
     @property
     def shape(self) -> tuple[int, int]:
         return self.soft.shape
+
+    @property
+    def smooth_t(self) -> np.ndarray:
+        """``smooth`` transposed (C-contiguous, shape (w, h)), made on first use: the fine
+        fit's block kernel reads the columns of a window as contiguous memory."""
+        if self._smooth_t is None:
+            import cv2
+
+            buf = self._smooth_t_spare
+            if buf is None or buf.shape != self.shape[::-1] or buf.dtype != self.smooth.dtype:
+                buf = np.empty(self.shape[::-1], self.smooth.dtype)
+            self._smooth_t = cv2.transpose(self.smooth, dst=buf)
+            self._smooth_t_spare = None
+        return self._smooth_t
 
     @property
     def coarse(self) -> np.ndarray:
@@ -228,7 +245,7 @@ def prepare_frame(
         cv2.GaussianBlur(soft, (k, k), st.blur, dst=smooth, borderType=cv2.BORDER_CONSTANT)
     else:
         smooth = soft
-    return PreparedFrame(binary, soft, smooth, st.downsample)
+    return _with_spare(PreparedFrame(binary, soft, smooth, st.downsample), reuse)
 
 
 #: tile size (px) of the active-region bookkeeping of :func:`_prepare_active`
@@ -440,7 +457,7 @@ def _prepare_active(arr, st, opts, level, floor, need_binary, reuse, near) -> Pr
     binary = white
     if need_binary and _cleans(opts):
         binary = _clean(white, opts)
-    return PreparedFrame(
+    frame = PreparedFrame(
         binary,
         soft,
         smooth,
@@ -449,3 +466,13 @@ def _prepare_active(arr, st, opts, level, floor, need_binary, reuse, near) -> Pr
         integral=integ if binary is white else None,  # nothing dropped: still its integral
         tiles=tiles,
     )
+    return _with_spare(frame, reuse)
+
+
+def _with_spare(frame: PreparedFrame, reuse: PreparedFrame | None) -> PreparedFrame:
+    """``frame`` given the transposed-image buffer of the recycled frame ``reuse``."""
+    if reuse is not None and reuse is not frame:
+        spare = reuse._smooth_t if reuse._smooth_t is not None else reuse._smooth_t_spare
+        frame._smooth_t_spare = spare
+        reuse._smooth_t = reuse._smooth_t_spare = None
+    return frame
