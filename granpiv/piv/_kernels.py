@@ -672,13 +672,34 @@ def drop_small(white, min_area, out):
     searched.
     """
     h, w = white.shape
+    return drop_small_tiles(white, min_area, out, np.ones((1, 1), np.bool_), max(h, w, 1))
+
+
+@njit(cache=True, nogil=True)
+def drop_small_tiles(white, min_area, out, tiles, t):
+    """:func:`drop_small` where the white pixels all lie in the ``t`` px tiles marked in
+    ``tiles`` (shape (ceil(h / t), ceil(w / t))): only those tiles are scanned for components
+    (their order does not change which pixels are cleared)."""
+    h, w = white.shape
     state = np.zeros((h, w), np.uint8)
     cap = min_area + 8
     qr = np.empty(cap, np.int64)
     qc = np.empty(cap, np.int64)
     removed = 0
-    for r in range(h):
-        for c in range(w):
+    for ti in range(tiles.shape[0]):
+        for tj in range(tiles.shape[1]):
+            if tiles[ti, tj]:
+                removed += _drop_in(white, min_area, out, state, qr, qc, ti * t, tj * t, t)
+    return removed
+
+
+@njit(cache=True, nogil=True)
+def _drop_in(white, min_area, out, state, qr, qc, r0, c0, t):
+    """:func:`drop_small_tiles` for the components found from the tile at (r0, c0)."""
+    h, w = white.shape
+    removed = 0
+    for r in range(r0, min(r0 + t, h)):
+        for c in range(c0, min(c0 + t, w)):
             if not white[r, c] or state[r, c] != 0:
                 continue
             # breadth-first search from (r, c); the queue holds every pixel marked 3

@@ -117,8 +117,10 @@ class PreparedFrame:
     #: which ACTIVE_TILE px tiles hold a white pixel (active-region path only)
     tiles: np.ndarray | None = None
     _smooth_t: np.ndarray | None = None
-    #: a buffer of a recycled frame for :attr:`smooth_t`
+    #: a buffer of a recycled frame for :attr:`smooth_t`, and that frame's ``spans`` (where
+    #: the buffer may be non-zero; None: anywhere)
     _smooth_t_spare: np.ndarray | None = None
+    _spare_spans: np.ndarray | None = None
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -129,13 +131,9 @@ class PreparedFrame:
         """``smooth`` transposed (C-contiguous, shape (w, h)), made on first use: the fine
         fit's block kernel reads the columns of a window as contiguous memory."""
         if self._smooth_t is None:
-            import cv2
-
-            buf = self._smooth_t_spare
-            if buf is None or buf.shape != self.shape[::-1] or buf.dtype != self.smooth.dtype:
-                buf = np.empty(self.shape[::-1], self.smooth.dtype)
-            self._smooth_t = cv2.transpose(self.smooth, dst=buf)
-            self._smooth_t_spare = None
+            self._smooth_t = _transposed(self.smooth, self.spans, self._smooth_t_spare,
+                                         self._spare_spans)  # fmt: skip
+            self._smooth_t_spare = self._spare_spans = None
         return self._smooth_t
 
     @property
@@ -143,6 +141,28 @@ class PreparedFrame:
         if self._coarse is None:
             self._coarse = _reduce(self.soft, self.downsample)
         return self._coarse
+
+
+def _transposed(img, spans, buf, old_spans) -> np.ndarray:
+    """``img`` transposed into ``buf`` (a recycled buffer, or None).  With ``spans``, the
+    rectangles (r0, r1, c0, c1) outside which ``img`` is zero, only those are transposed (and
+    the recycled buffer cleared only where ``old_spans`` says it may hold values)."""
+    import cv2
+
+    if buf is None or buf.shape != img.shape[::-1] or buf.dtype != img.dtype:
+        if spans is None:
+            return cv2.transpose(img)
+        buf, old_spans = np.zeros(img.shape[::-1], img.dtype), np.zeros((0, 4), np.int64)
+    if spans is None:
+        return cv2.transpose(img, dst=buf)
+    if old_spans is None:
+        buf.fill(0.0)
+    elif not np.array_equal(old_spans, spans):
+        for r0, r1, c0, c1 in old_spans:
+            buf[c0:c1, r0:r1] = 0.0
+    for r0, r1, c0, c1 in spans:  # (overlapping rectangles get the same values)
+        cv2.transpose(img[r0:r1, c0:c1], dst=buf[c0:c1, r0:r1])
+    return buf
 
 
 def _reduce(soft: np.ndarray, f: int) -> np.ndarray:
@@ -275,9 +295,12 @@ def _active_spans(tiles: np.ndarray, shape: tuple[int, int], radius: int) -> np.
         kernel = np.ones((2 * k + 1, 2 * k + 1), np.uint8)
         tiles = cv2.dilate(tiles.view(np.uint8), kernel, borderType=cv2.BORDER_CONSTANT) > 0
     spans = np.zeros((tiles.shape[0], 2), np.int64)
-    for i in np.flatnonzero(tiles.any(axis=1)):
-        on = np.flatnonzero(tiles[i])
-        spans[i] = cols[on[0]], cols[on[-1] + 1]
+    rows = np.flatnonzero(tiles.any(axis=1))
+    on = tiles[rows]
+    first = np.argmax(on, axis=1)  # the first and last white tile of each such row
+    last = on.shape[1] - 1 - np.argmax(on[:, ::-1], axis=1)
+    spans[rows, 0] = cols[first]
+    spans[rows, 1] = cols[last + 1]
     return spans
 
 
@@ -320,14 +343,15 @@ def _cleans(opts: dict) -> bool:
     return bool(opts.get("opening_radius") or opts.get("fill_holes") or opts.get("min_area"))
 
 
-def _clean(white: np.ndarray, opts: dict) -> np.ndarray:
+def _clean(white: np.ndarray, opts: dict, tiles: np.ndarray | None = None) -> np.ndarray:
     """The thresholded frame ``white`` cleaned as :func:`granpiv.image.binarize` does with the
     options' opening, hole filling and minimum area (the same pixels).
 
     The common case, a minimum area alone, is done by :func:`granpiv.piv._kernels.drop_small`
     (each search stops once a component is known to be large: ~10x faster than labelling
-    every component of a 1200 x 1200 frame); the returned array is ``white`` itself when
-    nothing was dropped (so its integral image still holds)."""
+    every component of a 1200 x 1200 frame; with ``tiles``, the :data:`ACTIVE_TILE` px tiles
+    holding every white pixel, only those are scanned); the returned array is ``white`` itself
+    when nothing was dropped (so its integral image still holds)."""
     from granpiv.image import binarize
 
     min_area = opts.get("min_area", 0)
@@ -339,7 +363,11 @@ def _clean(white: np.ndarray, opts: dict) -> np.ndarray:
 
         white = np.ascontiguousarray(white, dtype=bool)
         out = white.copy()
-        return out if _kernels.drop_small(white, int(min_area), out) else white
+        if tiles is None:
+            removed = _kernels.drop_small(white, int(min_area), out)
+        else:
+            removed = _kernels.drop_small_tiles(white, int(min_area), out, tiles, ACTIVE_TILE)
+        return out if removed else white
     keys = ("opening_radius", "fill_holes", "max_hole_area", "min_area")
     return binarize(white, **{k: opts[k] for k in keys if k in opts})
 
@@ -456,7 +484,7 @@ def _prepare_active(arr, st, opts, level, floor, need_binary, reuse, near) -> Pr
         smooth[r0:r1, c0:c1] = tmp[r0 - hr0 : r1 - hr0, c0 - hc0 : c1 - hc0]
     binary = white
     if need_binary and _cleans(opts):
-        binary = _clean(white, opts)
+        binary = _clean(white, opts, tiles)
     frame = PreparedFrame(
         binary,
         soft,
@@ -472,7 +500,9 @@ def _prepare_active(arr, st, opts, level, floor, need_binary, reuse, near) -> Pr
 def _with_spare(frame: PreparedFrame, reuse: PreparedFrame | None) -> PreparedFrame:
     """``frame`` given the transposed-image buffer of the recycled frame ``reuse``."""
     if reuse is not None and reuse is not frame:
-        spare = reuse._smooth_t if reuse._smooth_t is not None else reuse._smooth_t_spare
-        frame._smooth_t_spare = spare
-        reuse._smooth_t = reuse._smooth_t_spare = None
+        if reuse._smooth_t is not None:
+            frame._smooth_t_spare, frame._spare_spans = reuse._smooth_t, reuse.spans
+        else:
+            frame._smooth_t_spare, frame._spare_spans = reuse._smooth_t_spare, reuse._spare_spans
+        reuse._smooth_t = reuse._smooth_t_spare = reuse._spare_spans = None
     return frame
