@@ -36,8 +36,20 @@ class SettingError(ConfigError, InputError):
 
 
 def read_toml(path: str | Path) -> tuple[dict, str]:
-    """Read a TOML file; return ``(data, text)``.  Errors name the file."""
+    """Read a TOML file; return ``(data, text)``.  Errors name the file.
+
+    A FIFO, a device (``/dev/zero``) or a file larger than
+    :data:`granpiv.io.safe.MAX_CONFIG_BYTES` is refused before it is read (it would be read
+    forever, or into memory), for every command that takes a config."""
+    from granpiv.io.safe import MAX_CONFIG_BYTES, check_input_file
+
     p = Path(path)
+    if not p.exists():
+        raise ConfigError(f"config file not found: {p}")
+    try:
+        check_input_file(p, what="config", max_bytes=MAX_CONFIG_BYTES)
+    except InputError as exc:
+        raise ConfigError(str(exc)) from None
     try:
         text = p.read_text(encoding="utf-8")
     except FileNotFoundError:

@@ -302,7 +302,9 @@ def _parse_frames(frames, n: int) -> tuple[int, int]:
 SCALE_RANGE = (1e-3, 1e5)
 
 
-def _resolve_scale(px_per_cm, cfg, meta) -> float:
+def given_scale(px_per_cm, cfg, meta) -> float | None:
+    """The image scale, px/cm: ``--px-per-cm``, else ``[scale] px_per_cm``, else the video's
+    metadata, checked (positive, within :data:`SCALE_RANGE`); None when none is given."""
     for value, where in (
         (px_per_cm, "--px-per-cm"),
         (cfg["scale"]["px_per_cm"] or None, "config scale.px_per_cm"),
@@ -318,6 +320,13 @@ def _resolve_scale(px_per_cm, cfg, meta) -> float:
                     f"{SCALE_RANGE[1]:g}] px/cm, not a camera's scale (the paper: 12.5)"
                 )
             return v
+    return None
+
+
+def _resolve_scale(px_per_cm, cfg, meta) -> float:
+    v = given_scale(px_per_cm, cfg, meta)
+    if v is not None:
+        return v
     raise InputError(
         "the image scale is unknown: give --px-per-cm, set [scale] px_per_cm in the config, "
         "or put px_per_cm in a granpiv.toml beside the frames"

@@ -40,9 +40,15 @@ import click
     "--invert", is_flag=True, help="Dark particles on a bright background: invert grey levels."
 )
 @click.option("--overwrite", is_flag=True, help="Replace FIELDS if it exists.")
+@click.option(
+    "--allow-gaps",
+    is_flag=True,
+    help="Image sequences: accept missing frame numbers (pairs across a gap use its true "
+    "time step) instead of refusing the sequence.",
+)
 @click.option("-q", "--quiet", is_flag=True, help="No progress display.")
 def command(
-    video, out, config_path, frames, px_per_cm, fps, jobs, invert, overwrite, quiet
+    video, out, config_path, frames, px_per_cm, fps, jobs, invert, overwrite, allow_gaps, quiet
 ) -> None:
     """Mass-weighted PIV of every frame pair of VIDEO, written to FIELDS.
 
@@ -52,25 +58,30 @@ def command(
     (--px-per-cm, [scale] px_per_cm or the video's metadata), else px/s; x, y are window
     centres in cm (px) from the image's bottom-left corner; time in s (pair midpoints).
     """
+    from granpiv.io.safe import output_lock
     from granpiv.pipeline import load_config
     from granpiv.piv.export import export_fields
     from granpiv.progress import Progress
 
     cfg, _ = load_config(config_path)
-    with Progress(quiet=quiet) as prog:
-        prog.stage("PIV", unit="pairs")
+    open_options = {"allow_gaps": True} if allow_gaps else None
+    notes: list[str] = []
+    scale, fps, jobs = _checked_run(video, out, cfg, config_path, px_per_cm, fps, jobs,
+                                    overwrite, open_options, notes)  # fmt: skip
+    with output_lock(out), Progress(quiet=quiet) as prog:
         r = export_fields(
             video,
             out,
             config=cfg,
             frames=frames,
-            px_per_cm=px_per_cm,
+            px_per_cm=scale,
             fps=fps,
             jobs=jobs,
             invert=invert,
             overwrite=overwrite,
-            progress=prog,
+            progress=_piv_stage(prog),
             command=" ".join(["granpiv", "piv", *sys.argv[2:]]),
+            open_options=open_options,
         )
     ny, nx = r["grid"]
     scale = "no scale known" if r["px_per_cm"] is None else f"{r['px_per_cm']:g} px/cm"
@@ -78,4 +89,39 @@ def command(
         f"{r['pairs']} pairs x {ny} x {nx} windows, u and v in {r['units']} ({scale}); "
         f"median speed of windows with mass {r['median_speed']:.3g} {r['units']}"
     )
+    for note in notes:
+        click.echo(f"note: {note}")
     click.echo(f"fields: {r['path']} ({r['format']})")
+
+
+def _checked_run(video, out, cfg, config_path, px_per_cm, fps, jobs, overwrite, open_options,
+                 notes):  # fmt: skip
+    """Every check analyze makes of the output, the scale, the frame rate and --jobs, before
+    any work: ``(px_per_cm or None, fps or None, jobs)``."""
+    from granpiv.io import open_frames
+    from granpiv.io.fields import fields_format
+    from granpiv.io.safe import check_output
+    from granpiv.pipeline import _capped_jobs, _checked_fps, given_scale, resolve_config_path
+
+    config = None if config_path is None else resolve_config_path(config_path)
+    check_output(out, overwrite=overwrite, inputs=[video, config], what="fields file")
+    fields_format(out)
+    with open_frames(video, **(open_options or {})) as src:
+        scale = given_scale(px_per_cm, cfg, src.meta)
+        fps = _checked_fps(video, src, fps, cfg)
+    jobs = _capped_jobs(cfg["pipeline"]["jobs"] if jobs is None else jobs, notes)
+    return scale, fps, jobs
+
+
+def _piv_stage(prog):
+    """``prog`` as export_fields' progress callable, its "PIV" stage started at the first
+    call (after the checks: a refused run shows no progress)."""
+    started = []
+
+    def report(done, total=None, **kw):
+        if not started:
+            started.append(True)
+            prog.stage("PIV", unit="pairs")
+        prog(done, total, **kw)
+
+    return report

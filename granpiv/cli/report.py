@@ -149,7 +149,9 @@ def command(
     from granpiv.campaign.ensemble import is_ensemble, report_ensemble
     from granpiv.errors import FormatError
     from granpiv.io.results import open_result, summary
+    from granpiv.io.safe import check_input_file
 
+    check_input_file(result, what="result")  # a FIFO or a device would be read forever
     if is_ensemble(result):  # granpiv ensemble's file (issue 13)
         return report_ensemble(result, as_json=as_json, plots=plots, echo=click.echo)
     if plots:

@@ -17,6 +17,10 @@ The .h5 and .nc files are appended block by block (memory bounded whatever the v
 length); MATLAB's format cannot append, so a .mat holds the fields in memory until it is
 written (about 20 bytes per window per pair).  Every writer works on the temporary path that
 :func:`granpiv.io.safe.atomic_output` gives; nothing here checks or renames the final path.
+A block that the file-size limit or the free space would not hold is refused before it is
+written (:func:`granpiv.io.safe.check_room`), and a failed write removes what the writer
+made: one :class:`~granpiv.errors.OutputError` line naming the final path, and no
+temporary file left behind.
 """
 
 from __future__ import annotations
@@ -27,7 +31,11 @@ from typing import Any
 
 import numpy as np
 
-from granpiv.errors import InputError
+from granpiv.errors import InputError, OutputError
+from granpiv.io.safe import check_room, final_of_temp, write_failure
+
+#: appended after a failed write's reason: the final path was never touched
+_KEPT = "nothing already complete was replaced"
 
 SUFFIXES = {".h5": "h5", ".hdf5": "h5", ".nc": "nc", ".mat": "mat"}
 
@@ -81,31 +89,64 @@ class _H5Fields:
         from granpiv.io.results import PIV_DATASETS, SERIES, ResultWriter
 
         self._names = list(PIV_DATASETS) + list(SERIES)
-        # the same layout as a result's /piv (dimension scales included); E_T is left out:
-        # it is the analysis' quantity
-        self.w = ResultWriter(path, fingerprint="granpiv piv", root_attrs=attrs)
-        self.w.init_piv(x, y, length_units=lu, velocity_units=vu)
-        if vu != "cm/s":
-            self.w.file["piv"]["E_T"].attrs["units"] = "white px (px/s)^2"
         self.path = path
+        self.w = None
+        try:
+            # the same layout as a result's /piv (dimension scales included)
+            self.w = ResultWriter(path, fingerprint="granpiv piv", root_attrs=attrs)
+            self.w.init_piv(x, y, length_units=lu, velocity_units=vu)
+            if vu != "cm/s":
+                self.w.file["piv"]["E_T"].attrs["units"] = "white px (px/s)^2"
+        except BaseException as exc:
+            self.discard()
+            raise _failure(exc, path) from None
 
     def append(self, b: Mapping[str, np.ndarray]) -> None:
-        self.w.append_pairs(b)
+        try:
+            _room(self.w.tmp, b, self.path)
+            self.w.append_pairs(b)
+        except BaseException as exc:
+            self.discard()
+            raise _failure(exc, self.path) from None
 
     def close(self) -> None:
         import os
 
         # not marked "complete": that attribute means a whole analysis result (report reads it)
-        self.w.set_root_attrs({"kind": "granpiv piv fields"})
-        self.w.close()
+        try:
+            self.w.set_root_attrs({"kind": "granpiv piv fields"})
+            self.w.close()
+        except BaseException as exc:
+            self.discard()
+            raise _failure(exc, self.path) from None
         os.replace(self.w.tmp, self.path)
+
+    def discard(self) -> None:
+        """Close (or abandon) the file and remove it and its lock: fields are not resumed."""
+        import contextlib
+
+        from granpiv.io.results import partial_path
+
+        if self.w is not None:
+            with contextlib.suppress(Exception):
+                self.w.close()
+        partial_path(self.path).unlink(missing_ok=True)
 
 
 class _NetCDFFields:
     def __init__(self, path, x, y, lu, vu, attrs):
+        self.path, self.ds = path, None
+        try:
+            self._create(x, y, lu, vu, attrs)
+        except BaseException as exc:
+            self.discard()
+            raise _failure(exc, path) from None
+
+    def _create(self, x, y, lu, vu, attrs) -> None:
         import netCDF4
 
-        self.ds = ds = netCDF4.Dataset(path, "w", format="NETCDF4")
+        check_room(self.path, 8 * (x.size + y.size), name=final_of_temp(self.path))
+        self.ds = ds = netCDF4.Dataset(self.path, "w", format="NETCDF4")
         ds.Conventions = "CF-1.8"
         ds.title = "granpiv mass-weighted PIV velocity fields"
         for k, v in attrs.items():
@@ -145,13 +186,31 @@ class _NetCDFFields:
     def append(self, b: Mapping[str, np.ndarray]) -> None:
         k = len(b["time"])
         s = slice(self.n, self.n + k)
-        for name, var in self.vars.items():
-            a = np.asarray(b[name])
-            var[s] = a.astype(np.uint8) if name == "valid" else a
+        try:
+            _room(self.path, b, self.path)
+            for name, var in self.vars.items():
+                a = np.asarray(b[name])
+                var[s] = a.astype(np.uint8) if name == "valid" else a
+            self.ds.sync()
+        except BaseException as exc:
+            self.discard()
+            raise _failure(exc, self.path) from None
         self.n += k
 
     def close(self) -> None:
-        self.ds.close()
+        try:
+            self.ds.close()
+        except BaseException as exc:
+            self.discard()
+            raise _failure(exc, self.path) from None
+
+    def discard(self) -> None:
+        """Close the dataset after a failed write (atomic_output removes the file)."""
+        import contextlib
+
+        if self.ds is not None:
+            with contextlib.suppress(Exception):
+                self.ds.close()
 
 
 class _MatFields:
@@ -196,5 +255,37 @@ class _MatFields:
             },  # fmt: skip
             "granpiv": {k: _plain(v) for k, v in self.attrs.items()},
         }
-        with open(self.path, "wb") as f:
-            savemat(f, data, do_compression=True, oned_as="column")
+        # uncompressed: an upper bound of what savemat writes
+        try:
+            _room(self.path, cat, self.path)
+            with open(self.path, "wb") as f:
+                savemat(f, data, do_compression=True, oned_as="column")
+        except BaseException as exc:
+            raise _failure(exc, self.path) from None
+
+    def discard(self) -> None:
+        """Nothing is on disk before close (atomic_output removes a half-written file)."""
+
+
+def _room(growing: Path, block: Mapping[str, np.ndarray], path: Path) -> None:
+    """Refuse a block the file-size limit or the disk would not hold (uncompressed size: an
+    upper bound), before anything of it is written."""
+    nbytes = sum(np.asarray(v).nbytes for v in block.values())
+    try:
+        check_room(growing, nbytes, name=final_of_temp(path))
+    except OutputError as exc:
+        raise OutputError(f"{exc}; {_KEPT}") from None
+
+
+def _failure(exc: BaseException, path: Path) -> BaseException:
+    """The one-line error of a failed write of ``path`` (Ctrl-C and bugs pass unchanged)."""
+    shown = final_of_temp(path)
+    if isinstance(exc, OutputError):
+        reason = str(exc).split("; ")[0].split(": ", 1)[-1]
+        return OutputError(f"cannot write {shown}: {reason}; {_KEPT}")
+    err = write_failure(exc, shown)
+    if err is not None:
+        return err
+    if isinstance(exc, OSError | RuntimeError) and not isinstance(exc, NotImplementedError):
+        return OutputError(f"cannot write {shown}: {exc}; {_KEPT}")
+    return exc

@@ -81,6 +81,14 @@ def temp_path(path: str | Path) -> Path:
     return p.with_name(f".{p.name}.{os.getpid()}.tmp{p.suffix}")
 
 
+def final_of_temp(tmp: str | Path) -> Path:
+    """The final path whose :func:`temp_path` is ``tmp`` (``tmp`` itself for any other
+    name): what a writer handed the temporary path names in its messages."""
+    p = Path(tmp)
+    m = re.fullmatch(r"\.(.+)\.\d+\.tmp(\.[^./]*)?", p.name)
+    return p.with_name(m.group(1)) if m else p
+
+
 def publish(tmp: str | Path, final: str | Path, *, overwrite: bool = True) -> Path:
     """Move the complete file ``tmp`` to ``final`` in one step.
 
@@ -332,14 +340,16 @@ def real_stderr():
 WRITE_HEADROOM = 64 * 1024
 
 
-def check_room(path: str | Path, nbytes: int) -> None:
+def check_room(path: str | Path, nbytes: int, *, name: str | Path | None = None) -> None:
     """Raise :class:`OutputError` before writing ``nbytes`` more to ``path`` when the file-size
     limit (``ulimit -f``, ``RLIMIT_FSIZE``) or the free space of its disk would not hold
     them (plus :data:`WRITE_HEADROOM`): a file is then left as it was, whole, instead of
-    half-written."""
+    half-written.  The message names ``name`` (default ``path``: give the final path when
+    ``path`` is a temporary one)."""
     import resource
 
     p = Path(path)
+    shown = p if name is None else name
     need = int(nbytes) + WRITE_HEADROOM
     try:
         size = p.stat().st_size
@@ -348,7 +358,7 @@ def check_room(path: str | Path, nbytes: int) -> None:
     soft, _ = resource.getrlimit(resource.RLIMIT_FSIZE)
     if soft != resource.RLIM_INFINITY and size + need > soft:
         raise OutputError(
-            f"cannot write {p}: the file-size limit (ulimit -f, {soft} bytes) would be "
+            f"cannot write {shown}: the file-size limit (ulimit -f, {soft} bytes) would be "
             f"exceeded ({size} bytes written, about {need} more needed)"
         )
     try:
@@ -358,7 +368,7 @@ def check_room(path: str | Path, nbytes: int) -> None:
     free = st.f_bavail * st.f_frsize
     if free < need:
         raise OutputError(
-            f"cannot write {p}: the disk is full ({free} bytes free, about {need} needed)"
+            f"cannot write {shown}: the disk is full ({free} bytes free, about {need} needed)"
         )
 
 
