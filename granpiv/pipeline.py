@@ -234,7 +234,7 @@ def _available_memory() -> int:
         import psutil
 
         return int(psutil.virtual_memory().available)
-    except ImportError:  # pragma: no cover - psutil is in the test environment
+    except ImportError:  # psutil is not a dependency: a plain `pip install .` lacks it
         import os
 
         return int(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))

@@ -55,3 +55,16 @@ def test_help_starts_fast_without_heavy_imports():
     assert heavy == [], f"--help imported heavy modules: {heavy}"
     assert float(elapsed) < HELP_STARTUP_LIMIT_S
     assert wall < 3 * HELP_STARTUP_LIMIT_S
+
+
+def test_memory_checks_work_without_psutil(monkeypatch, tmp_path):
+    """psutil is not a dependency: `pip install .` lacks it, and simulate once died of
+    ModuleNotFoundError before any run (found by .ci/run on a clean clone)."""
+    import sys
+
+    monkeypatch.setitem(sys.modules, "psutil", None)  # `import psutil` raises ImportError
+    from granpiv.cli.simulate import check_run_size
+    from granpiv.pipeline import _available_memory
+
+    assert _available_memory() > 0
+    check_run_size(n=10, steps=10, snapshots=1, frames=0, frame_bytes=0, folder=tmp_path)

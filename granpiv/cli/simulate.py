@@ -52,12 +52,11 @@ def check_run_size(
     :data:`NOMINAL_RATE`.  Raises :class:`~granpiv.errors.InputError` with the estimate."""
     import shutil
 
-    import psutil
-
     from granpiv.errors import InputError
+    from granpiv.pipeline import _available_memory  # psutil when installed (not a dependency)
 
     mem = n * BYTES_PER_PARTICLE
-    avail = psutil.virtual_memory().available
+    avail = _available_memory()
     if mem > avail:
         raise InputError(
             f"{n} particles need about {_bytes(mem)} of memory, {_bytes(avail)} is available"
