@@ -31,7 +31,7 @@ class Progress:
     def __init__(self, *, quiet: bool = False, stream=None, interval: float = LOG_INTERVAL_S):
         self.quiet = quiet
         self.stream = stream if stream is not None else sys.stderr
-        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self.tty = bool(getattr(self.stream, "isatty", lambda: False)()) and _columns(self.stream)
         self.interval = float(interval)
         self._bar = None
         self._name = None
@@ -55,9 +55,11 @@ class Progress:
         if self.tty:
             from tqdm import tqdm
 
+            # a stage without a count shows its elapsed time, not tqdm's "0it"
+            fmt = None if total is not None else "{desc}: {elapsed}"
             self._bar = tqdm(
                 total=total, desc=name, unit=unit, file=self.stream, leave=True,
-                dynamic_ncols=True, mininterval=0.2,
+                dynamic_ncols=True, mininterval=0.2, bar_format=fmt,
             )  # fmt: skip
         else:
             self._write(f"{name} ...")
@@ -122,6 +124,18 @@ class Progress:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def _columns(stream) -> bool:
+    """Whether terminal ``stream`` has a width: a terminal of 0 columns (a pseudo-terminal
+    nobody sized, as some CI runners and ``script`` give) would show tqdm's bar as nothing,
+    so it gets the log lines instead."""
+    import os
+
+    try:
+        return os.get_terminal_size(stream.fileno()).columns > 0
+    except (OSError, ValueError, AttributeError):
+        return True  # a terminal-like stream without a descriptor (a test's fake)
 
 
 def stage(progress, name: str, **kw) -> None:

@@ -51,6 +51,28 @@ def test_a_terminal_gets_a_redrawn_bar_and_quiet_gets_nothing():
     stage(lambda done, total: None, "plain callables have no stages")  # no error
 
 
+def test_a_stage_without_a_count_shows_its_time_and_an_unsized_terminal_gets_lines():
+    import fcntl
+    import os
+    import pty
+    import struct
+    import termios
+
+    t = _Tty()
+    with Progress(stream=t) as p:
+        p.stage("contact scan")
+    assert "contact scan: 00:00" in t.getvalue() and "0it" not in t.getvalue()
+    master, slave = pty.openpty()  # a pseudo-terminal nobody sized: 0 columns
+    try:
+        with os.fdopen(os.dup(slave), "w") as stream:
+            assert not Progress(stream=stream).tty  # tqdm would draw nothing there
+            fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 80, 0, 0))
+            assert Progress(stream=stream).tty
+    finally:
+        os.close(master)
+        os.close(slave)
+
+
 def test_analyze_shows_every_stage_and_q_silences_it(tmp_path, capsys):
     args = ["analyze", str(REPO / "sample_frames"), "--frames", "0:30", "--jobs", "1"]
     assert main([*args, "--out", str(tmp_path / "a.h5")]) == 0
