@@ -65,3 +65,9 @@ def test_subpackages_export_lazily_through_one_helper():
     for pkg in ("io", "piv", "synth", "analysis"):
         text = (REPO / "granpiv" / pkg / "__init__.py").read_text()
         assert "lazy_exports(" in text and "def __getattr__" not in text, pkg
+
+
+def test_architecture_page_is_short():
+    """Issue 12: docs/architecture.md is a short map (<= 15 kB), not a notebook."""
+    page = REPO / "docs" / "architecture.md"
+    assert page.stat().st_size <= 15_000
