@@ -263,6 +263,22 @@ def _check_memory(shape: tuple[int, int], cfg: dict, jobs: int) -> None:
         )
 
 
+def _check_contrast(video, src, a: int, b: int, cfg: dict) -> None:
+    """Refuse frames ``a:b`` when every sampled frame is one uniform grey (a blank, saturated
+    or capped-lens video): nothing can be binarized, and "no white pixels" would misname an
+    all-white video.  Samples the ``[binarize] level_frames`` frames the level is taken from."""
+    from granpiv.image.background import sample_indices
+
+    for i in sample_indices(b - a, cfg["binarize"]["level_frames"]) + a:
+        frame = np.asarray(src.read(int(i)))
+        if frame.size and frame.max() != frame.min():
+            return
+    raise InputError(
+        f"{video}: every sampled frame of {a}:{b} is uniform (all pixels {frame.flat[0]}): "
+        "a blank or saturated video has no particles to measure"
+    )
+
+
 def _feeder(stages: list):
     """block -> every stage's ``add_pairs``, in order."""
 
@@ -424,6 +440,7 @@ def analyze_video(
         notes: list[str] = []
         jobs = _capped_jobs(cfg["pipeline"]["jobs"] if jobs is None else jobs, notes)
         _check_memory(tuple(src.shape[:2]), cfg, jobs)
+        _check_contrast(video, src, a, b, cfg)
 
         from granpiv.piv.video import video_binarization
         from granpiv.progress import stage  # issue 10: progress of every stage

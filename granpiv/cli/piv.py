@@ -66,7 +66,7 @@ def command(
     cfg, _ = load_config(config_path)
     open_options = {"allow_gaps": True} if allow_gaps else None
     notes: list[str] = []
-    scale, fps, jobs = _checked_run(video, out, cfg, config_path, px_per_cm, fps, jobs,
+    scale, fps, jobs = _checked_run(video, out, cfg, config_path, frames, px_per_cm, fps, jobs,
                                     overwrite, open_options, notes)  # fmt: skip
     with output_lock(out), Progress(quiet=quiet) as prog:
         r = export_fields(
@@ -94,14 +94,21 @@ def command(
     click.echo(f"fields: {r['path']} ({r['format']})")
 
 
-def _checked_run(video, out, cfg, config_path, px_per_cm, fps, jobs, overwrite, open_options,
-                 notes):  # fmt: skip
+def _checked_run(video, out, cfg, config_path, frames, px_per_cm, fps, jobs, overwrite,
+                 open_options, notes):  # fmt: skip
     """Every check analyze makes of the output, the scale, the frame rate and --jobs, before
     any work: ``(px_per_cm or None, fps or None, jobs)``."""
     from granpiv.io import open_frames
     from granpiv.io.fields import fields_format
     from granpiv.io.safe import check_output
-    from granpiv.pipeline import _capped_jobs, _checked_fps, given_scale, resolve_config_path
+    from granpiv.pipeline import (
+        _capped_jobs,
+        _check_contrast,
+        _checked_fps,
+        given_scale,
+        resolve_config_path,
+    )
+    from granpiv.piv.export import parse_frames
 
     config = None if config_path is None else resolve_config_path(config_path)
     check_output(out, overwrite=overwrite, inputs=[video, config], what="fields file")
@@ -109,6 +116,7 @@ def _checked_run(video, out, cfg, config_path, px_per_cm, fps, jobs, overwrite, 
     with open_frames(video, **(open_options or {})) as src:
         scale = given_scale(px_per_cm, cfg, src.meta)
         fps = _checked_fps(video, src, fps, cfg)
+        _check_contrast(video, src, *parse_frames(frames, len(src)), cfg)
     jobs = _capped_jobs(cfg["pipeline"]["jobs"] if jobs is None else jobs, notes)
     return scale, fps, jobs
 

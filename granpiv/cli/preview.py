@@ -145,7 +145,9 @@ def command(
             f"invert {b['invert']}  fill_holes {b['fill_holes']}  min_area {b['min_area']}",
             f"white mass {mass} px ({100.0 * mass / (h * w):.2f} % of the frame)",
         ]
-    if not np.any(binary):
+    if frame.size and frame.max() == frame.min():
+        lines.append(f"the frame is uniform (all pixels {frame.flat[0]}): nothing to binarize")
+    elif not np.any(binary):
         lines.append("no white pixels: check the method, the threshold or --invert")
     sc = scale if scale is not None else min(1.0, 2400.0 / (3 * w))
     panel = preview_panel(frame, binary, lines=lines, scale=sc)

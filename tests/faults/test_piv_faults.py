@@ -108,3 +108,19 @@ def test_a_pipe_or_device_as_config_or_result_is_refused_not_read(tmp_path, kind
         os.mkfifo(path)
     one_line(run([str(a).replace("{p}", str(path)) for a in args], cwd=tmp_path),
              match="not a regular file")  # fmt: skip
+
+
+@pytest.mark.parametrize("grey", [0, 255])
+@pytest.mark.parametrize("command", ["analyze", "piv"])
+def test_uniform_frames_are_named_as_such_not_no_white_pixels(tmp_path, grey, command):
+    """An all-white (saturated) video once gave "the frame has no white pixels" (analyze) or
+    exit 0 with a NaN median speed (piv)."""
+    import numpy as np
+
+    from granpiv.io import write_cine
+
+    write_cine(tmp_path / "u.cine", np.full((8, 48, 64), grey, np.uint8), fps=100.0)
+    out = "u.nc" if command == "piv" else "u.h5"
+    res = run([command, "u.cine", "--px-per-cm", "10", "--out", out], cwd=tmp_path)
+    one_line(res, match=f"uniform (all pixels {grey})")
+    assert not (tmp_path / out).exists()
