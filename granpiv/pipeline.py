@@ -290,24 +290,11 @@ def _feeder(stages: list):
 
 
 def _parse_frames(frames, n: int) -> tuple[int, int]:
-    if frames is None:
-        a, b = 0, n
-    elif isinstance(frames, str):
-        try:
-            sa, sb = frames.split(":")
-            a = int(sa) if sa.strip() else 0
-            b = int(sb) if sb.strip() else n
-        except ValueError:
-            raise InputError(f"--frames must be A:B (frame indices), got {frames!r}") from None
-    else:
-        a, b = frames
-    if a < 0:
-        a += n
-    if b < 0:
-        b += n
-    b = min(b, n)
-    if not 0 <= a < b:
-        raise InputError(f"frame range {a}:{b} is empty for a video of {n} frames")
+    """``--frames A:B`` as ``granpiv piv`` reads it (:func:`granpiv.piv.export.parse_frames`),
+    and at least 3 frames."""
+    from granpiv.piv.export import parse_frames
+
+    a, b = parse_frames(frames, n)
     if b - a < 3:
         raise InputError(f"frame range {a}:{b} has fewer than 3 frames")
     return a, b
