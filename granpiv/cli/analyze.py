@@ -100,6 +100,7 @@ def command(
     """
     from pathlib import Path
 
+    from granpiv.io.open import gap_options
     from granpiv.io.safe import MAX_CONFIG_BYTES, check_input_file, check_output
     from granpiv.pipeline import analyze_video, load_config, resolve_config_path
 
@@ -133,7 +134,7 @@ def command(
             progress=progress,
             command=" ".join(["granpiv", "analyze", *sys.argv[2:]]),
             overwrite=overwrite,
-            open_options={"allow_gaps": True} if allow_gaps else None,
+            open_options=gap_options(video, allow_gaps),
         )
     click.echo(format_summary(s))
     click.echo(f"result: {out}")

@@ -58,13 +58,14 @@ def command(
     (--px-per-cm, [scale] px_per_cm or the video's metadata), else px/s; x, y are window
     centres in cm (px) from the image's bottom-left corner; time in s (pair midpoints).
     """
+    from granpiv.io.open import gap_options
     from granpiv.io.safe import output_lock
     from granpiv.pipeline import load_config
     from granpiv.piv.export import export_fields
     from granpiv.progress import Progress
 
     cfg, _ = load_config(config_path)
-    open_options = {"allow_gaps": True} if allow_gaps else None
+    open_options = gap_options(video, allow_gaps)
     notes: list[str] = []
     scale, fps, jobs = _checked_run(video, out, cfg, config_path, frames, px_per_cm, fps, jobs,
                                     overwrite, open_options, notes)  # fmt: skip

@@ -54,6 +54,9 @@ import click
 @click.option("--roi-mask", type=click.Path(dir_okay=False), help="Mask image (non-zero in).")
 @click.option("--scale", type=float, default=None, help="Output scale (default: fit 2400 px).")
 @click.option("--overwrite", is_flag=True, help="Replace an existing --out file.")
+@click.option(
+    "--allow-gaps", is_flag=True, help="Image sequences: accept missing frame numbers (as analyze)."
+)
 def command(
     video,
     index,
@@ -73,6 +76,7 @@ def command(
     roi_mask,
     scale,
     overwrite,
+    allow_gaps,
 ) -> None:
     """Raw | binary | overlay of frame N of VIDEO, binarized exactly as analyze and piv will.
 
@@ -89,6 +93,7 @@ def command(
     from granpiv.io import open_frames
     from granpiv.io.arrays import inverted
     from granpiv.io.mask import read_mask
+    from granpiv.io.open import gap_options
     from granpiv.io.safe import MAX_CONFIG_BYTES, atomic_output, check_input_file, check_output
     from granpiv.pipeline import _binarizer, load_config, resolve_config_path
     from granpiv.piv.export import parse_frames
@@ -117,7 +122,7 @@ def command(
     overrides = {"binarize": {k: v for k, v in flags.items() if v is not None}}
     cfg, _ = load_config(config_path, overrides)  # analyze's keys, checks and defaults
     b = cfg["binarize"]
-    with open_frames(video) as raw_src:
+    with open_frames(video, **(gap_options(video, allow_gaps) or {})) as raw_src:
         if not -len(raw_src) <= index < len(raw_src):
             raise InputError(
                 f"--frame {index} is out of range: {video} has {len(raw_src)} frames "

@@ -172,6 +172,14 @@ def reader_options(path) -> tuple[str, ...]:
     return reader_info(choose_reader(path)).options
 
 
+def gap_options(path, allow_gaps: bool) -> dict | None:
+    """The reader options of ``--allow-gaps``: ``{"allow_gaps": True}`` for a reader that has
+    gaps to allow (image sequences), None otherwise (a .cine or video file has none)."""
+    if allow_gaps and "allow_gaps" in reader_options(path):
+        return {"allow_gaps": True}
+    return None
+
+
 def open_frames(path, **options) -> FrameSource:
     """Open a video, an image file, a folder of images or a glob as a :class:`FrameSource`.
 

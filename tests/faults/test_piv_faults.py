@@ -124,3 +124,16 @@ def test_uniform_frames_are_named_as_such_not_no_white_pixels(tmp_path, grey, co
     res = run([command, "u.cine", "--px-per-cm", "10", "--out", out], cwd=tmp_path)
     one_line(res, match=f"uniform (all pixels {grey})")
     assert not (tmp_path / out).exists()
+
+
+def test_allow_gaps_on_a_video_file_is_not_an_error(tmp_path):
+    """--allow-gaps concerns image sequences; on a .cine it once gave "option 'allow_gaps' is
+    not understood by the cine reader" (analyze, piv; preview had no such flag)."""
+    from granpiv.io import open_frames, write_cine
+
+    with open_frames(SAMPLE) as src:
+        write_cine(tmp_path / "v.cine", src.read_range(28, 34), fps=100.0)
+    res = run(["piv", "v.cine", "--allow-gaps", "--out", "f.nc", "-q"], cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    res = run(["preview", "v.cine", "--frame", "1", "--allow-gaps", "--out", "p.png"], cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
