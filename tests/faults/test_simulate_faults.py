@@ -7,36 +7,15 @@ import signal
 
 import pytest
 
-from ._helpers import assert_unchanged, one_line, run, snapshot, start, stop, wait_for
+from tests.test_simulate_video_cli import CONFIG as VIDEO_CONFIG  # a small filmed run
+from tests.test_simulate_video_cli import DURATION_S
 
-#: a small physical run filmed at 100 fps (as tests/test_simulate_video_cli.py)
-CONFIG = """
-seed = 3
-physical = true
-[units]
-sigma_cm = 0.8
-c_cm_per_s = 3e5
-[clusters]
-n = 12
-phi0 = 0.7
-v0 = 50.0
-gap = 1.0
-[box]
-width = 24.0
-height = 16.0
-[run]
-t_end = {t_end}
-snapshots = 3
-[camera]
-px_per_cm = 12.5
-fps = 100.0
-width = 320
-height = 220
-"""
+from ._helpers import assert_unchanged, one_line, run, snapshot, start, stop, wait_for
 
 
 def _config(tmp_path, t_end=0.02, **replace):
-    text = CONFIG.format(t_end=t_end)
+    text = VIDEO_CONFIG.replace(f"t_end = {DURATION_S}", f"t_end = {t_end}")
+    assert f"t_end = {t_end}" in text
     for old, new in replace.items():
         text = text.replace(old, new)
     (tmp_path / "run.toml").write_text(text)
