@@ -234,7 +234,7 @@ def _available_memory() -> int:
         import psutil
 
         return int(psutil.virtual_memory().available)
-    except ImportError:  # pragma: no cover - psutil is in the test environment
+    except ImportError:  # psutil is not a dependency: a plain `pip install .` lacks it
         import os
 
         return int(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
@@ -263,6 +263,22 @@ def _check_memory(shape: tuple[int, int], cfg: dict, jobs: int) -> None:
         )
 
 
+def _check_contrast(video, src, a: int, b: int, cfg: dict) -> None:
+    """Refuse frames ``a:b`` when every sampled frame is one uniform grey (a blank, saturated
+    or capped-lens video): nothing can be binarized, and "no white pixels" would misname an
+    all-white video.  Samples the ``[binarize] level_frames`` frames the level is taken from."""
+    from granpiv.image.background import sample_indices
+
+    for i in sample_indices(b - a, cfg["binarize"]["level_frames"]) + a:
+        frame = np.asarray(src.read(int(i)))
+        if frame.size and frame.max() != frame.min():
+            return
+    raise InputError(
+        f"{video}: every sampled frame of {a}:{b} is uniform (all pixels {frame.flat[0]}): "
+        "a blank or saturated video has no particles to measure"
+    )
+
+
 def _feeder(stages: list):
     """block -> every stage's ``add_pairs``, in order."""
 
@@ -274,24 +290,11 @@ def _feeder(stages: list):
 
 
 def _parse_frames(frames, n: int) -> tuple[int, int]:
-    if frames is None:
-        a, b = 0, n
-    elif isinstance(frames, str):
-        try:
-            sa, sb = frames.split(":")
-            a = int(sa) if sa.strip() else 0
-            b = int(sb) if sb.strip() else n
-        except ValueError:
-            raise InputError(f"--frames must be A:B (frame indices), got {frames!r}") from None
-    else:
-        a, b = frames
-    if a < 0:
-        a += n
-    if b < 0:
-        b += n
-    b = min(b, n)
-    if not 0 <= a < b:
-        raise InputError(f"frame range {a}:{b} is empty for a video of {n} frames")
+    """``--frames A:B`` as ``granpiv piv`` reads it (:func:`granpiv.piv.export.parse_frames`),
+    and at least 3 frames."""
+    from granpiv.piv.export import parse_frames
+
+    a, b = parse_frames(frames, n)
     if b - a < 3:
         raise InputError(f"frame range {a}:{b} has fewer than 3 frames")
     return a, b
@@ -302,7 +305,9 @@ def _parse_frames(frames, n: int) -> tuple[int, int]:
 SCALE_RANGE = (1e-3, 1e5)
 
 
-def _resolve_scale(px_per_cm, cfg, meta) -> float:
+def given_scale(px_per_cm, cfg, meta) -> float | None:
+    """The image scale, px/cm: ``--px-per-cm``, else ``[scale] px_per_cm``, else the video's
+    metadata, checked (positive, within :data:`SCALE_RANGE`); None when none is given."""
     for value, where in (
         (px_per_cm, "--px-per-cm"),
         (cfg["scale"]["px_per_cm"] or None, "config scale.px_per_cm"),
@@ -318,6 +323,13 @@ def _resolve_scale(px_per_cm, cfg, meta) -> float:
                     f"{SCALE_RANGE[1]:g}] px/cm, not a camera's scale (the paper: 12.5)"
                 )
             return v
+    return None
+
+
+def _resolve_scale(px_per_cm, cfg, meta) -> float:
+    v = given_scale(px_per_cm, cfg, meta)
+    if v is not None:
+        return v
     raise InputError(
         "the image scale is unknown: give --px-per-cm, set [scale] px_per_cm in the config, "
         "or put px_per_cm in a granpiv.toml beside the frames"
@@ -415,6 +427,7 @@ def analyze_video(
         notes: list[str] = []
         jobs = _capped_jobs(cfg["pipeline"]["jobs"] if jobs is None else jobs, notes)
         _check_memory(tuple(src.shape[:2]), cfg, jobs)
+        _check_contrast(video, src, a, b, cfg)
 
         from granpiv.piv.video import video_binarization
         from granpiv.progress import stage  # issue 10: progress of every stage
