@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
-SHARED_CINE = REPO.parent / "shared" / "cine"
+#: GRANPIV_SHARED_CINE overrides it (a worktree or a clone elsewhere than beside ../shared)
+SHARED_CINE = Path(os.environ.get("GRANPIV_SHARED_CINE", REPO.parent / "shared" / "cine"))
 
 
 @pytest.fixture

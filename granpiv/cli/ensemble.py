@@ -64,6 +64,10 @@ def command(results, out, campaign, plots, overwrite, allow_mixed) -> None:  # f
         out = out or str(Path(campaign) / "ensemble.h5")
     if out is None:
         raise InputError("give --out ENSEMBLE.h5 (or --campaign DIR)")
+    from granpiv.io.safe import check_input_file
+
+    for p in paths:  # a FIFO or a device would be read forever
+        check_input_file(p, what="result")
     if plots:  # before any work: no plot is replaced without --overwrite
         check_ensemble_plots(plots, overwrite=overwrite, inputs=[*paths, out])
     path = build_ensemble(paths, out, overwrite=overwrite, allow_mixed=allow_mixed)

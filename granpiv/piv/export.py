@@ -131,7 +131,7 @@ def export_fields(
         done = 0
         if progress:
             progress(0, total)
-        with atomic_output(out) as tmp:
+        with atomic_output(out, overwrite=overwrite) as tmp:
             writer = None
             block: dict[str, list] = {}
             stream = iter_piv_video(src, cfg, times=times, binarization=binarization)
