@@ -21,7 +21,8 @@ pair, E_T with m = disk area in px, as PIV's mass):
 - ``E_T_rel_after_max``: the same after contact, until E_T(truth) first falls below
   ``AFTER_FLOOR`` E0;
 - ``E_T_norm_max_abs``: max |E_T/E0 (PIV) − E_T/E0 (truth)|, each with its own E0;
-- ``t0_frames``, ``t_jam_frames``: PIV minus truth, in frames;
+- ``t0_frames``, ``t_jam_frames``: PIV minus truth, in frames (t_jam by the truth's
+  definition, the jammed share's crossing, whatever ``[jamming] t_jam`` analyze reports);
 - ``sigma_exponent``, ``gamma``: PIV minus truth, both fitted by the same functions and ranges;
 - ``v0_rel``: v0(PIV)/v0(truth) − 1; ``phi0``: PIV minus truth, the truth by the analysis'
   outline definition on exactly drawn disks (:func:`outline_phi0`);
@@ -217,6 +218,9 @@ def collision_errors(result_path, truth_path, cfg: dict) -> dict:
     tr = synthetic_truth(truth_path, cfg)
     with open_result(result_path) as f:
         s = summary(f)
+        # the truth's t_jam is the share's crossing (pair_truth): compare the PIV's by the
+        # same definition, whatever [jamming] t_jam made analyze report
+        t_jam_piv = float(f["jamming"].attrs.get("t_jam_share", s["t_jam"] or np.nan))
         a = int(f.attrs["frame_range"][0])
         e_piv = f["piv"]["E_T"][()]
         t0, e0 = float(f["energy"].attrs["t0"]), float(f["energy"].attrs["E0"])
@@ -244,7 +248,7 @@ def collision_errors(result_path, truth_path, cfg: dict) -> dict:
     t_true_from_t0 = t_mid - tr["t0"]
     s_true, g_true = _fits(t_true_from_t0, e_true / tr["e0"], tr["t_jam"], 1 / fps, cfg)
     t_piv_from_t0 = t_mid - t0
-    s_piv, g_piv = _fits(t_piv_from_t0, e_piv / e0, s["t_jam"] or np.nan, 1 / fps, cfg)
+    s_piv, g_piv = _fits(t_piv_from_t0, e_piv / e0, t_jam_piv, 1 / fps, cfg)
     phi0_true = outline_phi0(tr, cfg, (h, w))  # the same definition, on exact disks
     norm = np.hypot(err[:, 0], err[:, 1]) if err.size else np.empty(0)
     return {
@@ -252,7 +256,7 @@ def collision_errors(result_path, truth_path, cfg: dict) -> dict:
         "E_T_rel_after_max": float(rel[after].max()) if after.any() else None,
         "E_T_norm_max_abs": float(np.max(np.abs(e_piv / e0 - e_true / tr["e0"]))),
         "t0_frames": (t0 - tr["t0"]) * fps,
-        "t_jam_frames": _nan_to_none(((s["t_jam"] or np.nan) - tr["t_jam"]) * fps),
+        "t_jam_frames": _nan_to_none((t_jam_piv - tr["t_jam"]) * fps),
         "sigma_exponent": _nan_to_none(s_piv - s_true),
         "gamma": _nan_to_none(g_piv - g_true),
         "v0_rel": _nan_to_none((s["v0_cm_s"] or np.nan) / tr["v0"] - 1),

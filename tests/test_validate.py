@@ -232,3 +232,24 @@ def test_the_collision_truth_does_not_depend_on_the_particles_order(small):
     assert again.contact_frame == ordered.contact_frame and again.t_jam == ordered.t_jam
     np.testing.assert_allclose(again.energy, ordered.energy, rtol=1e-12)
     np.testing.assert_array_equal(again.share, ordered.share)
+
+
+def test_the_t_jam_error_uses_the_truths_definition_whatever_analyze_reports(small):
+    """The truth's t_jam is the jammed share's crossing; with ``[jamming] t_jam = "front"``
+    analyze reports the front's, and the error must still compare share with share."""
+    import copy
+
+    from granpiv.io.results import open_result, summary
+
+    tmp, actual, _report, cfg = small
+    front = copy.deepcopy(cfg)
+    front["jamming"]["t_jam"] = "front"
+    res = tmp / "front.result.h5"
+    analyze_video(tmp / "exp.cine", out=res, config=front)
+    with open_result(res) as f:
+        s = summary(f)
+        t_share = float(f["jamming"].attrs["t_jam_share"])
+        fps = float(f["frames"].attrs["fps"])
+    assert s["t_jam_definition"] == "front" and abs(s["t_jam"] - t_share) * fps > 1.0
+    err = collision_errors(res, tmp / "exp.truth.h5", front)
+    assert err["t_jam_frames"] == pytest.approx(actual["t_jam_frames"], abs=1e-9)
