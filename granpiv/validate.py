@@ -29,6 +29,10 @@ pair, E_T with m = disk area in px, as PIV's mass):
 - ``piv_bias_px``, ``piv_rms_px``: mean and rms of the displacement error of valid vectors in
   windows at least ``MASS_SHARE`` full, against the truth's mass-weighted window velocity;
   ``outlier_share``: share of those vectors off by more than ``OUTLIER_PX``.
+
+A seed's predicted ``t_jam_frames`` is :func:`transferred_t_jam_error`: the twin's
+jammed-share error carried onto the experiment's own share curve (the twin's own t_jam error,
+kept as ``t_jam_frames_twin``, depends on how the chaotic twin's share happens to cross).
 """
 
 from __future__ import annotations
@@ -131,6 +135,46 @@ def share_band_pairs(share, fraction: float, band: float = SHARE_BAND) -> int:
     """
     s = np.asarray(share, dtype=np.float64)
     return int(np.sum(np.abs(s[np.isfinite(s)] - fraction) < band))
+
+
+def share_error(result_path, truth_path, cfg: dict) -> tuple[np.ndarray, np.ndarray]:
+    """(time from t0 in s, jammed share of the PIV minus the truth's) per pair of an analysed
+    synthetic collision."""
+    from granpiv.io.results import open_result
+
+    tr = synthetic_truth(truth_path, cfg)
+    with open_result(result_path) as f:
+        a = int(f.attrs["frame_range"][0])
+        t = f["energy"]["time"][()]
+        share = f["jamming"]["jammed_share"][()]
+    n = min(len(share), len(tr["share"]) - a)
+    return t[:n], share[:n] - tr["share"][a : a + n]
+
+
+def transferred_t_jam_error(exp_time, exp_share, err_time, share_err, fraction: float,
+                            fps: float) -> float:  # fmt: skip
+    """The t_jam error (frames) a twin predicts for the experiment: how far the experiment's
+    own first crossing of ``fraction`` moves when its measured jammed share is corrected by
+    the twin's share error (PIV minus truth, at the same time from t0; NaN where there is
+    none).
+
+    The twin's own t_jam error is not that prediction: it is set by how the *twin's* share
+    crosses ``fraction``, and after contact the twin's particles part from the experiment's
+    (the collision is chaotic: starts 0.03 px apart are 2.7 px apart 11 frames after
+    contact), so one rim particle near the velocity threshold can make the twin's share
+    linger at the crossing and its t_jam error frames long where the experiment's is not.
+    The share error is what the images make; the crossing's conditioning is the
+    experiment's own.
+    """
+    from granpiv.analysis.jamming import jamming_time
+
+    et, es = np.asarray(exp_time, np.float64), np.asarray(exp_share, np.float64)
+    tt, de = np.asarray(err_time, np.float64), np.asarray(share_err, np.float64)
+    ok = np.isfinite(tt) & np.isfinite(de)
+    if not ok.any():
+        return float("nan")
+    corrected = es - np.interp(et, tt[ok], de[ok])
+    return (jamming_time(et, es, fraction) - jamming_time(et, corrected, fraction)) * fps
 
 
 def validate_warnings(report: dict, experiment_share, fraction: float) -> list[str]:
@@ -495,6 +539,7 @@ def _experiment(result) -> dict:
             "t0": float(f["energy"].attrs["t0"]),
             "t0_frame": int(f["energy"].attrs["t0_frame"]),
             "share": f["jamming"]["jammed_share"][()],
+            "time": f["energy"]["time"][()],
         }
 
 
@@ -574,13 +619,19 @@ def validate_video(
     syn_cfg = json.loads(json.dumps(config))
     syn_cfg["scale"].update(px_per_cm=exp["px_per_cm"], fps=exp["fps"])
     attrs = {"phi0": twin["phi0"]} if "phi0" in twin else None
+    fraction = config["jamming"]["jammed_fraction"]
     for k in range(seeds):
         vid, tru, res = paths[f"video_{k}"], paths[f"truth_{k}"], paths[f"result_{k}"]
         log(f"seed {k + 1}/{seeds}: filming the twin and analysing it with your settings")
         make_video(traj, cam, vid, realism=realism, truth_path=tru, units=units, seed=1000 + k,
                    overwrite=overwrite, truth_attrs=attrs)  # fmt: skip
         analyze_video(vid, out=res, config=syn_cfg, config_text=config_text)
-        per_seed.append(collision_errors(res, tru, syn_cfg))
+        err = collision_errors(res, tru, syn_cfg)
+        err["t_jam_frames_twin"] = err["t_jam_frames"]  # the twin's own (its crossing's)
+        err["t_jam_frames"] = _nan_to_none(transferred_t_jam_error(
+            exp["time"], exp["share"], *share_error(res, tru, syn_cfg), fraction=fraction,
+            fps=exp["fps"]))  # fmt: skip
+        per_seed.append(err)
         files[f"seed_{k}"] = {"video": vid.name, "truth": tru.name, "result": res.name}
     report = {
         "video": str(video),
