@@ -253,3 +253,19 @@ def test_the_t_jam_error_uses_the_truths_definition_whatever_analyze_reports(sma
     assert s["t_jam_definition"] == "front" and abs(s["t_jam"] - t_share) * fps > 1.0
     err = collision_errors(res, tmp / "exp.truth.h5", front)
     assert err["t_jam_frames"] == pytest.approx(actual["t_jam_frames"], abs=1e-9)
+
+
+def test_the_transferred_t_jam_error_is_the_share_error_over_the_experiments_slope():
+    """A share read 0.02 high on a ramp rising 0.05 per frame crosses 0.4 frames early; the
+    twin's own crossing does not enter (its share curve may differ)."""
+    from granpiv.validate import transferred_t_jam_error
+
+    fps = 100.0
+    t = (np.arange(30) - 5) / fps
+    share = np.clip(0.6 + 0.05 * t * fps, 0, 1)
+    err_t = t[::2] + 0.001  # the twin's own pairs, not the experiment's
+    assert transferred_t_jam_error(t, share, err_t, np.zeros(err_t.size), 0.95, fps) == 0.0
+    pred = transferred_t_jam_error(t, share, err_t, np.full(err_t.size, 0.02), 0.95, fps)
+    assert pred == pytest.approx(-0.4, abs=1e-9)
+    nan_err = np.where(err_t < 0.05, np.nan, -0.01)  # no share error known: none assumed
+    assert transferred_t_jam_error(t, share, err_t, nan_err, 0.95, fps) == pytest.approx(0.2)
