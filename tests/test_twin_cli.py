@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import h5py
@@ -128,3 +129,28 @@ def test_twin_of_the_sample_analysis(tmp_path, capsys):
              "--source", str(SAMPLE)]  # fmt: skip
     assert main(args2) == 1
     assert "md.AA" in _one_error_line(capsys)
+
+
+def test_report_reads_a_twin_file(tmp_path, capsys):
+    """``granpiv report TWIN.h5``: the comparison as text and JSON, and its plot (not replaced
+    without --overwrite)."""
+    _need_sample()
+    res = tmp_path / "s.result.h5"
+    assert main(["analyze", str(SAMPLE), "--out", str(res), "-q"]) == 0
+    twin = tmp_path / "s.twin.h5"
+    assert main(["twin", str(res), "--out", str(twin), "--t-end", "0.15",
+                 "--source", str(SAMPLE)]) == 0  # fmt: skip
+    capsys.readouterr()
+    assert main(["report", str(twin), "--json"]) == 0
+    cmp = json.loads(capsys.readouterr().out)
+    assert {"t_jam_twin", "t_jam_experiment", "rms_E", "max_E"} <= set(cmp)
+    assert np.isfinite(cmp["t_jam_twin"]) and np.isfinite(cmp["rms_E"])
+    plots = tmp_path / "p"
+    assert main(["report", str(twin), "--plots", str(plots)]) == 0
+    png = plots / "twin_comparison.png"
+    before = png.read_bytes()
+    assert len(before) > 10_000
+    capsys.readouterr()
+    assert main(["report", str(twin), "--plots", str(plots)]) == 1
+    assert "exist" in capsys.readouterr().err and png.read_bytes() == before
+    assert main(["report", str(twin), "--plots", str(plots), "--overwrite"]) == 0

@@ -139,7 +139,8 @@ def write_plots(path, plots_dir, *, fmt: str = "png", overwrite: bool = True) ->
 def command(
     result: str, plots: str | None, as_json: bool, plot_format: str, overwrite: bool
 ) -> None:
-    """Summary (and plots) of a finished RESULT.h5, without recomputing.
+    """Summary (and plots) of a finished RESULT.h5, without recomputing (also of an
+    ENSEMBLE.h5 from ``granpiv ensemble`` and a TWIN.h5 from ``granpiv twin``).
 
     JSON keys: t0 [s, video clock], E0 [white px cm^2/s^2], t_jam [s from t0],
     sigma_exponent, sigma_exponent_ci, gamma, gamma_ci, phi0, a_cm [cm],
@@ -157,6 +158,11 @@ def command(
             result, as_json=as_json, plots=plots, echo=click.echo, overwrite=overwrite,
             fmt=plot_format,
         )  # fmt: skip
+    from granpiv.cli.twin import is_twin, report_twin
+
+    if is_twin(result):  # granpiv twin's file (issue 14)
+        return report_twin(result, as_json=as_json, plots=plots, overwrite=overwrite,
+                           fmt=plot_format)  # fmt: skip
     if plots:
         check_plots(plots, overwrite=overwrite, inputs=[result], fmt=plot_format)
     with open_result(result) as f:

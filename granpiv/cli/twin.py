@@ -124,7 +124,7 @@ def command(result, out, config_path, frame, t_end, velocities, radius_px, sourc
     from granpiv.synth import twin as T
 
     res_path = Path(result)
-    if _report_existing_twin(res_path, plots):
+    if _report_existing_twin(res_path, plots, overwrite):
         return
     exp, info, piv = _read_result(res_path, frame, velocities)
     ref, k0, first = info["ref"], info["k0"], info["first"]
@@ -181,30 +181,49 @@ def command(result, out, config_path, frame, t_end, velocities, radius_px, sourc
     if plots:
         from granpiv.figures.twin import write_twin_plot
 
-        click.echo(f"plot: {write_twin_plot(data, plots)}")
+        click.echo(f"plot: {write_twin_plot(data, plots, overwrite=overwrite)}")
 
 
-def _report_existing_twin(path: Path, plots) -> bool:
-    """When ``path`` is a twin file: print its comparison (and draw it) and return True."""
+def is_twin(path) -> bool:
+    """Is ``path`` a file written by ``granpiv twin``?"""
     import h5py
 
     from granpiv.synth import twin as T
 
-    if not path.exists():
-        return False
     try:
         with h5py.File(path, "r") as f:
-            is_twin = f.attrs.get("kind") == T.TWIN_KIND
+            return f.attrs.get("kind") == T.TWIN_KIND
     except OSError:
         return False
-    if not is_twin:
-        return False
+
+
+def report_twin(path, *, as_json: bool, plots, overwrite: bool, fmt: str = "png") -> None:
+    """``granpiv report TWIN.h5 [--json] [--plots DIR]``: the twin against its experiment."""
+    from granpiv.io.safe import check_folder_output
+    from granpiv.synth import twin as T
+
+    if plots:
+        names = [f"twin_comparison.{fmt}"]
+        check_folder_output(plots, names=names, overwrite=overwrite, inputs=[path])
     data = T.read_twin(path)
-    click.echo(format_comparison(data, T.comparison(data)))
+    cmp = T.comparison(data)
+    if as_json:
+        click.echo(json.dumps(cmp, indent=2, default=float))
+    else:
+        click.echo(format_comparison(data, cmp))
     if plots:
         from granpiv.figures.twin import write_twin_plot
 
-        click.echo(f"plot: {write_twin_plot(data, plots)}")
+        written = write_twin_plot(data, plots, fmt=fmt, overwrite=overwrite)
+        if not as_json:
+            click.echo(f"plot: {written}")
+
+
+def _report_existing_twin(path: Path, plots, overwrite: bool) -> bool:
+    """When ``path`` is a twin file: print its comparison (and draw it) and return True."""
+    if not path.exists() or not is_twin(path):
+        return False
+    report_twin(path, as_json=False, plots=plots, overwrite=overwrite)
     return True
 
 

@@ -74,12 +74,17 @@ def plot_twin(data: dict):
     return fig
 
 
-def write_twin_plot(data: dict, out_dir) -> Path:
-    """Write ``twin_comparison.png`` into ``out_dir``; return its path."""
+def write_twin_plot(data: dict, out_dir, *, fmt: str = "png", overwrite: bool = True) -> Path:
+    """Write ``twin_comparison.<fmt>`` (png, pdf or svg) into ``out_dir``, atomically (an
+    existing plot is replaced only with ``overwrite``); return its path."""
+    from granpiv.io.safe import atomic_output
+
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    path = out / "twin_comparison.png"
-    plot_twin(data).savefig(path, dpi=120)
+    path = out / f"twin_comparison.{fmt}"
+    fig = plot_twin(data)
+    with atomic_output(path, overwrite=overwrite) as tmp:
+        fig.savefig(tmp, dpi=120, format=fmt)
     return path
 
 
