@@ -111,6 +111,15 @@ class Progress:
                 self._write(f"{self._name} done in {now - self._t0:.1f} s")
         self._name = None
 
+    def note(self, line: str) -> None:
+        """A line of its own (a finished item's result), above the bar on a terminal."""
+        if self.quiet:
+            return
+        if self._bar is not None:
+            self._bar.write(line, file=self.stream)
+        else:
+            self._write(line)
+
     def _write(self, line: str) -> None:
         self.stream.write(line + "\n")
         self.stream.flush()

@@ -87,3 +87,23 @@ def test_analyze_shows_every_stage_and_q_silences_it(tmp_path, capsys):
     assert "PIV: 100%" in err and "29/29" in err
     assert main([*args, "--out", str(tmp_path / "b.h5"), "-q"]) == 0
     assert capsys.readouterr().err == ""
+
+
+def test_note_lines_go_above_the_stage_and_quiet_silences_them():
+    import io
+
+    from granpiv.progress import Progress
+
+    buf = io.StringIO()
+    with Progress(stream=buf, interval=0.0) as p:
+        p.stage("videos", total=2, unit="videos")
+        p.note("a.cine  ok")
+        p(1, 2)
+        p(2, 2)
+    lines = buf.getvalue().splitlines()
+    assert lines[0] == "videos ..." and "a.cine  ok" in lines and "2/2" in lines[-1]
+    quiet = io.StringIO()
+    with Progress(stream=quiet, quiet=True) as p:
+        p.stage("videos", total=1)
+        p.note("hidden")
+    assert quiet.getvalue() == ""

@@ -363,8 +363,12 @@ def run_campaign(
     overwrite: bool = False,
     plots: bool = True,
     log: Callable[[str], None] | None = None,
+    progress: Callable[..., None] | None = None,
 ) -> list[dict[str, Any]]:
     """Analyse every job; write ``summary.csv``, ``summary.json`` and ``index.html``.
+
+    ``log`` gets one line per finished video; ``progress`` (a :class:`granpiv.progress.Progress`
+    or any ``(done, total, info=)`` callable) is told after each video.
 
     Parameters
     ----------
@@ -412,6 +416,8 @@ def run_campaign(
         left = len(jobs) - done
         eta = (time.monotonic() - t_start) / done * left
         log(_fmt_row(done, len(jobs), row) + (f"  (ETA {eta:.0f} s)" if left else ""))
+        if progress is not None:
+            progress(done, len(jobs), info=f"{row['label']} {row['status']}")
         write_summary(out, [rows[k] for k in order])  # after each video: a kill loses nothing
 
     if scheduler:

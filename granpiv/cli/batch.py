@@ -52,6 +52,7 @@ import click
     help="Redo videos whose existing result was made from other input or settings.",
 )
 @click.option("--no-plots", "no_plots", is_flag=True, help="Skip each video's PNG plots.")
+@click.option("-q", "--quiet", is_flag=True, help="No progress display (the summary line stays).")
 @click.option(
     "--dry-run",
     "dry_run",
@@ -59,7 +60,7 @@ import click
     help="List the videos (label, path, frames, scale) and exit; nothing is run.",
 )
 def command(inputs, out, config_path, frames, px_per_cm, fps, n_jobs, scheduler, overwrite,
-            no_plots, dry_run) -> None:  # fmt: skip
+            no_plots, quiet, dry_run) -> None:  # fmt: skip
     """Analyse a campaign: INPUTS is one MANIFEST.toml, or videos, image folders and
     folders of them (short form, with -c CONFIG).
 
@@ -71,7 +72,6 @@ def command(inputs, out, config_path, frames, px_per_cm, fps, n_jobs, scheduler,
     from pathlib import Path
 
     from granpiv.campaign import jobs_from_paths, read_manifest, run_campaign
-    from granpiv.campaign.runner import default_log
     from granpiv.errors import InputError
 
     manifest = len(inputs) == 1 and inputs[0].lower().endswith(".toml")
@@ -94,9 +94,13 @@ def command(inputs, out, config_path, frames, px_per_cm, fps, n_jobs, scheduler,
         click.echo(f"{_videos(len(jobs))} (dry run: nothing analysed)")
         return
     where = f" on {scheduler}" if scheduler else (f", {n_jobs} at once" if n_jobs else "")
-    default_log(f"granpiv batch: {_videos(len(jobs))} into {out}{where}")
-    rows = run_campaign(jobs, out, n_jobs=n_jobs, scheduler=scheduler, overwrite=overwrite,
-                        plots=not no_plots, log=default_log)  # fmt: skip
+    from granpiv.progress import Progress
+
+    with Progress(quiet=quiet) as progress:
+        progress.note(f"granpiv batch: {_videos(len(jobs))} into {out}{where}")
+        progress.stage("videos", total=len(jobs), unit="videos")
+        rows = run_campaign(jobs, out, n_jobs=n_jobs, scheduler=scheduler, overwrite=overwrite,
+                            plots=not no_plots, log=progress.note, progress=progress)  # fmt: skip
     n_bad = sum(r["status"] == "failed" for r in rows)
     counts = {a: sum(r.get("action") == a for r in rows) for a in ("ran", "resumed", "skipped")}
     click.echo(
