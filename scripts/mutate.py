@@ -8,15 +8,22 @@ Usage (from the repository root; not in CI, it takes several minutes)::
     python scripts/mutate.py -k pipeline     # mutants whose id contains "pipeline"
     python scripts/mutate.py --list          # list them
     python scripts/mutate.py --timeout 300 --json mutation.json
+    python scripts/mutate.py --report a.json b.json   # the score of several runs together
+
+The ids start with the module's short name (``piv-``, ``prep-``, ``ana-``, ``stage-``,
+``pipe-``, ``cine-``, ``md-``), so ``-k prep-`` runs one module's mutants (docs/testing.md).
 
 Each mutant replaces one exact, unique snippet of one file.  The file is restored from the copy
 read before mutating (in a ``finally``, with its original timestamps), and the script checks at
 the end that ``git diff`` of ``granpiv/`` is what it was at the start.  Per mutant only the test
 files mapped to its module run (``-x``, ``-p no:cacheprovider``, ``-m "not slow"``), with a
 timeout; a timeout counts as killed (the mutant made the tests hang) and is reported apart.
-Byte code is not written and numba's cache goes to a scratch folder, so a mutant never leaves a
-compiled trace in the worktree.  Mutants listed in :data:`EQUIVALENT` are not run: they are
-kept with the reason they cannot be told apart from the original by any test.
+Byte code is not written and numba's cache goes to a folder outside the worktree
+(``--numba-cache``, kept between runs: numba keys its cache on the source file's size and
+modification time, so a restored file finds its original kernels and a mutated one compiles its
+own), so a mutant never leaves a compiled trace in the worktree.  Mutants listed in
+:data:`EQUIVALENT` are not run: they are kept with the reason they cannot be told apart from
+the original by any test.
 """
 
 from __future__ import annotations
@@ -24,7 +31,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import shutil
 import subprocess
 import sys
 import tempfile
@@ -45,6 +51,12 @@ class Mutant:
 
 #: module prefix -> test files run for its mutants (fastest and most specific first: -x stops
 #: at the first failure)
+PIPE_TESTS = [
+    "tests/analysis/test_pipeline_conventions.py",
+    "tests/analysis/test_stage_conventions.py",
+    "tests/analysis/test_stages.py",
+    "tests/analysis/test_pipeline.py",
+]
 TESTS = {
     "granpiv/piv/grid.py": ["tests/piv/test_conventions.py", "tests/piv/test_piv_pair.py"],
     "granpiv/piv/energy.py": [
@@ -54,7 +66,21 @@ TESTS = {
         "tests/piv/test_piv_pair.py",
     ],
     "granpiv/piv/validate.py": ["tests/piv/test_validate.py", "tests/piv/test_piv_pair.py"],
+    "granpiv/piv/prepare.py": [
+        "tests/piv/test_prepare.py",
+        "tests/piv/test_active_region.py",
+        "tests/piv/test_conventions.py",
+        "tests/piv/test_piv_pair.py",
+        "tests/piv/test_piv_video.py",
+    ],
+    "granpiv/piv/video.py": [
+        "tests/piv/test_piv_video.py",
+        "tests/piv/test_warm.py",
+        "tests/piv/test_active_region.py",
+        "tests/analysis/test_pipeline_conventions.py",
+    ],
     "granpiv/piv/": ["tests/piv"],
+    "granpiv/analysis/stages/": PIPE_TESTS,
     "granpiv/analysis/energy.py": ["tests/analysis/test_energy.py"],
     "granpiv/analysis/": ["tests/analysis"],
     "granpiv/io/cine.py": [
@@ -65,11 +91,7 @@ TESTS = {
         "tests/io/test_bad_input.py",
     ],
     "granpiv/md/_kernels.py": ["tests/md"],
-    "granpiv/pipeline.py": [
-        "tests/analysis/test_pipeline_conventions.py",
-        "tests/analysis/test_pipeline.py",
-        "tests/test_analyze_cli.py",
-    ],
+    "granpiv/pipeline.py": [*PIPE_TESTS, "tests/test_analyze_cli.py"],
 }
 
 M = Mutant
@@ -99,12 +121,56 @@ MUTANTS = [
     M("piv-coverage-off-by-one", "granpiv/piv/energy.py",
       "np.add.at(d, np.minimum(starts + grid.window, size), -1)",
       "np.add.at(d, np.minimum(starts + grid.window - 1, size), -1)"),
-    M("piv-v-not-up", "granpiv/piv/passes.py", "        v[sel] = -dr\n", "        v[sel] = dr\n"),
-    M("piv-u-sign", "granpiv/piv/passes.py", "        u[sel] = dc\n", "        u[sel] = -dc\n"),
+    M("piv-v-not-up", "granpiv/piv/passes.py", "    out.v[idx] = -dr\n", "    out.v[idx] = dr\n"),
+    M("piv-u-sign", "granpiv/piv/passes.py", "    out.u[idx] = dc\n", "    out.u[idx] = -dc\n"),
     M("piv-empty-windows-valid", "granpiv/piv/passes.py",
       "    valid &= has_mass\n", "    valid |= ~has_mass\n"),
     M("piv-no-second-chance", "granpiv/piv/passes.py",
-      "        rescued = bad & ok2 & ratio_ok", "        rescued = bad & ok2 & ~ratio_ok"),
+      "    rescued = bad & ok2 & ratio_ok", "    rescued = bad & ok2 & ~ratio_ok"),
+    M("piv-mass-from-frame-b", "granpiv/piv/passes.py",
+      "mass, weight = mass_and_weights(pa.binary, grid, pa.integral)",
+      "mass, weight = mass_and_weights(pb.binary, grid, None)"),
+    M("piv-coarse-not-rescaled", "granpiv/piv/passes.py",
+      "    dr = peaks[:, 0].reshape(shape) * factor\n", "    dr = peaks[:, 0].reshape(shape)\n"),
+    M("piv-warm-predictor-v-sign", "granpiv/piv/passes.py",
+      "fit = _fit(pa, pb, st, win, -pv.ravel()[win.sel], pu.ravel()[win.sel])",
+      "fit = _fit(pa, pb, st, win, pv.ravel()[win.sel], pu.ravel()[win.sel])"),
+    M("piv-warm-unconverged-trusted", "granpiv/piv/passes.py",
+      "valid = _validate(np.where(fit.conv, fit.u, np.nan), fit.v, fit.lam, st)",
+      "valid = _validate(fit.u, fit.v, fit.lam, st)"),
+    M("piv-singular-fit-valid", "granpiv/piv/passes.py",
+      "valid = np.isfinite(u) & (np.nan_to_num(lam) >= MIN_GRADIENT_EIGEN)",
+      "valid = np.isfinite(u)"),
+    M("piv-warm-accept-inverted", "granpiv/piv/passes.py",
+      "warm = rejected <= WARM_MAX_REJECTED + max(", "warm = rejected > WARM_MAX_REJECTED + max("),
+    M("piv-no-fit-margin", "granpiv/piv/passes.py",
+      "margin=int(math.ceil(3 * st.blur)) + 2,", "margin=0,"),
+    # image preparation (granpiv/piv/prepare.py)
+    M("prep-soft-level-at-one", "granpiv/piv/prepare.py",
+      "    span = 2.0 * (float(level) - lo)\n", "    span = float(level) - lo\n"),
+    M("prep-lut-level-at-one", "granpiv/piv/prepare.py",
+      "    span = 2.0 * (float(level) - float(floor))\n",
+      "    span = float(level) - float(floor)\n"),
+    M("prep-floor-percentile", "granpiv/piv/prepare.py",
+      "np.searchsorted(np.cumsum(hist), 0.01 * sample.size)",
+      "np.searchsorted(np.cumsum(hist), 0.2 * sample.size)"),
+    M("prep-binary-at-level", "granpiv/piv/prepare.py",
+      "binary = _clean(soft > 0.5, opts)", "binary = _clean(soft >= 0.5, opts)"),
+    M("prep-active-radius-no-displacement", "granpiv/piv/prepare.py",
+      "radius = st.window + 2 * int(math.ceil(st.max_displacement)) + kr + 4",
+      "radius = st.window // 2"),
+    M("prep-active-not-near-frame-a", "granpiv/piv/prepare.py",
+      "near_tiles = tiles | near.tiles", "near_tiles = tiles"),
+    M("prep-uint16-white-ge", "granpiv/piv/prepare.py",
+      "        white = arr > level\n", "        white = arr >= level\n"),
+    M("prep-recycled-not-cleared", "granpiv/piv/prepare.py",
+      "    out = [(r0, min(n0, r1), c0, c1), (max(n1, r0), r1, c0, c1)]\n",
+      "    out = [(r0, min(n0, r1), c0, c1)]\n"),
+    M("prep-min-area-ignored", "granpiv/piv/prepare.py",
+      "        if min_area <= 1:\n", "        if min_area <= 1000:\n"),
+    M("prep-blur-kernel-small", "granpiv/piv/prepare.py",
+      "        k = 2 * int(math.ceil(3 * st.blur)) + 1\n",
+      "        k = 2 * int(math.ceil(st.blur)) + 1\n"),
     M("piv-median-threshold", "granpiv/piv/validate.py",
       "MEDIAN_THRESHOLD = 2.0", "MEDIAN_THRESHOLD = 2.5"),
     M("piv-median-kernel-max-norm", "granpiv/piv/_kernels.py",
@@ -122,6 +188,23 @@ MUTANTS = [
       "out[k, 0] = bi - c + fr", "out[k, 0] = bi - c"),
     M("piv-predictor-not-scaled", "granpiv/piv/video.py",
       "predictor = (field.u * ratio, field.v * ratio)", "predictor = (field.u, field.v)"),
+    M("piv-video-dt-ratio-inverted", "granpiv/piv/video.py",
+      "ratio = (times[i] - times[i - 1]) / (times[i - 1] - times[i - 2])",
+      "ratio = (times[i - 1] - times[i - 2]) / (times[i] - times[i - 1])"),
+    M("piv-video-time-first-frame", "granpiv/piv/video.py",
+      "yield i, 0.5 * (times[i] + times[i + 1]), times[i + 1] - times[i], f",
+      "yield i, times[i], times[i + 1] - times[i], f"),
+    M("piv-video-skip-one-chunk-more", "granpiv/piv/video.py",
+      "bounds = [(a, b) for a, b in bounds if a >= start + skip_pairs]",
+      "bounds = [(a, b) for a, b in bounds if a > start + skip_pairs]"),
+    M("piv-video-level-of-first-frame", "granpiv/piv/video.py",
+      "level = float(np.median([p[0] for p in pairs]))", "level = float(pairs[0][0])"),
+    M("piv-video-px-per-frame", "granpiv/piv/video.py",
+      'rows["u"].append((f.u / dt).astype(np.float32))',
+      'rows["u"].append(f.u.astype(np.float32))'),
+    M("piv-video-b-not-near-a", "granpiv/piv/video.py",
+      "cur = prepare_frame(read(i), st, opts, level, i < b, spare, floor, near=prev)",
+      "cur = prepare_frame(read(i), st, opts, level, i < b, spare, floor, near=None)"),
     # ------------------------------------------------------------------ analysis
     M("ana-plateau-first-pairs", "granpiv/analysis/energy.py",
       "pre = pre[-n_pairs:]", "pre = pre[:n_pairs]"),
@@ -231,30 +314,74 @@ MUTANTS = [
     M("pipe-pair-time-first-frame", "granpiv/pipeline.py",
       '"time": 0.5 * (t_a + t_b),', '"time": t_a,'),
     M("pipe-energy-raw-mass", "granpiv/pipeline.py",
-      '"E_T": translational_energy(weight, u, v),',
-      '"E_T": translational_energy(np.stack([f.mass for f in fields]), u, v),'),
+      'arrays["E_T"] = translational_energy(arrays["weight"], arrays["u"], arrays["v"])',
+      'arrays["E_T"] = translational_energy(arrays["mass"], arrays["u"], arrays["v"])'),
     M("pipe-velocity-uniform-dt", "granpiv/pipeline.py",
       "conv = (1.0 / (scale * dt))[:, None, None]",
       "conv = (1.0 / (scale * np.median(np.diff(times))))[None, None, None]"),
     M("pipe-no-resume", "granpiv/pipeline.py",
       "    done = writer.pairs_done\n    chunk", "    done = 0\n    chunk"),
-    M("pipe-e0-first-pairs", "granpiv/pipeline.py",
-      "plat = energy_plateau(t, E, n_pairs=ce[\"plateau_pairs\"])",
-      "plat = energy_plateau(t, E, n_pairs=0)"),
-    M("pipe-norm-by-first", "granpiv/pipeline.py",
-      "e_norm = E / plat.E0 if", "e_norm = E / E[0] if"),
-    M("pipe-v0-first-pairs", "granpiv/pipeline.py",
-      'pre = np.flatnonzero(t < 0)[-cfg["geometry"]["v0_pairs"] :]',
-      'pre = np.flatnonzero(t < 0)[: cfg["geometry"]["v0_pairs"]]'),
-    M("pipe-jam-lab-frame", "granpiv/pipeline.py",
-      "                u_cm=u_cm,\n", "                u_cm=0.0,\n"),
-    M("pipe-contact-not-moving", "granpiv/pipeline.py",
-      'x_contact=x_c0 + u_cm * (blk["time"][i] - t0),', "x_contact=x_c0,"),
-    M("pipe-v0-lab", "granpiv/pipeline.py",
-      "                v0=v0_com,\n                velocity_fraction",
-      "                v0=v0,\n                velocity_fraction"),
+    M("pipe-no-replay", "granpiv/pipeline.py",
+      "    _replay_stored(writer, done, chunk, feed)\n", "    pass\n"),
     M("pipe-t0-frame-early", "granpiv/pipeline.py",
-      "t0 = float(times[k0 - a])", "t0 = float(times[max(k0 - a - 1, 0)])"),
+      "t0=float(times[contact.frame - first]),", "t0=float(times[contact.frame - first - 1]),"),
+    M("pipe-y-in-px", "granpiv/pipeline.py",
+      "writer.init_piv(fields[0].x / scale, fields[0].y / scale)",
+      "writer.init_piv(fields[0].x / scale, fields[0].y)"),
+    M("pipe-fps-frame-times", "granpiv/pipeline.py",
+      "times = np.arange(n, dtype=np.float64) / float(fps)",
+      "times = np.arange(n, dtype=np.float64) / float(fps) / 2.0"),
+    # ------------------------------------------------------------------ analysis stages
+    M("stage-context-pair-time-first-frame", "granpiv/analysis/stages/base.py",
+      "return 0.5 * (self.times[:-1] + self.times[1:])", "return self.times[:-1]"),
+    M("stage-e0-all-pre-contact-pairs", "granpiv/analysis/stages/energy.py",
+      "plat = energy_plateau(t, E, n_pairs=ce.plateau_pairs)",
+      "plat = energy_plateau(t, E, n_pairs=0)"),
+    M("stage-norm-by-first-pair", "granpiv/analysis/stages/energy.py",
+      "e_norm = E / plat.E0 if", "e_norm = E / E[0] if"),
+    M("stage-v0-first-pairs", "granpiv/analysis/stages/geometry.py",
+      "self.pre = np.flatnonzero(context.t < 0)[-context.settings.geometry.v0_pairs :]",
+      "self.pre = np.flatnonzero(context.t < 0)[: context.settings.geometry.v0_pairs]"),
+    M("stage-v0-signed", "granpiv/analysis/stages/geometry.py",
+      "                    (w[sel] * np.abs(u[sel])).sum(),\n",
+      "                    (w[sel] * u[sel]).sum(),\n"),
+    M("stage-u-cm-unweighted", "granpiv/analysis/stages/geometry.py",
+      "u_cm = float(sums[:, 1].sum() / sums[:, 0].sum())", "u_cm = float(mean_u.mean())"),
+    M("stage-v0-com-lab", "granpiv/analysis/stages/geometry.py",
+      "v0_com=float(np.sum(sums[:, 0] * np.abs(mean_u - u_cm)) / sums[:, 0].sum()),",
+      "v0_com=float(np.sum(sums[:, 0] * np.abs(mean_u)) / sums[:, 0].sum()),"),
+    M("stage-labels-no-margin", "granpiv/analysis/stages/geometry.py",
+      "margin = ctx.settings.piv.window / 2\n", "margin = 0.0\n"),
+    M("stage-jam-lab-frame", "granpiv/analysis/stages/jamming.py",
+      "                u_cm=speeds.u_cm,\n            )",
+      "                u_cm=0.0,\n            )"),
+    M("stage-contact-not-moving", "granpiv/analysis/stages/jamming.py",
+      "x_contact=self.x_c0 + speeds.u_cm * (time[i] - self.ctx.t0),", "x_contact=self.x_c0,"),
+    M("stage-v0-lab", "granpiv/analysis/stages/jamming.py",
+      "                v0=speeds.v0_com,\n", "                v0=speeds.v0,\n"),
+    M("stage-jam-no-read-back", "granpiv/analysis/stages/jamming.py",
+      "self.ctx.read_blocks(self.done, block.start,",
+      "self.ctx.read_blocks(block.start, block.start,"),
+    M("stage-t-jam-definition-swapped", "granpiv/analysis/stages/jamming.py",
+      't_jam = t_jam_fr if cj.t_jam == "front" else t_jam_share',
+      't_jam = t_jam_share if cj.t_jam == "front" else t_jam_fr'),
+    M("stage-rear-edge-wrong-side", "granpiv/analysis/stages/jamming.py",
+      "rear_left=float(geo.x_cm[left] - geo.a_cm[left]),",
+      "rear_left=float(geo.x_cm[left] + geo.a_cm[left]),"),
+    M("stage-shape-b-for-a", "granpiv/analysis/stages/jamming.py",
+      '"a": geo.mass_weighted("a_cm"),', '"a": geo.mass_weighted("b_cm"),'),
+    M("stage-hist-unweighted", "granpiv/analysis/stages/distributions.py",
+      "hists[name], _ = velocity_histogram(vals, w, edges)",
+      "hists[name], _ = velocity_histogram(vals, np.ones_like(w), edges)"),
+    M("stage-hist-not-by-v0", "granpiv/analysis/stages/distributions.py",
+      "vals = comp.astype(np.float64) / v0", "vals = comp.astype(np.float64)"),
+    M("stage-contact-geometry-of-touching-frame", "granpiv/analysis/stages/contact.py",
+      "k, gaps, prev.shape[0], prev_masks, step.where or prev_where,",
+      "k, gaps, prev.shape[0], tracker.masks, step.where or prev_where,"),
+    M("stage-contact-y-from-top", "granpiv/analysis/stages/contact.py",
+      "xc, yc = where[1] + 0.5, h - where[0] - 0.5", "xc, yc = where[1] + 0.5, where[0] + 0.5"),
+    M("stage-montage-ignores-first-frame", "granpiv/analysis/stages/montage.py",
+      "ctx.source.read(ctx.first + k)", "ctx.source.read(k)"),
 ]
 # fmt: on
 
@@ -296,7 +423,20 @@ def main(argv=None) -> int:
     ap.add_argument("--list", action="store_true", help="list the mutants and exit")
     ap.add_argument("--timeout", type=float, default=300.0, help="per-mutant timeout, s")
     ap.add_argument("--json", default="", help="write the results to this file")
+    ap.add_argument(
+        "--numba-cache",
+        default=str(Path(tempfile.gettempdir()) / "granpiv-mutate-numba"),
+        help="numba's cache folder for the test runs (outside the worktree)",
+    )
+    ap.add_argument("--report", nargs="+", metavar="JSON", help="score of earlier --json runs")
     args = ap.parse_args(argv)
+    if args.report:
+        rows: dict[str, dict] = {}
+        for f in args.report:
+            for r in json.loads(Path(f).read_text()):
+                rows[r["id"]] = r  # a later run of a mutant replaces an earlier one
+        report(list(rows.values()))
+        return 0
     todo = [m for m in MUTANTS if args.k in m.id]
     ids = [m.id for m in MUTANTS]
     assert len(ids) == len(set(ids)), "duplicate mutant ids"
@@ -311,8 +451,9 @@ def main(argv=None) -> int:
             print(f"{m.id:36s} {m.path}  -> {', '.join(tests_for(m.path))}")
         return 0
     before = _git_diff()
-    scratch = Path(tempfile.mkdtemp(prefix="granpiv-mutate-"))
-    env = dict(os.environ, PYTHONDONTWRITEBYTECODE="1", NUMBA_CACHE_DIR=str(scratch / "numba"))
+    cache = Path(args.numba_cache)
+    cache.mkdir(parents=True, exist_ok=True)
+    env = dict(os.environ, PYTHONDONTWRITEBYTECODE="1", NUMBA_CACHE_DIR=str(cache))
     env.pop("NUMBA_DISABLE_JIT", None)
     results = []
     try:
@@ -321,7 +462,7 @@ def main(argv=None) -> int:
             original = p.read_bytes()
             st = p.stat()
             if m.id in EQUIVALENT:
-                results.append({"id": m.id, "path": m.path, "status": "equivalent"})
+                results.append({"id": m.id, "path": m.path, "status": "equivalent", "seconds": 0})
                 print(f"{m.id:36s} equivalent: {EQUIVALENT[m.id]}", flush=True)
                 continue
             try:
@@ -332,17 +473,33 @@ def main(argv=None) -> int:
                 os.utime(p, ns=(st.st_atime_ns, st.st_mtime_ns))
             results.append({"id": m.id, "path": m.path, "status": status, "seconds": dt})
             print(f"{m.id:36s} {status:10s} {dt:6.1f} s  {tail}", flush=True)
-    finally:
-        shutil.rmtree(scratch, ignore_errors=True)
+            if args.json:  # after every mutant: an interrupted run keeps what it found
+                Path(args.json).write_text(json.dumps(results, indent=1))
+    except BaseException:
+        if _git_diff() != before:
+            print("ERROR: granpiv/ differs from before the run: restore it with git!")
+        raise
     if _git_diff() != before:
         print("ERROR: granpiv/ differs from before the run: restore it with git!")
         return 3
+    report(results)
+    return 0
+
+
+def _module(path: str) -> str:
+    """Short module name of a mutated file, for the score table."""
+    p = path.removeprefix("granpiv/")
+    if p.startswith("analysis/stages/"):
+        return "analysis/stages"
+    return p
+
+
+def report(results: list[dict]) -> float:
+    """Print the score per module and overall, and the survivors; returns the score (%)."""
     print()
     by_mod: dict[str, list] = {}
     for r in results:
-        mod = r["path"].split("/")[1] if r["path"].count("/") > 1 else r["path"]
-        mod = {"io": "io/cine.py", "md": "md/_kernels.py"}.get(mod, mod)
-        by_mod.setdefault(mod, []).append(r)
+        by_mod.setdefault(_module(r["path"]), []).append(r)
     total_k = total_n = 0
     for mod, rs in by_mod.items():
         run = [r for r in rs if r["status"] != "equivalent"]
@@ -355,9 +512,10 @@ def main(argv=None) -> int:
     for r in results:
         if r["status"] == "survived":
             print(f"SURVIVED: {r['id']} ({r['path']})")
-    if args.json:
-        Path(args.json).write_text(json.dumps(results, indent=1))
-    return 0
+    for r in results:
+        if r["status"] == "equivalent":
+            print(f"EQUIVALENT: {r['id']}: {EQUIVALENT.get(r['id'], '')}")
+    return score
 
 
 if __name__ == "__main__":
