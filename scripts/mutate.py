@@ -31,6 +31,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import signal
 import subprocess
 import sys
 import tempfile
@@ -67,6 +68,7 @@ TESTS = {
     ],
     "granpiv/piv/validate.py": ["tests/piv/test_validate.py", "tests/piv/test_piv_pair.py"],
     "granpiv/piv/prepare.py": [
+        "tests/piv/test_prepare_conventions.py",
         "tests/piv/test_prepare.py",
         "tests/piv/test_active_region.py",
         "tests/piv/test_conventions.py",
@@ -82,7 +84,16 @@ TESTS = {
     "granpiv/piv/": ["tests/piv"],
     "granpiv/analysis/stages/": PIPE_TESTS,
     "granpiv/analysis/energy.py": ["tests/analysis/test_energy.py"],
-    "granpiv/analysis/": ["tests/analysis"],
+    "granpiv/analysis/": [
+        "tests/analysis/test_energy.py",
+        "tests/analysis/test_geometry_jamming.py",
+        "tests/analysis/test_jamming_front.py",
+        "tests/analysis/test_decay_distributions.py",
+        "tests/analysis/test_fits.py",
+        *PIPE_TESTS,
+        "tests/analysis/test_synthetic_collision.py",
+        "tests/analysis/test_golden.py",
+    ],
     "granpiv/io/cine.py": [
         "tests/io/test_cine_independent.py",
         "tests/io/test_cine.py",
@@ -90,7 +101,12 @@ TESTS = {
         "tests/io/test_reader_contract.py",
         "tests/io/test_bad_input.py",
     ],
-    "granpiv/md/_kernels.py": ["tests/md"],
+    "granpiv/md/_kernels.py": [
+        "tests/md/test_md_forces.py",
+        "tests/md/test_md_collisions.py",
+        "tests/md/test_md_dynamics.py",
+        "tests/md/test_md_clusters.py",
+    ],
     "granpiv/pipeline.py": [*PIPE_TESTS, "tests/test_analyze_cli.py"],
 }
 
@@ -419,7 +435,7 @@ def _git_diff() -> str:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("-k", default="", help="run only mutants whose id contains this")
+    ap.add_argument("-k", default="", help="mutants whose id contains this (a,b: either)")
     ap.add_argument("--list", action="store_true", help="list the mutants and exit")
     ap.add_argument("--timeout", type=float, default=300.0, help="per-mutant timeout, s")
     ap.add_argument("--json", default="", help="write the results to this file")
@@ -437,7 +453,8 @@ def main(argv=None) -> int:
                 rows[r["id"]] = r  # a later run of a mutant replaces an earlier one
         report(list(rows.values()))
         return 0
-    todo = [m for m in MUTANTS if args.k in m.id]
+    keys = args.k.split(",")
+    todo = [m for m in MUTANTS if any(k in m.id for k in keys)]
     ids = [m.id for m in MUTANTS]
     assert len(ids) == len(set(ids)), "duplicate mutant ids"
     for m in todo:
@@ -451,6 +468,8 @@ def main(argv=None) -> int:
             print(f"{m.id:36s} {m.path}  -> {', '.join(tests_for(m.path))}")
         return 0
     before = _git_diff()
+    # a background job ignores SIGINT: stop on SIGTERM through the same restoring ``finally``
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
     cache = Path(args.numba_cache)
     cache.mkdir(parents=True, exist_ok=True)
     env = dict(os.environ, PYTHONDONTWRITEBYTECODE="1", NUMBA_CACHE_DIR=str(cache))
