@@ -76,6 +76,7 @@ TESTS = {
         "tests/piv/test_piv_video.py",
     ],
     "granpiv/piv/video.py": [
+        "tests/piv/test_video_conventions.py",
         "tests/piv/test_piv_video.py",
         "tests/piv/test_warm.py",
         "tests/piv/test_active_region.py",

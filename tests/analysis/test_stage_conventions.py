@@ -216,3 +216,55 @@ def test_t_jam_follows_its_definition_and_the_toys_truth(definition, tmp_path):
     dt = toy.times[1] - toy.times[0]
     truth = toy.t_contact + toy.t_jam - summary["t0"]
     assert abs(jam[f"t_jam_{definition}"] - truth) < T_JAM_TOL_FRAMES * dt
+
+
+#: the clusters' pre-contact velocities (cm/s) for the jamming stage on hand-made fields: the
+#: centre of mass moves faster than the clusters approach it (u_cm = 60, v0_com = 40 while the
+#: lab-frame mean speed v0 = 60), so the lab-frame v0 and the centre-of-mass v0 differ
+MEAN_U = (100.0, 20.0)
+#: each cluster's speed towards the other relative to the centre of mass in the "moving" pairs:
+#: above velocity_fraction * v0_com (20) and below velocity_fraction * v0 (30)
+REL_SPEED = 25.0
+
+
+def _jamming_stage_on(fields_at):
+    """The jamming stage fed one block of hand-made pairs; ``fields_at(t, x, x_contact)``
+    gives a pair's u (cm/s, one row of windows) at time t (s from contact)."""
+    from types import SimpleNamespace
+
+    from granpiv.analysis.settings import AnalysisSettings
+    from granpiv.analysis.stages import ClusterSpeeds, JammingStage, PairBlock, RunContext
+
+    settings = AnalysisSettings.from_config(_config())
+    times = np.arange(5) * 0.1  # frames; t0 = 0: pairs at 0.05 .. 0.35 s
+    x = np.arange(-10.0, 40.0, 1.0)  # window centres, cm (px_per_cm = 1)
+    sums = np.array([[1.0, MEAN_U[0], abs(MEAN_U[0])], [1.0, MEAN_U[1], abs(MEAN_U[1])]])
+    speeds = ClusterSpeeds.from_sums(sums)
+    assert (speeds.u_cm, speeds.v0_com, speeds.v0) == pytest.approx((60.0, 40.0, 60.0))
+    ctx = RunContext(
+        source=None, first=0, times=times, t0=0.0, t0_frame=0,
+        contact=SimpleNamespace(x_contact_px=0.0), px_per_cm=1.0, settings=settings,
+        binarize=None, read_pairs=lambda lo, hi, names: {},
+    )  # fmt: skip
+    ctx.shared["cluster_speeds"] = speeds
+    stage = JammingStage()
+    stage.prepare(ctx)
+    t = ctx.pair_time
+    x_contact = speeds.u_cm * t  # the contact plane moves with the centre of mass
+    u = np.stack([fields_at(tk, x, xc)[None, :] for tk, xc in zip(t, x_contact, strict=True)])
+    block = PairBlock(0, t, np.zeros(t.size), u, u * 0, np.ones_like(u), x, np.zeros(1))
+    stage.add_pairs(block)
+    return stage, speeds
+
+
+def test_jamming_threshold_is_half_of_v0_relative_to_the_moving_centre_of_mass():
+    """Both clusters still approach the centre of mass at REL_SPEED: nothing is jammed, on
+    either side of the contact plane, which has moved with the centre of mass."""
+    u_cm = 60.0
+    stage, _ = _jamming_stage_on(
+        lambda t, x, xc: np.where(x < xc, u_cm + REL_SPEED, u_cm - REL_SPEED)
+    )
+    np.testing.assert_array_equal(stage.share, 0.0)
+    # and once both move with the centre of mass, everything is jammed
+    stage, _ = _jamming_stage_on(lambda t, x, xc: np.full(x.shape, u_cm))
+    np.testing.assert_array_equal(stage.share, 1.0)
