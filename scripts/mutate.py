@@ -83,7 +83,7 @@ TESTS = {
         "tests/analysis/test_pipeline_conventions.py",
     ],
     "granpiv/piv/": ["tests/piv"],
-    "granpiv/analysis/stages/": PIPE_TESTS,
+    "granpiv/analysis/stages/": [PIPE_TESTS[1], PIPE_TESTS[0], *PIPE_TESTS[2:]],
     "granpiv/analysis/energy.py": ["tests/analysis/test_energy.py"],
     "granpiv/analysis/": [
         "tests/analysis/test_energy.py",

@@ -268,3 +268,41 @@ def test_jamming_threshold_is_half_of_v0_relative_to_the_moving_centre_of_mass()
     # and once both move with the centre of mass, everything is jammed
     stage, _ = _jamming_stage_on(lambda t, x, xc: np.full(x.shape, u_cm))
     np.testing.assert_array_equal(stage.share, 1.0)
+
+
+def test_v0_counts_the_windows_straddling_a_clusters_edge():
+    """A cluster's v0 is the mass-weighted mean over all its mass, so the windows whose centre
+    lies just outside its outline (within half a window: they hold its edge particles) count.
+    Hand-made fields: the left cluster's inner windows move at 10 cm/s, the ring around them
+    at 30 cm/s, every window with the same weight."""
+    from types import SimpleNamespace
+
+    from granpiv.analysis.settings import AnalysisSettings
+    from granpiv.analysis.stages import GeometryStage, PairBlock, RunContext
+
+    settings = AnalysisSettings.from_config(_config(piv={"window": 32, "step": 16}))
+    h, w = 64, 128
+    left, right = np.zeros((h, w), bool), np.zeros((h, w), bool)
+    left[16:48, 16:48] = True
+    right[16:48, 100:124] = True
+    x = np.arange(8.0, w, 16.0)  # window centres, px = cm (px_per_cm = 1), y up
+    y = np.arange(8.0, h, 16.0)[::-1]
+    xx, yy = np.meshgrid(x, y)
+    inner = (xx > 16) & (xx < 48) & (yy > 16) & (yy < 48)
+    ring = ~inner & (xx < 64)
+    near_right = xx > 80
+    u = np.where(inner, 10.0, np.where(ring, 30.0, np.where(near_right, -10.0, np.nan)))
+    weight = np.where(np.isfinite(u), 1.0, 0.0)
+    assert inner.sum() == 4 and ring.sum() == 12
+    ctx = RunContext(
+        source=None, first=0, times=np.array([0.0, 0.1, 0.2]), t0=1.0, t0_frame=3,
+        contact=SimpleNamespace(outlines=(left, right)), px_per_cm=1.0, settings=settings,
+        binarize=None, read_pairs=lambda lo, hi, names: {},
+    )  # fmt: skip
+    stage = GeometryStage()
+    stage.prepare(ctx)
+    u2, w2 = np.stack([u, u]), np.stack([weight, weight])
+    stage.add_pairs(PairBlock(0, ctx.pair_time, np.zeros(2), u2, u2 * 0, w2, x, y))
+    speeds = ctx.shared["cluster_speeds"]
+    assert speeds.v0_each[0] == pytest.approx((4 * 10.0 + 12 * 30.0) / 16)
+    assert speeds.v0_each[1] == pytest.approx(10.0)
