@@ -306,3 +306,13 @@ def test_v0_counts_the_windows_straddling_a_clusters_edge():
     speeds = ctx.shared["cluster_speeds"]
     assert speeds.v0_each[0] == pytest.approx((4 * 10.0 + 12 * 30.0) / 16)
     assert speeds.v0_each[1] == pytest.approx(10.0)
+
+
+def test_t_jam_front_is_when_the_longer_clusters_front_reaches_its_rear(lopsided, run):
+    """The paper's t_jam: each front reaches its cluster's rear edge; the left cluster is the
+    longer one here (8 columns against 5), so its rear edge sets t_jam."""
+    out, summary = run
+    _, jam = _group(out, "jamming")
+    dt = lopsided.times[1] - lopsided.times[0]
+    truth = lopsided.t_contact + lopsided.t_jam - summary["t0"]  # the left rear stops last
+    assert abs(jam["t_jam_front"] - truth) < T_JAM_TOL_FRAMES * dt
