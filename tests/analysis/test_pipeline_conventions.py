@@ -188,3 +188,20 @@ def test_jamming_is_measured_in_the_centre_of_mass_frame(toy, tmp_path, directio
     dt = toy.times[1] - toy.times[0]
     assert abs(boosted["t_jam"] - plain["t_jam"]) < T_JAM_BOOST_TOL_FRAMES * dt
     assert np.nanmax(np.abs(s1 - s0)) < SHARE_TOL
+
+
+#: a frame rate given to analyze_video replaces the frames' own times: twice the toy's 100 /s
+FPS_GIVEN = 200.0
+
+
+def test_a_given_frame_rate_sets_the_frame_times_and_the_speeds(toy, tmp_path):
+    """t = index / fps (DESIGN section 2): the toy played at twice its rate moves twice as
+    fast, and its pairs sit at the midpoints (i + 1/2) / fps."""
+    src = ArraySource(toy.frames, toy.times, {"px_per_cm": toy.px_per_cm})
+    out = tmp_path / "fps.h5"
+    summary = analyze_video(src, out=out, config=_config(), fps=FPS_GIVEN)
+    t_frames, t_piv = _read(out, "frames/time", "piv/time")
+    n = len(toy.frames)
+    np.testing.assert_allclose(t_frames, np.arange(n) / FPS_GIVEN, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(t_piv, (np.arange(n - 1) + 0.5) / FPS_GIVEN, rtol=0, atol=1e-12)
+    assert summary["v0_cm_s"] == pytest.approx(40.0 * FPS_GIVEN / 100.0, rel=SPEED_TOL)
