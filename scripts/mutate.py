@@ -82,6 +82,7 @@ TESTS = {
         "tests/piv/test_active_region.py",
         "tests/analysis/test_pipeline_conventions.py",
     ],
+    "granpiv/piv/passes.py": ["tests/piv/test_pass_conventions.py", "tests/piv"],
     "granpiv/piv/": ["tests/piv"],
     "granpiv/analysis/stages/": [PIPE_TESTS[1], PIPE_TESTS[0], *PIPE_TESTS[2:]],
     "granpiv/analysis/energy.py": ["tests/analysis/test_energy.py"],
