@@ -68,3 +68,30 @@ def test_warm_start_scales_the_predictor_by_the_ratio_of_the_time_steps():
         assert warm != first_of_chunk[k], k
     med_u = np.nanmedian(run.u, axis=(1, 2))
     np.testing.assert_allclose(med_u, VEL[0], rtol=0.03)
+
+
+def test_a_frame_b_dimmed_below_the_level_is_fitted_as_on_full_frames():
+    """A video's frame b is prepared around frame a's particles too: the second frame dims
+    below the binarization level (a flicker), and the pair's field is still that of the full
+    frames at the video's level and floor."""
+    from granpiv.piv.passes import PIVSettings, piv_prepared
+    from granpiv.piv.prepare import prepare_frame
+
+    src = _video(n=3)
+    frames = np.stack([src.read(i) for i in range(3)])
+    dim = 20 + 0.45 * (frames[1].astype(float) - 20)  # particles at 20 + 0.45 * 200 = 110
+    frames[1] = np.round(dim).astype(np.uint8)
+    src = ArrayFrames(frames, times=src.times)
+    cfg = merge(PIV_SCHEMA, {"run": {"workers": 1}})
+    b = video_binarization(src, cfg, 0, len(src))
+    assert 110 < b.level < 220 and not (frames[1] > b.level).any()
+    run = piv_video(src, cfg)
+    st = PIVSettings()
+    pa, pb = (
+        prepare_frame(f.astype(np.float32), st, None, b.level, floor=b.floor) for f in frames[:2]
+    )
+    ref = piv_prepared(pa, pb, st)
+    assert np.isfinite(ref.u).mean() > 0.5  # the dim frame still holds the particles' edges
+    dt = run.dt[0]
+    np.testing.assert_allclose(run.u[0] * dt, ref.u, atol=1e-3, equal_nan=True)
+    np.testing.assert_allclose(run.v[0] * dt, ref.v, atol=1e-3, equal_nan=True)
