@@ -106,6 +106,7 @@ TESTS = {
     "granpiv/md/_kernels.py": [
         "tests/md/test_md_forces.py",
         "tests/md/test_md_ramps.py",
+        "tests/md/test_md_convergence.py",
         "tests/md/test_md_collisions.py",
         "tests/md/test_md_dynamics.py",
         "tests/md/test_md_clusters.py",
