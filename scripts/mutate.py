@@ -89,6 +89,7 @@ TESTS = {
     "granpiv/analysis/": [
         "tests/analysis/test_energy.py",
         "tests/analysis/test_geometry_jamming.py",
+        "tests/analysis/test_jamming_time.py",
         "tests/analysis/test_jamming_front.py",
         "tests/analysis/test_decay_distributions.py",
         "tests/analysis/test_fits.py",
