@@ -220,13 +220,14 @@ def video_piv(cine: Path, n_pairs: int, workers: int = 1) -> float:
     from granpiv.piv.video import iter_piv_video
 
     cfg = load_config()[0]
-    run = {"workers": workers, "chunk": int(cfg["pipeline"]["chunk_pairs"]), "stop": 3}
+    run = {"stop": 3}
+    pipe = {"jobs": workers, "chunk_pairs": int(cfg["pipeline"]["chunk_pairs"])}
     src = open_frames(cine)
-    for _ in iter_piv_video(src, {"piv": cfg["piv"], "run": run}):  # compile
+    for _ in iter_piv_video(src, {"piv": cfg["piv"], "pipeline": pipe, "run": run}):  # compile
         pass
     run["stop"] = n_pairs + 1
     t0 = time.perf_counter()
-    for _ in iter_piv_video(src, {"piv": cfg["piv"], "run": run}):
+    for _ in iter_piv_video(src, {"piv": cfg["piv"], "pipeline": pipe, "run": run}):
         pass
     src.close()
     return n_pairs / (time.perf_counter() - t0)

@@ -365,7 +365,8 @@ def run_video(scene_rng, n_frames, workers, warm=True, window=WINDOW, step=16):
     for nw in sorted({1, workers}):
         cfg = {
             "piv": {"window": window, "step": step},
-            "run": {"workers": nw, "warm_start": warm},
+            "pipeline": {"jobs": nw},
+            "run": {"warm_start": warm},
         }
         t = time.perf_counter()
         run = piv_video(src, cfg)

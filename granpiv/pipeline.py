@@ -548,7 +548,8 @@ def _run_piv(src, writer, a, b, times, scale, cfg, jobs, progress, binarization,
         "piv": cfg["piv"],
         "binarize": cfg["binarize"],
         "roi": cfg["roi"],
-        "run": {"workers": jobs, "chunk": chunk, "start": a, "stop": b, "warm_start": True},
+        "pipeline": {"jobs": jobs, "chunk_pairs": chunk},
+        "run": {"start": a, "stop": b, "warm_start": True},
     }
     block: list = []
     first = done

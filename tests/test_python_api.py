@@ -97,9 +97,9 @@ def test_array_frames_checks_its_input():
 
 def test_piv_video_gives_cm_per_s_when_the_scale_is_known():
     frames, times, vel = _frames()
-    px = granpiv.piv_video(ArrayFrames(frames, times=times), {"run": {"workers": 1}})
+    px = granpiv.piv_video(ArrayFrames(frames, times=times), {"pipeline": {"jobs": 1}})
     cm = granpiv.piv_video(
-        ArrayFrames(frames, times=times, px_per_cm=PX_PER_CM), {"run": {"workers": 1}}
+        ArrayFrames(frames, times=times, px_per_cm=PX_PER_CM), {"pipeline": {"jobs": 1}}
     )
     assert px.units == "px/s" and px.px_per_cm is None
     assert cm.units == "cm/s" and cm.px_per_cm == PX_PER_CM

@@ -106,7 +106,8 @@ def export_fields(
         cfg = {k: config[k] for k in ("piv", "binarize", "roi")}
         cfg["binarize"] = {**cfg["binarize"], "invert": False}  # inverted above already
         chunk = int(config["pipeline"]["chunk_pairs"])
-        cfg["run"] = {"workers": jobs, "chunk": chunk, "start": a, "stop": b}
+        cfg["pipeline"] = {"jobs": jobs, "chunk_pairs": chunk}
+        cfg["run"] = {"start": a, "stop": b}
         binarization = video_binarization(src, cfg, a, b)
         total = b - a - 1
         lu, vu = ("cm", "cm/s") if scale else ("px", "px/s")

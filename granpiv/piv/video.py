@@ -31,18 +31,14 @@ from granpiv.piv.prepare import frame_level, prepare_frame, soft_floor
 from granpiv.piv.settings import PIVSettings, StreamSettings
 
 #: configuration schema (defaults) of :func:`piv_video`, from the settings dataclasses
-#: (granpiv.piv.settings, granpiv.image.settings); ``run`` holds [pipeline]'s jobs/chunk_pairs
+#: (granpiv.piv.settings, granpiv.image.settings): threads and block size are analyze's
+#: [pipeline] jobs/chunk_pairs; ``run`` is the frame range and the warm-start switch
 PIV_SCHEMA: dict[str, Any] = {
     "piv": as_table(PIVSettings()),
     "binarize": as_table(BinarizeSettings()),
     "roi": as_table(RoiSettings()),
-    "run": {
-        "workers": StreamSettings().jobs,
-        "chunk": StreamSettings().chunk_pairs,
-        "start": 0,
-        "stop": -1,
-        "warm_start": True,
-    },
+    "pipeline": as_table(StreamSettings()),
+    "run": {"start": 0, "stop": -1, "warm_start": True},
     # piv_video only: px_per_cm > 0 gives cm and cm/s (else the source's meta["px_per_cm"]);
     # fps > 0 replaces the frame times by index / fps
     "scale": {"px_per_cm": 0.0, "fps": 0.0},
@@ -329,12 +325,9 @@ def _plan(source, cfg: dict, roi_mask, times=None, skip_pairs: int = 0, binariza
     stop = n if run["stop"] < 0 else min(run["stop"], n)
     if not 0 <= start < stop or stop - start < 2:
         raise ConfigError(f"[run] start/stop select fewer than 2 of the {n} frames")
-    chunk = run["chunk"]
-    if chunk < 1:
-        raise ConfigError("[run] chunk must be >= 1 pair")
-    if run["workers"] < 0:
-        raise ConfigError(f"[run] workers must be >= 0 (0 = all cores), got {run['workers']}")
-    workers = run["workers"] or _cores()
+    stream = StreamSettings(**cfg["pipeline"])  # the checks of analyze's [pipeline]
+    chunk = stream.chunk_pairs
+    workers = stream.jobs or _cores()
     times = np.asarray(source.times if times is None else times, dtype=np.float64)
     if times.shape != (n,):
         raise InputError(f"the source has {n} frames but {times.shape} timestamps")
@@ -401,6 +394,22 @@ def _stream(source, plan: _Plan) -> Iterator[tuple[int, float, float, VelocityFi
         _opencv_single_threaded(False)
 
 
+def _renamed(config: dict | None) -> dict:
+    """``config`` with a clear error for the old names of [pipeline]'s keys in [run]."""
+    config = dict(config or {})
+    old = {"workers": "jobs", "chunk": "chunk_pairs"}
+    used = [k for k in old if k in (config.get("run") or {})]
+    if used:
+        raise ConfigError(
+            "config keys "
+            + ", ".join(f"'run.{k}'" for k in used)
+            + " are now "
+            + ", ".join(f"'pipeline.{old[k]}'" for k in used)
+            + " (as in analyze's config)"
+        )
+    return config
+
+
 def iter_piv_video(
     source,
     config: dict | None = None,
@@ -420,7 +429,7 @@ def iter_piv_video(
         Frame times to use instead of ``source.times`` (e.g. from a given frame rate).
     skip_pairs : int
         Leave out the first chunks of the run's range holding this many pairs (to resume
-        work already done: a multiple of ``[run] chunk``).  The binarization level, the
+        work already done: a multiple of ``[pipeline] chunk_pairs``).  The binarization level, the
         background and the chunks are still those of the whole range, so the pairs that
         follow are the same as in an uninterrupted run.
     binarization : Binarization, optional
@@ -429,7 +438,7 @@ def iter_piv_video(
     The generator holds worker threads until it is exhausted or closed (``close()``, or
     ``contextlib.closing``).
     """
-    cfg = merge(PIV_SCHEMA, config or {})
+    cfg = merge(PIV_SCHEMA, _renamed(config))
     if cfg["binarize"]["invert"]:  # dark particles on a bright plate
         from granpiv.io.arrays import inverted
 
@@ -452,8 +461,9 @@ def piv_video(source, config: dict | None = None, *, roi_mask=None) -> PIVRun:
         threshold, block_size, offset, opening_radius, fill_holes, min_area, ``background`` =
         none/median/mean/min over ``background_frames`` sampled frames, and ``level_frames``:
         the global level is the median of the levels of that many sampled frames, then fixed
-        for the whole video), ``[roi]`` (rectangle, circle or polygon in px) and ``[run]``
-        (``workers``: threads, 0 = all cores up to 8; ``chunk``: pairs per task; ``start``/``stop``
+        for the whole video), ``[roi]`` (rectangle, circle or polygon in px), ``[pipeline]``
+        (as analyze's: ``jobs`` threads, 0 = all cores up to 8; ``chunk_pairs`` pairs per
+        task) and ``[run]`` (``start``/``stop``
         frame range, ``stop = -1`` for the end; ``warm_start``: every pair of a chunk after
         the first starts from the previous pair's field and skips the coarse correlation
         when that validates, see :func:`granpiv.piv.passes.piv_prepared`).
@@ -476,7 +486,7 @@ def piv_video(source, config: dict | None = None, *, roi_mask=None) -> PIVRun:
     """
     from granpiv.io.arrays import as_frame_source, inverted, source_scale
 
-    cfg = merge(PIV_SCHEMA, config or {})
+    cfg = merge(PIV_SCHEMA, _renamed(config))
     source, opened = as_frame_source(source)
     try:
         if cfg["binarize"]["invert"]:

@@ -81,7 +81,7 @@ def ratio(request, truth, pairs):
 
     preset, seed = request.param
     frames = _render(truth, preset, seed=seed)
-    run = piv_video(ArrayFrames(frames, times=truth["time"]), {"run": {"workers": 1}})
+    run = piv_video(ArrayFrames(frames, times=truth["time"]), {"pipeline": {"jobs": 1}})
     ppc = truth["px_per_cm"]
     e_piv = translational_energy(run.weight, run.u / ppc, run.v / ppc)
     return preset, e_piv / pairs.energy

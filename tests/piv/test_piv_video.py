@@ -41,7 +41,7 @@ def video():
 
 
 def test_velocities_use_each_pairs_time_step(video):
-    run = piv_video(video, {"run": {"workers": 1, "chunk": 3}})
+    run = piv_video(video, {"pipeline": {"jobs": 1, "chunk_pairs": 3}})
     assert run.u.shape[0] == len(video) - 1
     np.testing.assert_allclose(run.dt, np.diff(video.times))
     np.testing.assert_allclose(run.time, 0.5 * (video.times[1:] + video.times[:-1]))
@@ -61,21 +61,21 @@ def test_velocities_use_each_pairs_time_step(video):
 def test_memory_source_is_read_under_a_lock_by_two_threads(video):
     """In-memory sources cannot be reopened: both threads share them under a lock."""
     assert video.reopen() is None
-    one = piv_video(video, {"run": {"workers": 1, "chunk": 2}})
-    two = piv_video(video, {"run": {"workers": 2, "chunk": 2}})
+    one = piv_video(video, {"pipeline": {"jobs": 1, "chunk_pairs": 2}})
+    two = piv_video(video, {"pipeline": {"jobs": 2, "chunk_pairs": 2}})
     np.testing.assert_array_equal(one.u, two.u)
 
 
 def test_threads_give_the_same_result_as_one(video):
-    one = piv_video(video, {"run": {"workers": 1, "chunk": 2}})
-    two = piv_video(video, {"run": {"workers": 2, "chunk": 2}})
+    one = piv_video(video, {"pipeline": {"jobs": 1, "chunk_pairs": 2}})
+    two = piv_video(video, {"pipeline": {"jobs": 2, "chunk_pairs": 2}})
     np.testing.assert_array_equal(one.valid, two.valid)
     np.testing.assert_allclose(one.u, two.u, equal_nan=True)
     np.testing.assert_allclose(one.v, two.v, equal_nan=True)
 
 
 def test_stream_matches_piv_pair_at_the_video_level(video):
-    it = iter_piv_video(video, {"run": {"workers": 1, "start": 2, "stop": 5}})
+    it = iter_piv_video(video, {"pipeline": {"jobs": 1}, "run": {"start": 2, "stop": 5}})
     got = list(it)
     assert [g[0] for g in got] == [2, 3]
     level = 0.5 * (20 + 240)  # roughly: the fields must agree where both see mass
@@ -121,19 +121,19 @@ def test_readers_are_opened_once_a_thread_unless_they_map_the_file(video, per_ch
     reopened per chunk so its pages do not add up (once per chunk)."""
     src = CountingSource(video.frames, video.times, per_chunk)
     CountingSource.opened = 0
-    run = piv_video(src, {"run": {"workers": 2, "chunk": 2}})
+    run = piv_video(src, {"pipeline": {"jobs": 2, "chunk_pairs": 2}})
     n_chunks = -(-(len(video) - 1) // 2)
     if per_chunk:
         assert CountingSource.opened == n_chunks
     else:
         assert 1 <= CountingSource.opened <= 2
-    np.testing.assert_array_equal(run.u, piv_video(video, {"run": {"chunk": 2}}).u)
+    np.testing.assert_array_equal(run.u, piv_video(video, {"pipeline": {"chunk_pairs": 2}}).u)
 
 
 def test_skip_pairs_must_be_whole_chunks(video):
     with pytest.raises(InputError, match="skip_pairs"):
-        list(iter_piv_video(video, {"run": {"chunk": 3}}, skip_pairs=2))
-    got = [i for i, *_ in iter_piv_video(video, {"run": {"chunk": 3}}, skip_pairs=3)]
+        list(iter_piv_video(video, {"pipeline": {"chunk_pairs": 3}}, skip_pairs=2))
+    got = [i for i, *_ in iter_piv_video(video, {"pipeline": {"chunk_pairs": 3}}, skip_pairs=3)]
     assert got == list(range(3, len(video) - 1))
 
 
@@ -141,8 +141,8 @@ def test_opencv_threads_are_restored_after_overlapping_streams(video):
     import cv2
 
     before = cv2.getNumThreads()
-    first = iter_piv_video(video, {"run": {"workers": 1, "chunk": 2}})
-    second = iter_piv_video(video, {"run": {"workers": 1, "chunk": 2}})
+    first = iter_piv_video(video, {"pipeline": {"jobs": 1, "chunk_pairs": 2}})
+    second = iter_piv_video(video, {"pipeline": {"jobs": 1, "chunk_pairs": 2}})
     next(first)
     next(second)
     assert cv2.getNumThreads() == 1  # while streams run

@@ -59,7 +59,10 @@ def test_the_level_is_the_median_of_the_sampled_frames_levels():
 
 def test_warm_start_scales_the_predictor_by_the_ratio_of_the_time_steps():
     src = _video()
-    cfg = {"run": {"workers": 1, "chunk": CHUNK}, "piv": {"max_displacement": MAX_DISPLACEMENT}}
+    cfg = {
+        "pipeline": {"jobs": 1, "chunk_pairs": CHUNK},
+        "piv": {"max_displacement": MAX_DISPLACEMENT},
+    }
     run = piv_video(src, cfg)
     first_of_chunk = np.arange(run.u.shape[0]) % CHUNK == 0
     has_mass = run.mass > 0
@@ -82,7 +85,7 @@ def test_a_frame_b_dimmed_below_the_level_is_fitted_as_on_full_frames():
     dim = 20 + 0.45 * (frames[1].astype(float) - 20)  # particles at 20 + 0.45 * 200 = 110
     frames[1] = np.round(dim).astype(np.uint8)
     src = ArrayFrames(frames, times=src.times)
-    cfg = merge(PIV_SCHEMA, {"run": {"workers": 1}})
+    cfg = merge(PIV_SCHEMA, {"pipeline": {"jobs": 1}})
     b = video_binarization(src, cfg, 0, len(src))
     assert 110 < b.level < 220 and not (frames[1] > b.level).any()
     run = piv_video(src, cfg)

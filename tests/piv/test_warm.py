@@ -116,9 +116,9 @@ def test_a_wrong_predictor_falls_back_to_the_cold_path(video):
 def test_piv_video_warm_and_cold_agree(video):
     _, frames = video
     src = ArrayFrames(frames, fps=100.0)
-    cfg = {"run": {"workers": 1, "chunk": 8}}
+    cfg = {"pipeline": {"jobs": 1, "chunk_pairs": 8}}
     warm = piv_video(src, cfg)
-    cold = piv_video(src, {"run": {"workers": 1, "chunk": 8, "warm_start": False}})
+    cold = piv_video(src, {"pipeline": {"jobs": 1, "chunk_pairs": 8}, "run": {"warm_start": False}})
     both = warm.valid & cold.valid
     assert both.mean() >= 0.95 * cold.valid.mean()
     d = np.hypot(warm.u - cold.u, warm.v - cold.v)[both] / 100.0  # px/s -> px per frame
