@@ -150,3 +150,15 @@ def test_opencv_threads_are_restored_after_overlapping_streams(video):
     assert cv2.getNumThreads() == 1  # the second still runs
     list(second)
     assert cv2.getNumThreads() == before
+
+
+def test_threads_and_blocks_are_analyzes_pipeline_keys_and_the_old_names_are_refused(video):
+    """One name for one setting (issue 12): [pipeline] jobs/chunk_pairs, as in analyze."""
+    from granpiv.pipeline import load_config
+
+    cfg = {k: v for k, v in load_config()[0].items() if k in ("piv", "binarize", "roi")}
+    cfg["pipeline"] = {"jobs": 1, "chunk_pairs": 2}
+    run = piv_video(video, cfg)
+    assert run.u.shape[0] == len(video) - 1
+    with pytest.raises(ConfigError, match=r"'run\.workers'.*'pipeline\.jobs'"):
+        piv_video(video, {"run": {"workers": 1}})
