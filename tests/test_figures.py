@@ -337,6 +337,7 @@ def test_figures_from_analysed_results_are_labelled_experiments(experiment, tmp_
                                  "energy,montage,decay,distributions", "--experiments",
                                  str(res), str(res)])  # fmt: skip
     assert r.exit_code == 0, r.output
+    assert "figures ..." in r.stderr and "4/4" in r.stderr  # granpiv.progress, counted
     for name in ("fig4_energy.png", "fig5_velocity_montage.png", "fig7_late_decay.png",
                  "fig8_distributions.png"):  # fmt: skip
         assert (out / name).stat().st_size > 1000

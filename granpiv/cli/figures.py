@@ -169,9 +169,13 @@ def command(out, only, quick, ellipse_disks, jobs, quiet, overwrite, from_result
     check_folder_output(out, names=files, overwrite=overwrite, inputs=list(results),
                         what="figures folder")  # fmt: skip
     twin_files = _twins(results, out, twin_config, log) if twins else None
-    res = make_figures(out, only=only, quick=quick, jobs=jobs, log=log,
-                       experiments=list(results) or None, twins=twin_files,
-                       ensemble=ensemble, ellipse_disks=ellipse_disks)  # fmt: skip
+    from granpiv.progress import Progress
+
+    with Progress(quiet=quiet) as progress:
+        res = make_figures(out, only=only, quick=quick, jobs=jobs, log=log,
+                           experiments=list(results) or None, twins=twin_files,
+                           ensemble=ensemble, ellipse_disks=ellipse_disks,
+                           progress=progress)  # fmt: skip
     click.echo(f"{len(res['paths'])} figures in {out} ({res['seconds']:.0f} s)")
     for p in res["paths"]:
         click.echo(f"  {p}")

@@ -679,6 +679,7 @@ def make_figures(
     twins: list | None = None,
     ensemble: dict | None = None,
     ellipse_disks: int | None = None,
+    progress=None,
 ) -> dict:
     """Compute (or read from the cache) the data the chosen figures need, and write them.
 
@@ -695,6 +696,8 @@ def make_figures(
         Processes for the experiments (one experiment each) and threads for the ellipse MD.
     log : callable
         Progress messages (picklable, e.g. a module-level function, when ``jobs > 1``).
+    progress : granpiv.progress.Progress, optional
+        Named stages (binary collisions, experiments, ellipses) and the figures counted.
     specs : FigureSpecs, optional
         Overrides ``quick``.
     experiments : list of paths, optional
@@ -741,7 +744,10 @@ def make_figures(
     t0 = _time.perf_counter()
     data: dict = {}
     timings: dict = {}
+    from granpiv.progress import stage
+
     if "binary" in need:
+        stage(progress, "binary collisions (MD)")
         t = _time.perf_counter()
         data["binary"] = D.binary_cached(specs.binary, cache, log=log)
         timings["binary_s"] = _time.perf_counter() - t
@@ -756,11 +762,13 @@ def make_figures(
         if ensemble is not None:
             data["ensemble"] = ensemble
     elif "experiments" in need:
+        stage(progress, "synthetic experiments (MD, film, PIV)")
         t = _time.perf_counter()
         log(f"experiments: {len(specs.experiment.seeds)} runs in {cache}")
         data["experiments"] = X.experiments(specs.experiment, cache, jobs=jobs, log=log)
         timings["experiments_s"] = _time.perf_counter() - t
     if "ellipses" in need:
+        stage(progress, "ellipse collisions (MD)")
         t = _time.perf_counter()
         # numba's parallel loops only pay off for thousands of disks
         es = specs.ellipse if ell_sub is None else ell_spec
@@ -771,13 +779,19 @@ def make_figures(
     import importlib
 
     makers = importlib.import_module(__name__)
+    from granpiv.io.safe import atomic_output
+
+    stage(progress, "figures", total=len(names), unit="figures")
     paths = []
-    for name in names:
+    for k, name in enumerate(names):
         fig = getattr(makers, FIGURES[name].maker)(data)
         p = out / FIGURES[name].filename
-        fig.savefig(p, dpi=DPI)
+        with atomic_output(p) as tmp:  # the old figure or the new one, never half of one
+            fig.savefig(tmp, dpi=DPI, format="png")
         paths.append(p)
         log(f"wrote {p}")
+        if progress is not None:
+            progress(k + 1, len(names))
     summary = figure_summary(data)
     summary.update(study_results(out, summary))
     summary["timings_s"] = {k: round(v, 2) for k, v in timings.items()}
