@@ -6,17 +6,22 @@ import sys
 
 import click
 
+from granpiv.cli.options import (
+    allow_gaps_option,
+    config_option,
+    fps_option,
+    frames_option,
+    jobs_option,
+    overwrite_option,
+    plot_format_option,
+    px_per_cm_option,
+    quiet_option,
+)
+
 
 @click.command(name="analyze")
 @click.argument("video", type=click.Path())
-@click.option(
-    "-c",
-    "--config",
-    "config_path",
-    type=click.Path(dir_okay=False),
-    default=None,
-    help="TOML configuration (see configs/default.toml).",
-)
+@config_option("TOML configuration (see configs/default.toml).")
 @click.option(
     "--out",
     "out",
@@ -31,53 +36,17 @@ import click
     default=None,
     help="Write the PNG plots into this folder.",
 )
-@click.option(
-    "--frames",
-    "frames",
-    default=None,
-    metavar="A:B",
-    help="Analyse frames A to B-1 only (Python slice).",
-)
-@click.option(
-    "--px-per-cm",
-    "px_per_cm",
-    type=float,
-    default=None,
-    help="Image scale (overrides the config and the video's metadata).",
-)
-@click.option(
-    "--fps",
-    "fps",
-    type=float,
-    default=None,
-    help="Frame rate; overrides the frame timestamps (t = index / fps).",
-)
-@click.option(
-    "--jobs",
-    "jobs",
-    type=int,
-    default=None,
-    help="PIV threads (0 = all cores, up to 8; default [pipeline] jobs).",
-)
+@frames_option("Analyse frames A to B-1 only (Python slice).")
+@px_per_cm_option("Image scale (overrides the config and the video's metadata).")
+@fps_option("Frame rate; overrides the frame timestamps (t = index / fps).")
+@jobs_option("PIV threads (0 = all cores, up to 8; default [pipeline] jobs).")
 @click.option("--resume", is_flag=True, help="Continue an interrupted run (RESULT.partial).")
-@click.option("-q", "--quiet", is_flag=True, help="No progress display.")
-@click.option(
-    "--plot-format",
-    type=click.Choice(["png", "pdf", "svg"]),
-    default="png",
-    show_default=True,
-    help="File format of the --plots.",
+@quiet_option("No progress display.")
+@plot_format_option()
+@overwrite_option(
+    "Replace an existing result file and plots (kept until the new ones are complete)."
 )
-@click.option(
-    "--overwrite", is_flag=True, help="Replace an existing result file and plots (kept until "
-    "the new ones are complete)."
-)  # fmt: skip
-@click.option(
-    "--allow-gaps",
-    is_flag=True,
-    help="Image sequences: accept missing frame numbers (pairs across a gap use its true "
-    "time step) instead of refusing the sequence.",
-)
+@allow_gaps_option()
 def command(
     video,
     config_path,

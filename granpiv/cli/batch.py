@@ -4,6 +4,15 @@ from __future__ import annotations
 
 import click
 
+from granpiv.cli.options import (
+    config_option,
+    fps_option,
+    frames_option,
+    overwrite_option,
+    px_per_cm_option,
+    quiet_option,
+)
+
 
 @click.command(name="batch")
 @click.argument("inputs", nargs=-1, required=True, type=click.Path())
@@ -14,22 +23,10 @@ import click
     type=click.Path(file_okay=False),
     help="Campaign folder: DIR/<label>.result.h5, summary.csv/json, index.html.",
 )
-@click.option(
-    "-c",
-    "--config",
-    "config_path",
-    default=None,
-    help="Short form: the analyze config of every video (a file or 'paper').",
-)
-@click.option("--frames", default=None, metavar="A:B", help="Short form: frames A to B-1.")
-@click.option(
-    "--px-per-cm",
-    "px_per_cm",
-    type=float,
-    default=None,
-    help="Short form: image scale, px/cm (overrides config and metadata).",
-)
-@click.option("--fps", type=float, default=None, help="Short form: frame rate, frames/s.")
+@config_option("Short form: the analyze config of every video (a file or 'paper').")
+@frames_option("Short form: frames A to B-1.")
+@px_per_cm_option("Short form: image scale, px/cm (overrides config and metadata).")
+@fps_option("Short form: frame rate, frames/s.")
 @click.option(
     "--jobs",
     "n_jobs",
@@ -46,13 +43,9 @@ import click
     "the same paths and write into DIR); 'local' starts a LocalCluster. Needs "
     "pip install 'granpiv[dask]'.",
 )
-@click.option(
-    "--overwrite",
-    is_flag=True,
-    help="Redo videos whose existing result was made from other input or settings.",
-)
+@overwrite_option("Redo videos whose existing result was made from other input or settings.")
 @click.option("--no-plots", "no_plots", is_flag=True, help="Skip each video's PNG plots.")
-@click.option("-q", "--quiet", is_flag=True, help="No progress display (the summary line stays).")
+@quiet_option("No progress display (the summary line stays).")
 @click.option(
     "--dry-run",
     "dry_run",

@@ -7,6 +7,8 @@ import math
 
 import click
 
+from granpiv.cli.options import config_option, overwrite_option, px_per_cm_option
+
 
 def resolve_scale(px_per_cm, cfg_value, meta) -> float:
     """px/cm from --px-per-cm, else the config's [scale] px_per_cm, else the video's metadata."""
@@ -53,15 +55,8 @@ def particle_columns(x_px, y_px, r_px, score, px_per_cm, vx=None, vy=None) -> di
     required=True,
     help="Particle table: .csv (one header line) or .h5 (/particles).",
 )
-@click.option(
-    "-c",
-    "--config",
-    "config_path",
-    type=click.Path(dir_okay=False),
-    default=None,
-    help="analyze's TOML config: its [scale] px_per_cm and [roi] are used.",
-)
-@click.option("--px-per-cm", "px_per_cm", type=float, default=None, help="Image scale, px/cm.")
+@config_option("analyze's TOML config: its [scale] px_per_cm and [roi] are used.")
+@px_per_cm_option("Image scale, px/cm.")
 @click.option(
     "--radius-px",
     "radius_px",
@@ -81,7 +76,7 @@ def particle_columns(x_px, y_px, r_px, score, px_per_cm, vx=None, vy=None) -> di
     default=None,
     help="Lowest detection score kept (0-1) [default 0.6].",
 )
-@click.option("--overwrite", is_flag=True, help="Replace an existing OUT.")
+@overwrite_option("Replace an existing OUT.")
 def command(video, frame, out, config_path, px_per_cm, radius_px, velocities, min_score, overwrite):
     """Find every disk in frame N of VIDEO: centre, radius and a quality score.
 

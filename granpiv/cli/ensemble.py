@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import click
 
+from granpiv.cli.options import overwrite_option
+
 
 @click.command(name="ensemble")
 @click.argument("results", nargs=-1, type=click.Path(dir_okay=False))
@@ -28,9 +30,7 @@ import click
     type=click.Path(file_okay=False),
     help="Write the ensemble's PNG plots into this folder.",
 )
-@click.option(
-    "--overwrite", is_flag=True, help="Replace an existing ensemble file and its --plots."
-)
+@overwrite_option("Replace an existing ensemble file and its --plots.")
 @click.option(
     "--allow-mixed",
     "allow_mixed",

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import click
 
+from granpiv.cli.options import overwrite_option, quiet_option
 from granpiv.figures.registry import help_text
 
 
@@ -54,11 +55,9 @@ def _silent(msg: str) -> None:
     help="Disks per cluster of the ellipse runs (Fig. 6b, --study sigma|residual) [paper: "
     "5000; --quick: 200]; fewer run much faster (stated on the figure and in the JSON).",
 )
-@click.option("-q", "--quiet", is_flag=True, help="No progress lines.")
-@click.option(
-    "--overwrite",
-    is_flag=True,
-    help="Replace figures and summary.json already in OUT (the data cache is always reused).",
+@quiet_option("No progress lines.")
+@overwrite_option(
+    "Replace figures and summary.json already in OUT (the data cache is always reused)."
 )
 @click.option(
     "--experiments",

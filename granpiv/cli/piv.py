@@ -6,6 +6,17 @@ import sys
 
 import click
 
+from granpiv.cli.options import (
+    allow_gaps_option,
+    config_option,
+    fps_option,
+    frames_option,
+    jobs_option,
+    overwrite_option,
+    px_per_cm_option,
+    quiet_option,
+)
+
 
 @click.command(name="piv")
 @click.argument("video", type=click.Path())
@@ -17,36 +28,20 @@ import click
     help="Fields file; its suffix picks the format: .h5 (granpiv), .nc (netCDF4, xarray), "
     ".mat (MATLAB / PIVlab).",
 )
-@click.option(
-    "-c",
-    "--config",
-    "config_path",
-    type=click.Path(dir_okay=False),
-    default=None,
-    help="TOML configuration: its [binarize], [roi], [piv], [scale] keys (as analyze's; "
-    "'paper' for the paper's settings).",
+@config_option(
+    "TOML configuration: its [binarize], [roi], [piv], [scale] keys (as analyze's; "
+    "'paper' for the paper's settings)."
 )
-@click.option("--frames", default=None, metavar="A:B", help="Frames A to B-1 only.")
-@click.option(
-    "--px-per-cm",
-    "px_per_cm",
-    type=float,
-    default=None,
-    help="Image scale, px/cm: fields in cm and cm/s (without any scale: px and px/s).",
-)
-@click.option("--fps", type=float, default=None, help="Frame rate; overrides the frame timestamps.")
-@click.option("--jobs", type=int, default=None, help="PIV threads (0 = all cores, up to 8).")
+@frames_option("Frames A to B-1 only.")
+@px_per_cm_option("Image scale, px/cm: fields in cm and cm/s (without any scale: px and px/s).")
+@fps_option("Frame rate; overrides the frame timestamps.")
+@jobs_option("PIV threads (0 = all cores, up to 8).")
 @click.option(
     "--invert", is_flag=True, help="Dark particles on a bright background: invert grey levels."
 )
-@click.option("--overwrite", is_flag=True, help="Replace FIELDS if it exists.")
-@click.option(
-    "--allow-gaps",
-    is_flag=True,
-    help="Image sequences: accept missing frame numbers (pairs across a gap use its true "
-    "time step) instead of refusing the sequence.",
-)
-@click.option("-q", "--quiet", is_flag=True, help="No progress display.")
+@overwrite_option("Replace FIELDS if it exists.")
+@allow_gaps_option()
+@quiet_option("No progress display.")
 def command(
     video, out, config_path, frames, px_per_cm, fps, jobs, invert, overwrite, allow_gaps, quiet
 ) -> None:

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import click
 
+from granpiv.cli.options import allow_gaps_option, config_option, frames_option, overwrite_option
+
 
 @click.command(name="preview")
 @click.argument("video", type=str)
@@ -15,21 +17,11 @@ import click
     show_default=True,
     help="Output PNG.",
 )
-@click.option(
-    "-c",
-    "--config",
-    "config_path",
-    type=click.Path(dir_okay=False),
-    help="TOML configuration, as analyze's (its [binarize] and [roi] keys; unknown keys are "
-    "refused; 'paper' for the paper's settings).  The options below override it.",
+@config_option(
+    "TOML configuration, as analyze's (its [binarize] and [roi] keys; unknown keys are "
+    "refused; 'paper' for the paper's settings).  The options below override it."
 )
-@click.option(
-    "--frames",
-    "frames",
-    default=None,
-    metavar="A:B",
-    help="The range analyze will use (--frames there): the level is sampled from it.",
-)
+@frames_option("The range analyze will use (--frames there): the level is sampled from it.")
 @click.option(
     "--method",
     type=click.Choice(["otsu", "fixed", "triangle", "adaptive"]),
@@ -53,10 +45,8 @@ import click
 )
 @click.option("--roi-mask", type=click.Path(dir_okay=False), help="Mask image (non-zero in).")
 @click.option("--scale", type=float, default=None, help="Output scale (default: fit 2400 px).")
-@click.option("--overwrite", is_flag=True, help="Replace an existing --out file.")
-@click.option(
-    "--allow-gaps", is_flag=True, help="Image sequences: accept missing frame numbers (as analyze)."
-)
+@overwrite_option("Replace an existing --out file.")
+@allow_gaps_option()
 def command(
     video,
     index,

@@ -6,6 +6,8 @@ import json
 
 import click
 
+from granpiv.cli.options import overwrite_option, plot_format_option
+
 
 def _num(v, fmt="{:.3g}") -> str:
     return "n/a" if v is None else fmt.format(v)
@@ -128,14 +130,8 @@ def write_plots(path, plots_dir, *, fmt: str = "png", overwrite: bool = True) ->
     help="Write the PNG plots into this folder.",
 )
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
-@click.option(
-    "--plot-format",
-    type=click.Choice(["png", "pdf", "svg"]),
-    default="png",
-    show_default=True,
-    help="File format of the --plots.",
-)
-@click.option("--overwrite", is_flag=True, help="Replace plots already in the --plots folder.")
+@plot_format_option()
+@overwrite_option("Replace plots already in the --plots folder.")
 def command(
     result: str, plots: str | None, as_json: bool, plot_format: str, overwrite: bool
 ) -> None:

@@ -20,6 +20,8 @@ from pathlib import Path
 
 import click
 
+from granpiv.cli.options import overwrite_option, quiet_option
+
 #: fewest time steps per (fastest) Hertz contact accepted without --unsafe-dt.  Measured on an
 #: elastic head-on pair (A = mu = beta = 0, g = 0.02 c): E_T after/before the contact is
 #: 1.0001 at t_c/50 (the automatic step), 0.996 at t_c/10, 0.970 at t_c/5, 1.07 at t_c/3,
@@ -125,15 +127,11 @@ class ProgressLine:
               help="Ground-truth HDF5 for --video (default: VIDEO stem + .truth.h5).")  # fmt: skip
 @click.option("--threads", type=click.IntRange(min=1), default=None,
               help="Numba threads (default: the config's run.threads, else all).")  # fmt: skip
-@click.option(
-    "--overwrite",
-    is_flag=True,
-    help="Replace existing output files (kept until the new ones are complete).",
-)
+@overwrite_option("Replace existing output files (kept until the new ones are complete).")
 @click.option("--unsafe-dt", is_flag=True,
               help="Accept a run.dt above the stability limit (fewer than 10 steps per "
               "contact: energy errors of percents, then blow-ups).")  # fmt: skip
-@click.option("-q", "--quiet", is_flag=True, help="No progress line.")
+@quiet_option("No progress line.")
 def command(
     config: str,
     out: str | None,

@@ -12,6 +12,8 @@ from pathlib import Path
 
 import click
 
+from granpiv.cli.options import config_option, overwrite_option
+
 
 def _video_path(stored: str, result: Path, override: str | None) -> str:
     from granpiv.errors import InputError
@@ -80,9 +82,10 @@ def format_comparison(data: dict, cmp: dict) -> str:
 @click.argument("result", type=click.Path(dir_okay=False))
 @click.option("--out", "out", type=click.Path(dir_okay=False), default=None,
               help="Twin file (HDF5) [default: RESULT name + .twin.h5].")  # fmt: skip
-@click.option("-c", "--config", "config_path", type=click.Path(dir_okay=False), default=None,
-              help="TOML with an [md] table: A, beta, mu, clip_attractive, c_cm_per_s "
-              "[default: the paper's 10, 1, 0.5, false, 3e5].")  # fmt: skip
+@config_option(
+    "TOML with an [md] table: A, beta, mu, clip_attractive, c_cm_per_s [default: the "
+    "paper's 10, 1, 0.5, false, 3e5]."
+)
 @click.option("--frame", type=int, default=None,
               help="Frame of the measured start [default: the latest frame at least two "
               "frames before the result's t0].")  # fmt: skip
@@ -107,7 +110,7 @@ def format_comparison(data: dict, cmp: dict) -> str:
     help="Write twin_comparison.png (E_T/E0, Sigma(tau), fronts) into this folder.",
 )
 @click.option("--threads", type=click.IntRange(min=1), default=None, help="MD threads.")
-@click.option("--overwrite", is_flag=True, help="Replace existing output files.")
+@overwrite_option("Replace existing output files.")
 def command(result, out, config_path, frame, t_end, velocities, radius_px, source, video_out,
             realism, plots, threads, overwrite):  # fmt: skip
     """Simulate the experiment analysed in RESULT.h5 from its own measured start.

@@ -6,16 +6,18 @@ from pathlib import Path
 
 import click
 
+from granpiv.cli.options import (
+    config_option,
+    fps_option,
+    overwrite_option,
+    px_per_cm_option,
+    quiet_option,
+)
+
 
 @click.command("validate")
 @click.argument("video", type=click.Path(exists=True, dir_okay=True))
-@click.option(
-    "-c",
-    "--config",
-    "config_path",
-    default=None,
-    help="Analysis config, as for analyze (a TOML file, or 'paper').",
-)
+@config_option("Analysis config, as for analyze (a TOML file, or 'paper').")
 @click.option(
     "--result",
     type=click.Path(exists=True, dir_okay=False),
@@ -45,10 +47,10 @@ import click
     "in a pre-contact frame), a generic collision of the measured geometry, or auto (the "
     "twin, else the generic collision, with the reason in validate.json).",
 )
-@click.option("--px-per-cm", type=float, default=None, help="Image scale, px/cm.")
-@click.option("--fps", type=float, default=None, help="Frame rate, frames/s.")
-@click.option("--overwrite", is_flag=True, help="Replace files of an earlier run in DIR.")
-@click.option("-q", "--quiet", is_flag=True, help="No progress lines.")
+@px_per_cm_option("Image scale, px/cm.")
+@fps_option("Frame rate, frames/s.")
+@overwrite_option("Replace files of an earlier run in DIR.")
+@quiet_option("No progress lines.")
 def command(video, config_path, result, out_dir, seeds, truth, px_per_cm, fps, overwrite, quiet):
     """Measure VIDEO's look, film a synthetic twin that looks the same, analyse it with your
     settings and report the errors (E_T before/after contact, t0 and t_jam in frames, Sigma
