@@ -13,7 +13,7 @@ import math
 import numpy as np
 
 from granpiv.errors import InputError
-from granpiv.io.base import FrameSource, check_frame_times
+from granpiv.io.base import FrameSource, check_frame_times, take_frame_attrs
 
 _DTYPES = (np.uint8, np.uint16)
 
@@ -209,12 +209,7 @@ class InvertedFrames(FrameSource):
     def __init__(self, parent: FrameSource, *, owns_parent: bool = False) -> None:
         self.parent = parent
         self._owns = owns_parent
-        self.shape = parent.shape
-        self.dtype = parent.dtype
-        self.bit_depth = parent.bit_depth
-        self.format_name = parent.format_name
-        self.reopen_per_chunk = parent.reopen_per_chunk
-        self.packing = parent.packing
+        take_frame_attrs(self, parent)
         self.first_image_number = parent.first_image_number
         self.times = np.asarray(parent.times, dtype=np.float64)
         self.fps = parent.fps

@@ -139,6 +139,16 @@ class FrameSource(abc.ABC):
         return f"<{type(self).__name__} {len(self)} frames {w}x{h} {self.bit_depth}-bit>"
 
 
+#: what a view of another source (a slice, an inversion) has as its parent has it
+FRAME_ATTRS = ("shape", "dtype", "bit_depth", "format_name", "reopen_per_chunk", "packing")
+
+
+def take_frame_attrs(view, parent) -> None:
+    """Give ``view`` the :data:`FRAME_ATTRS` of ``parent``."""
+    for name in FRAME_ATTRS:
+        setattr(view, name, getattr(parent, name))
+
+
 class FrameSlice(FrameSource):
     """Frames ``indices`` of another source, as a source (what ``src[a:b:step]`` returns).
 
@@ -159,12 +169,7 @@ class FrameSlice(FrameSource):
         self.parent = parent
         self.indices = indices
         self._owns = owns_parent
-        self.shape = parent.shape
-        self.dtype = parent.dtype
-        self.bit_depth = parent.bit_depth
-        self.format_name = parent.format_name
-        self.reopen_per_chunk = parent.reopen_per_chunk
-        self.packing = parent.packing
+        take_frame_attrs(self, parent)
         self.times = np.asarray(parent.times, dtype=np.float64)[np.asarray(indices, dtype=np.int64)]
         self.fps = float(parent.fps) / indices.step
         self.first_image_number = int(parent.first_image_number) + (
