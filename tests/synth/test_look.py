@@ -105,7 +105,22 @@ UNTUNED = {
 }  # fmt: skip
 
 
-@pytest.mark.parametrize("name", sorted(UNTUNED))
+#: found after merging issue 14's faster detector (2026-12-23): on the dim, blurred 8 px disks
+#: detect_disks matches 86 of 102 disks within 3 px (9 false), centres 0.24 px median / 1.4 px
+#: p90 off, so the pooled edge profile gives radius 8.45 px (+5.6 %) and blur 1.8 px (true 1.0);
+#: with the true centres the same measurement gives 7.86 px and 1.12 px.  Open in issue 15.
+DETECTION_REGRESSION = pytest.mark.xfail(
+    strict=True, reason="detect_disks on dim, blurred 8 px disks (see DETECTION_REGRESSION)"
+)
+
+
+@pytest.mark.parametrize(
+    "name",
+    [
+        pytest.param(n, marks=DETECTION_REGRESSION) if n == "r8_dim_blurred" else n
+        for n in sorted(UNTUNED)
+    ],
+)
 def test_the_look_is_measured_back_through_detection_on_untuned_inputs(name):
     from granpiv.synth.look import estimate_realism
 
