@@ -193,9 +193,7 @@ def _frame_times(src, a: int, b: int, fps) -> tuple[np.ndarray, np.ndarray]:
     """``(times of frames a:b, times of every frame)`` in s: the frames' own timestamps, or
     ``index / fps`` when a frame rate is given."""
     n = len(src)
-    if fps is not None:
-        if not (math.isfinite(fps) and fps > 0):
-            raise InputError(f"fps must be a positive number, got {fps}")
+    if fps is not None:  # checked by _checked_fps
         times = np.arange(n, dtype=np.float64) / float(fps)
     else:
         times = np.asarray(src.times, dtype=np.float64)
@@ -521,6 +519,8 @@ def _run_piv(src, writer, a, b, times, scale, cfg, jobs, progress, binarization,
     if done >= total:
         return
 
+    grid: dict = {}
+
     def store(s: int, fields: list) -> None:
         e = s + len(fields)
         if "piv" not in writer.file:
@@ -540,7 +540,9 @@ def _run_piv(src, writer, a, b, times, scale, cfg, jobs, progress, binarization,
         }
         arrays["E_T"] = translational_energy(arrays["weight"], arrays["u"], arrays["v"])
         writer.append_pairs(arrays)
-        feed(_block(writer, s, arrays))
+        if not grid:  # the window centres, cm, as stored (read once)
+            grid.update(x=writer.file["piv"]["x"][:], y=writer.file["piv"]["y"][:])
+        feed(_block(s, arrays, **grid))
         if progress:
             progress(writer.pairs_done, total)
 
@@ -563,14 +565,13 @@ def _run_piv(src, writer, a, b, times, scale, cfg, jobs, progress, binarization,
                 block = []
 
 
-def _block(writer, start: int, arrays: dict):
+def _block(start: int, arrays: dict, *, x: np.ndarray, y: np.ndarray):
     """The stages' view of pairs just stored: the fields as stored (float32)."""
     from granpiv.analysis.stages import PairBlock
     from granpiv.io.results import PIV_DATASETS
 
-    g = writer.file["piv"]
     stored = {k: np.asarray(arrays[k], dtype=PIV_DATASETS[k][0]) for k in ("u", "v", "weight")}
-    return PairBlock(start, arrays["time"], arrays["E_T"], x=g["x"][:], y=g["y"][:], **stored)
+    return PairBlock(start, arrays["time"], arrays["E_T"], x=x, y=y, **stored)
 
 
 def _replay_stored(writer, done: int, chunk: int, feed) -> None:

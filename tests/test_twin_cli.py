@@ -154,3 +154,8 @@ def test_report_reads_a_twin_file(tmp_path, capsys):
     assert main(["report", str(twin), "--plots", str(plots)]) == 1
     assert "exist" in capsys.readouterr().err and png.read_bytes() == before
     assert main(["report", str(twin), "--plots", str(plots), "--overwrite"]) == 0
+    # a new twin whose plot would replace that one is refused before its MD runs
+    other = tmp_path / "other.twin.h5"
+    assert main(["twin", str(res), "--out", str(other), "--t-end", "0.15",
+                 "--source", str(SAMPLE), "--plots", str(plots)]) == 1  # fmt: skip
+    assert not other.exists() and png.stat().st_size > 10_000

@@ -34,7 +34,7 @@ from granpiv.cli.options import (
     "plots",
     type=click.Path(file_okay=False),
     default=None,
-    help="Write the PNG plots into this folder.",
+    help="Write the plots into this folder (in --plot-format).",
 )
 @frames_option("Analyse frames A to B-1 only (Python slice).")
 @px_per_cm_option("Image scale (overrides the config and the video's metadata).")

@@ -127,7 +127,7 @@ def write_plots(path, plots_dir, *, fmt: str = "png", overwrite: bool = True) ->
     "plots",
     type=click.Path(file_okay=False),
     default=None,
-    help="Write the PNG plots into this folder.",
+    help="Write the plots into this folder (in --plot-format).",
 )
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
 @plot_format_option()

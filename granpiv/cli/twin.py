@@ -142,6 +142,11 @@ def command(result, out, config_path, frame, t_end, velocities, radius_px, sourc
         if Path(video_out).exists() and not overwrite:
             raise InputError(f"{video_out} exists (use --overwrite to replace it)")
         check_output(truth_out, overwrite=overwrite, inputs=[result, video, out])
+    if plots:  # before the MD: the comparison plot is not replaced without --overwrite
+        from granpiv.io.safe import check_folder_output
+
+        check_folder_output(plots, names=["twin_comparison.png"], overwrite=overwrite,
+                            inputs=[result, video])  # fmt: skip
     md_section, _ = load_twin_config(config_path)
     model, c = T.md_settings(md_section)
     if ref >= k0:
