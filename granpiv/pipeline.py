@@ -414,6 +414,7 @@ def analyze_video(
     path = str(video) if opened else None
     if cfg["binarize"]["invert"]:  # dark particles on a bright plate
         src = InvertedFrames(src, owns_parent=opened)
+    stack = contextlib.ExitStack()  # the PIV threads started early stop before the source closes
     try:
         n = len(src)
         if n == 0:
@@ -430,12 +431,23 @@ def analyze_video(
         from granpiv.piv.video import video_binarization
         from granpiv.progress import stage  # issue 10: progress of every stage
 
+        content_hash = _in_background(_content_hash, src, path, provenance)  # issue 17
         stage(progress, "binarization level")
         binarization = video_binarization(src, cfg, a, b)
+        # a new run starts its PIV now, beside the contact scan and the input's hash (issue
+        # 17); a resumed one must first learn from the .partial which pairs are stored
+        early = None
+        if not (resume and partial_path(out).exists()):
+            early = _start_stream(src, cfg, a, b, full_times, jobs, 0, binarization)
+            stack.callback(early.close)
+            early.wait_first_pair()  # the PIV's start-up first: the scan's imports hold the GIL
         stage(progress, "contact scan")
         binarize_fn = _binarizer(binarization.options, binarization.level)
         settings = AnalysisSettings.from_config(cfg)
-        contact = scan_contact(src, a, b, settings=settings, px_per_cm=scale, binarize=binarize_fn)
+        frames = src if early is None else early  # reads beside the PIV threads
+        contact = scan_contact(
+            frames, a, b, settings=settings, px_per_cm=scale, binarize=binarize_fn
+        )
         from granpiv.analysis.warnings import settings_errors  # issue 10: window vs grains
 
         diameter = 2.0 * float(contact.particle_radius_px)
@@ -443,7 +455,7 @@ def analyze_video(
         for msg in settings_errors(window=window, step=step, particle_diameter_px=diameter):
             raise ConfigError(msg)
 
-        content = _content_hash(src, path, provenance)
+        content = content_hash()
         writer = ResultWriter(
             out,
             fingerprint=_fingerprint(src, path, (a, b), scale, fps_eff, cfg),
@@ -468,7 +480,8 @@ def analyze_video(
             )  # fmt: skip
             feed = _feeder(stages)
             stage(progress, "PIV", total=b - a - 1, unit="pairs")
-            _run_piv(src, writer, a, b, full_times, scale, cfg, jobs, progress, binarization, feed)
+            piv = (cfg, jobs, binarization, early)
+            _run_piv(src, writer, a, b, full_times, scale, piv, progress, feed)
             stage(progress, "energy, jamming, decay, distributions")
             _conclude_stages(ctx, stages, writer)
             writer.set_root_attrs({"finished_utc": utc_now()})  # provenance
@@ -486,6 +499,7 @@ def analyze_video(
             raise
         final = writer.finalize()
     finally:
+        stack.close()
         if path is not None:
             src.close()
     from granpiv.io.results import open_result
@@ -494,7 +508,7 @@ def analyze_video(
         return summary(f)
 
 
-def _run_piv(src, writer, a, b, times, scale, cfg, jobs, progress, binarization, feed):
+def _run_piv(src, writer, a, b, times, scale, piv, progress, feed):
     """PIV of the pairs (i, i + 1), a <= i < b - 1, appended to ``writer`` in blocks, each
     block then fed to the stages (``feed``).
 
@@ -502,12 +516,14 @@ def _run_piv(src, writer, a, b, times, scale, cfg, jobs, progress, binarization,
     ``[pipeline] chunk_pairs`` pairs counted from ``a``; a resumed run first replays the
     stored pairs to the stages, then starts at the first block not stored, with the level
     and chunking of the whole range, so it repeats the uninterrupted run's numbers.
+    ``piv`` is ``(config, jobs, binarization, stream)``: the stream started before the contact
+    scan (from the first pair), or None.
     """
     from granpiv.piv import translational_energy
-    from granpiv.piv.video import iter_piv_video
 
     total = b - a - 1
     done = writer.pairs_done
+    cfg, jobs, binarization, early = piv
     chunk = int(cfg["pipeline"]["chunk_pairs"])
     if done % chunk and done < total:
         raise InputError(
@@ -546,16 +562,12 @@ def _run_piv(src, writer, a, b, times, scale, cfg, jobs, progress, binarization,
         if progress:
             progress(writer.pairs_done, total)
 
-    piv_cfg = {
-        "piv": cfg["piv"],
-        "binarize": cfg["binarize"],
-        "roi": cfg["roi"],
-        "pipeline": {"jobs": jobs, "chunk_pairs": chunk},
-        "run": {"start": a, "stop": b, "warm_start": True},
-    }
+    if early is not None and done:  # a .partial appeared since: resume it (the check above)
+        early.close()
+        early = None
+    stream = early or _start_stream(src, cfg, a, b, times, jobs, done, binarization)
     block: list = []
     first = done
-    stream = iter_piv_video(src, piv_cfg, times=times, skip_pairs=done, binarization=binarization)
     with contextlib.closing(stream):  # its threads stop even if storing fails
         for i, _, _, field in stream:
             block.append(field)
@@ -563,6 +575,46 @@ def _run_piv(src, writer, a, b, times, scale, cfg, jobs, progress, binarization,
                 store(first, block)
                 first += len(block)
                 block = []
+
+
+def _start_stream(src, cfg, a, b, times, jobs, skip, binarization):
+    """The PIV of frames ``a:b`` after the first ``skip`` pairs, started on ``jobs`` threads
+    (:func:`granpiv.piv.video.start_piv_video`; warm start, the video's one level)."""
+    from granpiv.piv.video import start_piv_video
+
+    piv_cfg = {
+        "piv": cfg["piv"],
+        "binarize": cfg["binarize"],
+        "roi": cfg["roi"],
+        "pipeline": {"jobs": jobs, "chunk_pairs": cfg["pipeline"]["chunk_pairs"]},
+        "run": {"start": a, "stop": b, "warm_start": True},
+    }
+    return start_piv_video(src, piv_cfg, times=times, skip_pairs=skip, binarization=binarization)
+
+
+def _in_background(fn, *args) -> Callable[[], Any]:
+    """Start ``fn(*args)`` in a thread; returns the function that waits for its value (and
+    raises its exception).  For the input's SHA-256: hashlib and file reads release the GIL."""
+    import threading
+
+    box: dict = {}
+
+    def run() -> None:
+        try:
+            box["value"] = fn(*args)
+        except BaseException as exc:  # re-raised in the caller's thread
+            box["error"] = exc
+
+    thread = threading.Thread(target=run, name="granpiv-hash", daemon=True)
+    thread.start()
+
+    def result():
+        thread.join()
+        if "error" in box:
+            raise box["error"]
+        return box["value"]
+
+    return result
 
 
 def _block(start: int, arrays: dict, *, x: np.ndarray, y: np.ndarray):

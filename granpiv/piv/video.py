@@ -209,13 +209,14 @@ def video_binarization(source, cfg: dict, start: int, stop: int, roi_mask=None) 
     return Binarization(opts, level, float(np.median([p[1] for p in pairs])))
 
 
-def _process_chunk(read, a: int, b: int, plan: _Plan) -> list[VelocityField]:
+def _process_chunk(read, a: int, b: int, plan: _Plan, done=None) -> list[VelocityField]:
     """Fields of the pairs (i, i + 1) for i in a .. b - 1; ``read(i)`` gives frame i.
 
     Each frame is prepared once (three prepared frames' buffers are recycled).  With
     ``plan.warm``, every pair after the chunk's first starts from the previous pair's field
     scaled by the ratio of the time steps (``plan.times``, s, indexed by frame): see
-    :func:`granpiv.piv.passes.piv_prepared`.
+    :func:`granpiv.piv.passes.piv_prepared`.  ``done`` (a :class:`threading.Event`) is set
+    after the first pair.
     """
     st, times, warm = plan.settings, plan.times, plan.warm
     opts, level, floor = plan.binarization.options, plan.binarization.level, plan.binarization.floor
@@ -235,6 +236,8 @@ def _process_chunk(read, a: int, b: int, plan: _Plan) -> list[VelocityField]:
         if not stats["warm"]:
             baseline = stats["rejected"]
         out.append(field)
+        if done is not None:
+            done.set()
         spare, prev = prev, cur
     return out
 
@@ -259,14 +262,14 @@ class _Frames:
         with self.lock:
             return np.array(self.source.read(i))
 
-    def process(self, a: int, b: int, plan: _Plan) -> list[VelocityField]:
+    def process(self, a: int, b: int, plan: _Plan, done=None) -> list[VelocityField]:
         """:func:`_process_chunk` of pairs ``a .. b - 1`` on this thread's reader."""
         src = self.source
         if getattr(src, "reopen_per_chunk", False):
             own = src.reopen()
             if own is not None:
                 try:
-                    return _process_chunk(own.read, a, b, plan)
+                    return _process_chunk(own.read, a, b, plan, done)
                 finally:
                     own.close()
         reader = getattr(self.local, "reader", None)
@@ -277,7 +280,7 @@ class _Frames:
                 with self.lock:
                     self.opened.append(reader)
         read = self._shared_read if reader is self else reader.read
-        return _process_chunk(read, a, b, plan)
+        return _process_chunk(read, a, b, plan, done)
 
     def close(self) -> None:
         with self.lock:
@@ -351,45 +354,82 @@ def _plan(source, cfg: dict, roi_mask, times=None, skip_pairs: int = 0, binariza
     return _Plan(st, binarization, bounds, times, workers, bool(run["warm_start"]))
 
 
+class _Started:
+    """The chunks of a stream on a thread pool, the first ``workers + 1`` submitted when it is
+    made: iterate for ``(i, time, dt, field)`` in order; :meth:`close` stops the threads."""
+
+    def __init__(self, source, plan: _Plan) -> None:
+        from concurrent.futures import ThreadPoolExecutor
+
+        self.plan = plan
+        self.frames = _Frames(source)
+        self.bounds = iter(plan.bounds)
+        self.pending: list = []
+        self.closed = False
+        self.paired = threading.Event()  # set when a thread has measured its first pair
+        _opencv_single_threaded(True)
+        self.ex = ThreadPoolExecutor(max_workers=plan.workers, thread_name_prefix="granpiv-piv")
+        for _ in range(plan.workers + 1):
+            self._submit()
+
+    def _submit(self) -> None:
+        nxt = next(self.bounds, None)
+        if nxt is not None:
+            a, b = nxt
+            task = self.ex.submit(self.frames.process, a, b, self.plan, self.paired)
+            self.pending.append((a, task))
+
+    def wait_first_pair(self) -> None:
+        """Wait until a thread has measured its first pair (its kernels are loaded: numba's
+        first call imports and links for ~1 s, holding the GIL) or a chunk has ended."""
+        while not self.paired.wait(0.02):
+            if not self.pending or any(fut.done() for _, fut in self.pending):
+                return
+
+    def __iter__(self) -> Iterator[tuple[int, float, float, VelocityField]]:
+        times = self.plan.times
+        while self.pending:
+            a, fut = self.pending.pop(0)
+            fields = fut.result()
+            self._submit()
+            for k, f in enumerate(fields):
+                i = a + k
+                yield i, 0.5 * (times[i] + times[i + 1]), times[i + 1] - times[i], f
+
+    def read(self, i: int) -> np.ndarray:
+        """Frame ``i`` of the source (a copy), safe to call beside the threads: under the lock
+        they share the source with when it cannot be reopened."""
+        return self.frames._shared_read(i)
+
+    def close(self) -> None:
+        """Cancel the chunks not started, wait for those running, restore OpenCV's threads."""
+        if self.closed:
+            return
+        self.closed = True
+        for _, fut in self.pending:
+            fut.cancel()
+        self.ex.shutdown(wait=True, cancel_futures=True)
+        self.frames.close()
+        _opencv_single_threaded(False)
+
+
 def _stream(source, plan: _Plan) -> Iterator[tuple[int, float, float, VelocityField]]:
-    from concurrent.futures import ThreadPoolExecutor
-
-    bounds, times, workers = plan.bounds, plan.times, plan.workers
-
-    def emit(a: int, fields: list[VelocityField]):
-        for k, f in enumerate(fields):
-            i = a + k
-            yield i, 0.5 * (times[i] + times[i + 1]), times[i + 1] - times[i], f
-
+    if plan.workers > 1 and len(plan.bounds) > 1:
+        started = _Started(source, plan)
+        try:
+            yield from started
+        finally:
+            started.close()
+        return
+    times = plan.times
     frames = _Frames(source)
     _opencv_single_threaded(True)
-    if workers == 1 or len(bounds) == 1:
-        try:
-            for a, b in bounds:
-                yield from emit(a, frames.process(a, b, plan))
-        finally:
-            frames.close()
-            _opencv_single_threaded(False)
-        return
-    ex = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="granpiv-piv")
-    pending: list = []
     try:
-        it = iter(bounds)
-        for a, b in it:
-            pending.append((a, ex.submit(frames.process, a, b, plan)))
-            if len(pending) > workers:
-                break
-        while pending:
-            a, fut = pending.pop(0)
-            fields = fut.result()
-            nxt = next(it, None)
-            if nxt is not None:
-                pending.append((nxt[0], ex.submit(frames.process, *nxt, plan)))
-            yield from emit(a, fields)
+        for a, b in plan.bounds:
+            for k, f in enumerate(frames.process(a, b, plan)):
+                i = a + k
+                yield i, 0.5 * (times[i] + times[i + 1]), times[i + 1] - times[i], f
     finally:
-        for _, fut in pending:
-            fut.cancel()
-        ex.shutdown(wait=True, cancel_futures=True)
         frames.close()
         _opencv_single_threaded(False)
 
@@ -445,6 +485,27 @@ def iter_piv_video(
         source = inverted(source)
     plan = _plan(source, cfg, roi_mask, times, skip_pairs, binarization)
     return _stream(source, plan)
+
+
+def start_piv_video(
+    source,
+    config: dict | None = None,
+    *,
+    times=None,
+    skip_pairs: int = 0,
+    binarization: Binarization | None = None,
+):
+    """:func:`iter_piv_video`, but started now: the first ``jobs + 1`` chunks are handed to the
+    threads before this returns, so the PIV runs while the caller does other work (the
+    pipeline's contact scan).  The same pairs in the same order; always on a thread pool (one
+    thread for ``jobs = 1``).  Iterate once; ``close()`` (or ``contextlib.closing``) stops
+    the threads, whether or not it was iterated."""
+    cfg = merge(PIV_SCHEMA, _renamed(config))
+    if cfg["binarize"]["invert"]:
+        from granpiv.io.arrays import inverted
+
+        source = inverted(source)
+    return _Started(source, _plan(source, cfg, None, times, skip_pairs, binarization))
 
 
 def piv_video(source, config: dict | None = None, *, roi_mask=None) -> PIVRun:
