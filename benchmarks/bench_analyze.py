@@ -22,6 +22,7 @@ Usage::
     python benchmarks/bench_analyze.py                       # 1000 frames; RSS at 300 and 3000
     python benchmarks/bench_analyze.py --frames 200 --rss-frames 100,400   # a quick run
     python benchmarks/bench_analyze.py --film-only --film-runs 3   # the experiment film only
+    python benchmarks/bench_analyze.py --startup-only --startup-runs 5 --startup-peer /work/main
 
 Needs psutil (``pip install -e '.[bench]'``).  Targets (issue 6): >= 100 pairs/s on 2 cores,
 <= 1 GB peak RSS, and no growth of peak RSS with the video's length.
@@ -103,7 +104,8 @@ t_start -= up - ticks / os.sysconf("SC_CLK_TCK")  # back to the process's creati
 import granpiv.piv.video as video
 
 def first_pair(*args, **kwargs):
-    os.write(1, f"FIRST_PAIR {time.time() - t_start:.3f}\\n".encode())  # one write: atomic
+    cpu = sum(os.times()[:2])  # user + system of every thread so far
+    os.write(1, f"FIRST_PAIR {time.time() - t_start:.3f} {cpu:.3f}\\n".encode())  # atomic
     os._exit(0)
 
 video.piv_prepared = first_pair
@@ -127,19 +129,78 @@ def make_film(path: Path, seconds: float) -> None:
     subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
 
 
-def startup(cine: Path, out: Path, jobs: int) -> float:
-    """Seconds from process start to the first PIV pair of ``granpiv analyze -c paper``."""
+def startup(cine: Path, out: Path, jobs: int, code: Path | None = None) -> tuple[float, float]:
+    """``(wall, cpu)`` seconds from process start to the first PIV pair of ``granpiv analyze
+    -c paper`` (``code``: the granpiv checkout to run, default this one)."""
     for p in (out, Path(str(out) + ".partial")):
         p.unlink(missing_ok=True)
     cmd = [sys.executable, "-c", _STARTUP, str(cine), "-c", "paper", "--out", str(out)]
-    cmd += ["--jobs", str(jobs)]
-    res = subprocess.run(cmd, capture_output=True, text=True, env=_env())
+    cmd += ["--jobs", str(jobs), "-q"]
+    env = _env()
+    env["PYTHONPATH"] = str(code or ROOT)
+    res = subprocess.run(cmd, capture_output=True, text=True, env=env)
     for p in (out, Path(str(out) + ".partial")):
         p.unlink(missing_ok=True)
     for line in res.stdout.splitlines():
         if line.startswith("FIRST_PAIR"):
-            return float(line.split()[1])
+            return float(line.split()[1]), float(line.split()[2])
     raise SystemExit(f"start-up probe failed:\n{res.stdout}\n{res.stderr}")
+
+
+#: the floor of any start-up whose first pair runs numba kernels: a fresh interpreter that
+#: imports numba and calls one cached kernel (numba then loads its registries, which import
+#: scipy.linalg for BLAS), timed like :data:`_STARTUP`
+_FLOOR = (
+    _STARTUP.split("import granpiv.piv.video")[0]
+    + """
+import numba
+
+@numba.njit(cache=True, nogil=True)
+def one(x):
+    return x + 1
+
+one(1)
+cpu = sum(os.times()[:2])
+os.write(1, f"FIRST_PAIR {time.time() - t_start:.3f} {cpu:.3f}\\n".encode())
+"""
+)
+
+
+def startup_floor(tmp: Path) -> tuple[float, float]:
+    """``(wall, cpu)`` of :data:`_FLOOR` (its kernel compiled and cached by a first run)."""
+    script = tmp / "startup_floor.py"
+    if not script.exists():
+        script.write_text(_FLOOR)
+        subprocess.run([sys.executable, str(script)], check=True, capture_output=True)
+    res = subprocess.run([sys.executable, str(script)], capture_output=True, text=True)
+    wall, cpu = res.stdout.split()[1:3]
+    return float(wall), float(cpu)
+
+
+def startups(tmp: Path, cine: Path, args) -> None:
+    """Start-up of this checkout, alternated with the floor and a peer checkout
+    (``--startup-peer``, e.g. the main branch's), ``--startup-runs`` rounds."""
+    rows: dict[str, list] = {"this checkout": [], "numba floor": []}
+    if args.startup_peer:
+        rows[f"peer {args.startup_peer}"] = []
+    for _ in range(args.startup_runs):
+        rows["this checkout"].append(startup(cine, tmp / "startup.result.h5", args.jobs))
+        rows["numba floor"].append(startup_floor(tmp))
+        if args.startup_peer:
+            peer = startup(cine, tmp / "startup.result.h5", args.jobs, Path(args.startup_peer))
+            rows[f"peer {args.startup_peer}"].append(peer)
+    print(
+        f"start-up, process start to the first PIV pair ({cine.name}, -c paper --jobs "
+        f"{args.jobs}), {args.startup_runs} alternating rounds, wall (CPU of the process):"
+    )
+    for name, vals in rows.items():
+        w = [v[0] for v in vals]
+        c = [v[1] for v in vals]
+        print(
+            f"  {name:28s} {min(w):.2f}-{max(w):.2f} s ({min(c):.2f}-{max(c):.2f} s CPU); "
+            f"target <= 0.5 s: {'met' if max(w) <= 0.5 else 'NOT met'}"
+        )
+    print(f"  load average now {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs")
 
 
 def _env() -> dict:
@@ -256,9 +317,19 @@ def main() -> None:
     ap.add_argument("--film-seconds", type=float, default=10.0, help="0 = no film")
     ap.add_argument("--film-runs", type=int, default=2)
     ap.add_argument("--film-only", action="store_true")
+    ap.add_argument("--startup-runs", type=int, default=0, help="start-up rounds on the film")
+    ap.add_argument("--startup-peer", default=None, help="another granpiv checkout to alternate")
+    ap.add_argument("--startup-only", action="store_true")
     args = ap.parse_args()
     tmp = Path(args.keep or tempfile.mkdtemp(prefix="bench_analyze_"))
     tmp.mkdir(parents=True, exist_ok=True)
+    if args.startup_runs > 0:
+        cine = tmp / f"experiment_{args.film_seconds:g}s.cine"
+        if not cine.exists():
+            make_film(cine, args.film_seconds)
+        startups(tmp, cine, args)
+    if args.startup_only:
+        return
     if args.film_seconds > 0:
         film(tmp, args)
     if args.film_only:
@@ -342,7 +413,7 @@ def film(tmp: Path, args) -> None:
     for _ in range(args.film_runs):
         out = tmp / "experiment.result.h5"
         out.unlink(missing_ok=True)
-        starts.append(startup(cine, tmp / "startup.result.h5", args.jobs))
+        starts.append(startup(cine, tmp / "startup.result.h5", args.jobs)[0])
         r = run_analyze(cine, out, args.jobs, extra=("-c", "paper"))
         rates.append((n - 1) / r["wall"])
         cpus.append(r["cpu"] / (n - 1))
