@@ -27,6 +27,7 @@ Where the sub-pixel estimate comes from (DESIGN section 4 asks to decide it deli
 from __future__ import annotations
 
 import math
+import threading
 from dataclasses import dataclass
 
 import numpy as np
@@ -455,6 +456,16 @@ def piv_pair(
         raise InputError(f"frames differ in shape: {a.shape} and {b.shape}")
     make_grid(a.shape, window, step)  # size checks before any work
     level = frame_level(a, binarize_options) if b.dtype != bool else None
-    pa = prepare_frame(a, st, binarize_options, level)
-    pb = prepare_frame(b, st, binarize_options, level, need_binary=False)
-    return piv_prepared(pa, pb, st)
+    spare = getattr(_PAIR_BUFFERS, "frames", None) or (None, None)
+    pa = prepare_frame(a, st, binarize_options, level, True, spare[0])
+    pb = prepare_frame(b, st, binarize_options, level, False, spare[1])
+    field = piv_prepared(pa, pb, st)
+    _PAIR_BUFFERS.frames = (pa, pb)
+    return field
+
+
+#: this thread's last two prepared frames of :func:`piv_pair`, recycled by its next call:
+#: fresh frame-sized arrays cost page faults (~4000 a pair, 8-16 ms of system time once the
+#: allocator returns freed memory to the system, as it does after other large work in the
+#: process; issue 17), and their values never reach a result
+_PAIR_BUFFERS = threading.local()
