@@ -431,16 +431,18 @@ def analyze_video(
         from granpiv.piv.video import video_binarization
         from granpiv.progress import stage  # issue 10: progress of every stage
 
-        content_hash = _in_background(_content_hash, src, path, provenance)  # issue 17
         stage(progress, "binarization level")
         binarization = video_binarization(src, cfg, a, b)
-        # a new run starts its PIV now, beside the contact scan and the input's hash (issue
-        # 17); a resumed one must first learn from the .partial which pairs are stored
+        # issue 17: a new run starts its PIV now, and its contact scan and input hash (in a
+        # thread) once the PIV's threads have loaded their kernels (numba's first call holds
+        # the GIL and a core for ~1 s); a resumed run must first learn from the .partial which
+        # pairs are stored, and needs the hash to check that its input is unchanged
         early = None
         if not (resume and partial_path(out).exists()):
             early = _start_stream(src, cfg, a, b, full_times, jobs, 0, binarization)
             stack.callback(early.close)
-            early.wait_first_pair()  # the PIV's start-up first: the scan's imports hold the GIL
+            early.wait_first_pair()
+        content_hash = _in_background(_content_hash, src, path, provenance)
         stage(progress, "contact scan")
         binarize_fn = _binarizer(binarization.options, binarization.level)
         settings = AnalysisSettings.from_config(cfg)

@@ -138,6 +138,17 @@ def test_missing_scale_and_clusters_already_touching_are_clear_errors(toy, tmp_p
     assert not (tmp_path / "a.h5").exists()
 
 
+def test_a_scan_error_after_the_piv_started_leaves_no_file_and_no_thread(toy, tmp_path):
+    """The PIV starts before the contact scan (issue 17): when the scan refuses the video,
+    its threads are stopped and nothing is written."""
+    import threading
+
+    with pytest.raises(GranpivError, match="never touch"):
+        analyze_video(_source(toy), out=tmp_path / "a.h5", frames="0:8", jobs=2)
+    assert not list(tmp_path.iterdir()) or all(p.name.endswith(".lock") for p in tmp_path.iterdir())
+    assert not [t for t in threading.enumerate() if t.name.startswith("granpiv-piv")]
+
+
 def test_two_worker_processes_give_the_same_result_as_one(toy, result, tmp_path):
     from granpiv.io.cine_writer import write_cine
 

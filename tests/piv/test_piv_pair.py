@@ -226,3 +226,28 @@ def test_paper_realism_translation(shift):
     assert inl.mean() > 0.97
     assert abs(eu[inl].mean()) <= BIAS_MAX and abs(ev[inl].mean()) <= BIAS_MAX
     assert np.sqrt(np.mean(e[inl] ** 2)) <= RMS_MAX
+
+
+def test_recycled_buffers_do_not_change_a_pair():
+    """piv_pair reuses its thread's last prepared frames (issue 17): a pair computed after
+    others of other sizes, dtypes and blur gives what it gives in a fresh thread."""
+    import threading
+
+    rng = np.random.default_rng(5)
+    a, b = (
+        np.round(20 + 200 * f).astype(np.uint8)
+        for f in translation_pair(rng, (160, 192), (1.5, -0.7))
+    )
+    fresh: dict = {}
+
+    def first():
+        fresh["f"] = piv_pair(a, b)
+
+    t = threading.Thread(target=first)  # a thread of its own: no buffers to recycle
+    t.start()
+    t.join()
+    piv_pair(a[:128, :96], b[:128, :96], blur=0.0)
+    piv_pair(a > 128, b > 128)
+    again = piv_pair(a, b)
+    for name in ("u", "v", "mass", "weight", "valid", "peak_ratio"):
+        np.testing.assert_array_equal(getattr(again, name), getattr(fresh["f"], name))

@@ -8,7 +8,7 @@ import pytest
 from granpiv.errors import ConfigError, InputError
 from granpiv.io import ArrayFrames
 from granpiv.piv import piv_pair
-from granpiv.piv.video import PIV_SCHEMA, iter_piv_video, piv_video
+from granpiv.piv.video import PIV_SCHEMA, iter_piv_video, piv_video, start_piv_video
 from tests.helpers.scenes import random_disks, render
 
 VEL = np.array([180.0, -75.0])  # px/s, x right / y up
@@ -162,3 +162,26 @@ def test_threads_and_blocks_are_analyzes_pipeline_keys_and_the_old_names_are_ref
     assert run.u.shape[0] == len(video) - 1
     with pytest.raises(ConfigError, match=r"'run\.workers'.*'pipeline\.jobs'"):
         piv_video(video, {"run": {"workers": 1}})
+
+
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_a_started_stream_gives_the_lazy_streams_pairs(video, jobs):
+    """start_piv_video (threads at work before it is iterated) = iter_piv_video, pair by pair."""
+    import threading
+
+    cfg = {"pipeline": {"jobs": jobs, "chunk_pairs": 2}}
+    lazy = list(iter_piv_video(video, cfg))
+    started = start_piv_video(video, cfg)
+    started.wait_first_pair()
+    got = list(started)
+    started.close()
+    assert [g[0] for g in got] == [g[0] for g in lazy]
+    for (_, t1, dt1, f1), (_, t2, dt2, f2) in zip(got, lazy, strict=True):
+        assert (t1, dt1) == (t2, dt2)
+        np.testing.assert_array_equal(f1.u, f2.u)
+        np.testing.assert_array_equal(f1.v, f2.v)
+        np.testing.assert_array_equal(f1.valid, f2.valid)
+    # closed without being iterated: its threads stop too
+    unused = start_piv_video(video, cfg)
+    unused.close()
+    assert not [t for t in threading.enumerate() if t.name.startswith("granpiv-piv")]
