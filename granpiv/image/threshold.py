@@ -30,13 +30,24 @@ def check_frame(frame, name: str = "frame") -> np.ndarray:
 def _histogram(frame: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(counts, bin centres) over [min, max] of the frame."""
     sample = frame[::2, ::2] if frame.size > SUBSAMPLE_ABOVE else frame
-    lo = float(sample.min())
-    hi = float(sample.max())
+    if sample.dtype == np.uint8:  # count each grey value once, then bin the 256 values
+        raw = np.bincount(sample.ravel(), minlength=256)
+        values = np.flatnonzero(raw)
+        lo, hi = float(values[0]), float(values[-1])
+        grey = np.arange(256, dtype=np.uint8)
+    else:
+        lo = float(sample.min())
+        hi = float(sample.max())
     if hi <= lo:
         return np.array([sample.size]), np.array([lo])
     scale = (N_BINS - 1) / (hi - lo)
-    idx = ((sample.astype(np.float32) - lo) * scale + 0.5).astype(np.intp)
-    counts = np.bincount(idx.ravel(), minlength=N_BINS)[:N_BINS]
+    if sample.dtype == np.uint8:
+        # the same float32 expression as below, on each grey value: the same bins (issue 17)
+        idx = ((grey.astype(np.float32) - lo) * scale + 0.5).astype(np.intp)
+        counts = np.bincount(idx[values], weights=raw[values], minlength=N_BINS)[:N_BINS]
+    else:
+        idx = ((sample.astype(np.float32) - lo) * scale + 0.5).astype(np.intp)
+        counts = np.bincount(idx.ravel(), minlength=N_BINS)[:N_BINS]
     centres = lo + np.arange(N_BINS) / scale
     return counts.astype(np.float64), centres
 
