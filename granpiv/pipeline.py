@@ -8,14 +8,15 @@ The run, for one video:
 2. **Contact scan** (sequential, cheap; :func:`granpiv.analysis.stages.scan_contact`):
    binarize frames from the first one and follow the two clusters until they touch.
    That frame defines t0; the frame before it gives the clusters' geometry.
-3. **PIV stream** over every consecutive pair (:func:`granpiv.piv.video.iter_piv_video`:
-   blocks of ``[pipeline] chunk_pairs`` pairs on ``jobs`` threads, every frame binarized
-   at one level for the whole range).  Each block is appended to the result's
-   ``.partial`` file, then **fed to the stages** (:data:`granpiv.analysis.stages.STAGES`:
-   energy, geometry/v0, jamming, decay, distributions, montage), which keep what they
-   need as the PIV goes on.  The number of blocks in flight is bounded, so memory does
-   not grow with the video's length.  ``resume=True`` replays the stored pairs to the
-   stages and continues the PIV after them.
+3. **PIV stream** over every consecutive pair (:func:`granpiv.piv.video.start_piv_video`:
+   blocks of ``[pipeline] chunk_pairs`` pairs on ``jobs`` threads, every frame binarized at
+   one level for the whole range). A new run starts it before the contact scan, and hashes
+   the input in a thread beside it (issue 17: start-up). Each block is appended to the
+   result's ``.partial`` file, then **fed to the stages**
+   (:data:`granpiv.analysis.stages.STAGES`: energy, geometry/v0, jamming, decay,
+   distributions, montage), which keep what they need as the PIV goes on. The number of
+   blocks in flight is bounded, so memory does not grow with the video's length.
+   ``resume=True`` replays the stored pairs to the stages and continues the PIV after them.
 4. **Conclude**: each stage returns a typed result that writes its own group; the file is
    moved into place only then (:mod:`granpiv.io.results`).
 
@@ -433,30 +434,16 @@ def analyze_video(
 
         stage(progress, "binarization level")
         binarization = video_binarization(src, cfg, a, b)
-        # issue 17: a new run starts its PIV now, and its contact scan and input hash (in a
-        # thread) once the PIV's threads have loaded their kernels (numba's first call holds
-        # the GIL and a core for ~1 s); a resumed run must first learn from the .partial which
-        # pairs are stored, and needs the hash to check that its input is unchanged
-        early = None
-        if not (resume and partial_path(out).exists()):
-            early = _start_stream(src, cfg, a, b, full_times, jobs, 0, binarization)
-            stack.callback(early.close)
-            early.wait_first_pair()
+        # issue 17: a new run's PIV starts now (a resumed one needs its stored pairs first)
+        fresh = not (resume and partial_path(out).exists())
+        run = (src, cfg, a, b, full_times, jobs, binarization)
+        early = stack.enter_context(_started(*run)) if fresh else None
         content_hash = _in_background(_content_hash, src, path, provenance)
         stage(progress, "contact scan")
         binarize_fn = _binarizer(binarization.options, binarization.level)
         settings = AnalysisSettings.from_config(cfg)
         frames = src if early is None else early  # reads beside the PIV threads
-        contact = scan_contact(
-            frames, a, b, settings=settings, px_per_cm=scale, binarize=binarize_fn
-        )
-        from granpiv.analysis.warnings import settings_errors  # issue 10: window vs grains
-
-        diameter = 2.0 * float(contact.particle_radius_px)
-        window, step = cfg["piv"]["window"], cfg["piv"]["step"]
-        for msg in settings_errors(window=window, step=step, particle_diameter_px=diameter):
-            raise ConfigError(msg)
-
+        contact = _checked_contact(frames, a, b, cfg, settings, scale, binarize_fn)
         content = content_hash()
         writer = ResultWriter(
             out,
@@ -508,6 +495,19 @@ def analyze_video(
 
     with open_result(final) as f:
         return summary(f)
+
+
+def _checked_contact(frames, a, b, cfg, settings, scale, binarize_fn):
+    """:func:`~granpiv.analysis.stages.scan_contact` of frames ``a:b``; refuses windows too
+    small for the grains it measured (issue 10)."""
+    from granpiv.analysis.warnings import settings_errors
+
+    contact = scan_contact(frames, a, b, settings=settings, px_per_cm=scale, binarize=binarize_fn)
+    diameter = 2.0 * float(contact.particle_radius_px)
+    window, step = cfg["piv"]["window"], cfg["piv"]["step"]
+    for msg in settings_errors(window=window, step=step, particle_diameter_px=diameter):
+        raise ConfigError(msg)
+    return contact
 
 
 def _run_piv(src, writer, a, b, times, scale, piv, progress, feed):
@@ -592,6 +592,17 @@ def _start_stream(src, cfg, a, b, times, jobs, skip, binarization):
         "run": {"start": a, "stop": b, "warm_start": True},
     }
     return start_piv_video(src, piv_cfg, times=times, skip_pairs=skip, binarization=binarization)
+
+
+@contextlib.contextmanager
+def _started(src, cfg, a, b, times, jobs, binarization):
+    """The PIV stream of frames ``a:b`` from the first pair (:func:`_start_stream`), entered
+    once a thread has measured its first pair: the contact scan and the input's hash come
+    after, as numba's first call holds the GIL and a core for ~1 s; stopped on leaving."""
+    stream = _start_stream(src, cfg, a, b, times, jobs, 0, binarization)
+    with contextlib.closing(stream):
+        stream.wait_first_pair()
+        yield stream
 
 
 def _in_background(fn, *args) -> Callable[[], Any]:
