@@ -9,10 +9,15 @@ into a fresh folder, interleaved so that the machine's load drifts over all of t
   is this time / P);
 * ``serial``: one video at a time, PIV on all cores (the default);
 * ``jobs-2``: ``--jobs 2`` (two videos at once, 1 PIV thread each);
-* ``dask-2``: ``--scheduler local --jobs 2`` (a 2-worker LocalCluster on loopback).
+* ``dask-2``: ``--scheduler local --jobs 2`` (a 2-worker LocalCluster on loopback);
+* ``split-2``: two independent ``granpiv batch`` commands of 1 PIV thread, each on half of
+  the videos, started together (wall = the later one's end).  No coordination at all: what
+  this machine gives any two-way parallelism of the same work, start-up included (shared
+  caches and memory bandwidth make two concurrent processes slower than one alone).
 
 Prints each run's wall time, the median, videos/s, and the parallel efficiency
-``T(serial-1) / (P x T)`` (1.0 = ideal), and checks that every mode gave the same numbers.
+``T(serial-1) / (P x T)`` (1.0 = ideal) and against ``split-2`` (the machine's ceiling),
+and checks that every mode gave the same numbers.
 
 Usage::
 
@@ -91,9 +96,38 @@ def run_cpu(args: list[str]) -> tuple[float, float]:
     return dt, (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
 
 
-def numbers(out: Path) -> list:
-    rows = json.loads((out / "summary.json").read_text())["videos"]
-    return [[r["label"], r["status"]] + [r[k] for k in NUMBERS] for r in rows]
+def run_split_cpu(halves: list[list[str]]) -> tuple[float, float]:
+    """Several ``granpiv ARGS`` started together: (wall s until the last ends, CPU s of all)."""
+    import resource
+
+    cmd = [sys.executable, "-c", "import sys; from granpiv.cli import main; sys.exit(main())"]
+    r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t = time.perf_counter()
+    procs = [subprocess.Popen([*cmd, *a], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                              text=True) for a in halves]  # fmt: skip
+    outs = [p.communicate() for p in procs]
+    dt = time.perf_counter() - t
+    r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    for p, (_, err) in zip(procs, outs, strict=True):
+        if p.returncode != 0:
+            raise SystemExit(f"granpiv {' '.join(p.args[3:])} failed:\n{err[-3000:]}")
+    return dt, (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
+
+
+def split_manifest(m1: Path, parts: int) -> list[Path]:
+    """``m1``'s videos in ``parts`` manifests of (nearly) equal length."""
+    head, *videos = m1.read_text().split("[[video]]")
+    out = []
+    for k in range(parts):
+        q = m1.with_name(f"{m1.stem}_part{k}.toml")
+        q.write_text(head + "".join("[[video]]" + v for v in videos[k::parts]))
+        out.append(q)
+    return out
+
+
+def numbers(*outs: Path) -> list:
+    rows = [r for out in outs for r in json.loads((out / "summary.json").read_text())["videos"]]
+    return sorted([r["label"], r["status"]] + [r[k] for k in NUMBERS] for r in rows)
 
 
 def main() -> None:
@@ -140,6 +174,8 @@ def main() -> None:
             modes["dask-2"] = (2, [str(m), "--scheduler", "local", "--jobs", "2", *plots])
         else:
             print("dask-2: skipped (pip install -e '.[dask]')")
+        halves = split_manifest(m1, 2)
+        modes["split-2"] = (2, [[str(q), *plots] for q in halves])
         # warm-up (not timed): numba's cache and the file system's, for every mode alike
         warm = tmp / "warm.toml"  # one video is enough
         head, first, *_ = m1.read_text().split("[[video]]")
@@ -151,10 +187,17 @@ def main() -> None:
         for r in range(opt.rounds):
             for name, (_, args) in modes.items():
                 out = tmp / f"out_{name}_{r}"
-                wall, c = run_cpu(["batch", *args, "--out", str(out)])
+                if name == "split-2":
+                    outs = [out.with_name(f"{out.name}_{k}") for k in range(len(args))]
+                    wall, c = run_split_cpu(
+                        [["batch", *a, "--out", str(o)] for a, o in zip(args, outs, strict=True)]
+                    )
+                else:
+                    outs = [out]
+                    wall, c = run_cpu(["batch", *args, "--out", str(out)])
                 times[name].append(wall)
                 cpu[name].append(c)
-                got = numbers(out)
+                got = numbers(*outs)
                 if ref is None:
                     ref = got
                 elif got != ref:
@@ -163,10 +206,11 @@ def main() -> None:
                       f"(load {os.getloadavg()[0]:.2f})", flush=True)  # fmt: skip
         print()
         print(f"{'mode':10s} {'runs (s)':28s} {'median':>7s} {'videos/s':>9s} {'efficiency':>22s}"
-              f" {'CPU s':>7s} {'CPU ratio':>9s}")  # fmt: skip
+              f" {'vs split-2':>10s} {'CPU s':>7s} {'CPU ratio':>9s}")  # fmt: skip
         c1 = sorted(cpu["serial-1"])[len(cpu["serial-1"]) // 2]
         base = sorted(times["serial-1"])
         t1 = base[len(base) // 2]
+        split = sorted(times["split-2"])[len(times["split-2"]) // 2]
         for name, (p, _) in modes.items():
             ts = sorted(times[name])
             med = ts[len(ts) // 2]
@@ -175,10 +219,13 @@ def main() -> None:
             effs = [a / (p * b) for a, b in zip(times["serial-1"], times[name], strict=True)]
             eff = f"{t1 / (p * med):.2f} ({min(effs):.2f}-{max(effs):.2f})"
             cmed = sorted(cpu[name])[len(cpu[name]) // 2]
+            ceil = f"{split / med:.2f}" if p > 1 else ""
             print(f"{name:10s} {runs:28s} {med:7.1f} {opt.videos / med:9.2f} {eff:>22s}"
-                  f" {cmed:7.1f} {cmed / c1:9.2f}")  # fmt: skip
+                  f" {ceil:>10s} {cmed:7.1f} {cmed / c1:9.2f}")  # fmt: skip
         print("\nefficiency = T(serial-1) / (workers x T): 1.00 is ideal; in brackets the range "
-              "of per-round ratios (each against the same round's serial-1).")  # fmt: skip
+              "of per-round ratios (each against the same round's serial-1); vs split-2 = "
+              "T(split-2) / T: 1.00 = as fast as two independent commands on halves (what "
+              "this machine allows).")  # fmt: skip
         print("CPU s: user + system of the command's process tree (median); CPU ratio = that /"
               " serial-1's: the work parallelism adds, far less load-dependent than wall time"
               " (on idle cores the wall-time efficiency is at best 1 / CPU ratio).")  # fmt: skip

@@ -217,6 +217,30 @@ def test_dask_local_cluster_gives_identical_numbers(serial, inputs, tmp_path):
     assert rows["broken"]["status"] == "failed"
 
 
+def _busy(seconds: float) -> int:
+    """Pure-Python work (what the worker's statistical profiler would sample)."""
+    t, n = time.perf_counter(), 0
+    while time.perf_counter() - t < seconds:
+        n += 1
+    return n
+
+
+def test_local_cluster_runs_workers_without_profiler_and_malloc_trim():
+    """--scheduler local: the worker's stack sampler is off (it cost as much event-loop CPU
+    as all the rest on a 1200^2 campaign) and glibc's adaptive mmap threshold is on."""
+    pytest.importorskip("distributed", reason="Dask is the optional 'dask' extra")
+    from distributed import Client
+
+    from granpiv.campaign.runner import local_cluster
+
+    with local_cluster(1) as cluster, Client(cluster) as client:
+        assert client.submit(_busy, 1.5, pure=False).result() > 0
+        env = client.run(lambda: os.environ.get("MALLOC_TRIM_THRESHOLD_"))
+        assert set(env.values()) == {None}
+        time.sleep(1.2)  # an enabled profiler publishes its samples every second
+        assert client.profile()["count"] == 0  # (with it on: ~80 samples, measured)
+
+
 def test_an_existing_dask_scheduler_by_address(serial, inputs, tmp_path):
     distributed = pytest.importorskip("distributed", reason="Dask is the optional 'dask' extra")
     _, out = serial

@@ -455,6 +455,37 @@ def _run_pool(jobs, out, n_jobs, overwrite, plots, finished) -> None:
             raise
 
 
+#: the Dask settings of ``--scheduler local`` (why: :func:`local_cluster`)
+_LOCAL_CLUSTER_CONFIG = {
+    "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
+    "distributed.worker.profile.enabled": False,
+}
+
+
+def local_cluster(n_workers: int):
+    """The ``--scheduler local`` cluster: ``n_workers`` worker processes of one thread each
+    on loopback, with the settings of :data:`_LOCAL_CLUSTER_CONFIG`.
+
+    Dask's nanny starts workers with ``MALLOC_TRIM_THRESHOLD_=65536``, which turns off
+    glibc's adaptive mmap threshold: every frame-sized array is then a fresh mmap,
+    page-faulted in and returned (a 1200^2 video cost 2.9x the CPU, measured).  The
+    worker's statistical profiler samples the task thread's stack every 10 ms on the event
+    loop: on a 1200^2 campaign it took about half the event loop's CPU (docs/campaigns.md),
+    and a campaign does not need it.
+    """
+    import dask
+    from distributed import LocalCluster
+
+    with dask.config.set(_LOCAL_CLUSTER_CONFIG):
+        return LocalCluster(
+            n_workers=n_workers,
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            dashboard_address=":0",  # a free port: 8787 may be taken
+        )
+
+
 def _run_dask(jobs, out, scheduler, n_jobs, overwrite, plots, finished) -> None:
     import importlib.util
 
@@ -462,24 +493,12 @@ def _run_dask(jobs, out, scheduler, n_jobs, overwrite, plots, finished) -> None:
         raise InputError(DASK_HINT)
     import logging
 
-    from distributed import Client, LocalCluster, as_completed
+    from distributed import Client, as_completed
 
     logging.getLogger("distributed").setLevel(logging.ERROR)
     cluster = None
     if scheduler == "local":
-        import dask
-
-        # Dask's nanny starts workers with MALLOC_TRIM_THRESHOLD_=65536, which turns off
-        # glibc's adaptive mmap threshold: every frame-sized array is then a fresh mmap,
-        # page-faulted in and returned, and a 1200^2 video cost 2.9x the CPU (measured)
-        with dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}):
-            cluster = LocalCluster(
-                n_workers=n_jobs or 2,
-                threads_per_worker=1,
-                processes=True,
-                host="127.0.0.1",
-                dashboard_address=":0",  # a free port: 8787 may be taken
-            )
+        cluster = local_cluster(n_jobs or 2)
         client = Client(cluster)
     elif scheduler.startswith("tcp://"):
         try:
