@@ -55,20 +55,30 @@ def utc_now() -> str:
     return _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
 
 
-def vcs_revision() -> str | None:
-    """The git commit of the granpiv checkout this code runs from, when it is one."""
-    here = Path(__file__).resolve().parents[2]
+def vcs_revision(repo: str | Path | None = None) -> str | None:
+    """The git commit of the granpiv checkout this code runs from (or of ``repo``), when it
+    is one, with ``+dirty`` when its tracked files differ from that commit (the code that
+    ran is then not the commit's)."""
+    here = Path(repo) if repo is not None else Path(__file__).resolve().parents[2]
     if not (here / ".git").exists():
         return None
+    rev = _git(here, "rev-parse", "HEAD")
+    if not rev:
+        return None
+    status = _git(here, "status", "--porcelain", "--untracked-files=no")
+    return rev + ("+dirty" if status else "")
+
+
+def _git(repo: Path, *args: str) -> str | None:
+    """``git -C repo ARGS``'s output, stripped; None when git fails or is absent."""
     try:
         out = subprocess.run(
-            ["git", "-C", str(here), "rev-parse", "HEAD"],
-            capture_output=True, text=True, timeout=5, check=False,
+            ["git", "-C", str(repo), *args], capture_output=True, text=True, timeout=5,
+            check=False,
         )  # fmt: skip
     except (OSError, subprocess.SubprocessError):
         return None
-    rev = out.stdout.strip()
-    return rev if out.returncode == 0 and rev else None
+    return out.stdout.strip() if out.returncode == 0 else None
 
 
 def run_provenance() -> dict[str, Any]:

@@ -62,3 +62,29 @@ def test_the_fingerprint_is_the_files_sha256_and_sees_a_renamed_frame(tmp_path):
 def test_run_provenance_has_a_zoned_utc_time():
     p = run_provenance()
     assert p["started_utc"].endswith("+00:00") and p["pid"] > 0 and p["granpiv_version"]
+
+
+def test_vcs_revision_names_the_commit_and_marks_changed_tracked_files(tmp_path):
+    import shutil
+    import subprocess
+
+    from granpiv.io.provenance import vcs_revision
+
+    if shutil.which("git") is None:
+        pytest.skip("git is not installed")
+
+    def git(*args):
+        return subprocess.run(["git", "-C", str(tmp_path), *args], check=True,
+                              capture_output=True, text=True).stdout.strip()  # fmt: skip
+
+    assert vcs_revision(tmp_path) is None  # not a checkout
+    git("init", "-q")
+    (tmp_path / "a.py").write_text("x = 1\n")
+    git("add", "a.py")
+    git("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "one")
+    head = git("rev-parse", "HEAD")
+    assert vcs_revision(tmp_path) == head
+    (tmp_path / "notes.txt").write_text("untracked\n")  # not code that ran
+    assert vcs_revision(tmp_path) == head
+    (tmp_path / "a.py").write_text("x = 2\n")
+    assert vcs_revision(tmp_path) == head + "+dirty"
