@@ -8,7 +8,10 @@ image has no gap between them.  The steps (:func:`detect_disks`):
    from plate; a second binary image, 0.6 of the way from the plate (the median of the
    pixels below Otsu's level) to Otsu's level, adds candidates for dim particles (the ice's
    brightness varies; one near Otsu's level breaks into pieces), only where the first has
-   none (that lower level closes the gap between three touching disks).  The plate's level
+   none (that lower level closes the gap between three touching disks).  Before both, a
+   binary image by local contrast (LOCAL_FRACTION of the way from the plate to the local
+   brightest level): in dense clusters of small blurred disks the interstices are lit above
+   Otsu's level and the cluster is one blob; its peaks come first.  The plate's level
    at each disk is the local mean of the clearly dark pixels (a box of ~8 radii), so a
    smooth illumination gradient does not matter.
 2. **Radius** (when not given): a rough value, the median height of the distance-transform
@@ -82,6 +85,18 @@ LEVEL_STEP = 4
 #: into pieces with no distance-transform peak.  Its peaks are candidates only where Otsu's
 #: have none (:func:`_candidates`).  See docs/twin.md for how 0.6 was chosen.
 LOW_LEVEL_FRACTION = 0.6
+#: A first binary image, by local contrast: a pixel counts when it is above Otsu's level and
+#: LOCAL_FRACTION of the way from the plate to the local top (the brightest of the frame
+#: smoothed by LOCAL_SMOOTH_PX within LOCAL_WINDOW_RADII radii).  In a dense, blurred cluster
+#: the three disks around an interstice light it well above Otsu's level (~0.6-0.7 of a disk
+#: for 7-8 px disks blurred by 1-1.5 px), so at Otsu's level the cluster is one blob with no
+#: distance-transform peak per disk; relative to the disks' own brightness the interstices
+#: open again, dim disks included.  Its peaks come first (:func:`_candidates`), Otsu's and the
+#: low level's fill in.  Chosen on 8 dim, blurred scenes (docs/twin.md); 0.6-0.7 and windows of
+#: 0.5-0.7 radii all separate the r = 8 px case.
+LOCAL_FRACTION = 0.65
+LOCAL_WINDOW_RADII = 0.7
+LOCAL_SMOOTH_PX = 1.5
 
 
 @dataclass(frozen=True)
@@ -162,15 +177,29 @@ def estimate_radius(binary: np.ndarray, dist: np.ndarray | None = None) -> float
     return float(np.median(heights) + 0.5)
 
 
-def _levels(smooth: np.ndarray) -> tuple[float, float]:
-    """(Otsu's level, the dim disks' level) of a smoothed frame, from every LEVEL_STEP-th
-    pixel of each axis; the second is LOW_LEVEL_FRACTION of the way from the plate (median of
-    the pixels below Otsu's level) to Otsu's level."""
+def _levels(smooth: np.ndarray) -> tuple[float, float, float]:
+    """(Otsu's level, the dim disks' level, the plate's level) of a smoothed frame, from every
+    LEVEL_STEP-th pixel of each axis; the plate is the median of the pixels below Otsu's
+    level, the dim disks' level LOW_LEVEL_FRACTION of the way from it to Otsu's."""
     sub = smooth[::LEVEL_STEP, ::LEVEL_STEP]
     otsu = threshold_otsu(sub)
     below = sub[sub < otsu]
     plate = float(np.median(below)) if below.size else otsu
-    return otsu, plate + LOW_LEVEL_FRACTION * (otsu - plate)
+    return otsu, plate + LOW_LEVEL_FRACTION * (otsu - plate), plate
+
+
+def _local_binary(smooth: np.ndarray, otsu: float, plate: float, r: float) -> np.ndarray:
+    """Pixels above Otsu's level and above LOCAL_FRACTION of the way from the plate to the
+    local top (see LOCAL_FRACTION) for disks of radius ~``r``; the top is taken on every
+    other pixel of each axis (a smooth map; 4x cheaper)."""
+    import cv2
+
+    half = cv2.GaussianBlur(smooth[::2, ::2], (0, 0), LOCAL_SMOOTH_PX / 2)
+    k = 2 * max(int(round(LOCAL_WINDOW_RADII * r / 2)), 1) + 1
+    top = cv2.dilate(half, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k)))
+    top = cv2.resize(top, (smooth.shape[1], smooth.shape[0]), interpolation=cv2.INTER_LINEAR)
+    level = cv2.addWeighted(top, LOCAL_FRACTION, top, 0.0, (1 - LOCAL_FRACTION) * plate)
+    return (smooth > level) & (smooth > otsu)
 
 
 def _background_at(img: np.ndarray, level: float, radius: float, cx, cy) -> np.ndarray:
@@ -228,8 +257,9 @@ def detect_disks(
         RERUN_REL).
     level : float, optional
         Grey level separating disks from the plate (for the candidates), in the frame's
-        units.  Default: Otsu's level of the frame smoothed by SMOOTH_PX, with a second,
-        lower level (LOW_LEVEL_FRACTION) for dim disks; a given level is used alone.
+        units.  Default: Otsu's level of the frame smoothed by SMOOTH_PX, with a local-contrast
+        level (LOCAL_FRACTION) before it for dense blurred clusters and a lower level
+        (LOW_LEVEL_FRACTION) after it for dim disks; a given level is used alone.
     min_score : float
         Lowest score kept, in [0, 1] (see the module docstring).
     mask : ndarray of shape (H, W), bool, optional
@@ -261,14 +291,15 @@ def detect_disks(
         if mask.shape != (h, w):
             raise InputError(f"mask has shape {mask.shape}, the frame {(h, w)}")
     smooth = cv2.GaussianBlur(img, (5, 5), SMOOTH_PX, borderType=cv2.BORDER_REFLECT)
-    lev, low = _levels(smooth) if level is None else (float(level), None)
+    lev, low, plate = _levels(smooth) if level is None else (float(level), None, None)
     dists = [_distance(smooth > lev, mask)]
-    if low is not None:  # the dim disks' candidates, where the first level has none
+    r = float(radius_px) if radius_px is not None else estimate_radius(dists[0] > 0, dists[0])
+    if low is not None:  # local contrast first; the dim disks' candidates where none are
+        dists.insert(0, _distance(_local_binary(smooth, lev, plate, r), mask))
         dists.append(_distance(smooth > low, mask))
     if radius_px is not None:
-        found = _search(img, smooth, dists, lev, float(radius_px), min_score, passes)
-        return _as_disks(found, mask, float(radius_px), False, (h, w))
-    r = estimate_radius(dists[0] > 0, dists[0])
+        found = _search(img, smooth, dists, lev, r, min_score, passes)
+        return _as_disks(found, mask, r, False, (h, w))
     for _ in range(2):
         found = _search(img, smooth, dists, lev, r, min_score, passes)
         if found[0].size == 0:
@@ -292,7 +323,7 @@ def _distance(binary: np.ndarray, mask) -> np.ndarray:
 
 def _candidates(dists, r: float) -> tuple[np.ndarray, np.ndarray]:
     """(rows, cols) of the candidate centres: the distance-transform peaks of the first
-    binary image, then those of the others (lower levels) where the first has none within
+    binary image, then those of the others (lower levels; the local-contrast image comes first) where the first has none within
     NMS_RADII radii -- a lower level finds dim disks, but closes the gap between three
     touching disks into one blob whose peak lies between them."""
     w = dists[0].shape[1]

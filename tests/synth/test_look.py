@@ -102,25 +102,42 @@ UNTUNED = {
                                                           brightness=0.65, background=0.1)),
     "r12_sharp": (12.0, 33, (640, 480), PAPER.replace(noise=0.02, blur=0.4, brightness=0.9,
                                                       brightness_spread=0.08)),
+    # held out while the detector's local-contrast level was chosen (2026-12-23)
+    "r7_dim": (7.0, 41, (400, 520), PAPER.replace(noise=0.03, blur=0.8, brightness=0.7,
+                                                  background=0.1)),
+    "r10_blurred": (10.0, 43, (480, 640), PAPER.replace(noise=0.035, blur=1.4, brightness=0.65,
+                                                        background=0.1)),
 }  # fmt: skip
 
+# dense (phi 0.85), blurred clusters of small disks: at Otsu's level each cluster is one blob
+# (before the local-contrast level, 17 and 26 of 102 disks were found within 3 px)
+DENSE_BLURRED = {
+    "r8_blur1.5": (8.0, 45, (440, 560), PAPER.replace(noise=0.03, blur=1.5, brightness=0.75,
+                                                      background=0.1)),
+    "r7_blur1.2": (7.0, 47, (400, 520), PAPER.replace(noise=0.035, blur=1.2, brightness=0.65,
+                                                      background=0.1)),
+}  # fmt: skip
+#: recall and precision (within 3 px), and the median centre error there (blurred edges)
+DENSE_FOUND_MIN = 0.97
+DENSE_CENTRE_MEDIAN_PX = 0.35
 
-#: found after merging issue 14's faster detector (2026-12-23): on the dim, blurred 8 px disks
-#: detect_disks matches 86 of 102 disks within 3 px (9 false), centres 0.24 px median / 1.4 px
-#: p90 off, so the pooled edge profile gives radius 8.45 px (+5.6 %) and blur 1.8 px (true 1.0);
-#: with the true centres the same measurement gives 7.86 px and 1.12 px.  Open in issue 15.
-DETECTION_REGRESSION = pytest.mark.xfail(
-    strict=True, reason="detect_disks on dim, blurred 8 px disks (see DETECTION_REGRESSION)"
-)
+
+@pytest.mark.parametrize("name", sorted(DENSE_BLURRED))
+def test_detection_separates_the_disks_of_dense_blurred_clusters(name):
+    from granpiv.image import detect_disks, match_disks
+
+    radius_px, seed, shape, rz = DENSE_BLURRED[name]
+    centers = _scene(radius_px, seed, shape=shape)
+    ren = Renderer(shape, radius_px, len(centers), realism=rz, seed=200 + seed)
+    frame = np.round(ren.render(centers, frame_index=1) * 255).astype(np.uint8)
+    found = detect_disks(frame)
+    ia, ib = match_disks(found.xy_px, centers, 3.0)
+    assert ia.size >= DENSE_FOUND_MIN * len(centers)
+    assert ia.size >= DENSE_FOUND_MIN * len(found)
+    assert np.median(np.hypot(*(found.xy_px[ia] - centers[ib]).T)) <= DENSE_CENTRE_MEDIAN_PX
 
 
-@pytest.mark.parametrize(
-    "name",
-    [
-        pytest.param(n, marks=DETECTION_REGRESSION) if n == "r8_dim_blurred" else n
-        for n in sorted(UNTUNED)
-    ],
-)
+@pytest.mark.parametrize("name", sorted(UNTUNED))
 def test_the_look_is_measured_back_through_detection_on_untuned_inputs(name):
     from granpiv.synth.look import estimate_realism
 
