@@ -323,9 +323,9 @@ def _distance(binary: np.ndarray, mask) -> np.ndarray:
 
 def _candidates(dists, r: float) -> tuple[np.ndarray, np.ndarray]:
     """(rows, cols) of the candidate centres: the distance-transform peaks of the first
-    binary image, then those of the others (lower levels; the local-contrast image comes first) where the first has none within
-    NMS_RADII radii -- a lower level finds dim disks, but closes the gap between three
-    touching disks into one blob whose peak lies between them."""
+    binary image (local contrast), then those of the others (Otsu's, then the lower level)
+    where none is within NMS_RADII radii -- a lower level finds dim disks, but closes the gap
+    between three touching disks into one blob whose peak lies between them."""
     w = dists[0].shape[1]
     rows, cols, rank = [], [], []
     for i, d in enumerate(dists):
