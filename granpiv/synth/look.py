@@ -18,7 +18,8 @@ How each quantity is measured (intensities are fractions of the camera's full sc
   particle (opacity a over the plate) shows ``a b + (1 - a) bg``, which one frame cannot tell
   from a dimmer opaque one, so transparency is folded into the spread and the twin is
   rendered opaque with that spread.
-- **radius and blur**: one fit of a blurred edge, ``(I - bg)/(b_i - bg) = Phi((r - rho)/s)``,
+- **radius and blur**: one fit of a blurred disk's edge, ``(I - bg)/(b_i - bg) = Phi((r - rho
+  - s^2 / 2 sqrt(r rho))/s)`` (:func:`disk_edge`: the curvature term matters at small r),
   to the pooled, normalised profiles of all particles, each pixel used only when every *other*
   disk's edge is far (so touching neighbours in a dense cluster do not bias it); the renderer's
   exact area coverage adds a one-pixel box to the Gaussian blur, so ``blur = sqrt(s^2 - 1/12)``.
@@ -142,13 +143,23 @@ def _robust_sd(x: np.ndarray) -> float:
     return float(_MAD * np.median(np.abs(x - np.median(x))))
 
 
-def _fit_edge(rho: np.ndarray, y: np.ndarray, r_guess: float) -> tuple[float, float]:
-    """Least-squares fit of y = Phi((r - rho)/s); returns (r, s) in px."""
-    from scipy.optimize import least_squares
+def disk_edge(rho: np.ndarray, r: float, s: float) -> np.ndarray:
+    """Profile of a disk of radius ``r`` blurred by a Gaussian of sd ``s`` at distance ``rho``
+    from its centre: ``Phi((r - rho - s^2 / (2 sqrt(r rho))) / s)``.  The curvature term moves
+    the half-height inward by ``s^2 / 2r`` (a straight edge's ``Phi((r - rho)/s)`` would read
+    the radius 2 % short at r = 7 px, s = 1.5 px); within 5e-4 of the exact profile (the
+    noncentral chi-square distribution's ``chndtr(r^2/s^2, 2, rho^2/s^2)``) for s <= r / 4."""
     from scipy.special import ndtr
 
+    return ndtr((r - rho - s * s / (2 * np.sqrt(r * np.maximum(rho, 1e-9)))) / s)
+
+
+def _fit_edge(rho: np.ndarray, y: np.ndarray, r_guess: float) -> tuple[float, float]:
+    """Least-squares fit of y = :func:`disk_edge` (rho, r, s); returns (r, s) in px."""
+    from scipy.optimize import least_squares
+
     def resid(p):
-        return ndtr((p[0] - rho) / p[1]) - y
+        return disk_edge(rho, p[0], p[1]) - y
 
     sol = least_squares(resid, x0=[r_guess, 0.5], bounds=([0.3 * r_guess, 0.05], [3 * r_guess, 5]))
     return float(sol.x[0]), float(sol.x[1])
