@@ -21,7 +21,8 @@ How each quantity is measured (intensities are fractions of the camera's full sc
 - **radius and blur**: one fit of a blurred disk's edge, ``(I - bg)/(b_i - bg) = Phi((r - rho
   - s^2 / 2 sqrt(r rho))/s)`` (:func:`disk_edge`: the curvature term matters at small r),
   to the pooled, normalised profiles of all particles, each pixel used only when every *other*
-  disk's edge is far (so touching neighbours in a dense cluster do not bias it); the renderer's
+  disk's edge is far (so touching neighbours in a dense cluster do not bias it) and, where
+  enough disks show both sides, whose mirror image through the centre is too; the renderer's
   exact area coverage adds a one-pixel box to the Gaussian blur, so ``blur = sqrt(s^2 - 1/12)``.
 - **specks**: isolated local maxima in the background more than ``SPECK_SIGMAS`` noise sd and
   ``SPECK_MIN`` above it.
@@ -47,6 +48,9 @@ EDGE_IN = 0.6
 EDGE_OUT_PX = 3.5
 #: ... and only where every other disk's edge is at least this far (its blur does not reach)
 NEIGHBOUR_CLEAR_PX = 3.0
+#: ... and, when at least this many pixels qualify, only pixels whose mirror image through their
+#: disk's centre does too (see :func:`_mirrored`)
+MIRRORED_MIN = 500
 #: block size (px) of the background's unevenness map
 BG_BLOCK_PX = 32
 #: a speck stands this many noise sd and at least SPECK_MIN (full scale) above the background
@@ -247,6 +251,7 @@ def measure_look(
     # the pooled edge profile, each pixel normalised by its particle's core and the background
     band = (idx >= 0) & (d1 >= EDGE_IN * r0) & (d1 <= r0 + EDGE_OUT_PX)
     band &= d2 > r0 + NEIGHBOUR_CLEAR_PX  # every other disk's edge is far away
+    band = _mirrored(band, idx, rc)
     k = idx[band]
     use = ok[k] & (b[k] - background > 0.05)
     rho = d1[band][use]
@@ -272,6 +277,30 @@ def measure_look(
         speck_brightness=float(np.median(peaks)) if specks else 0.0,
         n_particles=int(ok.sum()),
     )
+
+
+def _mirrored(band: np.ndarray, idx: np.ndarray, rc: np.ndarray) -> np.ndarray:
+    """The pixels of ``band`` whose mirror image through their disk's centre is in ``band``
+    too (of the same disk), when they are at least MIRRORED_MIN; else ``band``.
+
+    A disk at a cluster's edge shows a clear edge on its outer side only, and a centre found
+    off by d along it reads the radius off by d; with both sides of every disk, an error in
+    the centre widens the pooled edge instead (by d^2 in s^2).  The detector's centres of such
+    disks lie 0.3-0.8 px outward for 7-8 px disks blurred by 1.2-1.5 px (the neighbours' light
+    past the bisector is lost to them): -3 to -5 % in the radius, -0.3 to +1.5 % with this."""
+    rows, cols = np.nonzero(band)
+    k = idx[rows, cols]
+    mr = np.floor(2 * rc[k, 0] - rows - 0.5).astype(np.intp)
+    mc = np.floor(2 * rc[k, 1] - cols - 0.5).astype(np.intp)
+    h, w = band.shape
+    inside = (mr >= 0) & (mr < h) & (mc >= 0) & (mc < w)
+    both = np.zeros(rows.size, bool)
+    both[inside] = band[mr[inside], mc[inside]] & (idx[mr[inside], mc[inside]] == k[inside])
+    if both.sum() < MIRRORED_MIN:
+        return band
+    out = np.zeros_like(band)
+    out[rows[both], cols[both]] = True
+    return out
 
 
 def _specks(img, bg_mask, background, noise_sd) -> tuple[int, np.ndarray]:
