@@ -107,6 +107,9 @@ UNTUNED = {
                                                   background=0.1)),
     "r10_blurred": (10.0, 43, (480, 640), PAPER.replace(noise=0.035, blur=1.4, brightness=0.65,
                                                         background=0.1)),
+    # the two clusters alone (no isolated disk shows a whole clear edge), as before a collision
+    "clusters_only_r8": (8.0, 55, (440, 560), PAPER.replace(noise=0.035, blur=1.2,
+                                                            brightness=0.65, background=0.1)),
 }  # fmt: skip
 
 # dense (phi 0.85), blurred clusters of small disks: at Otsu's level each cluster is one blob
@@ -143,6 +146,8 @@ def test_the_look_is_measured_back_through_detection_on_untuned_inputs(name):
 
     radius_px, seed, shape, rz = UNTUNED[name]
     centers = _scene(radius_px, seed, shape=shape)
+    if name.startswith("clusters_only"):
+        centers = centers[:90]
     ren = Renderer(shape, radius_px, len(centers), realism=rz, seed=200 + seed)
     frame = np.round(ren.render(centers, frame_index=1) * 255).astype(np.uint8)
     realism, look = estimate_realism(frame)
@@ -156,3 +161,20 @@ def test_the_look_is_measured_back_through_detection_on_untuned_inputs(name):
     assert look.brightness_sd == pytest.approx(spread_true, rel=SPREAD_REL)
     assert abs(look.blur_px - rz.blur) <= BLUR_PX
     assert realism.noise == pytest.approx(look.noise_sd) and realism.blur == look.blur_px
+
+
+@pytest.mark.parametrize(("r", "s"), [(7.0, 1.6), (8.0, 0.3), (12.0, 1.0), (10.0, 2.5)])
+def test_the_edge_model_is_the_blurred_disk_profile(r, s):
+    """disk_edge against the exact profile of a disk blurred by a 2-D Gaussian: the chance that
+    a point at rho from the centre, moved by N(0, s^2) on each axis, lands inside radius r
+    (a noncentral chi-square with 2 degrees of freedom)."""
+    from scipy.special import chndtr, ndtr
+
+    from granpiv.synth.look import disk_edge
+
+    rho = np.linspace(0.6 * r, r + 3.5, 400)
+    exact = chndtr(r * r / s**2, 2, rho**2 / s**2)
+    assert np.max(np.abs(disk_edge(rho, r, s) - exact)) < 1e-3
+    # the straight edge's profile is off by up to ~0.05 here: the curvature term matters
+    if s / r > 0.1:
+        assert np.max(np.abs(ndtr((r - rho) / s) - exact)) > 0.02
