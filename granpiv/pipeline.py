@@ -390,14 +390,15 @@ def analyze_video(
     Returns
     -------
     dict
-        The summary (see :func:`granpiv.io.results.summary`).
+        The summary (see :func:`granpiv.analysis.results.summary`).
     """
     import os
 
+    from granpiv.analysis.results import summary
     from granpiv.config import merge
     from granpiv.io.arrays import InvertedFrames, as_frame_source
     from granpiv.io.provenance import utc_now
-    from granpiv.io.results import ResultWriter, partial_path, summary
+    from granpiv.io.results import ResultWriter, partial_path
     from granpiv.io.safe import check_output, output_lock
 
     # a partial config (any subset of the sections and keys) takes the defaults for the rest

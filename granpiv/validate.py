@@ -140,13 +140,11 @@ def share_band_pairs(share, fraction: float, band: float = SHARE_BAND) -> int:
 def share_error(result_path, truth_path, cfg: dict) -> tuple[np.ndarray, np.ndarray]:
     """(time from t0 in s, jammed share of the PIV minus the truth's) per pair of an analysed
     synthetic collision."""
-    from granpiv.io.results import open_result
+    from granpiv.analysis.results import read_result
 
     tr = synthetic_truth(truth_path, cfg)
-    with open_result(result_path) as f:
-        a = int(f.attrs["frame_range"][0])
-        t = f["energy"]["time"][()]
-        share = f["jamming"]["jammed_share"][()]
+    r = read_result(result_path)
+    a, t, share = r.run.frame_range[0], r.energy.time, r.jamming.jammed_share
     n = min(len(share), len(tr["share"]) - a)
     return t[:n], share[:n] - tr["share"][a : a + n]
 
@@ -257,28 +255,32 @@ def window_truth(truth: dict, pair: int, x_px, y_px, window: int, shape) -> tupl
 
 def collision_errors(result_path, truth_path, cfg: dict) -> dict:
     """The errors of one analysed synthetic collision against its truth (module docstring)."""
-    from granpiv.io.results import open_result, summary
+    from granpiv.analysis.results import read_result
+    from granpiv.io.results import open_result, read_piv_pair
 
     tr = synthetic_truth(truth_path, cfg)
     with open_result(result_path) as f:
-        s = summary(f)
+        r = read_result(f)
+        s = r.summary
         # the truth's t_jam is the share's crossing (pair_truth): compare the PIV's by the
-        # same definition, whatever [jamming] t_jam made analyze report
-        t_jam_piv = float(f["jamming"].attrs.get("t_jam_share", s["t_jam"] or np.nan))
-        a = int(f.attrs["frame_range"][0])
-        e_piv = f["piv"]["E_T"][()]
-        t0, e0 = float(f["energy"].attrs["t0"]), float(f["energy"].attrs["E0"])
-        h, w = int(f["frames"].attrs["height"]), int(f["frames"].attrs["width"])
-        scale = float(f.attrs["px_per_cm"])
-        x_px, y_px = f["piv"]["x"][()] * scale, f["piv"]["y"][()] * scale
+        # same definition, whatever [jamming] t_jam made analyze report (an older result's
+        # t_jam is the share's)
+        t_jam_piv = float(r.jamming.t_jam_share)
+        a = r.run.frame_range[0]
+        e_piv = r.piv.E_T
+        t0, e0 = float(r.energy.t0), float(r.energy.E0)
+        h, w = r.frames.height, r.frames.width
+        scale = float(r.px_per_cm)
+        x_px, y_px = r.piv.x * scale, r.piv.y * scale
         pairs = _compared_pairs(len(e_piv), tr, a)
         disp_err = []
         for i in pairs:
             mass, ut, vt = window_truth(tr, a + i, x_px, y_px, cfg["piv"]["window"], (h, w))
-            dt = float(f["piv"]["dt"][i])
-            ok = f["piv"]["valid"][i] & (mass >= MASS_SHARE * cfg["piv"]["window"] ** 2)
-            du = (f["piv"]["u"][i] - ut)[ok] * dt * scale
-            dv = (f["piv"]["v"][i] - vt)[ok] * dt * scale
+            dt = float(r.piv.dt[i])
+            p = read_piv_pair(f, i)
+            ok = p.valid & (mass >= MASS_SHARE * cfg["piv"]["window"] ** 2)
+            du = (p.u - ut)[ok] * dt * scale
+            dv = (p.v - vt)[ok] * dt * scale
             disp_err.append(np.column_stack([du, dv]))
     err = np.concatenate(disp_err) if disp_err else np.empty((0, 2))
     e_true = tr["energy"][a : a + len(e_piv)]
@@ -524,23 +526,22 @@ def build_truth(video, exp: dict, cfg: dict, look, truth: str = "auto", log=lamb
 
 def _experiment(result) -> dict:
     """What validate needs of the video's analyze result (times on the video's clock, s)."""
-    from granpiv.io.results import open_result, summary
+    from granpiv.analysis.results import read_result
 
-    with open_result(result) as f:
-        fr = f["frames"].attrs
-        a, b = (int(x) for x in f.attrs["frame_range"])
-        return {
-            "summary": summary(f),
-            "px_per_cm": float(f.attrs["px_per_cm"]),
-            "fps": float(fr["fps"]),
-            "bit_depth": int(fr["bit_depth"]) or 8,
-            "first": a,
-            "last": b - 1,
-            "t0": float(f["energy"].attrs["t0"]),
-            "t0_frame": int(f["energy"].attrs["t0_frame"]),
-            "share": f["jamming"]["jammed_share"][()],
-            "time": f["energy"]["time"][()],
-        }
+    r = read_result(result)
+    a, b = r.run.frame_range
+    return {
+        "summary": r.summary,
+        "px_per_cm": float(r.px_per_cm),
+        "fps": float(r.frames.fps),
+        "bit_depth": int(r.frames.bit_depth) or 8,
+        "first": a,
+        "last": b - 1,
+        "t0": float(r.energy.t0),
+        "t0_frame": int(r.energy.t0_frame),
+        "share": r.jamming.jammed_share,
+        "time": r.energy.time,
+    }
 
 
 def _aggregate(per_seed: list[dict]) -> dict:
@@ -703,20 +704,20 @@ def subpixel_displacements(result_path, window: int, truth: dict | None = None):
     displacements, so that peak locking shows as a measured histogram peaked where the true one
     is not.  Returns ``(measured, true)`` (``true`` empty without a truth).
     """
-    from granpiv.io.results import open_result
+    from granpiv.io.results import open_result, read_frames, read_piv, read_piv_pair, read_run_info
 
     meas, true = [], []
     with open_result(result_path) as f:
-        g = f["piv"]
-        scale = float(f.attrs["px_per_cm"])
-        a = int(f.attrs["frame_range"][0])
-        h, w = int(f["frames"].attrs["height"]), int(f["frames"].attrs["width"])
-        x_px, y_px = g["x"][()] * scale, g["y"][()] * scale
-        n = g["u"].shape[0]
+        piv, run, frames = read_piv(f), read_run_info(f), read_frames(f)
+        scale, a = float(run.px_per_cm), run.frame_range[0]
+        h, w = frames.height, frames.width
+        x_px, y_px = piv.x * scale, piv.y * scale
+        n = piv.n_pairs
         for i in np.unique(np.linspace(0, n - 1, min(n, PEAK_LOCK_PAIRS)).astype(int)):
-            ok = g["valid"][i] & (g["mass"][i] >= MASS_SHARE * window**2)
-            dt = float(g["dt"][i])
-            fields = [g["u"][i], g["v"][i]]
+            p = read_piv_pair(f, int(i))
+            ok = p.valid & (p.mass >= MASS_SHARE * window**2)
+            dt = float(piv.dt[i])
+            fields = [p.u, p.v]
             if truth is not None:
                 _m, ut, vt = window_truth(truth, a + i, x_px, y_px, window, (h, w))
                 ok &= np.isfinite(ut)
@@ -732,8 +733,9 @@ def subpixel_displacements(result_path, window: int, truth: dict | None = None):
 
 def page_data(report: dict, out_dir, cfg: dict) -> dict:
     """The arrays the validate page plots, read back from the files the run wrote."""
+    from granpiv.analysis.results import read_result
     from granpiv.io import open_frames
-    from granpiv.io.results import open_result
+    from granpiv.io.results import open_result, read_piv_pair
 
     out = Path(out_dir)
     syn_cfg = json.loads(json.dumps(cfg))
@@ -741,25 +743,27 @@ def page_data(report: dict, out_dir, cfg: dict) -> dict:
     for k, files in enumerate(report["files"].values()):
         tr = synthetic_truth(out / files["truth"], syn_cfg)
         with open_result(out / files["result"]) as f:
-            e = f["piv"]["E_T"][()]
-            e0 = float(f["energy"].attrs["E0"])
+            r = read_result(f)
+            e = r.piv.E_T
+            e0 = float(r.energy.E0)
             t = tr["t_mid"][: len(e)] - tr["t0"]
             runs.append({"t": t, "piv": e / e0, "truth": tr["energy"][: len(e)] / tr["e0"]})
             if k == 0:
-                scale = float(f.attrs["px_per_cm"])
-                x_cm, y_cm = f["piv"]["x"][()], f["piv"]["y"][()]
-                h, w = int(f["frames"].attrs["height"]), int(f["frames"].attrs["width"])
+                scale = float(r.px_per_cm)
+                x_cm, y_cm = r.piv.x, r.piv.y
+                h, w = r.frames.height, r.frames.width
                 pairs = _compared_pairs(len(e), tr, 0)
                 i = pairs[min(len(pairs) - 1, len(pairs) // 2 + 1)]
                 win = cfg["piv"]["window"]
                 mass, ut, vt = window_truth(tr, i, x_cm * scale, y_cm * scale, win, (h, w))
-                ok = f["piv"]["valid"][i] & (mass >= MASS_SHARE * win**2)
-                du = np.where(ok, f["piv"]["u"][i] - ut, np.nan)
-                dv = np.where(ok, f["piv"]["v"][i] - vt, np.nan)
+                p = read_piv_pair(f, i)
+                ok = p.valid & (mass >= MASS_SHARE * win**2)
+                du = np.where(ok, p.u - ut, np.nan)
+                dv = np.where(ok, p.v - vt, np.nan)
                 err_map = {"x_cm": x_cm, "y_cm": y_cm, "du": du, "dv": dv,
                            "t": float(tr["t_mid"][i] - tr["t0"])}  # fmt: skip
-    with open_result(report["result"]) as f:
-        experiment = {"t": f["energy"]["time"][()], "e_norm": f["energy"]["E_T_norm"][()]}
+    en = read_result(report["result"]).energy
+    experiment = {"t": en.time, "e_norm": en.E_T_norm}
     first = report["files"]["seed_0"]
     look_frame = int(report["look_frame"])
     real_src = open_frames(report["video"])

@@ -125,26 +125,26 @@ def test_experiment_piv_result_matches_simulation(experiment):
     from granpiv.synth.truth import pair_truth, read_collision_truth
 
     r = experiment["result"]
-    en = r["energy"]
-    pre = en["time"] < 0
+    en = r.energy
+    pre = en.time < 0
     assert pre.sum() >= 2
     # PIV's contact instant is within two frames of the MD's
     t0_md = float(experiment["sim"]["t_contact_video"])
-    t0 = float(en["attrs"]["t0"])
+    t0 = float(en.t0)
     assert abs(t0 - t0_md) <= 2.0 / TINY.fps + 1e-9
     # every pair's E_T (absolute units) against the pair truth, to the last pair of the video
     pt = pair_truth(read_collision_truth(experiment["folder"] / "truth.h5"))
-    tv = np.asarray(en["time"]) + t0
+    tv = np.asarray(en.time) + t0
     idx = np.array([int(np.argmin(np.abs(pt.t_mid - x))) for x in tv])
     assert np.allclose(pt.t_mid[idx], tv, atol=1e-9)
-    ratio = np.asarray(en["E_T"]) / pt.energy[idx]
+    ratio = np.asarray(en.E_T) / pt.energy[idx]
     before = pt.t_mid[idx] < pt.t0 - 0.5 * pt.dt  # both frames before the contact frame
     assert before.sum() >= 2
     assert np.all(np.abs(ratio[before] - 1.0) <= BEFORE_TOL)
     assert np.all(np.abs(ratio[~before] - 1.0) <= AFTER_TOL)
-    di = r["distributions"]
-    widths = np.diff(di["edges_vx"])
-    for P in (di["P_vx"], di["P_vy"]):
+    di = r.distributions
+    widths = np.diff(di.edges_vx)
+    for P in (di.P_vx, di.P_vy):
         assert np.allclose((P * widths).sum(axis=1), 1.0, atol=NORM_TOL)
 
 
@@ -299,23 +299,22 @@ def test_figure_registry_drives_the_cli_help_and_the_makers():
 
 
 def test_result_stores_both_t_jam_and_the_front_one_matches_the_figures(experiment, tmp_path):
+    from granpiv.analysis.results import summary
     from granpiv.figures import measures as M
-    from granpiv.io.results import open_result, summary
     from granpiv.pipeline import analyze_video, load_config
 
-    ja = experiment["result"]["jamming"]["attrs"]
-    assert str(ja["t_jam_definition"]) == "share"
-    assert float(ja["t_jam"]) == float(ja["t_jam_share"])
-    assert float(ja["t_jam_front"]) == pytest.approx(M.piv_t_jam_front(experiment), rel=1e-12)
+    ja = experiment["result"].jamming
+    assert str(ja.t_jam_definition) == "share"
+    assert float(ja.t_jam) == float(ja.t_jam_share)
+    assert float(ja.t_jam_front) == pytest.approx(M.piv_t_jam_front(experiment), rel=1e-12)
     # the paper's definition selected: it becomes the result's t_jam
     cfg, text = load_config("paper", overrides={"jamming": {"t_jam": "front"}})
     out = tmp_path / "front.h5"
     analyze_video(experiment["folder"] / "video.cine", out=out, config=cfg, config_text=text,
                   jobs=1)  # fmt: skip
-    with open_result(out) as f:
-        s = summary(f)
+    s = summary(out)
     assert s["t_jam_definition"] == "front"
-    assert s["t_jam"] == pytest.approx(float(ja["t_jam_front"]), rel=1e-12)
+    assert s["t_jam"] == pytest.approx(float(ja.t_jam_front), rel=1e-12)
     assert s["t_jam_front"] == s["t_jam"]
 
 
@@ -345,7 +344,7 @@ def test_figures_from_analysed_results_are_labelled_experiments(experiment, tmp_
     assert s["data"] == "experiments"
     assert s["config"] == json.loads(json.dumps(load_config("paper")[0]))
     assert len(s["experiments"]) == 2 and s["experiments"][0]["E_T_norm_md_start"] is None
-    assert s["experiments"][0]["t_jam"] == experiment["result"]["summary"]["t_jam"]
+    assert s["experiments"][0]["t_jam"] == experiment["result"].summary["t_jam"]
     # Fig. 3 needs a synthetic run's frames and MD: one line, exit 1
     from granpiv.cli import main
 
@@ -360,15 +359,15 @@ def test_residual_energy_is_e_norm_at_t_jam_and_sweep_time_follows_the_formula(e
     from granpiv.figures import measures as M
 
     r = M.residual_energy([experiment])
-    en = experiment["result"]["energy"]
+    en = experiment["result"].energy
     tj = M.t_jam_of(experiment, "share", "piv")
-    k = int(np.searchsorted(en["time"], tj))
-    lo, hi = sorted((en["E_T_norm"][k - 1], en["E_T_norm"][k]))
+    k = int(np.searchsorted(en.time, tj))
+    lo, hi = sorted((en.E_T_norm[k - 1], en.E_T_norm[k]))
     assert lo <= r["experiments"]["piv_share"]["each"][0] <= hi  # interpolated between pairs
     assert r["n_disks_per_run"] == [2 * TINY.n_per_cluster]
-    ja = experiment["result"]["jamming"]["attrs"]
-    want = 2 * ja["a"] * (PHI_J - ja["phi0"]) / (PHI_J * ja["v0_com"])
-    if ja["phi0"] < PHI_J:
+    ja = experiment["result"].jamming
+    want = 2 * ja.a * (PHI_J - ja.phi0) / (PHI_J * ja.v0_com)
+    if ja.phi0 < PHI_J:
         assert M.sweep_time(experiment) == pytest.approx(want, rel=1e-6)
 
 
@@ -518,7 +517,7 @@ def test_gamma_study_of_experiments_states_each_gamma_and_the_band(experiment):
     from granpiv.figures.study import gamma_study
 
     res = gamma_study([experiment, experiment])
-    g = experiment["result"]["summary"]["gamma"]
+    g = experiment["result"].summary["gamma"]
     assert res["gamma_each"] == [g, g]
     if g is not None:
         assert res["gamma"]["mean"] == pytest.approx(g)

@@ -34,22 +34,20 @@ def test_plot_format(result, tmp_path, fmt):
 
 
 def test_every_plot_names_its_run_and_the_montage_is_readable(result):
+    from granpiv.analysis.results import read_result
     from granpiv.figures.analysis import make_plots
-    from granpiv.io.results import open_result, read_plot_data
 
-    with open_result(result) as f:
-        data = read_plot_data(f)
-    data["run"] = {"input": "/data/sample_frames", "version": __version__}
-    figs = make_plots(data)
+    res = read_result(result)
+    figs = make_plots(res)
     assert set(figs) == NAMES
-    label = f"sample_frames  ·  granpiv {__version__}"
+    label = f"sample_frames  ·  granpiv {__version__}"  # the result's input and version
     for name, fig in figs.items():
         assert label in [t.get_text() for t in fig.texts], name
     mont = figs["montage"]
     ax = mont.axes[0]
     (im,) = ax.get_images()
     assert im.get_cmap().name == "viridis"  # perceptually uniform, not jet
-    v0 = data["distributions"]["attrs"]["v0"]
+    v0 = res.distributions.v0
     assert im.get_clim()[1] == pytest.approx(1.2 * v0)  # the colours are in cm/s
     assert "cm/s" in mont.axes[1].get_ylabel()  # the colour bar
     assert any(t.get_text().endswith(" cm") for t in ax.texts)  # the scale bar

@@ -239,17 +239,15 @@ def test_the_t_jam_error_uses_the_truths_definition_whatever_analyze_reports(sma
     analyze reports the front's, and the error must still compare share with share."""
     import copy
 
-    from granpiv.io.results import open_result, summary
+    from granpiv.analysis.results import read_result
 
     tmp, actual, _report, cfg = small
     front = copy.deepcopy(cfg)
     front["jamming"]["t_jam"] = "front"
     res = tmp / "front.result.h5"
     analyze_video(tmp / "exp.cine", out=res, config=front)
-    with open_result(res) as f:
-        s = summary(f)
-        t_share = float(f["jamming"].attrs["t_jam_share"])
-        fps = float(f["frames"].attrs["fps"])
+    r = read_result(res)
+    s, t_share, fps = r.summary, float(r.jamming.t_jam_share), float(r.frames.fps)
     assert s["t_jam_definition"] == "front" and abs(s["t_jam"] - t_share) * fps > 1.0
     err = collision_errors(res, tmp / "exp.truth.h5", front)
     assert err["t_jam_frames"] == pytest.approx(actual["t_jam_frames"], abs=1e-9)

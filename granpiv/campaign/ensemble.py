@@ -54,39 +54,35 @@ def _s(v) -> str:
 
 def read_member(path: str | Path) -> dict[str, Any]:
     """What the ensemble needs from one finished result file."""
-    from granpiv.io.results import open_result, summary
+    from granpiv.analysis.results import is_video_result, read_result
+    from granpiv.io.results import open_result
 
     p = Path(path)
     with open_result(p) as f:
-        if "energy" not in f or "jamming" not in f:
+        if not is_video_result(f):
             raise FormatError(f"{p} is not a result of one video (no /energy, /jamming)")
-        s = summary(f)
-        try:
-            cfg = json.loads(_s(f.attrs.get("config_effective", "{}")))
-        except json.JSONDecodeError:
-            cfg = {}
-        en, jm, di = f["energy"], f["jamming"], f["distributions"]
-        label = f.attrs.get("campaign_label")
-        m = {
-            "label": _s(label) if label is not None else p.name.removesuffix(".result.h5"),
-            "path": str(p.resolve()),
-            "input_sha256": _s(f.attrs.get("input_sha256", "unknown")),
-            "config": cfg,
-            "t": en["time"][:],
-            "E_T_norm": en["E_T_norm"][:],
-            "tau": jm["tau"][:],
-            "sigma": jm["sigma"][:],
-            "t_jam": float(jm.attrs["t_jam"]),
-            "t_jam_definition": s["t_jam_definition"],
-            "fit_tau": tuple(np.asarray(jm.attrs["fit_tau"], dtype=float).ravel()),
-            "dt": float(np.median(f["piv"]["dt"][:])),
-            "edges": di["edges_vx"][:],
-            "dist_times": di["times"][:],
-            "P_vx": di["P_vx"][:],
-            "P_vy": di["P_vy"][:],
-            "summary": s,
-        }
-    return m
+        r = read_result(f)
+    en, jm, di = r.energy, r.jamming, r.distributions
+    label = r.run.campaign_label
+    return {
+        "label": label if label is not None else p.name.removesuffix(".result.h5"),
+        "path": str(p.resolve()),
+        "input_sha256": r.run.input_sha256 or "unknown",
+        "config": r.config or {},
+        "t": en.time,
+        "E_T_norm": en.E_T_norm,
+        "tau": jm.tau,
+        "sigma": jm.sigma,
+        "t_jam": float(jm.t_jam),
+        "t_jam_definition": r.summary["t_jam_definition"],
+        "fit_tau": tuple(np.asarray(jm.fit_tau, dtype=float).ravel()),
+        "dt": float(np.median(r.piv.dt)),
+        "edges": di.edges_vx,
+        "dist_times": di.times,
+        "P_vx": di.P_vx,
+        "P_vy": di.P_vy,
+        "summary": r.summary,
+    }
 
 
 def _get(cfg: dict, sec: str, key: str):

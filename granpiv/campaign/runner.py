@@ -104,10 +104,9 @@ def _stored_key(path: Path) -> str | None:
 
 def row_from_result(path: str | Path, *, label: str, video: str) -> dict[str, Any]:
     """A summary row read from a finished result file."""
-    from granpiv.io.results import open_result, summary
+    from granpiv.analysis.results import summary
 
-    with open_result(path) as f:
-        s = summary(f)
+    s = summary(path)
     prov = s.get("provenance") or {}
     warn = s.get("warnings")
     if warn is None:
@@ -269,16 +268,15 @@ def _write_plots(res: Path, pd: Path, *, reused: bool) -> None:
     while it wrote them) is completed: only the missing plots are written, none replaced."""
     import tempfile
 
+    from granpiv.analysis.results import read_result
     from granpiv.figures.analysis import write_plots
-    from granpiv.io.results import open_result, read_plot_data
     from granpiv.io.safe import publish
 
     marker = pd / PLOTS_COMPLETE
     if reused and marker.exists():
         return
     pd.mkdir(exist_ok=True)
-    with open_result(res) as f:
-        data = read_plot_data(f)
+    data = read_result(res)
     with tempfile.TemporaryDirectory(prefix=".plots.", dir=pd.parent) as tmp:
         for q in write_plots(data, tmp):
             if not (reused and (pd / q.name).exists()):

@@ -95,12 +95,14 @@ def svg_curve(t: np.ndarray, y: np.ndarray, *, width=SVG_W, height=SVG_H, title=
 
 
 def _curve_of(result: Path) -> tuple[np.ndarray, np.ndarray] | None:
+    from granpiv.analysis.stages import EnergyResult
     from granpiv.errors import GranpivError
     from granpiv.io.results import open_result
 
     try:
         with open_result(result) as f:
-            return f["energy"]["time"][:], f["energy"]["E_T_norm"][:]
+            en = EnergyResult.read(f)
+        return en.time, en.E_T_norm
     except (GranpivError, OSError, KeyError):
         return None
 

@@ -99,24 +99,21 @@ def write_plots(path, plots_dir, *, fmt: str = "png", overwrite: bool = True) ->
     Returns the final paths."""
     from pathlib import Path
 
+    from granpiv.analysis.results import read_result
     from granpiv.errors import FormatError
     from granpiv.figures.analysis import write_plots as _write
-    from granpiv.io.results import open_result, read_plot_data
+    from granpiv.io.results import open_result
     from granpiv.io.safe import atomic_files
 
     with open_result(path) as f:
         try:
-            data = read_plot_data(f)
+            res = read_result(f)
         except (KeyError, ValueError, TypeError, OSError) as exc:
             raise FormatError(
                 f"{path}: damaged result file ({type(exc).__name__}: {exc})"
             ) from None
-        data["run"] = {
-            "input": str(f.attrs.get("input", path)),
-            "version": str(f.attrs.get("granpiv_version", "?")),
-        }
     with atomic_files(plots_dir, overwrite=overwrite) as tmp:
-        names = [p.name for p in _write(data, tmp, fmt=fmt)]
+        names = [p.name for p in _write(res, tmp, fmt=fmt)]
     return [Path(plots_dir) / n for n in names]
 
 
@@ -143,9 +140,10 @@ def command(
     v0_cm_s [cm/s], n_pairs; "warnings": a list of sentences, each naming a quantity the
     input cannot support ([] when none); plus the details under "details".
     """
+    from granpiv.analysis.results import summary
     from granpiv.campaign.ensemble import is_ensemble, report_ensemble
     from granpiv.errors import FormatError
-    from granpiv.io.results import open_result, summary
+    from granpiv.io.results import open_result
     from granpiv.io.safe import check_input_file
 
     check_input_file(result, what="result")  # a FIFO or a device would be read forever

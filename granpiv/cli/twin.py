@@ -240,44 +240,48 @@ def _read_result(path: Path, frame, velocities) -> tuple[dict, dict, dict | None
     start frame's pair when ``velocities`` is "piv")."""
     import numpy as np
 
-    from granpiv.io.results import open_result
+    from granpiv.analysis.results import read_result
+    from granpiv.errors import FormatError
+    from granpiv.io.results import open_result, read_piv_pair
 
     with open_result(path) as f:
-        fa = dict(f["frames"].attrs)
-        ja = f["jamming"].attrs
-        k0 = int(f["energy"].attrs["t0_frame"])
-        first = int(fa.get("first", 0))
+        r = read_result(f)
+        if r.config is None:
+            raise FormatError(f"{path}: the result does not record its effective settings "
+                              "(written by an older granpiv): analyse the video again")  # fmt: skip
+        jm, en = r.jamming, r.energy
+        k0 = int(en.t0_frame)
+        first = r.frames.first
         ref = k0 - 2 if frame is None else int(frame)
         info = {
-            "video": str(f.attrs["input"]),
-            "px_per_cm": float(f.attrs["px_per_cm"]),
-            "cfg": json.loads(f.attrs["config_effective"]),
-            "fps": float(fa.get("fps", float("nan"))),
+            "video": str(r.run.input),
+            "px_per_cm": float(r.px_per_cm),
+            "cfg": r.config,
+            "fps": r.frames.fps,
             "k0": k0,
             "first": first,
             "ref": ref,
-            "x_contact": float(f["geometry"].attrs["x_contact"]),
-            "gx": f["piv"]["x"][:],
-            "gy": f["piv"]["y"][:],
+            "x_contact": float(r.geometry.x_contact),
+            "gx": r.piv.x,
+            "gy": r.piv.y,
         }
         exp = {
-            "time": f["energy"]["time"][:],
-            "E_T_norm": f["energy"]["E_T_norm"][:],
-            "jammed_share": f["jamming"]["jammed_share"][:],
-            "front_left": f["jamming"]["front_left"][:],
-            "front_right": f["jamming"]["front_right"][:],
-            "t_jam": float(ja["t_jam"]),
-            "t_jam_share": float(ja.get("t_jam_share", ja["t_jam"])),
-            "t_jam_front": float(ja.get("t_jam_front", float("nan"))),
-            "t_jam_definition": str(ja.get("t_jam_definition", "share")),
-            "t0": float(f["energy"].attrs["t0"]),
+            "time": en.time,
+            "E_T_norm": en.E_T_norm,
+            "jammed_share": jm.jammed_share,
+            "front_left": jm.front_left,
+            "front_right": jm.front_right,
+            "t_jam": float(jm.t_jam),
+            "t_jam_share": float(jm.t_jam_share),
+            "t_jam_front": float("nan") if jm.t_jam_front is None else float(jm.t_jam_front),
+            "t_jam_definition": str(jm.t_jam_definition),
+            "t0": float(en.t0),
         }
         piv = None
         if velocities == "piv":
-            piv_t = f["piv"]["time"][:]
-            i = int(np.clip(ref - first, 0, piv_t.size - 1))
-            piv = {"x": info["gx"], "y": info["gy"], "u": f["piv"]["u"][i],
-                   "v": f["piv"]["v"][i]}  # fmt: skip
+            i = int(np.clip(ref - first, 0, r.piv.n_pairs - 1))
+            p = read_piv_pair(f, i)
+            piv = {"x": info["gx"], "y": info["gy"], "u": p.u, "v": p.v}
     return exp, info, piv
 
 

@@ -256,18 +256,18 @@ def run_label(input_name: str | None, version: str | None) -> str:
 
 
 def write_plots(
-    data: dict, out_dir: str | Path, *, fmt: str = "png", label: str | None = None
+    res, out_dir: str | Path, *, fmt: str = "png", label: str | None = None
 ) -> list[Path]:
     """Write every analysis plot of one result into ``out_dir``; return the paths.
 
-    ``fmt`` is png, pdf or svg; ``label`` (default: from ``data["run"]``, see
-    :func:`run_label`) is written in the footer of every figure.
+    ``res``: :class:`granpiv.analysis.results.Results`; ``fmt`` is png, pdf or svg;
+    ``label`` (default: see :func:`make_plots`) is written in the footer of every figure.
     """
     if fmt not in PLOT_FORMATS:
         from granpiv.errors import InputError
 
         raise InputError(f"plot format must be one of {', '.join(PLOT_FORMATS)}, got {fmt!r}")
-    figs = make_plots(data, label=label)
+    figs = make_plots(res, label=label)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     from granpiv.io.safe import atomic_output
@@ -281,65 +281,54 @@ def write_plots(
     return paths
 
 
-def make_plots(data: dict, *, label: str | None = None) -> dict:
-    """Every analysis figure of one result, by name (no suffix), each with the run's footer
-    ``label`` (default: from ``data["run"]``, see :func:`run_label`)."""
-    run = data.get("run", {})
-    label = label or run_label(run.get("input"), run.get("version"))
-    en, jm, di, mo = data["energy"], data["jamming"], data["distributions"], data["montage"]
-    ja, da = jm["attrs"], data["decay"]["attrs"]
-    t, e = en["time"], en["E_T_norm"]
-    t_jam = float(ja["t_jam"])
+def make_plots(res, *, label: str | None = None) -> dict:
+    """Every analysis figure of one result (:class:`granpiv.analysis.results.Results`), by
+    name (no suffix), each with the run's footer ``label`` (default: the result's input file
+    and granpiv version, see :func:`run_label`)."""
+    label = label or run_label(res.run.input or res.path, res.run.granpiv_version)
+    en, jm, di, mo, dc = res.energy, res.jamming, res.distributions, res.montage, res.decay
+    t, e = en.time, en.E_T_norm
+    t_jam = float(jm.t_jam)
     figs = {
         "energy_linear.png": plot_energy(t, e, t_jam=t_jam),
         "energy_log.png": plot_energy(t, e, log=True, t_jam=t_jam),
     }
-    preds = {}
-    for p in np.asarray(ja["density_exponents"]).ravel():
-        key = f"prediction_p{p:g}"
-        if key in jm:
-            preds[float(p)] = jm[key]
     figs["sigma_tau.png"] = plot_sigma(
-        jm["tau"],
-        jm["sigma"],
-        predictions=preds,
+        jm.tau,
+        jm.sigma,
+        predictions=jm.predictions_by_exponent(),
         fit=(
-            float(ja["exponent"]),
-            tuple(np.asarray(ja["exponent_ci"]).ravel()),
-            float(ja["prefactor"]),
+            float(jm.exponent),
+            tuple(np.asarray(jm.exponent_ci).ravel()),
+            float(jm.prefactor),
         ),
-        fit_tau=tuple(np.asarray(ja["fit_tau"]).ravel()),
-        preferred=float(ja["preferred_density_exponent"]),
+        fit_tau=tuple(np.asarray(jm.fit_tau).ravel()),
+        preferred=float(jm.preferred_density_exponent),
     )
     figs["late_decay.png"] = plot_late_decay(
         t - t_jam,
         e,
-        gamma=float(da["gamma"]),
-        gamma_ci=np.asarray(da["gamma_ci"]).ravel(),
-        prefactor=float(da["prefactor"]),
-        fit_range=tuple(np.asarray(da["fit_range"]).ravel()),
+        gamma=float(dc.gamma),
+        gamma_ci=np.asarray(dc.gamma_ci).ravel(),
+        prefactor=float(dc.prefactor),
+        fit_range=tuple(np.asarray(dc.fit_range).ravel()),
     )
-    for comp in ("x", "y"):
+    for comp, edges, P, slopes in (
+        ("x", di.edges_vx, di.P_vx, di.exp_slope_vx),
+        ("y", di.edges_vy, di.P_vy, di.exp_slope_vy),
+    ):
         figs[f"P_v{comp}.png"] = plot_distribution(
-            di[f"edges_v{comp}"],
-            di[f"P_v{comp}"],
-            di["times"],
-            floor=di["floor"],
-            component=comp,
-            slopes=di[f"exp_slope_v{comp}"],
+            edges, P, di.times, floor=di.floor, component=comp, slopes=slopes
         )
-    w = int(mo["attrs"]["width"])
-    packed = mo["binary_packed"]
-    bins = np.unpackbits(packed, axis=2)[:, :, :w].astype(bool) if packed.size else packed
-    scale = float(data.get("px_per_cm", 1.0))
+    scale = float(res.px_per_cm)
     figs["montage.png"] = plot_montage(
-        bins,
-        mo["u"],
-        mo["v"],
-        data["piv"]["x"] * scale,
-        data["piv"]["y"] * scale,
-        float(di["attrs"]["v0"]),
-        mo["time"],
+        mo.frames(),
+        res.montage_u,
+        res.montage_v,
+        res.piv.x * scale,
+        res.piv.y * scale,
+        float(di.v0),
+        mo.time,
         px_per_cm=scale if scale > 0 else None,
     )
     named = {}

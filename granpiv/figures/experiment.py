@@ -426,7 +426,7 @@ def experiments(
     Returns
     -------
     list of dict, one per seed
-        ``result``: :func:`granpiv.io.results.read_plot_data` of the analysis; ``config``:
+        ``result``: the analysis (:class:`granpiv.analysis.results.Results`); ``config``:
         the effective settings it ran with; ``sim``: :func:`simulation_record`; ``folder``.
     """
     cache_dir = Path(cache_dir)
@@ -447,17 +447,14 @@ def experiments(
 
 def load_experiment(folder: str | Path) -> dict:
     """The figure data of one finished experiment folder (see :func:`experiments`)."""
-    import json
 
-    from granpiv.io.results import open_result, read_plot_data
+    from granpiv.analysis.results import read_result
 
     folder = Path(folder)
-    with open_result(folder / "result.h5") as f:
-        res = read_plot_data(f)
-        config = json.loads(f.attrs["config_effective"])
+    res = read_result(folder / "result.h5")
     with np.load(folder / "sim.npz", allow_pickle=False) as z:
         sim = {k: z[k] for k in z.files}
-    return {"result": res, "config": config, "sim": sim, "folder": folder, "synthetic": True}
+    return {"result": res, "config": res.config, "sim": sim, "folder": folder, "synthetic": True}
 
 
 def load_result(path: str | Path) -> dict:
@@ -466,21 +463,17 @@ def load_result(path: str | Path) -> dict:
     Returns the dict of :func:`load_experiment` with ``sim`` None (no direct simulation),
     ``synthetic`` False and ``name`` the file's stem.
     """
-    import json
-
-    from granpiv.io.results import open_result, read_plot_data
+    from granpiv.analysis.results import read_result
 
     p = Path(path)
     try:
-        with open_result(p) as f:
-            res = read_plot_data(f)
-            cfg = f.attrs.get("config_effective")
+        res = read_result(p)
     except (KeyError, ValueError) as exc:
         raise InputError(f"{p}: not a complete granpiv result ({exc})") from None
-    if cfg is None:
+    if res.config is None:
         raise InputError(
             f"{p}: the result does not record its effective settings (written by an older "
             "granpiv): analyse the video again"
         )
-    return {"result": res, "config": json.loads(cfg), "sim": None, "folder": p.parent,
+    return {"result": res, "config": res.config, "sim": None, "folder": p.parent,
             "synthetic": False, "name": p.stem}  # fmt: skip

@@ -1,7 +1,7 @@
 """The numbers the figures state, computed from analysed experiments and their simulations.
 
 No matplotlib here.  Each experiment is a dict of :func:`granpiv.figures.experiment.
-load_experiment` (``result``: :func:`granpiv.io.results.read_plot_data`, ``config``, ``sim``).
+load_experiment` (``result``: :func:`granpiv.analysis.results.read_result`, ``config``, ``sim``).
 
 Definitions (DESIGN §6; every exponent states its range and comes with a sensitivity band):
 
@@ -49,17 +49,16 @@ def piv_t_jam_front(exp: dict, fronts: tuple | None = None) -> float:
     from granpiv.analysis.jamming import t_jam_front
 
     r = exp["result"]
-    g, jm = r["geometry"], r["jamming"]
-    t, fl, fr = fronts if fronts is not None else (jm["time"], jm["front_left"],
-                                                   jm["front_right"])  # fmt: skip
-    side = [s.decode() if isinstance(s, bytes) else str(s) for s in g["side"]]
+    g, jm = r.geometry, r.jamming
+    t, fl, fr = fronts if fronts is not None else (jm.time, jm.front_left, jm.front_right)
+    side = [s.decode() if isinstance(s, bytes) else str(s) for s in g.side]
     il, ir = side.index("left"), side.index("right")
-    half_window = 0.5 * float(exp["config"]["piv"]["window"]) / float(r["px_per_cm"])
+    half_window = 0.5 * float(exp["config"]["piv"]["window"]) / float(r.px_per_cm)
     return t_jam_front(
         t, fl, fr,
-        rear_left=float(g["x_cm"][il] - g["a_cm"][il]),
-        rear_right=float(g["x_cm"][ir] + g["a_cm"][ir]),
-        u_left=float(g["mean_u"][il]), u_right=float(g["mean_u"][ir]), tolerance=half_window,
+        rear_left=float(g.x_cm[il] - g.a_cm[il]),
+        rear_right=float(g.x_cm[ir] + g.a_cm[ir]),
+        u_left=float(g.mean_u[il]), u_right=float(g.mean_u[ir]), tolerance=half_window,
     ).t_jam  # fmt: skip
 
 
@@ -72,20 +71,19 @@ def t_jam_of(exp: dict, kind: str, who: str = "piv") -> float:
         return (
             float("nan") if s is None else float(s["t_jam" if kind == "share" else "t_jam_front"])
         )
-    ja = exp["result"]["jamming"]["attrs"]
-    key = "t_jam_share" if kind == "share" else "t_jam_front"
-    if key in ja:  # stored by the pipeline ([jamming] t_jam selects which one is "t_jam")
-        return float(ja[key])
+    jm = exp["result"].jamming  # both stored by the pipeline ([jamming] t_jam picks "t_jam")
     if kind == "share":  # a result of an older revision: its t_jam is the share's
-        return float(ja["t_jam"])
-    return piv_t_jam_front(exp)
+        return float(jm.t_jam_share)
+    if jm.t_jam_front is not None:
+        return float(jm.t_jam_front)
+    return piv_t_jam_front(exp)  # not recorded by an older revision
 
 
 def sigma_curve(exp: dict, who: str) -> tuple[np.ndarray, np.ndarray]:
     """(t s, Σ) of an experiment's PIV (``who="piv"``) or of its simulation (``"md"``)."""
     if who == "piv":
-        en = exp["result"]["energy"]
-        return np.asarray(en["time"]), 1.0 - np.asarray(en["E_T_norm"])
+        en = exp["result"].energy
+        return np.asarray(en.time), 1.0 - np.asarray(en.E_T_norm)
     s = exp["sim"]
     return np.asarray(s["time"]), 1.0 - np.asarray(s["E_T"]) / float(s["E0"])
 
@@ -154,8 +152,8 @@ def gamma_band(exps: list[dict], *, kind: str = "share", who: str = "piv") -> li
         if not np.isfinite(tj):
             continue
         if who == "piv":
-            en = e["result"]["energy"]
-            t, y = np.asarray(en["time"]), np.asarray(en["E_T_norm"])
+            en = e["result"].energy
+            t, y = np.asarray(en.time), np.asarray(en.E_T_norm)
         else:
             s = e["sim"]
             fr = s["is_frame"].astype(bool)
@@ -191,9 +189,9 @@ def front_speeds(exp: dict) -> dict:
     """The measured front speeds (cm/s) against v0 and the mass-conservation prediction."""
     from granpiv.analysis.jamming import front_speed, front_speed_prediction
 
-    ja = exp["result"]["jamming"]["attrs"]
-    v0, phi0 = float(ja["v0_com"]), float(ja["phi0"])
-    meas = [float(ja["front_speed_left"]), float(ja["front_speed_right"])]
+    ja = exp["result"].jamming
+    v0, phi0 = float(ja.v0_com), float(ja.phi0)
+    meas = [float(ja.front_speed_left), float(ja.front_speed_right)]
     s = exp.get("sim")
     md = []
     tj = float(s["t_jam_front"]) if s is not None else float("nan")
@@ -202,7 +200,7 @@ def front_speeds(exp: dict) -> dict:
             md.append(front_speed(s["time"], s[name], float(s["x_contact"]), t_jam=tj)[0])
         else:
             md.append(float("nan"))
-    pred = front_speed_prediction(v0, phi0, float(ja["phi_j"]))
+    pred = front_speed_prediction(v0, phi0, float(ja.phi_j))
     mean = float(np.nanmean(meas)) if np.any(np.isfinite(meas)) else float("nan")
     return {
         "piv_left_right_cm_s": [_num(v) for v in meas],
@@ -219,13 +217,13 @@ def front_speeds(exp: dict) -> dict:
 
 def kurtosis_spread(exps: list[dict]) -> list[dict]:
     """Kurtosis of P(v_x), P(v_y) at each distribution time: mean, sd and range over runs."""
-    di = [e["result"]["distributions"] for e in exps]
-    k = min(len(d["times"]) for d in di)
+    di = [e["result"].distributions for e in exps]
+    k = min(len(d.times) for d in di)
     out = []
     for i in range(k):
-        row = {"time_s": _num(np.mean([d["times"][i] for d in di]))}
+        row = {"time_s": _num(np.mean([d.times[i] for d in di]))}
         for comp in ("vx", "vy"):
-            v = np.array([float(d[f"kurtosis_{comp}"][i]) for d in di])
+            v = np.array([float(getattr(d, f"kurtosis_{comp}")[i]) for d in di])
             v = v[np.isfinite(v)]
             row[f"kurtosis_{comp}"] = {
                 "mean": _num(v.mean()) if v.size else None,
@@ -241,8 +239,8 @@ def kurtosis_spread(exps: list[dict]) -> list[dict]:
 def sweep_time(exp: dict) -> float:
     """The predicted time (s) for the front to cross a cluster, ``2 a (φ_J − φ0) / (φ_J v0)``,
     from the result's measured a, φ0 and v0 (NaN for an over-dense φ0)."""
-    ja = exp["result"]["jamming"]["attrs"]
-    a, phi0, v0, pj = (float(ja[k]) for k in ("a", "phi0", "v0_com", "phi_j"))
+    ja = exp["result"].jamming
+    a, phi0, v0, pj = (float(getattr(ja, k)) for k in ("a", "phi0", "v0_com", "phi_j"))
     if not (0 < phi0 < pj) or v0 <= 0:
         return float("nan")
     return 2.0 * a * (pj - phi0) / (pj * v0)
@@ -273,8 +271,8 @@ def residual_energy(exps: list[dict], ellipses: list[dict] | None = None) -> dic
             for e in exps:
                 tj = t_jam_of(e, kind, who)
                 if who == "piv":
-                    en = e["result"]["energy"]
-                    each.append(residual_at(en["time"], en["E_T_norm"], tj))
+                    en = e["result"].energy
+                    each.append(residual_at(en.time, en.E_T_norm, tj))
                 elif e.get("sim") is not None:
                     s = e["sim"]
                     each.append(residual_at(s["time"], np.asarray(s["E_T"]) / float(s["E0"]), tj))

@@ -213,8 +213,8 @@ def fig_energy(exps: list[dict], ensemble: dict | None = None):
         a.plot(g["time"], m, "-", color="k", lw=1.4, zorder=3)
     for i, e in enumerate(exps):
         c = COLORS[i % len(COLORS)]
-        en = e["result"]["energy"]
-        a.plot(en["time"], en["E_T_norm"], "-", lw=0.9, color=c,
+        en = e["result"].energy
+        a.plot(en.time, en.E_T_norm, "-", lw=0.9, color=c,
                label=e.get("name", f"{data_label(exps)[:-1]} {i + 1}"))  # fmt: skip
         s = e.get("sim")
         if s is None:
@@ -241,14 +241,10 @@ def fig_energy(exps: list[dict], ensemble: dict | None = None):
 def fig_montage(exp: dict):
     """Fig. 5: particles of one experiment coloured by |v|/v0 (the analysis montage)."""
     r = exp["result"]
-    mo = r["montage"]
-    w = int(mo["attrs"]["width"])
-    packed = mo["binary_packed"]
-    bins = np.unpackbits(packed, axis=2)[:, :, :w].astype(bool)
-    scale = float(r["px_per_cm"])
+    scale = float(r.px_per_cm)
     return plot_montage(
-        bins, mo["u"], mo["v"], r["piv"]["x"] * scale, r["piv"]["y"] * scale,
-        float(r["distributions"]["attrs"]["v0"]), mo["time"],
+        r.montage.frames(), r.montage_u, r.montage_v, r.piv.x * scale, r.piv.y * scale,
+        float(r.distributions.v0), r.montage.time,
     )  # fmt: skip
 
 
@@ -406,10 +402,10 @@ def decay_data(exps: list[dict], n_grid: int = 40) -> dict:
     xs, ys, gam = [], [], []
     for e in exps:
         r = e["result"]
-        tj = float(r["jamming"]["attrs"]["t_jam"])
-        xs.append(r["energy"]["time"] - tj)
-        ys.append(r["energy"]["E_T_norm"])
-        gam.append(float(r["decay"]["attrs"]["gamma"]))
+        tj = float(r.jamming.t_jam)
+        xs.append(r.energy.time - tj)
+        ys.append(r.energy.E_T_norm)
+        gam.append(float(r.decay.gamma))
     allx = np.concatenate([x[x > 0] for x in xs if np.size(x)])
     if allx.size == 0:
         raise InputError("no experiment reaches past t_jam: the late decay cannot be drawn")
@@ -429,8 +425,8 @@ def decay_data(exps: list[dict], n_grid: int = 40) -> dict:
                 sgam.append(np.nan)
     _, _, lo, hi, _ = D.common_grid_stats(sx, sy, grid) if sx else (None,) * 5
     ok = np.isfinite(mean) & (mean > 0)
-    dt = float(np.median(np.diff(exps[0]["result"]["energy"]["time"])))
-    tj_mean = float(np.mean([float(e["result"]["jamming"]["attrs"]["t_jam"]) for e in exps]))
+    dt = float(np.median(np.diff(exps[0]["result"].energy.time)))
+    tj_mean = float(np.mean([float(e["result"].jamming.t_jam) for e in exps]))
     # the paper's regime II starts when the spreading cluster meets the walls (≈ 1 s after
     # contact), not at t_jam: fit the mean from DECAY_FIT_START on (automatic if too short)
     rng = (DECAY_FIT_START, float(grid[ok].max()))
@@ -509,20 +505,20 @@ def _tail_line(centers, p, *, tail_min: float, floor: float):
 def distribution_data(exps: list[dict]) -> dict:
     """P(v_x), P(v_y) of the experiments (averaged results) and of the simulations, with
     the one-particle floor for the bin width and the exponential tail fits."""
-    di = [e["result"]["distributions"] for e in exps]
-    edges = np.asarray(di[0]["edges_vx"])
+    di = [e["result"].distributions for e in exps]
+    edges = np.asarray(di[0].edges_vx)
     for d in di[1:]:
-        if not np.allclose(d["edges_vx"], edges):
+        if not np.allclose(d.edges_vx, edges):
             raise InputError("the experiments' distributions use different bins")
-    k = min(len(d["times"]) for d in di)
+    k = min(len(d.times) for d in di)
     out = {
         "edges": edges,
         "bin_width": float(np.diff(edges).mean()),
         "tail_min": float(exps[0]["config"]["distributions"]["tail_min"]),
-        "exp_times": np.mean([d["times"][:k] for d in di], axis=0),
-        "exp_vx": np.mean([d["P_vx"][:k] for d in di], axis=0),
-        "exp_vy": np.mean([d["P_vy"][:k] for d in di], axis=0),
-        "exp_floor": np.mean([d["floor"][:k] for d in di], axis=0),
+        "exp_times": np.mean([d.times[:k] for d in di], axis=0),
+        "exp_vx": np.mean([d.P_vx[:k] for d in di], axis=0),
+        "exp_vy": np.mean([d.P_vy[:k] for d in di], axis=0),
+        "exp_floor": np.mean([d.floor[:k] for d in di], axis=0),
     }
     whos = ["exp"]
     if _sims(exps):
@@ -911,7 +907,7 @@ def prefactor_verdict(ellipses: list[dict]) -> str:
 
 
 def _each_experiment(e: dict, fit_tau) -> dict:
-    r = e["result"]["summary"]
+    r = e["result"].summary
     sm = e.get("sim") or {}
     nan = float("nan")
     out = {
@@ -998,8 +994,8 @@ def experiments_summary(ex: list[dict], ellipses: list[dict] | None = None) -> d
     s["gamma_band"] = [*M.gamma_band(ex, who="piv"), *M.gamma_band(ex, who="md")]
     s["kurtosis"] = M.kurtosis_spread(ex)
     s["residual_energy"] = M.residual_energy(ex, ellipses)
-    fl = [float(np.nanmax(e["result"]["distributions"]["floor"])) for e in ex]
-    bw = float(np.diff(ex[0]["result"]["distributions"]["edges_vx"]).mean())
+    fl = [float(np.nanmax(e["result"].distributions.floor)) for e in ex]
+    bw = float(np.diff(ex[0]["result"].distributions.edges_vx).mean())
     s["one_particle_floor"] = {"value": _num(np.mean(fl)), "bin_width_v_over_v0": _num(bw),
                                "paper": M.PAPER_FLOOR}  # fmt: skip
     try:

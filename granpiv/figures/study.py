@@ -316,8 +316,8 @@ def gamma_study(exps: list[dict]) -> dict:
     energy at t_jam (:func:`granpiv.figures.measures.residual_energy`)."""
     from granpiv.figures import measures as M
 
-    each = [e["result"]["summary"]["gamma"] for e in exps]
-    ranges = [e["result"]["summary"]["gamma_fit_range"] for e in exps]
+    each = [e["result"].summary["gamma"] for e in exps]
+    ranges = [e["result"].summary["gamma_fit_range"] for e in exps]
     st = _stats(each)
     band = [*M.gamma_band(exps, who="piv"), *M.gamma_band(exps, who="md")]
     piv = [b for b in band if b["source"] == "piv" and b["exponent"] is not None]
@@ -336,7 +336,7 @@ def gamma_study(exps: list[dict]) -> dict:
         "gamma_band": band,
         "residual_energy": M.residual_energy(exps),
         "duration_s_after_contact": float(
-            min(np.max(e["result"]["energy"]["time"]) for e in exps)
+            min(np.max(e["result"].energy.time) for e in exps)
         ),  # fmt: skip
         "verdict": f"gamma over {len(exps)} synthetic experiments (each the pipeline's "
         f"automatic range): {num} ({int(100 * CONFIDENCE)} % interval of the mean; the paper: "
@@ -351,10 +351,10 @@ def fig_gamma_study(exps: list[dict], res: dict):
     fig = Figure(figsize=(9.0, 3.6), layout="constrained")
     a, b = fig.subplots(1, 2)
     for e in exps:
-        en = e["result"]["energy"]
-        x = np.asarray(en["time"]) - float(e["result"]["summary"]["t_jam"])
-        ok = (x > 0) & (np.asarray(en["E_T_norm"]) > 0)
-        a.loglog(x[ok], np.asarray(en["E_T_norm"])[ok], "-", lw=0.7, color="k", alpha=0.6)
+        en = e["result"].energy
+        x = np.asarray(en.time) - float(e["result"].summary["t_jam"])
+        ok = (x > 0) & (np.asarray(en.E_T_norm) > 0)
+        a.loglog(x[ok], np.asarray(en.E_T_norm)[ok], "-", lw=0.7, color="k", alpha=0.6)
     a.set_xlabel(r"$t - t_{jam}$ (s)")
     a.set_ylabel(r"$E_T/E_0$ (PIV)")
     a.set_title(f"{len(exps)} synthetic experiments", fontsize=9)

@@ -115,13 +115,12 @@ def twin_as_simulation(path, exp: dict) -> dict:
         pos0 = f["twin"]["positions_cm"][0]
     E0 = float(tw["attrs"]["E0"])
     fronts = (t, np.asarray(tw["front_left"]), np.asarray(tw["front_right"]))
-    geo = exp["result"]["geometry"]["attrs"]
     return {
         "time": t, "is_frame": np.ones(t.size, bool), "E_T": np.asarray(tw["E_T"]),
         "E_R": np.asarray(tw["E_R"]), "E0": E0, "t_jam": float(tw["attrs"]["t_jam"]),
         "t_jam_front": piv_t_jam_front(exp, fronts), "front_left": fronts[1],
         "front_right": fronts[2], "v0": float(tw["attrs"]["v0"]),
-        "x_contact": float(geo.get("x_contact", np.nan)),
+        "x_contact": float(exp["result"].geometry.x_contact),
         "E_T_norm_md_start": float(tw["E_T_norm"][idx[0]]),
         "dist_time": t[idx], "dist_velocities": vel, "snap_positions": pos0[None],
         "md_seconds": float(tw["attrs"].get("run_seconds", np.nan)), "kind": "twin",

@@ -22,6 +22,7 @@ from __future__ import annotations
 import contextlib
 import datetime as _dt
 from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -395,72 +396,6 @@ def open_result(path: str | Path):
     return f
 
 
-def _f(x) -> float | None:
-    v = float(x)
-    return v if np.isfinite(v) else None
-
-
-def _pair(x) -> list:
-    return [_f(v) for v in np.asarray(x, dtype=np.float64).ravel()[:2]]
-
-
-def summary(f) -> dict:
-    """The summary of a result (open ``h5py.File``), JSON-safe (NaN becomes None).
-
-    Keys: ``t0, E0, E0_std, t0_energy, t_jam, t_jam_front, t_jam_definition,
-    sigma_exponent, sigma_exponent_ci,
-    preferred_density_exponent, prediction_rms_log, gamma, gamma_ci,
-    gamma_fit_range, phi0, a_cm, b_cm, v0_cm_s, front_speed_cm_s, n_pairs,
-    tails`` (per distribution time: ``time, exp_slope_vx, exp_slope_vy,
-    kurtosis_vx, kurtosis_vy``), ``notes`` and ``warnings`` (a list of sentences).
-    Times in s (t0 on the video's clock, t0_energy and t_jam from t0), speeds in cm/s,
-    lengths in cm.
-    """
-    import json
-
-    en, jm, dc, di = f["energy"].attrs, f["jamming"].attrs, f["decay"].attrs, f["distributions"]
-    exps = np.asarray(jm["density_exponents"]).ravel()
-    rms = np.asarray(jm["prediction_rms_log"]).ravel()
-    tails = []
-    for i, t in enumerate(di["times"][:]):
-        tails.append(
-            {
-                "time": _f(t),
-                "exp_slope_vx": _f(di["exp_slope_vx"][i]),
-                "exp_slope_vy": _f(di["exp_slope_vy"][i]),
-                "kurtosis_vx": _f(di["kurtosis_vx"][i]),
-                "kurtosis_vy": _f(di["kurtosis_vy"][i]),
-            }
-        )
-    return {
-        "t0": _f(en["t0"]),
-        "E0": _f(en["E0"]),
-        "E0_std": _f(en["E0_std"]),
-        "t0_energy": _f(en["t0_energy"]),
-        "t_jam": _f(jm["t_jam"]),
-        "t_jam_front": _f(jm.get("t_jam_front", np.nan)),
-        "t_jam_definition": str(jm.get("t_jam_definition", "share")),
-        "sigma_exponent": _f(jm["exponent"]),
-        "sigma_exponent_ci": _pair(jm["exponent_ci"]),
-        "preferred_density_exponent": _f(jm["preferred_density_exponent"]),
-        "prediction_rms_log": {f"{p:g}": _f(r) for p, r in zip(exps, rms, strict=False)},
-        "gamma": _f(dc["gamma"]),
-        "gamma_ci": _pair(dc["gamma_ci"]),
-        "gamma_fit_range": _pair(dc["fit_range"]),
-        "phi0": _f(jm["phi0"]),
-        "a_cm": _f(jm["a"]),
-        "b_cm": _f(jm["b"]),
-        "v0_cm_s": _f(jm["v0"]),
-        "front_speed_cm_s": [_f(jm["front_speed_left"]), _f(jm["front_speed_right"])],
-        "n_pairs": int(f["piv"]["time"].shape[0]),
-        "tails": tails,
-        "notes": json.loads(f.attrs.get("notes", "[]")),
-        # issue 10: what the numbers cannot support (a result of an older granpiv has none)
-        "warnings": json.loads(f.attrs.get("warnings", "[]")),
-        "provenance": provenance(f),
-    }
-
-
 #: root attributes naming where a result came from (granpiv.pipeline.analyze_video writes them)
 PROVENANCE_KEYS = (
     "input",
@@ -496,25 +431,141 @@ def provenance(f) -> dict:
     return out
 
 
-def read_plot_data(f) -> dict:
-    """Everything the analysis plots need from a result (small arrays only).
+# --------------------------------------------------------------------------- reading back
+# The groups this module writes (/piv, /frames, the root's attributes) are read here; the
+# stages' groups by their result classes (granpiv.analysis.stages), all of them together by
+# granpiv.analysis.results.read_result.
 
-    The montage's velocity fields are read for its few pairs only, so memory
-    stays small for long videos.
+
+@dataclass(frozen=True)
+class PivSeries:
+    """``/piv``'s grid and per-pair series (small); the fields of a pair: :func:`read_piv_pair`.
+
+    Attributes
+    ----------
+    x, y : ndarray of shape (nx,), (ny,), cm (px for ``granpiv piv`` without a scale)
+        Window centres, y up from the bottom edge.
+    time, dt, E_T : ndarray of shape (n_pairs,)
+        Pair time (s, the video's clock), the pair's interval (s) and its energy.
     """
-    d: dict[str, Any] = {"summary": summary(f)}
-    for grp in ("energy", "jamming", "distributions", "montage", "geometry"):
-        g = f[grp]
-        d[grp] = {k: g[k][()] for k in g}
-        d[grp]["attrs"] = {k: g.attrs[k] for k in g.attrs}
-    d["decay"] = {"attrs": {k: f["decay"].attrs[k] for k in f["decay"].attrs}}
-    p = f["piv"]
-    idx = np.asarray(d["montage"]["pair_index"], dtype=int)
-    d["montage"]["u"] = np.stack([p["u"][k] for k in idx]) if idx.size else np.zeros((0,))
-    d["montage"]["v"] = np.stack([p["v"][k] for k in idx]) if idx.size else np.zeros((0,))
-    d["piv"] = {"x": p["x"][:], "y": p["y"][:]}
-    d["px_per_cm"] = float(f.attrs["px_per_cm"])
-    return d
+
+    x: np.ndarray
+    y: np.ndarray
+    time: np.ndarray
+    dt: np.ndarray
+    E_T: np.ndarray
+
+    @property
+    def n_pairs(self) -> int:
+        return int(self.time.shape[0])
+
+
+@dataclass(frozen=True)
+class PivPair:
+    """One pair's fields of ``/piv`` (arrays of shape (ny, nx), the :data:`PIV_DATASETS`)."""
+
+    u: np.ndarray
+    v: np.ndarray
+    mass: np.ndarray
+    weight: np.ndarray
+    valid: np.ndarray
+    peak_ratio: np.ndarray
+
+
+@dataclass(frozen=True)
+class FramesInfo:
+    """``/frames``: the analysed frames' times (s) and the video's facts (pipeline writes
+    width, height, count, first, fps, bit_depth; ``attrs`` holds them all)."""
+
+    time: np.ndarray
+    width: int
+    height: int
+    first: int
+    fps: float
+    bit_depth: int
+    attrs: dict
+
+
+@dataclass(frozen=True)
+class RunInfo:
+    """The root attributes of a result that are not provenance (:func:`provenance`).
+
+    ``config`` is the effective configuration (``config_effective``, parsed; None when the
+    result is older than that attribute, or it is not JSON); ``warnings`` [] for results
+    older than issue 10; ``input_sha256``, ``campaign_label``, ``input`` None when absent.
+    """
+
+    px_per_cm: float
+    frame_range: tuple[int, int]
+    config: dict | None
+    notes: list
+    warnings: list
+    input: str | None
+    granpiv_version: str | None
+    campaign_label: str | None
+    input_sha256: str | None
+
+
+def _plain(v: Any) -> Any:
+    if isinstance(v, bytes):
+        return v.decode("utf-8", "replace")
+    if isinstance(v, np.generic):
+        return v.item()
+    return v
+
+
+def read_piv(f) -> PivSeries:
+    """``/piv``'s grid and series of an open result (``h5py.File``)."""
+    g = f["piv"]
+    return PivSeries(**{k: g[k][()] for k in ("x", "y", *SERIES)})
+
+
+def read_piv_pair(f, i: int) -> PivPair:
+    """Pair ``i``'s fields of ``/piv`` (only that pair is read)."""
+    g = f["piv"]
+    return PivPair(**{k: g[k][i] for k in PIV_DATASETS})
+
+
+def read_frames(f) -> FramesInfo:
+    """``/frames`` of an open result (absent attributes: 0, or NaN for the fps)."""
+    g = f["frames"]
+    a = {k: _plain(v) for k, v in g.attrs.items()}
+    return FramesInfo(
+        time=g["time"][()],
+        width=int(a.get("width", 0)),
+        height=int(a.get("height", 0)),
+        first=int(a.get("first", 0)),
+        fps=float(a.get("fps", float("nan"))),
+        bit_depth=int(a.get("bit_depth", 0)),
+        attrs=a,
+    )
+
+
+def read_run_info(f) -> RunInfo:
+    """The root attributes of an open result (see :class:`RunInfo`)."""
+    import json
+
+    a = f.attrs
+    try:
+        cfg = json.loads(_plain(a["config_effective"]))
+    except (KeyError, json.JSONDecodeError):
+        cfg = None
+
+    def text(key):
+        v = _plain(a.get(key))
+        return None if v is None else str(v)
+
+    return RunInfo(
+        px_per_cm=float(a.get("px_per_cm", float("nan"))),
+        frame_range=tuple(int(x) for x in a.get("frame_range", (0, 0))),
+        config=cfg,
+        notes=json.loads(_plain(a.get("notes", "[]"))),
+        warnings=json.loads(_plain(a.get("warnings", "[]"))),
+        input=text("input"),
+        granpiv_version=text("granpiv_version"),
+        campaign_label=text("campaign_label"),
+        input_sha256=text("input_sha256"),
+    )
 
 
 def _write_whole_chunks(d, a: np.ndarray, n: int) -> int:

@@ -163,9 +163,24 @@ def dataset(units: str, name: str | None = None) -> Any:
     return field(metadata={"kind": "dataset", "units": units, "name": name})
 
 
-def attribute(name: str | None = None) -> Any:
-    """A result field stored as an attribute of the group."""
-    return field(metadata={"kind": "attribute", "name": name})
+class Like:
+    """``missing=Like("t_jam")``: an absent attribute reads as the named field's value."""
+
+    def __init__(self, other: str) -> None:
+        self.other = other
+
+
+_REQUIRED = object()
+
+
+def attribute(name: str | None = None, *, missing: Any = _REQUIRED) -> Any:
+    """A result field stored as an attribute of the group.
+
+    ``missing``: what :meth:`StageResult.read` gives when the attribute is absent (result
+    files written before it was added), a value or :class:`Like` (another field's value);
+    without it an absent attribute is an error (``KeyError``).
+    """
+    return field(metadata={"kind": "attribute", "name": name, "missing": missing})
 
 
 def datasets_named(prefix: str, units: str) -> Any:
@@ -214,7 +229,12 @@ class StageResult:
             elif meta.get("kind") == "prefixed":
                 values[f.name] = {float(k[len(key) :]): g[k][()] for k in g if k.startswith(key)}
             elif meta.get("kind") == "attribute":
-                values[f.name] = _plain(g.attrs[key])
+                if key in g.attrs or meta["missing"] is _REQUIRED:
+                    values[f.name] = _plain(g.attrs[key])
+        for f in dataclasses.fields(cls):  # absent optional attributes (older files)
+            missing = f.metadata.get("missing", _REQUIRED)
+            if f.name not in values and missing is not _REQUIRED:
+                values[f.name] = values[missing.other] if isinstance(missing, Like) else missing
         return cls(**values)
 
 

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from granpiv.analysis.stages.base import (
+    Like,
     PairBlock,
     PairStage,
     StageResult,
@@ -40,9 +41,11 @@ class JammingResult(StageResult):
     predictions: dict = datasets_named("prediction_p", "1")
     t_jam: float = attribute()
     t_jam_units: str = attribute()
-    t_jam_definition: str = attribute()
-    t_jam_share: float = attribute()
-    t_jam_front: float = attribute()
+    # absent from results written before 2026-12-20, whose t_jam is the share's crossing;
+    # t_jam_front is then None (not recorded: granpiv.figures.measures computes it)
+    t_jam_definition: str = attribute(missing="share")
+    t_jam_share: float = attribute(missing=Like("t_jam"))
+    t_jam_front: float | None = attribute(missing=None)
     exponent: float = attribute()
     exponent_ci: tuple = attribute()
     exponent_n: int = attribute()
@@ -68,6 +71,12 @@ class JammingResult(StageResult):
     front_speed_right_ci: tuple = attribute()
     front_speed_units: str = attribute()
     directions: tuple = attribute()
+
+    def predictions_by_exponent(self) -> dict[float, np.ndarray]:
+        """The predicted Sigma(tau) per density exponent, in ``density_exponents`` order."""
+        stored = {f"{p:g}": arr for p, arr in self.predictions.items()}
+        exps = np.asarray(self.density_exponents).ravel()
+        return {float(p): stored[f"{p:g}"] for p in exps if f"{p:g}" in stored}
 
 
 class JammingStage(PairStage):
