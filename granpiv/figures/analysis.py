@@ -3,7 +3,7 @@
 Every function takes ``ax=None`` (a new figure is made) and returns the
 figure.  Figures are built on :class:`matplotlib.figure.Figure` directly, with
 no pyplot state and no display, so they are safe in batch jobs.  The inputs
-are the dictionaries of :func:`granpiv.io.results.read_plot_data`.
+is a result read back by :func:`granpiv.analysis.results.read_result`.
 
 :func:`write_plots` names the run (input file, granpiv version) in a footer of every figure,
 writes PNG, PDF or SVG, and draws the velocity montage with a perceptually uniform colour map

@@ -9,6 +9,7 @@ from granpiv.errors import InputError
 from granpiv.image.morphology import fill_holes as _fill_holes
 from granpiv.image.morphology import opening, remove_small
 from granpiv.image.roi import ROI, roi_mask
+from granpiv.image.settings import METHODS, BinarizeSettings
 from granpiv.image.threshold import (
     check_frame,
     local_mean,
@@ -16,7 +17,10 @@ from granpiv.image.threshold import (
     threshold_triangle,
 )
 
-METHODS = ("otsu", "fixed", "triangle", "adaptive")
+__all__ = ["METHODS", "binarize", "threshold_level", "white_mass"]
+
+#: the keyword defaults below are the ``[binarize]`` settings' (one source: BinarizeSettings)
+_B = BinarizeSettings()
 
 #: default adaptive offset, as a fraction of the frame's robust grey range (0.5 to 99.5 %)
 ADAPTIVE_OFFSET = 0.1
@@ -34,11 +38,11 @@ def _prepared(frame, background) -> np.ndarray:
 
 def threshold_level(
     frame,
-    method: str = "otsu",
+    method: str = _B.method,
     *,
     threshold: float | None = None,
     background=None,
-    block_size: int = 51,
+    block_size: int = _B.block_size,
     offset: float | None = None,
 ):
     """The grey level above which a pixel is a particle.
@@ -85,16 +89,16 @@ def threshold_level(
 
 def binarize(
     frame,
-    method: str = "otsu",
+    method: str = _B.method,
     *,
     threshold: float | None = None,
     background=None,
-    block_size: int = 51,
+    block_size: int = _B.block_size,
     offset: float | None = None,
-    opening_radius: int = 0,
-    fill_holes: bool = False,
+    opening_radius: int = _B.opening_radius,
+    fill_holes: bool = _B.fill_holes,
     max_hole_area: int | None = None,
-    min_area: int = 0,
+    min_area: int = _B.min_area,
     roi: ROI | None = None,
 ) -> np.ndarray:
     """Make a frame binary: particles True, background False.

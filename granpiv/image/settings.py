@@ -6,7 +6,10 @@ from dataclasses import dataclass
 
 from granpiv.config import SettingError, check_fields, setting
 from granpiv.image.background import METHODS as BACKGROUNDS
-from granpiv.image.binarize import METHODS
+
+#: the threshold methods of :func:`granpiv.image.binarize` (defined here, where the setting
+#: is, so that binarize's keyword defaults can come from :class:`BinarizeSettings`)
+METHODS = ("otsu", "fixed", "triangle", "adaptive")
 
 
 @dataclass(frozen=True)

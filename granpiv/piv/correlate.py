@@ -70,7 +70,8 @@ def correlation_planes(
     radius: int,
     offset_a: np.ndarray | None = None,
     offset_b: np.ndarray | None = None,
-    engine: str = "direct",
+    *,
+    engine: str,
 ) -> np.ndarray:
     """Normalized correlation planes of n windows.
 

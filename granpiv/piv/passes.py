@@ -44,7 +44,7 @@ from granpiv.piv.prepare import (  # noqa: F401  (re-exported: the preparation l
     soft_image,
 )
 from granpiv.piv.settings import PIVSettings  # the [piv] settings: one definition
-from granpiv.piv.validate import MEDIAN_EPS, MEDIAN_THRESHOLD, normalized_median_test
+from granpiv.piv.validate import MEDIAN_THRESHOLD, normalized_median_test
 from granpiv.piv.validate import replace_outliers as _replace
 
 #: the coarse pass correlates windows twice the final size but at least this large (px, full
@@ -380,23 +380,30 @@ def piv_prepared(
     )
 
 
+#: the keyword defaults of :func:`piv_pair` (one source: the [piv] settings)
+_PIV = PIVSettings()
+
+
 def piv_pair(
     frame_a,
     frame_b,
     *,
-    window: int = 32,
-    step: int = 16,
-    max_displacement: float = 10.0,
-    engine: str = "direct",
-    downsample: int = 4,
-    blur: float = 1.0,
-    n_iter: int = 6,
-    median_threshold: float = MEDIAN_THRESHOLD,
-    median_eps: float = MEDIAN_EPS,
-    min_peak_ratio: float = 1.0,
+    window: int = _PIV.window,
+    step: int = _PIV.step,
+    max_displacement: float = _PIV.max_displacement,
+    engine: str = _PIV.engine,
+    downsample: int = _PIV.downsample,
+    blur: float = _PIV.blur,
+    n_iter: int = _PIV.n_iter,
+    median_threshold: float = _PIV.median_threshold,
+    median_eps: float = _PIV.median_eps,
+    min_peak_ratio: float = _PIV.min_peak_ratio,
     binarize_options: dict | None = None,
 ) -> VelocityField:
     """Mass-weighted PIV of one frame pair (DESIGN section 4; method in the module docstring).
+
+    The keyword defaults are the ``[piv]`` settings' (:class:`PIVSettings`: 16-px windows on
+    an 8-px grid).
 
     Parameters
     ----------

@@ -29,6 +29,7 @@ import numpy as np
 
 from granpiv.errors import InputError
 from granpiv.md import Box, ContactModel, State, Units
+from granpiv.simconfig import UnitsSettings
 
 #: Linking: a detection moves at most this many radii between consecutive frames.
 LINK_MAX_RADII = 0.8
@@ -389,7 +390,7 @@ def twin_setup(
     fps: float,
     walls_px: tuple[float, float, float, float] | None = None,
     model: ContactModel | None = None,
-    c_cm_per_s: float = 3e5,
+    c_cm_per_s: float = UnitsSettings().c_cm_per_s,
 ) -> TwinSetup:
     """The MD initial state of an experiment's twin.
 

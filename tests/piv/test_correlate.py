@@ -59,7 +59,7 @@ def test_16px_windows_7x7_search_match_reference(rng):
     c0 = np.array([0, 7, 29, 2, -4, 33, 1])
     oa = np.array([[0, 0], [1, -1], [0, 2], [1, 1], [-2, 0], [0, 0], [0, 0]])
     ob = np.array([[0, 0], [2, 1], [-1, 0], [0, 3], [1, 1], [2, 2], [0, 0]])
-    got = correlation_planes(a, b, r0, c0, 16, 3, oa, ob)
+    got = correlation_planes(a, b, r0, c0, 16, 3, oa, ob, engine="direct")
     want = reference_planes(a, b, r0, c0, 16, 3, oa, ob)
     np.testing.assert_allclose(got, want, atol=TOL)
     assert np.all(got[-1] == 0.0)  # the empty window
@@ -98,7 +98,7 @@ def test_peak_ratio_is_primary_over_secondary():
 def test_bad_input_is_refused():
     a = np.zeros((8, 8))
     with pytest.raises(InputError):
-        correlation_planes(a, np.zeros((8, 9)), np.array([0]), np.array([0]), 4, 1)
+        correlation_planes(a, np.zeros((8, 9)), np.array([0]), np.array([0]), 4, 1, engine="direct")
     with pytest.raises(InputError):
         correlation_planes(a, a, np.array([0]), np.array([0]), 4, 1, engine="magic")
     with pytest.raises(InputError):

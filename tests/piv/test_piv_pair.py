@@ -61,7 +61,7 @@ def test_no_peak_locking_on_a_displacement_ramp():
         -0.3 + 0.9 * pts[:, 0] / w + 2.1 * pts[:, 1] / h,
     ]
     sc_a, ux, uy = render(pts, 10.0, (h, w), disp)
-    f = piv_pair(sc_a, render(pts + disp, 10.0, (h, w)), step=8)
+    f = piv_pair(sc_a, render(pts + disp, 10.0, (h, w)), window=32, step=8)  # as designed
     ok = f.valid
 
     def flatness(vals):
@@ -89,6 +89,7 @@ def test_no_peak_locking_on_a_displacement_ramp():
             2,
             np.zeros_like(pred),
             pred,
+            engine="direct",
         )
     )
     binary_u = (pred[:, 1] + pk[:, 1]).reshape(f.u.shape)
@@ -199,7 +200,7 @@ def test_bad_input_gives_one_clear_error():
     with pytest.raises(InputError, match="differ in shape"):
         piv_pair(a, np.zeros((64, 65)))
     with pytest.raises(InputError, match="smaller than one"):
-        piv_pair(np.zeros((20, 20)), np.zeros((20, 20)))
+        piv_pair(np.zeros((20, 20)), np.zeros((20, 20)), window=32)
     with pytest.raises(InputError, match="window"):
         piv_pair(a, a, window=2.5)
     with pytest.raises(InputError, match="engine"):
