@@ -2,8 +2,8 @@
 
 Every function takes ``ax=None`` (a new figure is made) and returns the
 figure.  Figures are built on :class:`matplotlib.figure.Figure` directly, with
-no pyplot state and no display, so they are safe in batch jobs.  The inputs
-is a result read back by :func:`granpiv.analysis.results.read_result`.
+no pyplot state and no display, so they are safe in batch jobs.  The input
+of :func:`make_plots` is a result read back by :func:`granpiv.analysis.results.read_result`.
 
 :func:`write_plots` names the run (input file, granpiv version) in a footer of every figure,
 writes PNG, PDF or SVG, and draws the velocity montage with a perceptually uniform colour map

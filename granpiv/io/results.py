@@ -415,16 +415,21 @@ PROVENANCE_KEYS = (
 )
 
 
+def _plain(v: Any) -> Any:
+    """An HDF5 attribute as Python: bytes -> str, numpy scalars -> Python numbers."""
+    if isinstance(v, bytes):
+        return v.decode("utf-8", "replace")
+    if isinstance(v, np.generic):
+        return v.item()
+    return v
+
+
 def provenance(f) -> dict:
     """The provenance attributes of a result (open ``h5py.File``), JSON-safe: absent or
     unknown ones are None (files written before they were recorded lack most)."""
     out = {}
     for k in PROVENANCE_KEYS:
-        v = f.attrs.get(k)
-        if isinstance(v, bytes):
-            v = v.decode("utf-8", "replace")
-        if isinstance(v, np.generic):
-            v = v.item()
+        v = _plain(f.attrs.get(k))
         if v == "none" or (isinstance(v, float) and not np.isfinite(v)):
             v = None
         out[k] = v
@@ -504,14 +509,6 @@ class RunInfo:
     granpiv_version: str | None
     campaign_label: str | None
     input_sha256: str | None
-
-
-def _plain(v: Any) -> Any:
-    if isinstance(v, bytes):
-        return v.decode("utf-8", "replace")
-    if isinstance(v, np.generic):
-        return v.item()
-    return v
 
 
 def read_piv(f) -> PivSeries:
