@@ -69,8 +69,8 @@ def soft_image(
     img = np.subtract(arr, 0.0, out=out, dtype=np.float32, casting="unsafe")
     if background is not None:
         img -= np.asarray(background, dtype=np.float32)
-    if not span > 0:
-        np.greater(img, level, out=img, dtype=np.float32, casting="unsafe")
+    if not span > 0:  # no grey levels between the floor and the level: a step
+        np.copyto(img, img > np.float32(level))
         return img
     img -= np.float32(lo)
     img *= np.float32(1.0 / span)

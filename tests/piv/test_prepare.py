@@ -64,3 +64,19 @@ def test_outside_covers_exactly_the_old_rectangle_minus_the_new():
         for r0, r1, c0, c1 in _outside(old, new):
             got[r0:r1, c0:c1] += 1  # each pixel once: the pieces do not overlap
         np.testing.assert_array_equal(got, want)
+
+
+@pytest.mark.parametrize("value", [0.0, 0.4, 1.0])
+def test_a_uniform_float_frame_is_a_step_not_an_error(value):
+    """No grey level between the floor and the level: the soft image is the binary step, and a
+    pair of such frames gives no velocity (no mass) rather than a TypeError."""
+    from granpiv.piv import piv_pair
+    from granpiv.piv.prepare import soft_image
+
+    a = np.full((64, 64), value)
+    s = soft_image(a, level=value)
+    assert s.dtype == np.float32 and not s.any()  # nothing above the level
+    s = soft_image(a, level=value - 0.1, floor=value - 0.1)  # level == floor, all above it
+    assert np.all(s == 1.0)
+    field = piv_pair(a, a)
+    assert not np.isfinite(field.u).any()
