@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import glob
 import os
 import re
 import shutil
@@ -71,22 +72,77 @@ def check_output(
     return out
 
 
+def _host_tag() -> str:
+    """This machine's name as it appears in temporary names (letters, digits, ``-``)."""
+    import socket
+
+    return re.sub(r"[^A-Za-z0-9-]", "-", socket.gethostname()) or "host"
+
+
+#: a temporary name: ``.<final name>.<pid>@<host>.tmp<suffix>``
+_TEMP_NAME = re.compile(r"\.(?P<final>.+)\.(?P<pid>\d+)@(?P<host>[A-Za-z0-9-]*)\.tmp(\.[^./]*)?")
+
+
 def temp_path(path: str | Path) -> Path:
     """The temporary name beside ``path`` that :func:`atomic_output` writes to.
 
-    Hidden, unique to this process, and ending in ``path``'s own suffix (``.x.png.123.tmp.png``)
-    so that writers choosing the format by the suffix (OpenCV, Matplotlib) still do.
+    Hidden, unique to this process on this machine, and ending in ``path``'s own suffix
+    (``.x.png.123@host.tmp.png``) so that writers choosing the format by the suffix (OpenCV,
+    Matplotlib) still do.
     """
     p = Path(path)
-    return p.with_name(f".{p.name}.{os.getpid()}.tmp{p.suffix}")
+    return p.with_name(f".{p.name}.{os.getpid()}@{_host_tag()}.tmp{p.suffix}")
 
 
 def final_of_temp(tmp: str | Path) -> Path:
     """The final path whose :func:`temp_path` is ``tmp`` (``tmp`` itself for any other
     name): what a writer handed the temporary path names in its messages."""
     p = Path(tmp)
-    m = re.fullmatch(r"\.(.+)\.\d+\.tmp(\.[^./]*)?", p.name)
-    return p.with_name(m.group(1)) if m else p
+    m = _TEMP_NAME.fullmatch(p.name)
+    return p.with_name(m.group("final")) if m else p
+
+
+def remove_stale_temps(path: str | Path) -> list[Path]:
+    """Delete the temporary files and folders of ``path`` left by killed runs; return them.
+
+    Only those written on this machine by a process that no longer exists are removed (a
+    SIGKILL or a power cut leaves them; they never hold the only copy of anything: the final
+    path keeps its old complete file until a run publishes).  A temporary name of another
+    machine (a shared folder) or of a live process is left alone.
+    """
+    p = Path(path)
+    gone: list[Path] = []
+    try:
+        siblings = list(p.parent.glob(f".{glob.escape(p.name)}.*.tmp*"))
+    except OSError:
+        return gone
+    host = _host_tag()
+    for q in siblings:
+        m = _TEMP_NAME.fullmatch(q.name)
+        if not m or m.group("final") != p.name or m.group("host") != host:
+            continue
+        if _alive(int(m.group("pid"))):
+            continue
+        with contextlib.suppress(OSError):
+            if q.is_dir() and not q.is_symlink():
+                shutil.rmtree(q)
+            else:
+                q.unlink()
+            gone.append(q)
+    return gone
+
+
+def _alive(pid: int) -> bool:
+    """Whether a process ``pid`` exists on this machine (a pid of another user counts)."""
+    if pid <= 0:
+        return True  # not a real pid: keep the file
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:  # EPERM: it exists, owned by someone else
+        return True
+    return True
 
 
 def publish(tmp: str | Path, final: str | Path, *, overwrite: bool = True) -> Path:
@@ -103,18 +159,27 @@ def publish(tmp: str | Path, final: str | Path, *, overwrite: bool = True) -> Pa
     try:
         os.link(tmp, final)
     except FileExistsError:
-        raise OutputError(
-            f"{final} appeared while this run was writing it; the new result is kept as {tmp}"
-        ) from None
+        raise _appeared(tmp, final) from None
     except OSError:  # no hard links here (some FUSE / SMB mounts)
         if final.exists():
-            raise OutputError(
-                f"{final} appeared while this run was writing it; the new result is kept as {tmp}"
-            ) from None
+            raise _appeared(tmp, final) from None
         os.replace(tmp, final)
         return final
     tmp.unlink()
     return final
+
+
+def _appeared(tmp: Path, final: Path) -> OutputError:
+    """``final`` appeared while this run wrote ``tmp``: keep the new file under a visible
+    name beside it (not a temporary name, which a later run would clean up)."""
+    kept = final.with_name(f"{final.stem}.new-{os.getpid()}{final.suffix}")
+    try:
+        os.replace(tmp, kept)
+    except OSError:
+        kept = tmp
+    return OutputError(
+        f"{final} appeared while this run was writing it; the new result is kept as {kept}"
+    )
 
 
 @contextlib.contextmanager
@@ -127,6 +192,7 @@ def atomic_output(path: str | Path, *, overwrite: bool = True) -> Iterator[Path]
     during the run (see :func:`publish`).
     """
     final = Path(path)
+    remove_stale_temps(final)
     tmp = temp_path(final)
     try:
         yield tmp
@@ -175,6 +241,7 @@ def atomic_folder(path: str | Path, *, overwrite: bool = False) -> Iterator[Path
                     f"{final} holds files other than frame_* and granpiv.toml: "
                     "not replaced even with --overwrite; choose another name"
                 )
+    remove_stale_temps(final)
     tmp = temp_path(final)
     if tmp.exists():
         shutil.rmtree(tmp)
@@ -237,6 +304,7 @@ def atomic_files(folder: str | Path, *, overwrite: bool = False) -> Iterator[Pat
     into it is moved into ``folder`` (created if needed) with :func:`publish`, so every file
     there is either its old complete version or its new complete version."""
     dest = Path(folder)
+    remove_stale_temps(dest)
     tmp = temp_path(dest)
     if tmp.exists():
         shutil.rmtree(tmp)

@@ -70,3 +70,8 @@ def test_a_killed_filming_leaves_the_old_video_and_no_broken_file(tmp_path):
     wait_for(lambda: any(tmp_path.glob(".v.cine.*.tmp.cine")), proc=p)
     stop(p, signal.SIGKILL)
     assert_unchanged(before)  # the old files, whole, at the final paths
+    from granpiv.io.safe import remove_stale_temps  # what the next run does first
+
+    assert remove_stale_temps(tmp_path / "v.cine")
+    assert not any(tmp_path.glob(".v.cine.*.tmp.cine"))
+    assert (tmp_path / "v.cine").read_bytes() == b"an earlier run, to keep"

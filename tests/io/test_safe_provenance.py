@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+import os
 
 import pytest
 
@@ -88,3 +89,60 @@ def test_vcs_revision_names_the_commit_and_marks_changed_tracked_files(tmp_path)
     assert vcs_revision(tmp_path) == head
     (tmp_path / "a.py").write_text("x = 2\n")
     assert vcs_revision(tmp_path) == head + "+dirty"
+
+
+def test_temporaries_of_dead_processes_on_this_machine_are_removed_and_no_others(tmp_path):
+    import subprocess
+    import sys
+
+    from granpiv.io.safe import final_of_temp, remove_stale_temps, temp_path
+
+    final = tmp_path / "plot[1].png"  # glob characters in the name are literal
+    mine = temp_path(final)
+    assert mine.name.startswith(".plot[1].png.") and mine.suffix == ".png"
+    assert final_of_temp(mine) == final
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                          capture_output=True, text=True, check=True)  # fmt: skip
+    pid = int(dead.stdout)
+    host = mine.name.split("@")[1].split(".tmp")[0]
+    stale = tmp_path / f".plot[1].png.{pid}@{host}.tmp.png"
+    stale.write_bytes(b"half a plot of a killed run")
+    other_host = tmp_path / f".plot[1].png.{pid}@elsewhere.tmp.png"
+    live = tmp_path / f".plot[1].png.{os.getppid()}@{host}.tmp.png"
+    other_final = tmp_path / f".plot.png.{pid}@{host}.tmp.png"
+    for q in (other_host, live, other_final):
+        q.write_bytes(b"keep")
+    final.write_bytes(b"the old complete plot")
+
+    assert remove_stale_temps(final) == [stale]
+    assert not stale.exists()
+    stale_dir = tmp_path / f".frames.{pid}@{host}.tmp"  # a killed atomic_folder's frames
+    stale_dir.mkdir()
+    (stale_dir / "frame_000.png").write_bytes(b"x")
+    assert remove_stale_temps(tmp_path / "frames") == [stale_dir] and not stale_dir.exists()
+    assert all(q.read_bytes() == b"keep" for q in (other_host, live, other_final))
+    assert final.read_bytes() == b"the old complete plot"
+
+    stale.write_bytes(b"again")
+    with atomic_output(final) as tmp:  # the writers clean up before they write
+        assert not stale.exists()
+        tmp.write_bytes(b"new")
+    assert final.read_bytes() == b"new" and live.exists()
+
+
+def test_a_result_that_lost_the_race_is_kept_under_a_visible_name(tmp_path):
+    from granpiv.errors import OutputError
+    from granpiv.io.safe import publish, remove_stale_temps, temp_path
+
+    final = tmp_path / "summary.csv"
+    tmp = temp_path(final)
+    tmp.write_text("this run's rows")
+    final.write_text("another run's rows")  # appeared while this run wrote
+    with pytest.raises(OutputError, match="appeared") as info:
+        publish(tmp, final, overwrite=False)
+    kept = tmp_path / f"summary.new-{os.getpid()}.csv"
+    assert str(kept) in str(info.value)
+    assert kept.read_text() == "this run's rows" and not tmp.exists()
+    assert final.read_text() == "another run's rows"
+    remove_stale_temps(final)
+    assert kept.exists()  # not a temporary: a later run does not clean it up
