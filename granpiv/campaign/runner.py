@@ -104,10 +104,9 @@ def _stored_key(path: Path) -> str | None:
 
 def row_from_result(path: str | Path, *, label: str, video: str) -> dict[str, Any]:
     """A summary row read from a finished result file."""
-    from granpiv.io.results import open_result, summary
+    from granpiv.analysis.results import summary
 
-    with open_result(path) as f:
-        s = summary(f)
+    s = summary(path)
     prov = s.get("provenance") or {}
     warn = s.get("warnings")
     if warn is None:
@@ -269,16 +268,15 @@ def _write_plots(res: Path, pd: Path, *, reused: bool) -> None:
     while it wrote them) is completed: only the missing plots are written, none replaced."""
     import tempfile
 
+    from granpiv.analysis.results import read_result
     from granpiv.figures.analysis import write_plots
-    from granpiv.io.results import open_result, read_plot_data
     from granpiv.io.safe import publish
 
     marker = pd / PLOTS_COMPLETE
     if reused and marker.exists():
         return
     pd.mkdir(exist_ok=True)
-    with open_result(res) as f:
-        data = read_plot_data(f)
+    data = read_result(res)
     with tempfile.TemporaryDirectory(prefix=".plots.", dir=pd.parent) as tmp:
         for q in write_plots(data, tmp):
             if not (reused and (pd / q.name).exists()):
@@ -455,6 +453,37 @@ def _run_pool(jobs, out, n_jobs, overwrite, plots, finished) -> None:
             raise
 
 
+#: the Dask settings of ``--scheduler local`` (why: :func:`local_cluster`)
+_LOCAL_CLUSTER_CONFIG = {
+    "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
+    "distributed.worker.profile.enabled": False,
+}
+
+
+def local_cluster(n_workers: int):
+    """The ``--scheduler local`` cluster: ``n_workers`` worker processes of one thread each
+    on loopback, with the settings of :data:`_LOCAL_CLUSTER_CONFIG`.
+
+    Dask's nanny starts workers with ``MALLOC_TRIM_THRESHOLD_=65536``, which turns off
+    glibc's adaptive mmap threshold: every frame-sized array is then a fresh mmap,
+    page-faulted in and returned (a 1200^2 video cost 2.9x the CPU, measured).  The
+    worker's statistical profiler samples the task thread's stack every 10 ms on the event
+    loop: on a 1200^2 campaign it took about half the event loop's CPU (docs/campaigns.md),
+    and a campaign does not need it.
+    """
+    import dask
+    from distributed import LocalCluster
+
+    with dask.config.set(_LOCAL_CLUSTER_CONFIG):
+        return LocalCluster(
+            n_workers=n_workers,
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            dashboard_address=":0",  # a free port: 8787 may be taken
+        )
+
+
 def _run_dask(jobs, out, scheduler, n_jobs, overwrite, plots, finished) -> None:
     import importlib.util
 
@@ -462,24 +491,12 @@ def _run_dask(jobs, out, scheduler, n_jobs, overwrite, plots, finished) -> None:
         raise InputError(DASK_HINT)
     import logging
 
-    from distributed import Client, LocalCluster, as_completed
+    from distributed import Client, as_completed
 
     logging.getLogger("distributed").setLevel(logging.ERROR)
     cluster = None
     if scheduler == "local":
-        import dask
-
-        # Dask's nanny starts workers with MALLOC_TRIM_THRESHOLD_=65536, which turns off
-        # glibc's adaptive mmap threshold: every frame-sized array is then a fresh mmap,
-        # page-faulted in and returned, and a 1200^2 video cost 2.9x the CPU (measured)
-        with dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}):
-            cluster = LocalCluster(
-                n_workers=n_jobs or 2,
-                threads_per_worker=1,
-                processes=True,
-                host="127.0.0.1",
-                dashboard_address=":0",  # a free port: 8787 may be taken
-            )
+        cluster = local_cluster(n_jobs or 2)
         client = Client(cluster)
     elif scheduler.startswith("tcp://"):
         try:
