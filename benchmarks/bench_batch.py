@@ -5,8 +5,10 @@ Makes N (default 20) toy collisions (tests/analysis/toy.py, rendered with granpi
 whole command (``granpiv batch`` in a subprocess, start-up included) in four ways, each
 into a fresh folder, interleaved so that the machine's load drifts over all of them alike:
 
-* ``serial-1``: one video at a time, 1 PIV thread (the one-core peer: ideal for P workers
-  is this time / P);
+* ``serial-1``: one video at a time, 1 PIV thread, the whole command pinned to one core
+  (``sched_setaffinity``: the input's hash and the contact scan run beside the PIV in
+  threads, so an unpinned "serial" run uses more than one core): the one-core peer, ideal for
+  P workers is its time / P;
 * ``serial``: one video at a time, PIV on all cores (the default);
 * ``jobs-2``: ``--jobs 2`` (two videos at once, 1 PIV thread each);
 * ``dask-2``: ``--scheduler local --jobs 2`` (a 2-worker LocalCluster on loopback);
@@ -80,15 +82,18 @@ def run(args: list[str]) -> float:
     return run_cpu(args)[0]
 
 
-def run_cpu(args: list[str]) -> tuple[float, float]:
-    """``granpiv ARGS`` in a subprocess: (wall s, CPU s of its whole process tree: user +
-    system of every reaped descendant, workers included)."""
+def run_cpu(args: list[str], one_core: bool = False) -> tuple[float, float]:
+    """``granpiv ARGS`` in a subprocess (pinned to one core with ``one_core``): (wall s, CPU
+    s of its whole process tree: user + system of every reaped descendant, workers
+    included)."""
     import resource
 
     cmd = [sys.executable, "-c", "import sys; from granpiv.cli import main; sys.exit(main())"]
+    core = min(os.sched_getaffinity(0))
+    pin = (lambda: os.sched_setaffinity(0, {core})) if one_core else None
     r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t = time.perf_counter()
-    res = subprocess.run([*cmd, *args], capture_output=True, text=True)
+    res = subprocess.run([*cmd, *args], capture_output=True, text=True, preexec_fn=pin)
     dt = time.perf_counter() - t
     r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
     if res.returncode != 0:
@@ -194,7 +199,7 @@ def main() -> None:
                     )
                 else:
                     outs = [out]
-                    wall, c = run_cpu(["batch", *args, "--out", str(out)])
+                    wall, c = run_cpu(["batch", *args, "--out", str(out)], name == "serial-1")
                 times[name].append(wall)
                 cpu[name].append(c)
                 got = numbers(*outs)
