@@ -1,4 +1,5 @@
-"""Numba kernels for packed Phantom pixels.  Private: call them through granpiv.io.cine.
+"""Numba kernels for packed Phantom pixels and the result file's byte shuffle.  Private: call
+them through granpiv.io.cine and granpiv.io.results.
 
 Bit layout (both packings store the most significant bits first, big-endian within a group):
 
@@ -111,3 +112,16 @@ def pack_p12(pix, out):  # pragma: no cover - compiled
         p0 = pix[n - 1]
         out[k] = (p0 >> 4) & 0xFF
         out[k + 1] = (p0 & 0x0F) << 4
+
+
+@numba.njit(cache=True, nogil=True)
+def shuffle4(src, out):  # pragma: no cover - compiled
+    """HDF5's byte shuffle of 4-byte elements: byte ``k`` of element ``i`` of the bytes
+    ``src`` goes to ``out[k * n + i]`` (``n`` elements)."""
+    n = src.size // 4
+    for i in range(n):
+        j = 4 * i
+        out[i] = src[j]
+        out[n + i] = src[j + 1]
+        out[2 * n + i] = src[j + 2]
+        out[3 * n + i] = src[j + 3]

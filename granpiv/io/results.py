@@ -571,25 +571,51 @@ def _write_whole_chunks(d, a: np.ndarray, n: int) -> int:
     ``write_direct_chunk``; returns the index of the first pair not written.
 
     h5py holds Python's GIL while its filters compress, which would stall the PIV threads
-    for ~2 ms a pair; numpy's copy and zlib release it, so compressing here lets them run.
+    for ~2 ms a pair; the shuffle kernel and the deflate release it, so compressing here lets
+    them run.
     """
-    import zlib
-
     c = d.chunks[0]
     first = -(-n // c) * c  # the first chunk boundary at or after n
     plain = d.compression == "gzip" and d.shuffle and not d.fletcher32 and not d.scaleoffset
     if first != n or not plain or d.chunks[1:] != d.shape[1:]:
         return n  # not a layout this writes (e.g. a file of another version): h5py's filters
     arr = np.ascontiguousarray(a, dtype=d.dtype)
-    size = arr.dtype.itemsize
     while n + c <= first + len(arr):
         block = arr[n - first : n - first + c]
-        raw = block.view(np.uint8).reshape(-1, size).T.copy() if size > 1 else block
-        # run-length matching only (Z_RLE): still plain deflate, 15 % faster and smaller here
-        z = zlib.compressobj(GZIP_LEVEL, zlib.DEFLATED, 15, 8, zlib.Z_RLE)
-        d.id.write_direct_chunk((n, 0, 0), z.compress(raw.tobytes()) + z.flush())
+        d.id.write_direct_chunk((n, 0, 0), _deflate(_shuffled(block)))
         n += c
     return n
+
+
+def _shuffled(block: np.ndarray) -> np.ndarray:
+    """The bytes of C-contiguous ``block`` as HDF5's shuffle filter orders them: every
+    element's first byte, then every second byte, ... (uint8, 1-D)."""
+    flat = block.reshape(-1).view(np.uint8)
+    size = block.dtype.itemsize
+    if size == 1:
+        return flat
+    if size == 4:
+        from granpiv.io import _kernels
+
+        out = np.empty_like(flat)
+        _kernels.shuffle4(flat, out)
+        return out
+    return flat.reshape(-1, size).T.copy().reshape(-1)
+
+
+def _deflate(raw: np.ndarray) -> bytes:
+    """``raw`` as a zlib stream (what HDF5's gzip filter inflates).  With ISA-L's
+    ``isal`` installed, its level 1 (~6x faster here, ~10 % larger); else zlib's
+    run-length matching (Z_RLE: still plain deflate, 15 % faster and smaller here than
+    its level 1).  Both release the GIL."""
+    try:
+        from isal import isal_zlib
+    except ImportError:
+        import zlib
+
+        z = zlib.compressobj(GZIP_LEVEL, zlib.DEFLATED, 15, 8, zlib.Z_RLE)
+        return z.compress(raw) + z.flush()
+    return isal_zlib.compress(raw, 1)
 
 
 def _check_readable(f, done: int) -> None:

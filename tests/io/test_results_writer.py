@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import sys
+
 import h5py
 import numpy as np
 import pytest
@@ -22,10 +24,14 @@ def _block(rng, k, ny, nx):
     return out
 
 
+@pytest.mark.parametrize("deflate", ["default", "zlib"])
 @pytest.mark.parametrize("sizes", [(2 * PAIR_CHUNK, 2 * PAIR_CHUNK, 5), (7, PAIR_CHUNK, 40)])
-def test_appended_blocks_read_back_exactly(tmp_path, sizes):
-    """Whole chunks are compressed by granpiv (shuffle + deflate, written directly), the
-    rest by HDF5's filters; a reader sees the same numbers either way."""
+def test_appended_blocks_read_back_exactly(tmp_path, sizes, deflate, monkeypatch):
+    """Whole chunks are compressed by granpiv (shuffle + deflate, written directly; ISA-L's
+    deflate when installed, else zlib's), the rest by HDF5's filters; a reader sees the same
+    numbers either way."""
+    if deflate == "zlib":
+        monkeypatch.setitem(sys.modules, "isal", None)  # as if isal were not installed
     rng = np.random.default_rng(3)
     ny, nx = 7, 9
     w = ResultWriter(tmp_path / "r.h5", fingerprint="t", resume=False, root_attrs={})
@@ -65,3 +71,16 @@ def test_a_damaged_partial_file_is_started_over_not_resumed(tmp_path):
     resumed = ResultWriter(tmp_path / "s.h5", fingerprint="t", resume=True, root_attrs={})
     assert resumed.pairs_done == 5
     resumed.close()
+
+
+def test_shuffle_kernel_orders_bytes_as_hdf5s_filter():
+    """The byte shuffle of whole chunks (4-byte elements in a kernel, others in NumPy) puts
+    byte k of every element together, as HDF5's shuffle filter does."""
+    from granpiv.io.results import _shuffled
+
+    rng = np.random.default_rng(5)
+    for dtype in (np.float32, np.float64, np.bool_):
+        a = rng.normal(size=(3, 5, 7)).astype(dtype)
+        size = a.dtype.itemsize
+        want = np.stack([a.reshape(-1).view(np.uint8)[k::size] for k in range(size)])
+        np.testing.assert_array_equal(_shuffled(a), want.reshape(-1))
