@@ -522,6 +522,7 @@ def _run_piv(src, writer, a, b, times, scale, piv, progress, feed):
     ``piv`` is ``(config, jobs, binarization, stream)``: the stream started before the contact
     scan (from the first pair), or None.
     """
+    from granpiv.io.results import PIV_DATASETS
     from granpiv.piv import translational_energy
 
     total = b - a - 1
@@ -558,6 +559,8 @@ def _run_piv(src, writer, a, b, times, scale, piv, progress, feed):
             "dt": dt,
         }
         arrays["E_T"] = translational_energy(arrays["weight"], arrays["u"], arrays["v"])
+        for k in ("u", "v"):  # as stored, once for the writer and the stages (float32)
+            arrays[k] = arrays[k].astype(PIV_DATASETS[k][0])
         writer.append_pairs(arrays)
         if not grid:  # the window centres, cm, as stored (read once)
             grid.update(x=writer.file["piv"]["x"][:], y=writer.file["piv"]["y"][:])

@@ -702,6 +702,9 @@ def _drop_in(white, min_area, out, state, qr, qc, r0, c0, t):
         for c in range(c0, min(c0 + t, w)):
             if not white[r, c] or state[r, c] != 0:
                 continue
+            if (c > 0 and state[r, c - 1] == 1) or (r > 0 and state[r - 1, c] == 1):
+                state[r, c] = 1  # touches a pixel of a large component (same as the search)
+                continue
             # breadth-first search from (r, c); the queue holds every pixel marked 3
             qr[0] = r
             qc[0] = c
