@@ -124,6 +124,9 @@ def test_a_second_run_on_the_same_output_is_refused_at_once(tmp_path, fast, good
     first = start(_analyze(SAMPLE, "r.h5"), cwd=tmp_path)
     wait_for((tmp_path / ".r.h5.lock").exists, proc=first)
     second = run(_analyze(SAMPLE, "r.h5"), cwd=tmp_path)
+    if first.poll() is not None and "exists" in second.stderr:  # the first was done already
+        first.communicate(timeout=300)
+        pytest.skip("the first run finished before the second one started")
     one_line(second, match="another granpiv run")
     out, err = first.communicate(timeout=300)
     assert first.returncode == 0, err
