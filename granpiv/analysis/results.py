@@ -48,7 +48,7 @@ class Results:
     """One video's finished result (see the module docstring).
 
     ``montage_u``, ``montage_v``: the PIV fields (cm/s) of the montage's few pairs, shape
-    (k, ny, nx), read with the rest so that plots need no open file.
+    (k, ny, nx), read from ``path`` when first used (a summary does not need them).
     """
 
     path: Path | None
@@ -62,8 +62,23 @@ class Results:
     frames: FramesInfo
     run: RunInfo
     provenance: dict = field(repr=False)
-    montage_u: np.ndarray = field(repr=False)
-    montage_v: np.ndarray = field(repr=False)
+
+    @cached_property
+    def _montage_fields(self) -> dict[str, np.ndarray]:
+        from granpiv.io.results import open_result, read_piv_fields
+
+        if self.path is None:
+            raise ValueError("a result read from an unnamed file has no montage fields")
+        with open_result(self.path) as f:
+            return read_piv_fields(f, self.montage.pair_index, ("u", "v"))
+
+    @property
+    def montage_u(self) -> np.ndarray:
+        return self._montage_fields["u"]
+
+    @property
+    def montage_v(self) -> np.ndarray:
+        return self._montage_fields["v"]
 
     @property
     def px_per_cm(self) -> float:
@@ -101,12 +116,9 @@ def read_result(source: Any) -> Results:
 
 
 def _read(f, path: Path | None) -> Results:
-    from granpiv.io.results import provenance, read_frames, read_piv, read_piv_pair, read_run_info
+    from granpiv.io.results import provenance, read_frames, read_piv, read_run_info
 
     stages = {name: cls.read(f) for name, cls in STAGE_RESULTS.items()}
-    idx = np.asarray(stages["montage"].pair_index, dtype=int)
-    pairs = [read_piv_pair(f, int(k)) for k in idx]
-    empty = np.zeros((0,))
     return Results(
         path=path,
         **stages,
@@ -114,8 +126,6 @@ def _read(f, path: Path | None) -> Results:
         frames=read_frames(f),
         run=read_run_info(f),
         provenance=provenance(f),
-        montage_u=np.stack([p.u for p in pairs]) if pairs else empty,
-        montage_v=np.stack([p.v for p in pairs]) if pairs else empty,
     )
 
 

@@ -374,6 +374,12 @@ class _Refused:
         return None
 
 
+#: bytes of decompressed chunks each dataset of an open result keeps (HDF5's default, 1 MiB,
+#: holds no ``/piv`` chunk of a 1200^2 video — 16 pairs of 149 x 149 float32 are 1.4 MB — so
+#: reading pairs one by one decompressed each chunk up to 16 times)
+READ_CHUNK_CACHE = 8 * 2**20
+
+
 def open_result(path: str | Path):
     """Open a finished result file read-only (an ``h5py.File``).
 
@@ -387,7 +393,7 @@ def open_result(path: str | Path):
     if not p.exists():
         raise InputError(f"result file not found: {p}")
     try:
-        f = h5py.File(p, "r")
+        f = h5py.File(p, "r", rdcc_nbytes=READ_CHUNK_CACHE)
     except OSError as exc:
         raise FormatError(f"{p} is not an HDF5 file ({exc})") from None
     if "granpiv_version" not in f.attrs or not f.attrs.get("complete", False):
@@ -515,6 +521,17 @@ def read_piv(f) -> PivSeries:
     """``/piv``'s grid and series of an open result (``h5py.File``)."""
     g = f["piv"]
     return PivSeries(**{k: g[k][()] for k in ("x", "y", *SERIES)})
+
+
+def read_piv_fields(f, pairs, names: tuple[str, ...] = ("u", "v")) -> dict[str, np.ndarray]:
+    """The fields ``names`` of the pairs ``pairs`` of ``/piv``, each ``(len(pairs), ny, nx)``
+    in the order given (one read per dataset)."""
+    g = f["piv"]
+    idx = np.asarray(pairs, dtype=int).ravel()
+    if idx.size == 0:
+        return {k: np.zeros((0, *g[k].shape[1:]), g[k].dtype) for k in names}
+    uniq, back = np.unique(idx, return_inverse=True)
+    return {k: g[k][uniq.tolist()][back] for k in names}
 
 
 def read_piv_pair(f, i: int) -> PivPair:

@@ -83,6 +83,25 @@ def test_the_rest_of_the_file_reads_back_and_the_summary_is_analyzes(run):
     assert summary(res) == summary(out) == s  # one summary, whatever it is given
 
 
+def test_fields_are_read_only_when_asked_and_in_the_order_asked(run):
+    """A summary reads no PIV field (the montage's fields are read on first use); pairs
+    come back in the order asked, repeats included."""
+    from granpiv.io.results import open_result, read_piv_fields
+
+    out, _, _ = run
+    res = read_result(out)
+    summary(res)
+    assert "_montage_fields" not in res.__dict__
+    assert res.montage_v.shape == (len(res.montage.pair_index), res.piv.y.size, res.piv.x.size)
+    with open_result(out) as f, h5py.File(out) as raw:
+        n = raw["piv/u"].shape[0]
+        order = [n - 1, 0, n - 1, n // 2]
+        got = read_piv_fields(f, order, ("u", "weight"))
+        for k in ("u", "weight"):
+            np.testing.assert_array_equal(got[k], np.stack([raw["piv"][k][i] for i in order]))
+        assert read_piv_fields(f, [], ("v",))["v"].shape == (0, *raw["piv/v"].shape[1:])
+
+
 def test_a_result_of_an_older_version_reads_as_before(run, tmp_path):
     """Results written before 2026-12-20 lack t_jam_definition, t_jam_share, t_jam_front
     (their t_jam is the share's crossing); before issue 10, the root's warnings."""
