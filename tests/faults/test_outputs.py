@@ -121,12 +121,20 @@ def _pairs_done(partial) -> int:
 
 
 def test_a_second_run_on_the_same_output_is_refused_at_once(tmp_path, fast, good_result):
-    first = start(_analyze(SAMPLE, "r.h5"), cwd=tmp_path)
-    wait_for((tmp_path / ".r.h5.lock").exists, proc=first)
-    second = run(_analyze(SAMPLE, "r.h5"), cwd=tmp_path)
-    one_line(second, match="another granpiv run")
-    out, err = first.communicate(timeout=300)
-    assert first.returncode == 0, err
+    """While a run holds the output's lock (here this test process, as a running analyze
+    would: a real first run on the sample can finish before a second one has started),
+    a second run is refused in one line and writes nothing; once the lock is gone the same
+    command runs and leaves no lock behind."""
+    from granpiv.io.safe import output_lock
+
+    with output_lock(tmp_path / "r.h5"):
+        before = snapshot(tmp_path)
+        second = run(_analyze(SAMPLE, "r.h5"), cwd=tmp_path)
+        one_line(second, match="another granpiv run")
+        assert f"pid {os.getpid()}" in second.stderr  # names the run that holds it
+        assert_unchanged(before)
+    res = run(_analyze(SAMPLE, "r.h5"), cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
     new, old = piv_arrays(tmp_path / "r.h5"), piv_arrays(good_result)
     np.testing.assert_array_equal(new["u"], old["u"])
     assert not (tmp_path / ".r.h5.lock").exists()
