@@ -239,6 +239,8 @@ def test_local_cluster_runs_workers_without_profiler_and_malloc_trim():
         assert set(env.values()) == {None}
         time.sleep(1.2)  # an enabled profiler publishes its samples every second
         assert client.profile()["count"] == 0  # (with it on: ~80 samples, measured)
+        ticks = client.run(lambda: __import__("dask").config.get("distributed.admin.tick.interval"))
+        assert set(ticks.values()) == {"1s"}  # the event loop's 20 ms tick slowed down
 
 
 def test_an_existing_dask_scheduler_by_address(serial, inputs, tmp_path):

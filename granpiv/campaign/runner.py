@@ -457,6 +457,11 @@ def _run_pool(jobs, out, n_jobs, overwrite, plots, finished) -> None:
 _LOCAL_CLUSTER_CONFIG = {
     "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
     "distributed.worker.profile.enabled": False,
+    # the event loop's bookkeeping, woken every 20 / 100 / 500 ms by default, takes the GIL
+    # from the task thread; seconds are enough for tasks that run for seconds
+    "distributed.admin.tick.interval": "1s",
+    "distributed.worker.memory.monitor-interval": "1s",
+    "distributed.admin.system-monitor.interval": "2s",
 }
 
 
@@ -469,7 +474,10 @@ def local_cluster(n_workers: int):
     page-faulted in and returned (a 1200^2 video cost 2.9x the CPU, measured).  The
     worker's statistical profiler samples the task thread's stack every 10 ms on the event
     loop: on a 1200^2 campaign it took about half the event loop's CPU (docs/campaigns.md),
-    and a campaign does not need it.
+    and a campaign does not need it.  The event loop's other periodic work (the 20 ms tick,
+    the memory and system monitors) runs once a second or two instead: it cost the event
+    loop 0.3 CPU-s and the task thread ~10 % (GIL hand-overs) per 3 videos of 100 1200^2
+    frames, measured per thread.
     """
     import dask
     from distributed import LocalCluster
