@@ -830,26 +830,3 @@ def _block_sums_t(at, bt, h, w, r, c, g, ir, ic, margin, s, acc):
     s[3] = srt
     s[4] = sct
     s[5] = max(ihi - ilo, 0) * max(jhi - jlo, 0)
-
-
-@njit(cache=True, nogil=True)
-def block_counts(white, b):
-    """White pixels (``white``: uint8 0/1, shape (h, w)) of each ``b`` x ``b`` block, int32,
-    shape (ceil(h / b), ceil(w / b)) (the last blocks cut at the edges)."""
-    h, w = white.shape
-    nr = (h + b - 1) // b
-    nc = (w + b - 1) // b
-    out = np.zeros((nr, nc), np.int32)
-    row = np.zeros(w, np.uint16)  # a block row's column sums (b <= 65535 rows of 0/1)
-    for i in range(nr):
-        row[:] = 0
-        for r in range(i * b, min(i * b + b, h)):
-            x = white[r]
-            for c in range(w):
-                row[c] += np.uint16(x[c])
-        for j in range(nc):
-            s = 0
-            for c in range(j * b, min(j * b + b, w)):
-                s += row[c]
-            out[i, j] = s
-    return out

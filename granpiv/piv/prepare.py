@@ -112,8 +112,8 @@ class PreparedFrame:
     #: the regions (r0, r1, c0, c1) where ``soft`` was computed, each a rectangle of
     #: ``smooth`` plus the blur's halo (zero elsewhere), shape (m, 4); None: the whole frame
     spans: np.ndarray | None = None
-    #: the integral image of ``binary`` (a :class:`BlockIntegral`), when it was made on the way
-    integral: BlockIntegral | None = None
+    #: the integral image of ``binary`` (``cv2.integral``), when it was made on the way
+    integral: np.ndarray | None = None
     #: which ACTIVE_TILE px tiles hold a white pixel (active-region path only)
     tiles: np.ndarray | None = None
     _smooth_t: np.ndarray | None = None
@@ -272,63 +272,7 @@ def prepare_frame(
 ACTIVE_TILE = 32
 
 
-#: the lattice (px) of :class:`BlockIntegral` (a divisor of :data:`ACTIVE_TILE`)
-INTEGRAL_BLOCK = 8
-
-
-class BlockIntegral:
-    """The integral image of a 0/1 uint8 frame (``cv2.integral``'s values, int32, shape
-    (h + 1, w + 1)), made from counts of :data:`INTEGRAL_BLOCK` px blocks: indexing it with
-    integer arrays on that lattice (multiples of the block, or h and w) reads those counts'
-    sums; any other index makes the full image (once).  The tiles and, on a grid whose
-    windows start and end on the lattice, the window masses need no more."""
-
-    def __init__(self, white: np.ndarray) -> None:
-        from granpiv.piv import _kernels
-
-        h, w = white.shape
-        self.shape = (h + 1, w + 1)
-        self._white = white
-        counts = _kernels.block_counts(white, INTEGRAL_BLOCK)
-        lattice = np.zeros((counts.shape[0] + 1, counts.shape[1] + 1), np.int32)
-        np.cumsum(counts, axis=0, dtype=np.int32, out=counts)
-        np.cumsum(counts, axis=1, dtype=np.int32, out=lattice[1:, 1:])
-        self._lattice = lattice
-        self._full: np.ndarray | None = None
-
-    def full(self) -> np.ndarray:
-        """The whole integral image (``cv2.integral``)."""
-        import cv2
-
-        if self._full is None:
-            self._full = cv2.integral(self._white, sdepth=cv2.CV_32S)
-        return self._full
-
-    def __getitem__(self, key):
-        r, c = key
-        ri, ci = _on_lattice(r, self.shape[0] - 1), _on_lattice(c, self.shape[1] - 1)
-        if ri is None or ci is None:
-            return self.full()[key]
-        return self._lattice[ri, ci]
-
-
-def _on_lattice(idx, n: int):
-    """Indices ``idx`` (integers in [0, n]) of the integral image as lattice indices of
-    :class:`BlockIntegral`, or None when one is not on the lattice."""
-    idx = np.asarray(idx)
-    if idx.dtype.kind not in "iu":
-        return None
-    b = INTEGRAL_BLOCK
-    last = -(-n // b)
-    if idx.size and (idx.min() < 0 or idx.max() > n):
-        return None
-    on = (idx % b == 0) | (idx == n)
-    if not on.all():
-        return None
-    return np.where(idx == n, last, idx // b)
-
-
-def _white_tiles(integ) -> np.ndarray:
+def _white_tiles(integ: np.ndarray) -> np.ndarray:
     """Which :data:`ACTIVE_TILE` px tiles hold a white pixel, from the integral image of the
     white pixels; bool, shape (ceil(h / tile), ceil(w / tile))."""
     h, w = integ.shape[0] - 1, integ.shape[1] - 1
@@ -475,7 +419,7 @@ def _prepare_active(arr, st, opts, level, floor, need_binary, reuse, near) -> Pr
         white &= roi
     kr = int(math.ceil(3 * st.blur))
     radius = st.window + 2 * int(math.ceil(st.max_displacement)) + kr + 4
-    integ = BlockIntegral(white.view(np.uint8))
+    integ = cv2.integral(white.view(np.uint8), sdepth=cv2.CV_32S)
     tiles = _white_tiles(integ)
     near_tiles = tiles
     if near is not None and near.tiles is not None and near.tiles.shape == tiles.shape:

@@ -80,25 +80,3 @@ def test_a_uniform_float_frame_is_a_step_not_an_error(value):
     assert np.all(s == 1.0)
     field = piv_pair(a, a)
     assert not np.isfinite(field.u).any()
-
-
-@pytest.mark.parametrize("shape", [(1200, 1200), (37, 53), (8, 8), (1, 17)])
-def test_block_integral_equals_cv2_integral(shape):
-    """The block-count integral gives cv2.integral's values on its lattice (multiples of the
-    block, and the last row and column) and, through the full image, anywhere else."""
-    import cv2
-
-    from granpiv.piv.prepare import INTEGRAL_BLOCK, BlockIntegral
-
-    rng = np.random.default_rng(7)
-    h, w = shape
-    white = (rng.random(shape) < 0.3).astype(np.uint8)
-    full = cv2.integral(white, sdepth=cv2.CV_32S)
-    integ = BlockIntegral(white)
-    assert integ.shape == full.shape
-    rows = np.unique(np.r_[np.arange(0, h + 1, INTEGRAL_BLOCK), h])
-    cols = np.unique(np.r_[np.arange(0, w + 1, INTEGRAL_BLOCK), w])
-    np.testing.assert_array_equal(integ[np.ix_(rows, cols)], full[np.ix_(rows, cols)])
-    assert integ._full is None  # the lattice alone answered
-    odd = np.ix_(np.arange(h + 1), np.arange(w + 1))
-    np.testing.assert_array_equal(integ[odd], full)
