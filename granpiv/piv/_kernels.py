@@ -200,33 +200,38 @@ def _lk_step(srr, src, scc, srt, sct, cnt, ir, ic, conv):
 
 
 @njit(cache=True, nogil=True, inline="always", fastmath=_DETERMINISTIC_FASTMATH)
-def _pixel_terms(af, bf, qa, qb, w):
-    """At flat index ``qa`` of frame a and ``qb`` of frame b (row stride ``w``): the mean of
-    both frames' derivatives along rows and columns, ``(f[-2] - 8 f[-1] + 8 f[1] - f[2]) / 12``
+def _pixel_terms(af, bf, qa, qb, sr, sc):
+    """At flat index ``qa`` of frame a and ``qb`` of frame b: the mean of both frames'
+    derivatives along rows and columns, ``(f[-2] - 8 f[-1] + 8 f[1] - f[2]) / 12``
     (4th-order central differences: the 3-point one underestimates the slope of a blurred edge
     by ~5 %, which would inflate every sub-pixel residual by as much), and ``b - a``.  Computed
-    here rather than stored: two images read instead of six."""
+    here rather than stored: two images read instead of six.
+
+    ``sr``, ``sc``: the flat-index steps to the next row and the next column (``w, 1`` for
+    row-major images of width ``w``; ``1, h`` for transposed ones of height ``h``, where a
+    column is contiguous): the same expressions in the same order either way, so the same
+    numbers."""
     c8 = np.float32(8.0)
     k = np.float32(1.0 / 24.0)  # 1/12 of the difference, 1/2 of the mean of both frames
     # unsigned indices (all are >= 0 here): numba then skips its negative-index wrap-around
     # test on each of the 18 loads, which otherwise costs several times the arithmetic
     a0 = np.uint64(qa)
     b0 = np.uint64(qb)
-    u1 = np.uint64(1)
-    u2 = np.uint64(2)
-    uw = np.uint64(w)
-    uw2 = np.uint64(2 * w)
+    c1 = np.uint64(sc)
+    c2 = np.uint64(2 * sc)
+    r1 = np.uint64(sr)
+    r2 = np.uint64(2 * sr)
     gc = (
-        (af[a0 - u2] - af[a0 + u2])
-        + c8 * (af[a0 + u1] - af[a0 - u1])
-        + (bf[b0 - u2] - bf[b0 + u2])
-        + c8 * (bf[b0 + u1] - bf[b0 - u1])
+        (af[a0 - c2] - af[a0 + c2])
+        + c8 * (af[a0 + c1] - af[a0 - c1])
+        + (bf[b0 - c2] - bf[b0 + c2])
+        + c8 * (bf[b0 + c1] - bf[b0 - c1])
     ) * k
     gr = (
-        (af[a0 - uw2] - af[a0 + uw2])
-        + c8 * (af[a0 + uw] - af[a0 - uw])
-        + (bf[b0 - uw2] - bf[b0 + uw2])
-        + c8 * (bf[b0 + uw] - bf[b0 - uw])
+        (af[a0 - r2] - af[a0 + r2])
+        + c8 * (af[a0 + r1] - af[a0 - r1])
+        + (bf[b0 - r2] - bf[b0 + r2])
+        + c8 * (bf[b0 + r1] - bf[b0 - r1])
     ) * k
     return gr, gc, bf[b0] - af[a0]
 
@@ -529,7 +534,7 @@ def _block_sums(af, bf, h, w, r, c, g, ir, ic, margin, s):
         if jlo == 0 and jhi == 16:
             # literal trip count: unrolled and vectorized (a runtime 16 is not)
             for j in range(16):
-                gr, gc, it = _pixel_terms(af, bf, pa + j, pb + j, w)
+                gr, gc, it = _pixel_terms(af, bf, pa + j, pb + j, w, 1)
                 prr += gr * gr
                 prc += gr * gc
                 pcc += gc * gc
@@ -537,7 +542,7 @@ def _block_sums(af, bf, h, w, r, c, g, ir, ic, margin, s):
                 pct += gc * it
         elif jlo == 0 and jhi == 8:  # the blocks of 16-px windows on an 8-px grid
             for j in range(8):
-                gr, gc, it = _pixel_terms(af, bf, pa + j, pb + j, w)
+                gr, gc, it = _pixel_terms(af, bf, pa + j, pb + j, w, 1)
                 prr += gr * gr
                 prc += gr * gc
                 pcc += gc * gc
@@ -545,7 +550,7 @@ def _block_sums(af, bf, h, w, r, c, g, ir, ic, margin, s):
                 pct += gc * it
         else:
             for j in range(jlo, jhi):
-                gr, gc, it = _pixel_terms(af, bf, pa + j, pb + j, w)
+                gr, gc, it = _pixel_terms(af, bf, pa + j, pb + j, w, 1)
                 prr += gr * gr
                 prc += gr * gc
                 pcc += gc * gc
@@ -748,34 +753,6 @@ def _drop_in(white, min_area, out, state, qr, qc, r0, c0, t):
     return removed
 
 
-@njit(cache=True, nogil=True, inline="always", fastmath=_DETERMINISTIC_FASTMATH)
-def _pixel_terms_t(af, bf, qa, qb, h):
-    """:func:`_pixel_terms` on transposed images (flat index ``x * h + y``: a column of the
-    image is contiguous, so the column derivative steps by ``h`` and the row derivative by
-    1); the same expressions in the same order, so the same numbers."""
-    c8 = np.float32(8.0)
-    k = np.float32(1.0 / 24.0)
-    a0 = np.uint64(qa)
-    b0 = np.uint64(qb)
-    u1 = np.uint64(1)
-    u2 = np.uint64(2)
-    uh = np.uint64(h)
-    uh2 = np.uint64(2 * h)
-    gc = (
-        (af[a0 - uh2] - af[a0 + uh2])
-        + c8 * (af[a0 + uh] - af[a0 - uh])
-        + (bf[b0 - uh2] - bf[b0 + uh2])
-        + c8 * (bf[b0 + uh] - bf[b0 - uh])
-    ) * k
-    gr = (
-        (af[a0 - u2] - af[a0 + u2])
-        + c8 * (af[a0 + u1] - af[a0 - u1])
-        + (bf[b0 - u2] - bf[b0 + u2])
-        + c8 * (bf[b0 + u1] - bf[b0 - u1])
-    ) * k
-    return gr, gc, bf[b0] - af[a0]
-
-
 @njit(cache=True, nogil=True, fastmath=_DETERMINISTIC_FASTMATH)
 def _block_sums_t(at, bt, h, w, r, c, g, ir, ic, margin, s, acc):
     """:func:`_block_sums` reading the transposed images ``at``, ``bt`` (flat, ``x * h + y``).
@@ -807,7 +784,7 @@ def _block_sums_t(at, bt, h, w, r, c, g, ir, ic, margin, s, acc):
             pa = np.uint64((xa0 + j) * h + ya0 + ilo)
             pb = np.uint64((xb0 + j) * h + yb0 + ilo)
             for i in range(n):
-                gr, gc, it = _pixel_terms_t(at, bt, pa + i, pb + i, h)
+                gr, gc, it = _pixel_terms(at, bt, pa + i, pb + i, 1, h)
                 acc[i] += gr * gr
                 acc[ug + i] += gr * gc
                 acc[2 * ug + i] += gc * gc
