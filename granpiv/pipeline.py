@@ -611,27 +611,22 @@ def _started(src, cfg, a, b, times, jobs, binarization):
 
 def _in_background(fn, *args) -> Callable[[], Any]:
     """Start ``fn(*args)`` in a thread; returns the function that waits for its value (and
-    raises its exception).  For the input's SHA-256: hashlib and file reads release the GIL."""
+    raises its exception).  For the input's SHA-256: hashlib and file reads release the GIL.
+    A daemon thread, not an executor's: an interrupted run exits at once instead of waiting
+    for the hash of a long video to finish."""
     import threading
+    from concurrent.futures import Future
 
-    box: dict = {}
+    fut: Future = Future()
 
     def run() -> None:
         try:
-            box["value"] = fn(*args)
+            fut.set_result(fn(*args))
         except BaseException as exc:  # re-raised in the caller's thread
-            box["error"] = exc
+            fut.set_exception(exc)
 
-    thread = threading.Thread(target=run, name="granpiv-hash", daemon=True)
-    thread.start()
-
-    def result():
-        thread.join()
-        if "error" in box:
-            raise box["error"]
-        return box["value"]
-
-    return result
+    threading.Thread(target=run, name="granpiv-hash", daemon=True).start()
+    return fut.result
 
 
 def _block(start: int, arrays: dict, *, x: np.ndarray, y: np.ndarray):

@@ -229,6 +229,7 @@ def test_local_cluster_runs_workers_without_profiler_and_malloc_trim():
     """--scheduler local: the worker's stack sampler is off (it cost as much event-loop CPU
     as all the rest on a 1200^2 campaign) and glibc's adaptive mmap threshold is on."""
     pytest.importorskip("distributed", reason="Dask is the optional 'dask' extra")
+    import dask
     from distributed import Client
 
     from granpiv.campaign.runner import local_cluster
@@ -239,7 +240,7 @@ def test_local_cluster_runs_workers_without_profiler_and_malloc_trim():
         assert set(env.values()) == {None}
         time.sleep(1.2)  # an enabled profiler publishes its samples every second
         assert client.profile()["count"] == 0  # (with it on: ~80 samples, measured)
-        ticks = client.run(lambda: __import__("dask").config.get("distributed.admin.tick.interval"))
+        ticks = client.run(lambda: dask.config.get("distributed.admin.tick.interval"))
         assert set(ticks.values()) == {"1s"}  # the event loop's 20 ms tick slowed down
 
 

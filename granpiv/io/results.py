@@ -421,10 +421,13 @@ PROVENANCE_KEYS = (
 )
 
 
-def _plain(v: Any) -> Any:
-    """An HDF5 attribute as Python: bytes -> str, numpy scalars -> Python numbers."""
+def plain_attr(v: Any) -> Any:
+    """An HDF5 attribute as Python: bytes -> str, numpy scalars and 0-d arrays -> Python
+    numbers; other arrays stay arrays."""
     if isinstance(v, bytes):
         return v.decode("utf-8", "replace")
+    if isinstance(v, np.ndarray):
+        return v.item() if v.ndim == 0 else v
     if isinstance(v, np.generic):
         return v.item()
     return v
@@ -435,7 +438,7 @@ def provenance(f) -> dict:
     unknown ones are None (files written before they were recorded lack most)."""
     out = {}
     for k in PROVENANCE_KEYS:
-        v = _plain(f.attrs.get(k))
+        v = plain_attr(f.attrs.get(k))
         if v == "none" or (isinstance(v, float) and not np.isfinite(v)):
             v = None
         out[k] = v
@@ -543,7 +546,7 @@ def read_piv_pair(f, i: int) -> PivPair:
 def read_frames(f) -> FramesInfo:
     """``/frames`` of an open result (absent attributes: 0, or NaN for the fps)."""
     g = f["frames"]
-    a = {k: _plain(v) for k, v in g.attrs.items()}
+    a = {k: plain_attr(v) for k, v in g.attrs.items()}
     return FramesInfo(
         time=g["time"][()],
         width=int(a.get("width", 0)),
@@ -561,20 +564,20 @@ def read_run_info(f) -> RunInfo:
 
     a = f.attrs
     try:
-        cfg = json.loads(_plain(a["config_effective"]))
+        cfg = json.loads(plain_attr(a["config_effective"]))
     except (KeyError, json.JSONDecodeError):
         cfg = None
 
     def text(key):
-        v = _plain(a.get(key))
+        v = plain_attr(a.get(key))
         return None if v is None else str(v)
 
     return RunInfo(
         px_per_cm=float(a.get("px_per_cm", float("nan"))),
         frame_range=tuple(int(x) for x in a.get("frame_range", (0, 0))),
         config=cfg,
-        notes=json.loads(_plain(a.get("notes", "[]"))),
-        warnings=json.loads(_plain(a.get("warnings", "[]"))),
+        notes=json.loads(plain_attr(a.get("notes", "[]"))),
+        warnings=json.loads(plain_attr(a.get("warnings", "[]"))),
         input=text("input"),
         granpiv_version=text("granpiv_version"),
         campaign_label=text("campaign_label"),

@@ -37,6 +37,7 @@ import numpy as np
 
 from granpiv.errors import FormatError, InputError
 from granpiv.io.base import FrameSource, check_frame_times
+from granpiv.io.results import plain_attr
 
 TRUTH_KIND = "granpiv synthetic truth"
 STACK_KIND = "granpiv frame stack"
@@ -64,17 +65,6 @@ def _attr_value(v: Any):
         return json.dumps(v)
     if v is None:
         return "none"
-    return v
-
-
-def _plain(v):
-    """An HDF5 attribute as a Python scalar or str, arrays kept as arrays."""
-    if isinstance(v, bytes):
-        return v.decode()
-    if isinstance(v, np.ndarray):
-        return v.item() if v.size == 1 and v.ndim == 0 else v
-    if isinstance(v, np.generic):
-        return v.item()
     return v
 
 
@@ -190,7 +180,7 @@ def read_truth(path) -> dict[str, Any]:
         if f.attrs.get("kind") != TRUTH_KIND:
             raise FormatError(f"{p}: not a granpiv truth file")
         out: dict[str, Any] = {name: f[name][()] for name in TRUTH_FIELDS if name in f}
-        out["attrs"] = {k: _plain(v) for k, v in f.attrs.items()}
+        out["attrs"] = {k: plain_attr(v) for k, v in f.attrs.items()}
     return out
 
 

@@ -24,6 +24,8 @@ from typing import Any, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
 
+from granpiv.io.results import plain_attr
+
 
 @dataclass(frozen=True)
 class PairBlock:
@@ -230,18 +232,9 @@ class StageResult:
                 values[f.name] = {float(k[len(key) :]): g[k][()] for k in g if k.startswith(key)}
             elif meta.get("kind") == "attribute":
                 if key in g.attrs or meta["missing"] is _REQUIRED:
-                    values[f.name] = _plain(g.attrs[key])
+                    values[f.name] = plain_attr(g.attrs[key])
         for f in dataclasses.fields(cls):  # absent optional attributes (older files)
             missing = f.metadata.get("missing", _REQUIRED)
             if f.name not in values and missing is not _REQUIRED:
                 values[f.name] = values[missing.other] if isinstance(missing, Like) else missing
         return cls(**values)
-
-
-def _plain(value: Any) -> Any:
-    """An HDF5 attribute as Python: bytes -> str, numpy scalars -> Python numbers."""
-    if isinstance(value, bytes):
-        return value.decode()
-    if isinstance(value, np.generic):
-        return value.item()
-    return value
