@@ -106,7 +106,8 @@ class PreparedFrame:
 
     binary: np.ndarray
     soft: np.ndarray
-    smooth: np.ndarray
+    #: ``smooth`` when made (None: made from :attr:`smooth_t` on first use)
+    _smooth: np.ndarray | None
     downsample: int = 1
     _coarse: np.ndarray | None = None
     #: the regions (r0, r1, c0, c1) where ``soft`` was computed, each a rectangle of
@@ -125,6 +126,14 @@ class PreparedFrame:
     @property
     def shape(self) -> tuple[int, int]:
         return self.soft.shape
+
+    @property
+    def smooth(self) -> np.ndarray:
+        """``soft`` blurred (shape (h, w)); a frame blurred straight into :attr:`smooth_t`
+        (:func:`_prepare_active`) makes it from that on first use."""
+        if self._smooth is None:
+            self._smooth = np.ascontiguousarray(self._smooth_t.T)
+        return self._smooth
 
     @property
     def smooth_t(self) -> np.ndarray:
@@ -259,7 +268,7 @@ def prepare_frame(
             binary = np.zeros(arr.shape, bool)
     if st.blur > 0:
         k = 2 * int(math.ceil(3 * st.blur)) + 1
-        smooth = _buffer(reuse.smooth if reuse is not None else None, arr.shape)
+        smooth = _buffer(reuse._smooth if reuse is not None else None, arr.shape)
         if smooth is soft:  # the recycled frame had no blur
             smooth = np.empty_like(soft)
         cv2.GaussianBlur(soft, (k, k), st.blur, dst=smooth, borderType=cv2.BORDER_CONSTANT)
@@ -433,27 +442,15 @@ def _prepare_active(arr, st, opts, level, floor, need_binary, reuse, near) -> Pr
         ],
         dtype=np.int64,
     ).reshape(-1, 4)
-    # one rectangle (the common case): blurred straight into ``smooth`` over its whole halo
-    # (inexact in the halo's outer ring, which no fit reads: the rectangle covers them all),
-    # and a recycled frame's buffers cleared only where the new halo does not overwrite them
-    single = len(rects) == 1
-    if reuse is not None and reuse.soft.shape == (h, w) and reuse.smooth is not reuse.soft:
-        soft, smooth = reuse.soft, reuse.smooth
-        old = reuse.spans
-        if old is None:
-            soft.fill(0.0)
-            smooth.fill(0.0)
-        elif single and len(old) == 1:
-            for r0, r1, c0, c1 in _outside(old[0], halo[0]):
-                soft[r0:r1, c0:c1] = 0.0
-                smooth[r0:r1, c0:c1] = 0.0
-        elif not np.array_equal(old, halo):  # clear what the recycled frame wrote
-            for r0, r1, c0, c1 in old:
-                soft[r0:r1, c0:c1] = 0.0
-                smooth[r0:r1, c0:c1] = 0.0
+    if kr == 3 and _fit_reads_transposed(st):  # the blur written straight into smooth_t
+        soft, smooth, smooth_t = (
+            _soft_only(reuse, halo, (h, w)),
+            None,
+            _t_buffer(reuse, halo, (w, h)),
+        )
     else:
-        soft = np.zeros((h, w), np.float32)
-        smooth = np.zeros((h, w), np.float32)
+        soft, smooth = _soft_and_smooth(reuse, halo, (h, w))
+        smooth_t = None
     lut = _soft_lut(arr.dtype, level, floor)
     for r0, r1, c0, c1 in halo:  # overlapping halos get the same exact values
         if arr.dtype == np.uint8:
@@ -462,26 +459,10 @@ def _prepare_active(arr, st, opts, level, floor, need_binary, reuse, near) -> Pr
             np.take(lut, arr[r0:r1, c0:c1], out=soft[r0:r1, c0:c1])
         if roi is not None:
             soft[r0:r1, c0:c1] *= roi[r0:r1, c0:c1]
-    k = 2 * kr + 1
-    if single:
-        hr0, hr1, hc0, hc1 = halo[0]
-        cv2.GaussianBlur(
-            soft[hr0:hr1, hc0:hc1],
-            (k, k),
-            st.blur,
-            dst=smooth[hr0:hr1, hc0:hc1],
-            borderType=cv2.BORDER_CONSTANT,
-        )
-    scratch = None if single else _scratch((h, w))
-    for (r0, r1, c0, c1), (hr0, hr1, hc0, hc1) in zip(rects, halo, strict=True):
-        if single:
-            break
-        # blurred with zeros beyond the halo (as beyond the image): exact inside the rectangle
-        tmp = scratch[: hr1 - hr0, : hc1 - hc0]
-        cv2.GaussianBlur(
-            soft[hr0:hr1, hc0:hc1], (k, k), st.blur, dst=tmp, borderType=cv2.BORDER_CONSTANT
-        )
-        smooth[r0:r1, c0:c1] = tmp[r0 - hr0 : r1 - hr0, c0 - hc0 : c1 - hc0]
+    if smooth_t is not None:
+        _blur_t(soft, rects, halo, st.blur, smooth_t)
+    else:
+        _blur(soft, rects, halo, st.blur, smooth)
     binary = white
     if need_binary and _cleans(opts):
         binary = _clean(white, opts, tiles)
@@ -494,7 +475,104 @@ def _prepare_active(arr, st, opts, level, floor, need_binary, reuse, near) -> Pr
         integral=integ if binary is white else None,  # nothing dropped: still its integral
         tiles=tiles,
     )
+    if smooth_t is not None:
+        frame._smooth_t = smooth_t
+        return frame
     return _with_spare(frame, reuse)
+
+
+def _fit_reads_transposed(st) -> bool:
+    """Whether the fine fit of these settings reads the transposed smoothed image (blocks of
+    gcd(window, step) in 8..16 px: :func:`granpiv.piv.passes._lk`); else it reads ``smooth``."""
+    return 8 <= math.gcd(int(st.window), int(st.step)) <= 16
+
+
+def _cleared(bufs, old, halo, shape) -> None:
+    """Zero the buffers ``bufs`` (recycled, of ``shape``) where their frame wrote (its regions
+    ``old``; None: anywhere) and the new ``halo`` will not overwrite."""
+    if old is None:
+        for b in bufs:
+            b.fill(0.0)
+    elif len(halo) == 1 and len(old) == 1:
+        for r0, r1, c0, c1 in _outside(old[0], halo[0]):
+            for b in bufs:
+                b[r0:r1, c0:c1] = 0.0
+    elif not np.array_equal(old, halo):
+        for r0, r1, c0, c1 in old:
+            for b in bufs:
+                b[r0:r1, c0:c1] = 0.0
+
+
+def _soft_and_smooth(reuse, halo, shape):
+    """The soft and smooth buffers of a new frame: the recycled frame's, cleared where the new
+    halo does not overwrite them, else new zero images."""
+    if reuse is not None and reuse.soft.shape == shape and reuse._smooth is not None:
+        if reuse._smooth is not reuse.soft:
+            _cleared((reuse.soft, reuse._smooth), reuse.spans, halo, shape)
+            return reuse.soft, reuse._smooth
+    return np.zeros(shape, np.float32), np.zeros(shape, np.float32)
+
+
+def _soft_only(reuse, halo, shape):
+    """The soft buffer of a new frame (as :func:`_soft_and_smooth`, without ``smooth``)."""
+    if reuse is not None and reuse.soft.shape == shape and reuse.soft is not reuse._smooth:
+        _cleared((reuse.soft,), reuse.spans, halo, shape)
+        return reuse.soft
+    return np.zeros(shape, np.float32)
+
+
+def _t_buffer(reuse, halo, shape):
+    """The transposed smoothed image's buffer of a new frame: the recycled frame's (its own or
+    the spare it held), cleared where that frame wrote and the new halo does not overwrite; else
+    a new zero image.  In a frame of several rectangles only the rectangles are written: the
+    rest of their halos is zero, as in :func:`_blur`'s ``smooth``."""
+    buf = old = None
+    if reuse is not None:
+        if reuse._smooth_t is not None:
+            buf, old = reuse._smooth_t, reuse.spans
+        elif reuse._smooth_t_spare is not None:
+            buf, old = reuse._smooth_t_spare, reuse._spare_spans
+        reuse._smooth_t = reuse._smooth_t_spare = reuse._spare_spans = None
+    if buf is None or buf.shape != shape or buf.dtype != np.float32:
+        return np.zeros(shape, np.float32)
+    flip = None if old is None else np.asarray(old)[:, [2, 3, 0, 1]]  # (c0, c1, r0, r1)
+    _cleared((buf,), flip, np.asarray(halo)[:, [2, 3, 0, 1]], shape)
+    return buf
+
+
+def _blur(soft, rects, halo, blur, smooth) -> None:
+    """``soft`` blurred into ``smooth`` (cv2.GaussianBlur, zero beyond each halo): one
+    rectangle over its whole halo (inexact in its outer ring, which no fit reads: the
+    rectangle covers them all), several rectangle by rectangle through a scratch image."""
+    import cv2
+
+    k = 2 * int(math.ceil(3 * blur)) + 1
+    if len(rects) == 1:
+        hr0, hr1, hc0, hc1 = halo[0]
+        cv2.GaussianBlur(soft[hr0:hr1, hc0:hc1], (k, k), blur, dst=smooth[hr0:hr1, hc0:hc1],
+                         borderType=cv2.BORDER_CONSTANT)  # fmt: skip
+        return
+    scratch = _scratch(soft.shape)
+    for (r0, r1, c0, c1), (hr0, hr1, hc0, hc1) in zip(rects, halo, strict=True):
+        # blurred with zeros beyond the halo (as beyond the image): exact inside the rectangle
+        tmp = scratch[: hr1 - hr0, : hc1 - hc0]
+        cv2.GaussianBlur(soft[hr0:hr1, hc0:hc1], (k, k), blur, dst=tmp,
+                         borderType=cv2.BORDER_CONSTANT)  # fmt: skip
+        smooth[r0:r1, c0:c1] = tmp[r0 - hr0 : r1 - hr0, c0 - hc0 : c1 - hc0]
+
+
+def _blur_t(soft, rects, halo, blur, smooth_t) -> None:
+    """:func:`_blur` written transposed, straight into ``smooth_t`` (shape (w, h)): the same
+    values bit for bit (:func:`granpiv.piv._prep_kernels.gauss7_t`, 7-tap kernels only)."""
+    import cv2
+
+    from granpiv.piv._prep_kernels import gauss7_t
+
+    kern = cv2.getGaussianKernel(7, blur, cv2.CV_32F).ravel()
+    single = len(rects) == 1
+    for (r0, r1, c0, c1), (hr0, hr1, hc0, hc1) in zip(rects, halo, strict=True):
+        out = (hr0, hr1, hc0, hc1) if single else (r0, r1, c0, c1)
+        gauss7_t(soft, hr0, hr1, hc0, hc1, *out, kern, smooth_t)
 
 
 def _with_spare(frame: PreparedFrame, reuse: PreparedFrame | None) -> PreparedFrame:

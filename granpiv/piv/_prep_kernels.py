@@ -1,0 +1,209 @@
+"""Numba kernels of the frame preparation (private: called by :mod:`granpiv.piv.prepare`).
+
+:func:`gauss7_t` is OpenCV's ``cv2.GaussianBlur`` of a float32 image with a 7-tap kernel and
+``BORDER_CONSTANT`` (the fine fit's blur at ``blur`` in (2/3, 1]), bit for bit, written
+transposed: the fit reads the transposed image, so the separate transpose pass goes.
+
+OpenCV filters rows first (taps in order, a multiply then fused multiply-adds), then columns
+(centre tap, then the symmetric pairs added before their multiply-add).  Its vector loop
+(8 lanes with AVX2) fuses both; the columns past the last whole vector of a filtered region
+are done by scalar code, compiled with other contractions: a 4-column block fuses the row
+pass but not the column pass, the last 1-3 columns fuse neither, except the first of three,
+whose row pass fuses its sixth tap only.  These were measured against ``cv2.GaussianBlur``
+(opencv-python 5.1, AVX2 dispatch) on every region width 1-1207 (tests/piv/test_prep_kernels.py
+compares them on each run); the fused steps are written as ``llvm.fma`` calls, so no compiler
+flag can change them.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from llvmlite import ir
+from numba import njit, types
+from numba.core import cgutils
+from numba.extending import intrinsic
+
+
+@intrinsic
+def _fma(typingctx, a, b, c):
+    """``a * b + c`` rounded once (float32), always fused (``llvm.fma``)."""
+    sig = types.float32(types.float32, types.float32, types.float32)
+
+    def codegen(context, builder, signature, args):
+        flt = ir.FloatType()
+        fn = builder.module.declare_intrinsic("llvm.fma", [flt], ir.FunctionType(flt, [flt] * 3))
+        return builder.call(fn, args)
+
+    return sig, codegen
+
+
+@intrinsic
+def _tr8(typingctx, src, i0, j, dst, c, r):
+    """``dst[c + q, r + p] = src[i0 + p, j + q]`` for p, q < 8 (float32, C-contiguous 2-D
+    arrays; no bounds checks): an 8 x 8 block transposed in AVX registers."""
+    if src.layout != "C" or dst.layout != "C":
+        return None
+    sig = types.void(src, i0, j, dst, c, r)
+
+    def codegen(context, builder, signature, args):
+        sa = context.make_array(signature.args[0])(context, builder, value=args[0])
+        da = context.make_array(signature.args[3])(context, builder, value=args[3])
+        i64 = ir.IntType(64)
+        vt = ir.VectorType(ir.FloatType(), 8)
+        ss = cgutils.unpack_tuple(builder, sa.strides)[0]
+        ds = cgutils.unpack_tuple(builder, da.strides)[0]
+        sb = builder.bitcast(sa.data, ir.IntType(8).as_pointer())
+        db = builder.bitcast(da.data, ir.IntType(8).as_pointer())
+        four = ir.Constant(i64, 4)
+
+        def ptr(base, row, stride, col):
+            off = builder.add(builder.mul(row, stride), builder.mul(col, four))
+            return builder.bitcast(builder.gep(base, [off]), vt.as_pointer())
+
+        rows = []
+        for p in range(8):
+            rp = builder.add(args[1], ir.Constant(i64, p))
+            rows.append(builder.load(ptr(sb, rp, ss, args[2]), align=4))
+
+        def shuf(a, b, idx):
+            return builder.shuffle_vector(a, b, ir.Constant(ir.VectorType(ir.IntType(32), 8), idx))
+
+        lo, hi = [0, 8, 1, 9, 4, 12, 5, 13], [2, 10, 3, 11, 6, 14, 7, 15]
+        t = []
+        for p in range(0, 8, 2):
+            t += [shuf(rows[p], rows[p + 1], lo), shuf(rows[p], rows[p + 1], hi)]
+        l2, h2 = [0, 1, 8, 9, 4, 5, 12, 13], [2, 3, 10, 11, 6, 7, 14, 15]
+        u = [
+            shuf(t[0], t[2], l2),
+            shuf(t[0], t[2], h2),
+            shuf(t[1], t[3], l2),
+            shuf(t[1], t[3], h2),
+            shuf(t[4], t[6], l2),
+            shuf(t[4], t[6], h2),
+            shuf(t[5], t[7], l2),
+            shuf(t[5], t[7], h2),
+        ]
+        l4, h4 = [0, 1, 2, 3, 8, 9, 10, 11], [4, 5, 6, 7, 12, 13, 14, 15]
+        out = [
+            shuf(u[0], u[4], l4),
+            shuf(u[1], u[5], l4),
+            shuf(u[2], u[6], l4),
+            shuf(u[3], u[7], l4),
+            shuf(u[0], u[4], h4),
+            shuf(u[1], u[5], h4),
+            shuf(u[2], u[6], h4),
+            shuf(u[3], u[7], h4),
+        ]
+        for q in range(8):
+            cq = builder.add(args[4], ir.Constant(i64, q))
+            builder.store(out[q], ptr(db, cq, ds, args[5]), align=4)
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+#: OpenCV's vector width for float32 (AVX2: 8 lanes)
+LANES = 8
+
+
+@njit(cache=True, nogil=True)
+def _row_pass(x, k, n, e, special, out):
+    """Row-filtered values ``out[j]``, ``0 <= j < n``, from the padded row ``x`` (``x[j + 3]``
+    is output column j; indices from 0 so that no index can be negative).  OpenCV fuses every
+    tap in its vector part and 4-column block (``j < e``), none in its scalar tail, except the
+    sixth tap of column ``special`` (the first of a 3-column tail; -1: none)."""
+    k0, k1, k2, k3, k4, k5, k6 = k[0], k[1], k[2], k[3], k[4], k[5], k[6]
+    for j in range(max(min(e, n), 0)):
+        s = x[j] * k0
+        s = _fma(x[j + 1], k1, s)
+        s = _fma(x[j + 2], k2, s)
+        s = _fma(x[j + 3], k3, s)
+        s = _fma(x[j + 4], k4, s)
+        s = _fma(x[j + 5], k5, s)
+        s = _fma(x[j + 6], k6, s)
+        out[j] = s
+    for j in range(max(e, 0), n):  # scalar tail
+        s = x[j] * k0
+        s = s + x[j + 1] * k1
+        s = s + x[j + 2] * k2
+        s = s + x[j + 3] * k3
+        s = s + x[j + 4] * k4
+        s = _fma(x[j + 5], k5, s) if j == special else s + x[j + 5] * k5
+        s = s + x[j + 6] * k6
+        out[j] = s
+
+
+@njit(cache=True, nogil=True)
+def _col_pass(m, p1, q1, p2, q2, p3, q3, c3, c4, c5, c6, n, e, out):
+    """Column-filtered values ``out[j]``, ``0 <= j < n``, from the row-filtered rows r (``m``),
+    r + i (``pi``) and r - i (``qi``): the pairs fused for ``j < e`` (OpenCV's vector part)."""
+    for j in range(max(min(e, n), 0)):
+        s = m[j] * c3
+        s = _fma(p1[j] + q1[j], c4, s)
+        s = _fma(p2[j] + q2[j], c5, s)
+        s = _fma(p3[j] + q3[j], c6, s)
+        out[j] = s
+    for j in range(max(e, 0), n):
+        s = m[j] * c3
+        s = s + (p1[j] + q1[j]) * c4
+        s = s + (p2[j] + q2[j]) * c5
+        s = s + (p3[j] + q3[j]) * c6
+        out[j] = s
+
+
+@njit(cache=True, nogil=True)
+def gauss7_t(src, hr0, hr1, hc0, hc1, or0, or1, oc0, oc1, k, dst_t):
+    """``cv2.GaussianBlur(src[hr0:hr1, hc0:hc1], (7, 7), ..., BORDER_CONSTANT)`` (the kernel
+    ``k``, float32, 7 taps; zero beyond the region: OpenCV 5 filters a region of a larger image
+    as if it stood alone) at the pixels ``or0 <= r < or1``, ``oc0 <= c < oc1`` (inside the
+    region), written to ``dst_t[c, r]``."""
+    width = hc1 - hc0
+    nv = (width // LANES) * LANES
+    nu = nv + 4 if width - nv >= 4 else nv
+    special = nu - (oc0 - hc0) if width - nu == 3 else -1
+    n = oc1 - oc0
+    if n <= 0 or or1 <= or0:
+        return
+    e_row = nu - (oc0 - hc0)  # output columns with every row tap fused
+    e_col = nv - (oc0 - hc0)  # ... with the column pairs fused
+    x = np.zeros(n + 6, np.float32)  # x[j + 3]: column oc0 + j of the row
+    lo, hi = max(oc0 - 3, hc0), min(oc1 + 3, hc1)  # the region's columns the row reads
+    inner = lo == oc0 - 3 and hi == oc1 + 3
+    ring = np.zeros((8, n), np.float32)  # row-filtered rows r - 3 .. r + 3 (slot r & 7)
+    band = np.zeros((16, n), np.float32)  # 16 output rows, then stored transposed
+    c3, c4, c5, c6 = k[3], k[4], k[5], k[6]
+    for rr in range(or0 - 3, or1 + 3):
+        slot = ring[rr & 7]
+        if hr0 <= rr < hr1 and inner:  # the row's columns all inside the region: no copy
+            _row_pass(src[rr, oc0 - 3 : oc1 + 3], k, n, e_row, special, slot)
+        elif hr0 <= rr < hr1:  # (rows beyond the region: OpenCV's constant row, zeros)
+            x[lo - oc0 + 3 : hi - oc0 + 3] = src[rr, lo:hi]
+            _row_pass(x, k, n, e_row, special, slot)
+        else:
+            slot[:] = 0.0
+        r = rr - 3  # the output row whose 7 rows are now in the ring
+        if r < or0:
+            continue
+        i = (r - or0) & 15
+        _col_pass(ring[r & 7], ring[(r + 1) & 7], ring[(r - 1) & 7], ring[(r + 2) & 7],
+                  ring[(r - 2) & 7], ring[(r + 3) & 7], ring[(r - 3) & 7], c3, c4, c5, c6, n,
+                  e_col, band[i])  # fmt: skip
+        if i == 15 or r == or1 - 1:
+            _store_t(band, i + 1, dst_t, oc0, r - i)
+
+
+@njit(cache=True, nogil=True)
+def _store_t(band, nb, dst_t, c0, r0):
+    """``dst_t[c0 + j, r0 + i] = band[i, j]`` for ``i < nb`` (a full 16-row band by 8 x 8
+    blocks transposed in registers)."""
+    n = band.shape[1]
+    j0 = 0
+    if nb == 16:
+        for j in range(0, n - 7, 8):
+            _tr8(band, 0, j, dst_t, c0 + j, r0)
+            _tr8(band, 8, j, dst_t, c0 + j, r0 + 8)
+        j0 = (n // 8) * 8
+    for j in range(j0, n):
+        seg = dst_t[c0 + j, r0 : r0 + nb]
+        for i in range(nb):
+            seg[i] = band[i, j]

@@ -1,0 +1,89 @@
+"""The preparation's blur kernel (granpiv.piv._prep_kernels.gauss7_t) against cv2.GaussianBlur,
+and the active-region frames it makes against the cv2 path, bit for bit."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from granpiv.piv import _prep_kernels
+from granpiv.piv.prepare import frame_level, prepare_frame, soft_floor
+from granpiv.piv.settings import PIVSettings
+
+
+def _image(rng, shape):
+    """A soft-like image: values in [0, 1], many exactly 0 or 1."""
+    img = rng.random(shape).astype(np.float32)
+    img[rng.random(shape) < 0.3] = 0.0
+    img[rng.random(shape) < 0.2] = 1.0
+    return img
+
+
+@pytest.mark.parametrize("sigma", [1.0, 0.8, 0.7])
+def test_gauss7_t_equals_opencv_on_every_region_width(sigma):
+    """Every width 1-300 and 1190-1207 (vector part, 4-column block and 1-3 column tails),
+    heights 1-30, regions anywhere in a larger image, and parts of a region."""
+    rng = np.random.default_rng(int(sigma * 10))
+    img = _image(rng, (40, 1300))
+    kern = cv2.getGaussianKernel(7, sigma, cv2.CV_32F).ravel()
+    for w in list(range(1, 301)) + list(range(1190, 1208)):
+        h = int(rng.choice([1, 2, 5, 30]))
+        r0, c0 = int(rng.integers(0, 40 - h + 1)), int(rng.integers(0, 1300 - w + 1))
+        want = np.zeros_like(img)
+        region = (slice(r0, r0 + h), slice(c0, c0 + w))
+        cv2.GaussianBlur(img[region], (7, 7), sigma, dst=want[region],
+                         borderType=cv2.BORDER_CONSTANT)  # fmt: skip
+        got = np.zeros(img.shape[::-1], np.float32)
+        _prep_kernels.gauss7_t(img, r0, r0 + h, c0, c0 + w, r0, r0 + h, c0, c0 + w, kern, got)
+        np.testing.assert_array_equal(got.T, want, err_msg=f"width {w}, height {h}")
+        part = np.zeros(img.shape[::-1], np.float32)  # an inner part: the same pixels
+        pr0, pc0 = r0 + h // 3, c0 + w // 3
+        pr1, pc1 = max(pr0 + 1, r0 + h - h // 4), max(pc0 + 1, c0 + w - w // 4)
+        _prep_kernels.gauss7_t(img, r0, r0 + h, c0, c0 + w, pr0, pr1, pc0, pc1, kern, part)
+        np.testing.assert_array_equal(part.T[pr0:pr1, pc0:pc1], want[pr0:pr1, pc0:pc1])
+        assert not part.T[:pr0].any() and not part.T[pr1:].any()
+
+
+def _video(n=8, shape=(300, 420)):
+    """Disks in two, then three groups (one rectangle, then several), drifting."""
+    rng = np.random.default_rng(5)
+    yy, xx = np.mgrid[: shape[0], : shape[1]]
+    centres = [(60.0, 60.0), (70.0, 95.0), (200.0, 330.0), (230.0, 300.0)]
+    frames = []
+    for k in range(n):
+        img = np.full(shape, 20.0)
+        for i, (r, c) in enumerate(centres):
+            if i >= 2 and k < 3:
+                continue
+            d2 = (yy - r - 1.3 * k) ** 2 + (xx - c + 0.7 * k) ** 2
+            img += 200.0 * np.clip(10.5 - np.sqrt(d2), 0.0, 1.0)
+        frames.append(np.clip(img + rng.normal(0, 2, shape), 0, 255).astype(np.uint8))
+    return frames
+
+
+def test_active_frames_blurred_transposed_equal_the_opencv_path(monkeypatch):
+    """prepare_frame's active path with the kernel gives the images of the cv2.GaussianBlur
+    + transpose path, frame after frame with recycled buffers, one or several rectangles."""
+    from granpiv.piv import prepare
+
+    frames = _video()
+    st = PIVSettings(window=16, step=8)
+    level, floor = frame_level(frames[0]), soft_floor(frames[0])
+
+    def run():
+        prev, spare, out = None, None, []
+        for f in frames:
+            cur = prepare_frame(f, st, None, level, True, spare, floor, near=prev)
+            out.append((cur.smooth_t.copy(), cur.smooth.copy(), cur.soft.copy(), len(cur.spans)))
+            spare, prev = prev, cur
+        return out
+
+    fused = run()
+    monkeypatch.setattr(prepare, "_fit_reads_transposed", lambda st: False)
+    plain = run()
+    counts = {n for *_, n in fused}
+    assert min(counts) == 1 and max(counts) > 1  # one rectangle, and several
+    for a, b in zip(fused, plain, strict=True):
+        for x, y in zip(a[:3], b[:3], strict=True):
+            np.testing.assert_array_equal(x, y)
