@@ -207,3 +207,71 @@ def _store_t(band, nb, dst_t, c0, r0):
         seg = dst_t[c0 + j, r0 : r0 + nb]
         for i in range(nb):
             seg[i] = band[i, j]
+
+
+@njit(cache=True, nogil=True)
+def white_tiles(integ, t):
+    """Which ``t`` px tiles hold a white pixel, from the integral image ``integ`` (shape
+    (h + 1, w + 1)) of the white pixels; bool, shape (ceil(h / t), ceil(w / t))."""
+    h, w = integ.shape[0] - 1, integ.shape[1] - 1
+    nr, nc = -(-h // t), -(-w // t)
+    out = np.zeros((nr, nc), np.bool_)
+    for i in range(nr):
+        a, b = i * t, min((i + 1) * t, h)
+        for j in range(nc):
+            c, d = j * t, min((j + 1) * t, w)
+            out[i, j] = integ[b, d] - integ[a, d] - integ[b, c] + integ[a, c] > 0
+    return out
+
+
+@njit(cache=True, nogil=True)
+def active_regions(tiles, h, w, t, k, kr, slack):
+    """The rectangles (r0, r1, c0, c1) to prepare and their halos (``kr`` px more, within the
+    image), each shape (m, 4) int64: per row of ``t`` px tiles, the columns within ``k`` tiles
+    of a white tile (``tiles``, bool), consecutive rows merged into one rectangle spanning the
+    union of their columns while that adds at most ``slack`` - 1 of area."""
+    nr, nc = tiles.shape
+    lo = np.zeros(nr, np.int64)  # the row's span [lo, hi) in px (lo == hi: nothing there)
+    hi = np.zeros(nr, np.int64)
+    for i in range(nr):
+        first, last = -1, -1
+        for j in range(nc):
+            hit = False
+            for p in range(max(i - k, 0), min(i + k + 1, nr)):
+                for q in range(max(j - k, 0), min(j + k + 1, nc)):
+                    if tiles[p, q]:
+                        hit = True
+                        break
+                if hit:
+                    break
+            if hit:
+                if first < 0:
+                    first = j
+                last = j
+        if first >= 0:
+            lo[i], hi[i] = first * t, min((last + 1) * t, w)
+    rects = np.zeros((nr, 4), np.int64)
+    m = 0
+    i = 0
+    while i < nr:
+        if hi[i] <= lo[i]:
+            i += 1
+            continue
+        j, c0, c1, area = i + 1, lo[i], hi[i], hi[i] - lo[i]
+        while j < nr and hi[j] > lo[j]:
+            u0, u1 = min(c0, lo[j]), max(c1, hi[j])
+            a = area + hi[j] - lo[j]
+            if (u1 - u0) * (j + 1 - i) > slack * a:
+                break
+            c0, c1, area, j = u0, u1, a, j + 1
+        rects[m, 0], rects[m, 1], rects[m, 2], rects[m, 3] = i * t, min(j * t, h), c0, c1
+        m += 1
+        i = j
+    rects = rects[:m].copy()
+    halo = np.empty_like(rects)
+    for n in range(m):
+        halo[n, 0] = max(rects[n, 0] - kr, 0)
+        halo[n, 1] = min(rects[n, 1] + kr, h)
+        halo[n, 2] = max(rects[n, 2] - kr, 0)
+        halo[n, 3] = min(rects[n, 3] + kr, w)
+    return rects, halo

@@ -415,6 +415,7 @@ def _prepare_active(arr, st, opts, level, floor, need_binary, reuse, near) -> Pr
     import cv2
 
     from granpiv.image import roi_mask
+    from granpiv.piv import _prep_kernels
 
     h, w = arr.shape
     arr = np.ascontiguousarray(arr)  # (bottom-up .cine frames are views with negative strides)
@@ -429,19 +430,14 @@ def _prepare_active(arr, st, opts, level, floor, need_binary, reuse, near) -> Pr
     kr = int(math.ceil(3 * st.blur))
     radius = st.window + 2 * int(math.ceil(st.max_displacement)) + kr + 4
     integ = cv2.integral(white.view(np.uint8), sdepth=cv2.CV_32S)
-    tiles = _white_tiles(integ)
+    tiles = _prep_kernels.white_tiles(integ, ACTIVE_TILE)  # as _white_tiles
     near_tiles = tiles
     if near is not None and near.tiles is not None and near.tiles.shape == tiles.shape:
         near_tiles = tiles | near.tiles  # frame b of a pair is read around frame a's particles
-    rects = _rectangles(_active_spans(near_tiles, (h, w), radius), h)
-    # each rectangle with a halo of the blur's radius: the soft image is computed there
-    halo = np.array(
-        [
-            (max(r0 - kr, 0), min(r1 + kr, h), max(c0 - kr, 0), min(c1 + kr, w))
-            for r0, r1, c0, c1 in rects
-        ],
-        dtype=np.int64,
-    ).reshape(-1, 4)
+    # the rectangles of _rectangles(_active_spans(...)), each with a halo of the blur's
+    # radius: the soft image is computed there
+    k = -(-int(radius) // ACTIVE_TILE)
+    rects, halo = _prep_kernels.active_regions(near_tiles, h, w, ACTIVE_TILE, k, kr, 1.3)
     if kr == 3 and _fit_reads_transposed(st):  # the blur written straight into smooth_t
         soft, smooth, smooth_t = (
             _soft_only(reuse, halo, (h, w)),

@@ -87,3 +87,26 @@ def test_active_frames_blurred_transposed_equal_the_opencv_path(monkeypatch):
     for a, b in zip(fused, plain, strict=True):
         for x, y in zip(a[:3], b[:3], strict=True):
             np.testing.assert_array_equal(x, y)
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_active_regions_equal_the_numpy_reference(seed):
+    """white_tiles and active_regions against _white_tiles, _active_spans and _rectangles."""
+    from granpiv.piv.prepare import ACTIVE_TILE, _active_spans, _rectangles, _white_tiles
+
+    rng = np.random.default_rng(seed)
+    h, w = int(rng.integers(40, 700)), int(rng.integers(40, 700))
+    white = np.zeros((h, w), np.uint8)
+    for _ in range(int(rng.integers(0, 6))):  # a few blobs, or none
+        r, c = int(rng.integers(0, h)), int(rng.integers(0, w))
+        white[r : r + int(rng.integers(1, 90)), c : c + int(rng.integers(1, 90))] = 1
+    integ = cv2.integral(white, sdepth=cv2.CV_32S)
+    tiles = _prep_kernels.white_tiles(integ, ACTIVE_TILE)
+    np.testing.assert_array_equal(tiles, _white_tiles(integ))
+    radius, kr = int(rng.integers(0, 80)), 3
+    want = np.array(_rectangles(_active_spans(tiles, (h, w), radius), h), np.int64).reshape(-1, 4)
+    k = -(-radius // ACTIVE_TILE)
+    rects, halo = _prep_kernels.active_regions(tiles, h, w, ACTIVE_TILE, k, kr, 1.3)
+    np.testing.assert_array_equal(rects, want)
+    grown = want + np.array([-kr, kr, -kr, kr])
+    np.testing.assert_array_equal(halo, np.clip(grown, 0, [h, h, w, w]))
