@@ -116,24 +116,58 @@ def jamming_state(
     m = np.asarray(mass, dtype=np.float64)
     if u.shape != m.shape or u.shape[-1] != np.size(x):
         raise InputError(f"u {u.shape}, mass {m.shape} and x ({np.size(x)},) do not match")
+    keep = None if in_cluster is None else np.asarray(in_cluster, dtype=bool)[None]
+    share, fl, fr = jamming_states(
+        u[None], m[None], x, x_contact=np.array([x_contact], np.float64),
+        directions=directions, v0=v0, velocity_fraction=velocity_fraction, u_cm=u_cm,
+        in_cluster=keep,
+    )  # fmt: skip
+    return JammingState(share=float(share[0]), front_left=float(fl[0]), front_right=float(fr[0]))
+
+
+def jamming_states(
+    u: np.ndarray,
+    mass: np.ndarray,
+    x: np.ndarray,
+    *,
+    x_contact: np.ndarray,
+    directions: tuple[float, float],
+    v0: float,
+    velocity_fraction: float,
+    u_cm: float = 0.0,
+    in_cluster: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`jamming_state` of many fields at once: ``u``, ``mass`` (and ``in_cluster``) of
+    shape (m, ny, nx), ``x_contact`` of shape (m,); returns the jammed shares and the left and
+    right front positions, each (m,).  Each field's numbers are :func:`jamming_state`'s (the
+    same operations, field by field)."""
+    u = np.asarray(u, dtype=np.float64)
+    m = np.asarray(mass, dtype=np.float64)
+    if u.shape != m.shape or u.ndim != 3 or u.shape[-1] != np.size(x):
+        raise InputError(f"u {u.shape}, mass {m.shape} and x ({np.size(x)},) do not match")
     xs = np.asarray(x, dtype=np.float64)
     if xs.size > 1 and np.any(np.diff(xs) <= 0):
         raise InputError("window-centre x must be ascending")
-    left = xs < x_contact  # per column: every window of a column is on the same side
+    xc = np.asarray(x_contact, dtype=np.float64).reshape(-1)
+    left = xs[None, :] < xc[:, None]  # per column: every window of a column is on the same side
     d = np.where(left, directions[0], directions[1])
-    along = (u - u_cm) * d[None, :]
+    along = (u - u_cm) * d[:, None, :]
     ok = (m > 0) & np.isfinite(along)
     if in_cluster is not None:
         ok &= np.asarray(in_cluster, dtype=bool)
     mo = np.where(ok, m, 0.0)
-    mt = mo.sum(axis=0)  # per column: the mass, and the jammed mass
-    mj = np.where(along < velocity_fraction * v0, mo, 0.0).sum(axis=0)
-    total = mt.sum()
-    share = float(mj.sum() / total) if total > 0 else float("nan")
-    sl, sr = np.flatnonzero(left), np.flatnonzero(~left)
-    fl = _front(xs[sl[::-1]], mj[sl[::-1]], mt[sl[::-1]])
-    fr = _front(xs[sr], mj[sr], mt[sr])
-    return JammingState(share=share, front_left=fl, front_right=fr)
+    mt = mo.sum(axis=1)  # per field and column: the mass, and the jammed mass
+    mj = np.where(along < velocity_fraction * v0, mo, 0.0).sum(axis=1)
+    total = mt.sum(axis=1)
+    jam = mj.sum(axis=1)
+    share = np.full(u.shape[0], np.nan)
+    np.divide(jam, total, out=share, where=total > 0)
+    fl, fr = np.full(u.shape[0], np.nan), np.full(u.shape[0], np.nan)
+    for i in range(u.shape[0]):
+        sl, sr = np.flatnonzero(left[i]), np.flatnonzero(~left[i])
+        fl[i] = _front(xs[sl[::-1]], mj[i, sl[::-1]], mt[i, sl[::-1]])
+        fr[i] = _front(xs[sr], mj[i, sr], mt[i, sr])
+    return share, fl, fr
 
 
 def jamming_time(t: np.ndarray, share: np.ndarray, jammed_fraction: float) -> float:
@@ -375,6 +409,7 @@ __all__ = [
     "front_speed_prediction",
     "jammed_share",
     "jamming_state",
+    "jamming_states",
     "jamming_time",
     "sigma_prediction",
     "t_jam_front",

@@ -101,25 +101,20 @@ class JammingStage(PairStage):
         self.done = block.stop
 
     def _states(self, s, u, weight, time, x, speeds) -> None:
-        from granpiv.analysis.jamming import jamming_state
+        from granpiv.analysis.jamming import jamming_states
 
         cj = self.ctx.settings.jamming
-        for i in range(len(time)):
-            st = jamming_state(
-                u[i].astype(np.float64),
-                weight[i],
-                x,
-                x_contact=self.x_c0 + speeds.u_cm * (time[i] - self.ctx.t0),
-                directions=speeds.directions,
-                v0=speeds.v0_com,
-                velocity_fraction=cj.velocity_fraction,
-                u_cm=speeds.u_cm,
-            )
-            self.share[s + i], self.fl[s + i], self.fr[s + i] = (
-                st.share,
-                st.front_left,
-                st.front_right,
-            )
+        e = s + len(time)
+        self.share[s:e], self.fl[s:e], self.fr[s:e] = jamming_states(
+            np.asarray(u, dtype=np.float64),
+            weight,
+            x,
+            x_contact=self.x_c0 + speeds.u_cm * (np.asarray(time) - self.ctx.t0),
+            directions=speeds.directions,
+            v0=speeds.v0_com,
+            velocity_fraction=cj.velocity_fraction,
+            u_cm=speeds.u_cm,
+        )
 
     def conclude(self) -> JammingResult:
         from granpiv.analysis.jamming import front_speed, jamming_time
