@@ -149,24 +149,21 @@ def jamming_states(
     if xs.size > 1 and np.any(np.diff(xs) <= 0):
         raise InputError("window-centre x must be ascending")
     xc = np.asarray(x_contact, dtype=np.float64).reshape(-1)
-    left = xs[None, :] < xc[:, None]  # per column: every window of a column is on the same side
-    d = np.where(left, directions[0], directions[1])
-    along = (u - u_cm) * d[:, None, :]
-    ok = (m > 0) & np.isfinite(along)
+    keep = np.ones((0, 0, 0), np.bool_)
     if in_cluster is not None:
-        ok &= np.asarray(in_cluster, dtype=bool)
-    mo = np.where(ok, m, 0.0)
-    mt = mo.sum(axis=1)  # per field and column: the mass, and the jammed mass
-    mj = np.where(along < velocity_fraction * v0, mo, 0.0).sum(axis=1)
-    total = mt.sum(axis=1)
+        keep = np.ascontiguousarray(np.broadcast_to(np.asarray(in_cluster, dtype=bool), u.shape))
+    shape = (u.shape[0], u.shape[2])
+    mt, mj, fl, fr = np.empty(shape), np.empty(shape), np.empty(shape[0]), np.empty(shape[0])
+    thr = velocity_fraction * v0
+    d0, d1 = float(directions[0]), float(directions[1])
+    from granpiv.analysis._kernels import column_masses
+
+    column_masses(np.ascontiguousarray(u), np.ascontiguousarray(m), keep, xs, xc, d0, d1,
+                  float(u_cm), thr, mt, mj, fl, fr)  # fmt: skip
+    total = mt.sum(axis=1)  # (NumPy's pairwise sums, as one field's mt.sum() was)
     jam = mj.sum(axis=1)
     share = np.full(u.shape[0], np.nan)
     np.divide(jam, total, out=share, where=total > 0)
-    fl, fr = np.full(u.shape[0], np.nan), np.full(u.shape[0], np.nan)
-    for i in range(u.shape[0]):
-        sl, sr = np.flatnonzero(left[i]), np.flatnonzero(~left[i])
-        fl[i] = _front(xs[sl[::-1]], mj[i, sl[::-1]], mt[i, sl[::-1]])
-        fr[i] = _front(xs[sr], mj[i, sr], mt[i, sr])
     return share, fl, fr
 
 
