@@ -143,6 +143,13 @@ def main(argv: list[str] | None = None) -> int:
             sys.stdout.flush()
             real_stderr().flush()
         os._exit(code)
+    if argv is None:  # the process's own command line: it exits next
+        import gc
+
+        # the interpreter's last collections at exit walk every object numba, h5py and the
+        # run left (0.3-0.4 s of CPU after an analyze of 1000 pairs); the process is ending,
+        # so they are left to it (objects still die by reference counting, files are closed)
+        gc.freeze()
     return code
 
 
