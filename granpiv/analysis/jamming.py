@@ -64,20 +64,6 @@ class JammingState:
     front_right: float
 
 
-def _front(xs: np.ndarray, jammed: np.ndarray, total: np.ndarray) -> float:
-    """Outermost column, walking away from the contact plane (the order given), that is
-    mostly jammed; columns without mass are passed over."""
-    front = float("nan")
-    for k in range(xs.size):
-        if total[k] <= 0:
-            continue
-        if jammed[k] / total[k] >= 0.5:
-            front = float(xs[k])
-        else:
-            break
-    return front
-
-
 def jamming_state(
     u: np.ndarray,
     mass: np.ndarray,
