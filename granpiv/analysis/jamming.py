@@ -64,20 +64,6 @@ class JammingState:
     front_right: float
 
 
-def _front(xs: np.ndarray, jammed: np.ndarray, total: np.ndarray) -> float:
-    """Outermost column, walking away from the contact plane (the order given), that is
-    mostly jammed; columns without mass are passed over."""
-    front = float("nan")
-    for k in range(xs.size):
-        if total[k] <= 0:
-            continue
-        if jammed[k] / total[k] >= 0.5:
-            front = float(xs[k])
-        else:
-            break
-    return front
-
-
 def jamming_state(
     u: np.ndarray,
     mass: np.ndarray,
@@ -116,24 +102,55 @@ def jamming_state(
     m = np.asarray(mass, dtype=np.float64)
     if u.shape != m.shape or u.shape[-1] != np.size(x):
         raise InputError(f"u {u.shape}, mass {m.shape} and x ({np.size(x)},) do not match")
+    keep = None if in_cluster is None else np.asarray(in_cluster, dtype=bool)[None]
+    share, fl, fr = jamming_states(
+        u[None], m[None], x, x_contact=np.array([x_contact], np.float64),
+        directions=directions, v0=v0, velocity_fraction=velocity_fraction, u_cm=u_cm,
+        in_cluster=keep,
+    )  # fmt: skip
+    return JammingState(share=float(share[0]), front_left=float(fl[0]), front_right=float(fr[0]))
+
+
+def jamming_states(
+    u: np.ndarray,
+    mass: np.ndarray,
+    x: np.ndarray,
+    *,
+    x_contact: np.ndarray,
+    directions: tuple[float, float],
+    v0: float,
+    velocity_fraction: float,
+    u_cm: float = 0.0,
+    in_cluster: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`jamming_state` of many fields at once: ``u``, ``mass`` (and ``in_cluster``) of
+    shape (m, ny, nx), ``x_contact`` of shape (m,); returns the jammed shares and the left and
+    right front positions, each (m,).  Each field's numbers are :func:`jamming_state`'s (the
+    same operations, field by field)."""
+    u = np.asarray(u, dtype=np.float64)
+    m = np.asarray(mass, dtype=np.float64)
+    if u.shape != m.shape or u.ndim != 3 or u.shape[-1] != np.size(x):
+        raise InputError(f"u {u.shape}, mass {m.shape} and x ({np.size(x)},) do not match")
     xs = np.asarray(x, dtype=np.float64)
     if xs.size > 1 and np.any(np.diff(xs) <= 0):
         raise InputError("window-centre x must be ascending")
-    left = xs < x_contact  # per column: every window of a column is on the same side
-    d = np.where(left, directions[0], directions[1])
-    along = (u - u_cm) * d[None, :]
-    ok = (m > 0) & np.isfinite(along)
+    xc = np.asarray(x_contact, dtype=np.float64).reshape(-1)
+    keep = np.ones((0, 0, 0), np.bool_)
     if in_cluster is not None:
-        ok &= np.asarray(in_cluster, dtype=bool)
-    mo = np.where(ok, m, 0.0)
-    mt = mo.sum(axis=0)  # per column: the mass, and the jammed mass
-    mj = np.where(along < velocity_fraction * v0, mo, 0.0).sum(axis=0)
-    total = mt.sum()
-    share = float(mj.sum() / total) if total > 0 else float("nan")
-    sl, sr = np.flatnonzero(left), np.flatnonzero(~left)
-    fl = _front(xs[sl[::-1]], mj[sl[::-1]], mt[sl[::-1]])
-    fr = _front(xs[sr], mj[sr], mt[sr])
-    return JammingState(share=share, front_left=fl, front_right=fr)
+        keep = np.ascontiguousarray(np.broadcast_to(np.asarray(in_cluster, dtype=bool), u.shape))
+    shape = (u.shape[0], u.shape[2])
+    mt, mj, fl, fr = np.empty(shape), np.empty(shape), np.empty(shape[0]), np.empty(shape[0])
+    thr = velocity_fraction * v0
+    d0, d1 = float(directions[0]), float(directions[1])
+    from granpiv.analysis._kernels import column_masses
+
+    column_masses(np.ascontiguousarray(u), np.ascontiguousarray(m), keep, xs, xc, d0, d1,
+                  float(u_cm), thr, mt, mj, fl, fr)  # fmt: skip
+    total = mt.sum(axis=1)  # (NumPy's pairwise sums, as one field's mt.sum() was)
+    jam = mj.sum(axis=1)
+    share = np.full(u.shape[0], np.nan)
+    np.divide(jam, total, out=share, where=total > 0)
+    return share, fl, fr
 
 
 def jamming_time(t: np.ndarray, share: np.ndarray, jammed_fraction: float) -> float:
@@ -375,6 +392,7 @@ __all__ = [
     "front_speed_prediction",
     "jammed_share",
     "jamming_state",
+    "jamming_states",
     "jamming_time",
     "sigma_prediction",
     "t_jam_front",
