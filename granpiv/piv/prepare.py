@@ -17,6 +17,7 @@ a few tenths of the frame.  The PIV itself is in :mod:`granpiv.piv.passes`.
 
 from __future__ import annotations
 
+import functools
 import math
 import threading
 from dataclasses import dataclass
@@ -438,7 +439,7 @@ def _prepare_active(arr, st, opts, level, floor, need_binary, reuse, near) -> Pr
     # radius: the soft image is computed there
     k = -(-int(radius) // ACTIVE_TILE)
     rects, halo = _prep_kernels.active_regions(near_tiles, h, w, ACTIVE_TILE, k, kr, 1.3)
-    if kr == 3 and _fit_reads_transposed(st):  # the blur written straight into smooth_t
+    if kr == 3 and _fit_reads_transposed(st) and _opencv_blurs_avx2():  # blur into smooth_t
         soft, smooth, smooth_t = (
             _soft_only(reuse, halo, (h, w)),
             None,
@@ -475,6 +476,17 @@ def _prepare_active(arr, st, opts, level, floor, need_binary, reuse, near) -> Pr
         frame._smooth_t = smooth_t
         return frame
     return _with_spare(frame, reuse)
+
+
+@functools.cache
+def _opencv_blurs_avx2() -> bool:
+    """Whether this machine's OpenCV blurs with its AVX2 code, whose float arithmetic
+    :func:`granpiv.piv._prep_kernels.gauss7_t` reproduces (OpenCV dispatches its smoothing
+    for SSE2, SSE4.1 and AVX2 only, so also on AVX-512 machines); elsewhere the video path
+    keeps ``cv2.GaussianBlur`` and a transpose, so both paths give the same numbers."""
+    import cv2
+
+    return "*AVX2" in cv2.getCPUFeaturesLine().split()
 
 
 def _fit_reads_transposed(st) -> bool:

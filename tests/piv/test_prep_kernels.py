@@ -11,6 +11,13 @@ from granpiv.piv import _prep_kernels
 from granpiv.piv.prepare import frame_level, prepare_frame, soft_floor
 from granpiv.piv.settings import PIVSettings
 
+#: gauss7_t reproduces OpenCV's AVX2 blur; on a machine where OpenCV blurs with SSE code the
+#: video path keeps cv2.GaussianBlur (prepare._opencv_blurs_avx2) and these checks do not apply
+needs_avx2 = pytest.mark.skipif(
+    "*AVX2" not in cv2.getCPUFeaturesLine().split(),
+    reason="OpenCV does not blur with its AVX2 code on this machine",
+)
+
 
 def _image(rng, shape):
     """A soft-like image: values in [0, 1], many exactly 0 or 1."""
@@ -20,6 +27,7 @@ def _image(rng, shape):
     return img
 
 
+@needs_avx2
 @pytest.mark.parametrize("sigma", [1.0, 0.8, 0.7])
 def test_gauss7_t_equals_opencv_on_every_region_width(sigma):
     """Every width 1-300 and 1190-1207 (vector part, 4-column block and 1-3 column tails),
@@ -62,6 +70,7 @@ def _video(n=8, shape=(300, 420)):
     return frames
 
 
+@needs_avx2
 def test_active_frames_blurred_transposed_equal_the_opencv_path(monkeypatch):
     """prepare_frame's active path with the kernel gives the images of the cv2.GaussianBlur
     + transpose path, frame after frame with recycled buffers, one or several rectangles."""
@@ -80,13 +89,16 @@ def test_active_frames_blurred_transposed_equal_the_opencv_path(monkeypatch):
         return out
 
     fused = run()
+    monkeypatch.setattr(prepare, "_opencv_blurs_avx2", lambda: False)  # a machine without AVX2
+    no_avx2 = run()
     monkeypatch.setattr(prepare, "_fit_reads_transposed", lambda st: False)
     plain = run()
     counts = {n for *_, n in fused}
     assert min(counts) == 1 and max(counts) > 1  # one rectangle, and several
-    for a, b in zip(fused, plain, strict=True):
-        for x, y in zip(a[:3], b[:3], strict=True):
+    for a, b, c in zip(fused, no_avx2, plain, strict=True):
+        for x, y, z in zip(a[:3], b[:3], c[:3], strict=True):
             np.testing.assert_array_equal(x, y)
+            np.testing.assert_array_equal(x, z)
 
 
 @pytest.mark.parametrize("seed", range(8))
