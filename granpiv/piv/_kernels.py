@@ -248,13 +248,14 @@ def lk_refine(a, b, r0, c0, win, dr, dc, n_iter, margin, out):
     image border (where the blur and the derivative see beyond the image) are left out.
     ``out[k] = (dr, dc, lambda_min, n_used, converged)``, where ``lambda_min`` is the smaller
     eigenvalue of ``G`` per used pixel (NaN when singular) and ``converged`` is 1 when the
-    last residual was within 1 px, else 0 (``out`` has shape (n, 5)).
+    last residual was within 1 px, else 0 (``out`` has shape (n, 5)); with a sixth column,
+    ``out[k, 5]`` is the fit's match residual (:func:`_match_residual`).
     """
     h, w = a.shape
     n = r0.shape[0]
     af = a.reshape(-1)
     bf = b.reshape(-1)
-    tmp = np.zeros(6)
+    tmp = np.zeros(7)
     for k in range(n):
         er = dr[k]
         ec = dc[k]
@@ -277,7 +278,28 @@ def lk_refine(a, b, r0, c0, win, dr, dc, n_iter, margin, out):
         out[k, 2] = lam
         out[k, 3] = used
         out[k, 4] = conv
+        if out.shape[1] > 5:
+            out[k, 5] = _match_residual(*_sums6(tmp), er - ir, ec - ic)
     return out
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _sums6(s):
+    """(srr, src, scc, srt, sct, stt) of a block-sums array."""
+    return s[0], s[1], s[2], s[3], s[4], s[6]
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _match_residual(srr, src, scc, srt, sct, stt, er, ec):
+    """The linearized mismatch ``sum (B' - A' + g . e)^2`` left at the residual ``e = (er,
+    ec)`` from the gradient-fit sums of the last integer offset, over ``srr + scc`` (px^2:
+    about the squared displacement error of the share of the gradient the fit does not
+    explain; ~1e-3 for a clean rigid match).  NaN if singular."""
+    tr = srr + scc
+    if not (tr > 0.0 and np.isfinite(er) and np.isfinite(ec)):
+        return np.nan
+    res = stt + 2.0 * (er * srt + ec * sct) + er * er * srr + 2.0 * er * ec * src
+    return max(res + ec * ec * scc, 0.0) / tr
 
 
 @njit(cache=True, nogil=True)
@@ -503,7 +525,7 @@ def _block_sums(af, bf, h, w, r, c, g, ir, ic, margin, s):
     """Gradient-fit sums of the g x g block at (r, c) for the integer displacement (ir, ic).
 
     The two images are flat views of (h, w) arrays (2-D indexing in the inner loop is ~5x
-    slower); ``s`` receives (srr, src, scc, srt, sct, pixel count).
+    slower); ``s`` receives (srr, src, scc, srt, sct, pixel count, stt).
     """
     lr = ir // 2
     lc = ic // 2
@@ -514,6 +536,7 @@ def _block_sums(af, bf, h, w, r, c, g, ir, ic, margin, s):
     scc = 0.0
     srt = 0.0
     sct = 0.0
+    stt = 0.0
     cnt = 0
     xa0 = c - lc
     xb0 = c + hc
@@ -531,6 +554,7 @@ def _block_sums(af, bf, h, w, r, c, g, ir, ic, margin, s):
         pcc = np.float32(0.0)
         prt = np.float32(0.0)
         pct = np.float32(0.0)
+        ptt = np.float32(0.0)
         if jlo == 0 and jhi == 16:
             # literal trip count: unrolled and vectorized (a runtime 16 is not)
             for j in range(16):
@@ -540,6 +564,7 @@ def _block_sums(af, bf, h, w, r, c, g, ir, ic, margin, s):
                 pcc += gc * gc
                 prt += gr * it
                 pct += gc * it
+                ptt += it * it
         elif jlo == 0 and jhi == 8:  # the blocks of 16-px windows on an 8-px grid
             for j in range(8):
                 gr, gc, it = _pixel_terms(af, bf, pa + j, pb + j, w, 1)
@@ -548,6 +573,7 @@ def _block_sums(af, bf, h, w, r, c, g, ir, ic, margin, s):
                 pcc += gc * gc
                 prt += gr * it
                 pct += gc * it
+                ptt += it * it
         else:
             for j in range(jlo, jhi):
                 gr, gc, it = _pixel_terms(af, bf, pa + j, pb + j, w, 1)
@@ -556,11 +582,13 @@ def _block_sums(af, bf, h, w, r, c, g, ir, ic, margin, s):
                 pcc += gc * gc
                 prt += gr * it
                 pct += gc * it
+                ptt += it * it
         srr += prr
         src += prc
         scc += pcc
         srt += prt
         sct += pct
+        stt += ptt
         cnt += max(jhi - jlo, 0)
     s[0] = srr
     s[1] = src
@@ -568,6 +596,7 @@ def _block_sums(af, bf, h, w, r, c, g, ir, ic, margin, s):
     s[3] = srt
     s[4] = sct
     s[5] = cnt
+    s[6] = stt
 
 
 @njit(cache=True, nogil=True)
@@ -599,15 +628,15 @@ def _refine_blocks(
     a, b, h, w, transposed, r0, c0, win, g, org_r, org_c, dr, dc, n_iter, margin, out
 ):
     """The body of :func:`lk_refine_blocks` (images of shape (h, w), or transposed)."""
-    acc = np.zeros(80, np.float32)
+    acc = np.zeros(96, np.float32)
     n = r0.shape[0]
     nbr = (h - org_r) // g + 1
     nbc = (w - org_c) // g + 1
     key = np.full((nbr, nbc, 2, 2), -(2**30), np.int64)
-    val = np.zeros((nbr, nbc, 2, 6))
+    val = np.zeros((nbr, nbc, 2, 7))
     slot = np.zeros((nbr, nbc), np.int64)
     nb = win // g
-    tmp = np.zeros(6)
+    tmp = np.zeros(7)
     af = a.reshape(-1)
     bf = b.reshape(-1)
     for k in range(n):
@@ -627,6 +656,7 @@ def _refine_blocks(
             srt = 0.0
             sct = 0.0
             cnt = 0.0
+            stt = 0.0
             for p in range(p0, p0 + nb):
                 for q in range(q0, q0 + nb):
                     # two cache entries per block: the predictor's and the converged offset
@@ -643,7 +673,7 @@ def _refine_blocks(
                             _block_sums_t(af, bf, h, w, rb, cb, g, ir, ic, margin, tmp, acc)
                         else:
                             _block_sums(af, bf, h, w, rb, cb, g, ir, ic, margin, tmp)
-                        for t in range(6):
+                        for t in range(7):
                             val[p, q, e, t] = tmp[t]
                         key[p, q, e, 0] = ir
                         key[p, q, e, 1] = ic
@@ -653,6 +683,7 @@ def _refine_blocks(
                     srt += val[p, q, e, 3]
                     sct += val[p, q, e, 4]
                     cnt += val[p, q, e, 5]
+                    stt += val[p, q, e, 6]
             used = cnt
             er, ec, lam, conv, done = _lk_step(srr, src, scc, srt, sct, cnt, ir, ic, conv)
             if done:
@@ -662,6 +693,8 @@ def _refine_blocks(
         out[k, 2] = lam
         out[k, 3] = used
         out[k, 4] = conv
+        if out.shape[1] > 5:
+            out[k, 5] = _match_residual(srr, src, scc, srt, sct, stt, er - ir, ec - ic)
     return out
 
 
@@ -761,7 +794,7 @@ def _block_sums_t(at, bt, h, w, r, c, g, ir, ic, margin, s, acc):
     :func:`_block_sums`, but the rows are summed side by side (one SIMD lane a row: a column
     of the block is contiguous in the transposed image), and the rows' sums are then added up
     in row order: the same operations in the same order as the row-major kernel (so the same
-    numbers), several times faster.  Needs g <= 16; ``acc``: float32 scratch of 80 values.
+    numbers), several times faster.  Needs g <= 16; ``acc``: float32 scratch of 96 values.
     """
     lr = ir // 2
     lc = ic // 2
@@ -775,7 +808,7 @@ def _block_sums_t(at, bt, h, w, r, c, g, ir, ic, margin, s, acc):
     jhi = min(g, min(w - margin - xa0, w - margin - xb0))
     ilo = max(0, max(margin - ya0, margin - yb0))
     ihi = min(g, min(h - margin - ya0, h - margin - yb0))
-    for q in range(80):
+    for q in range(96):
         acc[q] = 0.0
     if ihi > ilo:
         n = np.uint64(ihi - ilo)
@@ -790,20 +823,24 @@ def _block_sums_t(at, bt, h, w, r, c, g, ir, ic, margin, s, acc):
                 acc[2 * ug + i] += gc * gc
                 acc[3 * ug + i] += gr * it
                 acc[4 * ug + i] += gc * it
+                acc[5 * ug + i] += it * it
     srr = 0.0
     src = 0.0
     scc = 0.0
     srt = 0.0
     sct = 0.0
+    stt = 0.0
     for i in range(max(ihi - ilo, 0)):
         srr += acc[i]
         src += acc[16 + i]
         scc += acc[32 + i]
         srt += acc[48 + i]
         sct += acc[64 + i]
+        stt += acc[80 + i]
     s[0] = srr
     s[1] = src
     s[2] = scc
     s[3] = srt
     s[4] = sct
     s[5] = max(ihi - ilo, 0) * max(jhi - jlo, 0)
+    s[6] = stt

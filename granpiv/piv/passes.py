@@ -130,9 +130,9 @@ def _lk(pa: PreparedFrame, pb: PreparedFrame, r0, c0, window, dr, dc, n_iter, ma
     c0 = np.ascontiguousarray(c0, np.int64)
     dr = np.ascontiguousarray(dr, np.float64)
     dc = np.ascontiguousarray(dc, np.float64)
-    out = np.empty((r0.size, 5), np.float64)
+    out = np.empty((r0.size, 6), np.float64)
     if r0.size == 0:
-        return out[:, 0], out[:, 1], out[:, 2], out[:, 4] > 0
+        return out[:, 0], out[:, 1], out[:, 2], out[:, 4] > 0, out[:, 5]
     g = math.gcd(int(window), int(step)) if step else 0
     if g >= 8:
         org_r = int(r0[0] % g)
@@ -145,7 +145,7 @@ def _lk(pa: PreparedFrame, pb: PreparedFrame, r0, c0, window, dr, dc, n_iter, ma
     else:
         imgs = (pa.smooth, pb.smooth)
         _kernels.lk_refine(*imgs, r0, c0, int(window), dr, dc, int(n_iter), int(margin), out)
-    return out[:, 0], out[:, 1], out[:, 2], out[:, 4] > 0
+    return out[:, 0], out[:, 1], out[:, 2], out[:, 4] > 0, out[:, 5]
 
 
 #: a predictor (e.g. the previous pair's field) is accepted when at most this share of the
@@ -170,10 +170,13 @@ def _fill_predictor(u: np.ndarray, v: np.ndarray, need: np.ndarray):
     return u, v
 
 
-def _validate(u, v, lam, st, *, ratio=None, keep=None, where=None):
+def _validate(u, v, lam, st, *, ratio=None, keep=None, where=None, q=None):
     """Windows whose fit is regular (finite, smallest gradient eigenvalue at least
     :data:`MIN_GRADIENT_EIGEN`), whose peak ratio passes (``ratio``, when given) and that pass
-    the normalized median test among the windows that passed so far.
+    the normalized median test among the windows that passed so far, or whose fit matches
+    its images (match residual ``q`` at most :data:`granpiv.piv.bodies.MATCH_GOOD`, when
+    given): a good match is a measurement, however it differs from its neighbours (a gas
+    disk's random motion).
 
     ``keep``: windows accepted whatever their fit (the valid ones of an earlier round, when
     ``u``, ``v`` hold a re-fit of the others); ``where``: only these windows are tested by the
@@ -184,26 +187,32 @@ def _validate(u, v, lam, st, *, ratio=None, keep=None, where=None):
         valid &= ratio >= st.min_peak_ratio
     if keep is not None:
         valid |= keep
-    valid &= normalized_median_test(
+    passed = normalized_median_test(
         np.where(valid, u, np.nan),
         np.where(valid, v, np.nan),
         threshold=st.median_threshold,
         eps=st.median_eps,
         where=where,
     )
-    return valid
+    if q is not None:
+        from granpiv.piv.bodies import MATCH_GOOD
+
+        passed |= q <= MATCH_GOOD
+    return valid & passed
 
 
 @dataclass(frozen=True)
 class _Windows:
     """The windows of one pair: grid, top-left corners (flat, (ny * nx,)), the flat indices
-    of the windows with mass (the only ones fitted) and the border margin of the fit (px)."""
+    of the windows with mass (the only ones fitted), the border margin of the fit (px) and
+    the white pixels of each window, (ny, nx)."""
 
     grid: Grid
     r0: np.ndarray
     c0: np.ndarray
     sel: np.ndarray
     margin: int
+    mass: np.ndarray | None = None
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -213,13 +222,17 @@ class _Windows:
 @dataclass
 class _Fit:
     """A fine fit of the windows: displacement (u right, v up; px per frame), the smallest
-    eigenvalue of the gradient matrix per pixel and whether the fit converged, each (ny, nx)
-    (NaN / False where not fitted)."""
+    eigenvalue of the gradient matrix per pixel, whether the fit converged and its match
+    residual (px^2, :data:`granpiv.piv.bodies.MATCH_GOOD`), each (ny, nx) (NaN / False where
+    not fitted).  ``bodies``: the number of bodies of the windows fitted body by body (0 for
+    the others)."""
 
     u: np.ndarray
     v: np.ndarray
     lam: np.ndarray
     conv: np.ndarray
+    q: np.ndarray
+    bodies: np.ndarray
 
 
 def _fit(pa, pb, st: PIVSettings, win: _Windows, dr0, dc0, idx=None) -> _Fit:
@@ -227,18 +240,52 @@ def _fit(pa, pb, st: PIVSettings, win: _Windows, dr0, dc0, idx=None) -> _Fit:
     starting displacements ``dr0``, ``dc0`` (rows down, columns right; px, given for those
     windows: shape (len(idx),))."""
     idx = win.sel if idx is None else idx
-    dr, dc, lam, conv = _lk(
+    dr, dc, lam, conv, q = _lk(
         pa, pb, win.r0[idx], win.c0[idx], st.window, dr0, dc0, st.n_iter, win.margin, st.step
     )
     n = win.r0.size
-    out = _Fit(np.full(n, np.nan), np.full(n, np.nan), np.full(n, np.nan), np.zeros(n, bool))
+    nan = np.full((3, n), np.nan)
+    out = _Fit(nan[0], nan[1], nan[2], np.zeros(n, bool), np.full(n, np.nan), np.zeros(n))
     out.u[idx] = dc
     out.v[idx] = -dr
     out.lam[idx] = lam
     out.conv[idx] = conv
-    for name in ("u", "v", "lam", "conv"):
+    out.q[idx] = q
+    for name in ("u", "v", "lam", "conv", "q", "bodies"):
         setattr(out, name, getattr(out, name).reshape(win.shape))
     return out
+
+
+def _body_pass(pa, pb, st, win, fit: _Fit, predictor) -> None:
+    """Re-fit body by body (:mod:`granpiv.piv.bodies`) the windows with mass whose fit
+    matches badly (or is singular), in place: a window takes the per-body result when that
+    matches better."""
+    from granpiv.piv import bodies
+
+    good = fit.q <= bodies.MATCH_GOOD
+    cand = np.zeros(fit.q.shape, bool).ravel()
+    cand[win.sel] = True
+    cand &= ~good.ravel()
+    idx = np.flatnonzero(cand)
+    if idx.size == 0:
+        return
+    starts = bodies.neighbour_starts(fit.u, fit.v, fit.q, good, idx, win.shape, [predictor])
+    if win.mass is None:
+        from granpiv.piv.energy import mass_and_weights
+
+        mass = mass_and_weights(pa.binary, win.grid, pa.integral)[0]
+    else:
+        mass = win.mass
+    dr, dc, q, nb, _ = bodies.body_fit(
+        pa, pb, st, win.r0[idx], win.c0[idx], mass.ravel()[idx], starts, win.margin
+    )
+    old = fit.q.ravel()[idx]
+    better = np.isfinite(q) & ~(old <= q)
+    k = idx[better]
+    for name, val in (("u", dc), ("v", -dr), ("q", q), ("bodies", nb)):
+        getattr(fit, name).ravel()[k] = val[better]
+    fit.conv.ravel()[k] = True
+    fit.lam.ravel()[k] = np.inf  # regular: every body's fit converged
 
 
 def _warm_fit(pa, pb, st, win, predictor, has_mass):
@@ -250,9 +297,10 @@ def _warm_fit(pa, pb, st, win, predictor, has_mass):
         raise InputError(f"predictor must have the grid's shape {(ny, nx)}, got {pu.shape}")
     pu, pv = _fill_predictor(pu, pv, has_mass)
     fit = _fit(pa, pb, st, win, -pv.ravel()[win.sel], pu.ravel()[win.sel])
+    _body_pass(pa, pb, st, win, fit, (pu, pv))
     # a fit that did not converge from the predictor is not trusted (a uniformly wrong
     # predictor would give a uniformly wrong field that passes the median test)
-    valid = _validate(np.where(fit.conv, fit.u, np.nan), fit.v, fit.lam, st)
+    valid = _validate(np.where(fit.conv, fit.u, np.nan), fit.v, fit.lam, st, q=fit.q)
     return fit, valid
 
 
@@ -268,7 +316,8 @@ def _cold_fit(pa, pb, st, win):
         :, np.minimum(np.arange(nx) // k, ratio_c.shape[1] - 1)
     ]
     fit = _fit(pa, pb, st, win, dr0[win.sel], dc0[win.sel])
-    valid = _validate(fit.u, fit.v, fit.lam, st, ratio=ratio)
+    _body_pass(pa, pb, st, win, fit, (dc0.reshape(ny, nx), -dr0.reshape(ny, nx)))
+    valid = _validate(fit.u, fit.v, fit.lam, st, ratio=ratio, q=fit.q)
     return fit, ratio, valid
 
 
@@ -282,7 +331,7 @@ def _second_chance(pa, pb, st, win, u, v, valid, bad, ratio_ok):
     u2 = np.where(valid, u, refit.u)
     v2 = np.where(valid, v, refit.v)
     # only the re-fitted windows' verdicts are used
-    ok2 = _validate(u2, v2, refit.lam, st, keep=valid, where=bad)
+    ok2 = _validate(u2, v2, refit.lam, st, keep=valid, where=bad, q=refit.q)
     rescued = bad & ok2 & ratio_ok
     u = np.where(rescued, u2, u)
     v = np.where(rescued, v2, v)
@@ -346,6 +395,7 @@ def piv_prepared(
         # pixels this close to the border see the blur's and derivative's zero/replicated
         # outside
         margin=int(math.ceil(3 * st.blur)) + 2,
+        mass=mass,
     )
     warm = False
     if predictor is not None and st.min_peak_ratio <= 1.0:

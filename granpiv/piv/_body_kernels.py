@@ -1,0 +1,588 @@
+"""Numba kernels of the per-body fit (private: call them through :mod:`granpiv.piv.bodies`).
+
+A *body* is an 8-connected set of white pixels of the binary frame a.  Conventions as in
+:mod:`granpiv.piv._kernels`: row-major images, ``r`` = row (down), ``c`` = column (right), a
+displacement is ``(dr, dc)`` in px, a window is given by its top-left corner and size.
+
+Bodies and zones are kept as *runs*: (row, first column, end column) of consecutive pixels.
+The label buffer ``lab`` (int32, the frame's shape) is zero on entry and on exit (only the
+pixels labelled during a call are written, and cleared again).  Labels: 0 not seen,
+``L >= 1`` small body ``L``, -1 part of a large body (more than ``cap`` pixels, or wider
+than :data:`MAX_RECT` with its zone).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from granpiv.piv._kernels import (
+    _DETERMINISTIC_FASTMATH,
+    _lk_step,
+    _match_residual,
+    _pixel_terms,
+)
+
+#: a small body's bounding box plus its zone's reach on both sides is at most this many px on
+#: a side; a wider body is fitted window by window, as a large body
+MAX_RECT = 160
+#: a small body whose fit matches badly is tried again from the starts of the next windows
+#: that hold it, up to this many fits in all
+MAX_TRIES = 1
+#: labelling works in tiles of this many px (each tile is scanned for new bodies once)
+TILE = 8
+#: bodies are indexed by the cells of this many px that their bounding boxes overlap, at most
+#: CELL_SLOTS a cell (a window touching a fuller cell finds its bodies pixel by pixel)
+CELL = 16
+CELL_SLOTS = 14
+
+
+@njit(cache=True, nogil=True)
+def _run_at(white, lab, y, x, w):
+    """The unlabelled white run through (y, x): (first, end) columns, and whether a pixel
+    just beyond either end is white and labelled -1 (a large body)."""
+    a = x
+    while a > 0 and white[y, a - 1] and lab[y, a - 1] == 0:
+        a -= 1
+    b = x + 1
+    while b < w and white[y, b] and lab[y, b] == 0:
+        b += 1
+    touch = (a > 0 and white[y, a - 1] and lab[y, a - 1] == -1) or (
+        b < w and white[y, b] and lab[y, b] == -1
+    )
+    return a, b, touch
+
+
+@njit(cache=True, nogil=True)
+def _flood(white, lab, runs, n_runs, r, c, label, cap):
+    """Label the 8-connected white component of the unlabelled pixel (r, c) with ``label``,
+    run by run, the runs appended to ``runs`` ((3, m): row, first, end) from ``n_runs``.
+    Stops early, and labels what it found -1, when the component turns out large: more than
+    ``cap`` pixels, or touching a pixel labelled -1.  Returns (n_runs, pixels, is_large)."""
+    h, w = white.shape
+    start = n_runs
+    a, b, large = _run_at(white, lab, r, c, w)
+    lab[r, a:b] = label
+    runs[0, n_runs], runs[1, n_runs], runs[2, n_runs] = r, a, b
+    n_runs += 1
+    npx = b - a
+    head = start
+    while head < n_runs and not large:
+        y, a, b = runs[0, head], runs[1, head], runs[2, head]
+        head += 1
+        for y2 in (y - 1, y + 1):
+            if y2 < 0 or y2 >= h:
+                continue
+            x = max(a - 1, 0)
+            xend = min(b + 1, w)
+            while x < xend:
+                v = lab[y2, x] if white[y2, x] else 1
+                if v == -1:
+                    large = True
+                    break
+                if v != 0:  # background, or this body
+                    x += 1
+                    continue
+                a2, b2, touch = _run_at(white, lab, y2, x, w)
+                large |= touch
+                lab[y2, a2:b2] = label
+                runs[0, n_runs], runs[1, n_runs], runs[2, n_runs] = y2, a2, b2
+                n_runs += 1
+                npx += b2 - a2
+                x = b2
+        if npx > cap:
+            large = True
+    if large:
+        _relabel(lab, runs, start, n_runs, -1)
+    return n_runs, npx, large
+
+
+@njit(cache=True, nogil=True)
+def _relabel(lab, runs, start, stop, label):
+    """``lab`` = ``label`` on the runs ``start:stop``."""
+    for q in range(start, stop):
+        lab[runs[0, q], runs[1, q] : runs[2, q]] = label
+
+
+@njit(cache=True, nogil=True)
+def _label_rect(white, lab, done, runs, n_runs, bodies, n_bodies, r0, r1, c0, c1, cap, rz):
+    """Label the white pixels of the tiles covering [r0, r1) x [c0, c1) not scanned before
+    (``done``: one flag a :data:`TILE`-px tile), the small bodies appended to ``bodies``
+    (rows: first run, end run, pixels, bounding box r0, r1, c0, c1, fit tries).  Returns
+    (n_runs, n_bodies)."""
+    h, w = white.shape
+    for ti in range(max(r0, 0) // TILE, (min(r1, h) - 1) // TILE + 1):
+        for tj in range(max(c0, 0) // TILE, (min(c1, w) - 1) // TILE + 1):
+            if done[ti, tj]:
+                continue
+            done[ti, tj] = True
+            for i in range(ti * TILE, min(ti * TILE + TILE, h)):
+                new = False
+                for j in range(tj * TILE, min(tj * TILE + TILE, w)):
+                    new |= white[i, j] & (lab[i, j] == 0)
+                if not new:  # (most rows: branch-free)
+                    continue
+                for j in range(tj * TILE, min(tj * TILE + TILE, w)):
+                    if white[i, j] and lab[i, j] == 0:
+                        n_runs, n_bodies = _new_body(
+                            white, lab, runs, n_runs, bodies, n_bodies, i, j, cap, rz
+                        )
+    return n_runs, n_bodies
+
+
+@njit(cache=True, nogil=True)
+def _new_body(white, lab, runs, n_runs, bodies, n_bodies, i, j, cap, rz):
+    """Flood the body of (i, j) and append it to ``bodies`` (a small one) or label it -1 (a
+    large one).  Returns (n_runs, n_bodies)."""
+    start = n_runs
+    n_runs, npx, large = _flood(white, lab, runs, start, i, j, n_bodies + 1, cap)
+    if large:
+        return n_runs, n_bodies
+    br0, br1 = runs[0, start], runs[0, start] + 1
+    bc0, bc1 = runs[1, start], runs[2, start]
+    for q in range(start + 1, n_runs):
+        br0 = min(br0, runs[0, q])
+        br1 = max(br1, runs[0, q] + 1)
+        bc0 = min(bc0, runs[1, q])
+        bc1 = max(bc1, runs[2, q])
+    if max(br1 - br0, bc1 - bc0) + 4 * rz > MAX_RECT:  # too wide: a large body
+        _relabel(lab, runs, start, n_runs, -1)
+        return n_runs, n_bodies
+    row = bodies[n_bodies]
+    row[0], row[1], row[2] = start, n_runs, npx
+    row[3], row[4], row[5], row[6] = br0, br1, bc0, bc1
+    row[7] = 0
+    return n_runs, n_bodies + 1
+
+
+@njit(cache=True, nogil=True)
+def _scan_runs(white, lab, r0, r1, c0, c1, label, include, out):
+    """The runs (into ``out``, (3, m)) of the white pixels of [r0, r1) x [c0, c1) (clipped to
+    the image) labelled ``label`` (``include``) or not labelled ``label`` (not
+    ``include``); returns their count."""
+    h, w = white.shape
+    n = 0
+    for y in range(max(r0, 0), min(r1, h)):
+        x = max(c0, 0)
+        xe = min(c1, w)
+        while x < xe:
+            if white[y, x] and (lab[y, x] == label) == include:
+                a = x
+                while x < xe and white[y, x] and (lab[y, x] == label) == include:
+                    x += 1
+                out[0, n], out[1, n], out[2, n] = y, a, x
+                n += 1
+            else:
+                x += 1
+    return n
+
+
+@njit(cache=True, nogil=True)
+def _paint_rows(runs, q0, q1, hr0, zc0, rz, hd):
+    """``hd[y - hr0, x - zc0]`` lowered to the distance along row y from column x to the
+    runs ``q0:q1`` of that row (capped at rz + 1; rows and columns outside ``hd`` ignored)."""
+    nr, nw = hd.shape
+    for q in range(q0, q1):
+        y = runs[0, q] - hr0
+        if y < 0 or y >= nr:
+            continue
+        a = runs[1, q] - zc0
+        b = runs[2, q] - zc0
+        row = hd[y]
+        for x in range(max(a - rz, 0), min(b + rz, nw)):
+            dd = max(a - x, x - b + 1, 0)
+            if dd < row[x]:
+                row[x] = dd
+
+
+@njit(cache=True, nogil=True)
+def _column_min(hd, yy, rz, d):
+    """``d[x]`` = the chessboard distance from (yy, x) to the pixels behind ``hd`` (the row
+    distances of :func:`_paint_rows`): the least of max(|dy|, hd[yy + dy, x]), |dy| <= rz."""
+    nr, nw = hd.shape
+    d[:nw] = rz + 1
+    for dy in range(-rz, rz + 1):
+        y = yy + dy
+        if y < 0 or y >= nr:
+            continue
+        ady = abs(dy)
+        row = hd[y]
+        for x in range(nw):
+            d[x] = min(d[x], max(ady, row[x]))
+
+
+@njit(cache=True, nogil=True)
+def _zone_general(mine, m0, m1, other, n_other, zr0, zr1, zc0, zc1, rz, hm, ho, dm, do, z):
+    """The zone's runs (into ``z``) over rows [zr0, zr1), columns [zc0, zc1): the pixels at
+    chessboard distance <= rz from the runs ``mine[:, m0:m1]`` and nearer to them than to
+    ``other[:, :n_other]`` (ties: nobody's).  ``hm``, ``ho`` (2-D), ``dm``, ``do``: uint8
+    scratch, at least (zr1 - zr0 + 2 rz) x (zc1 - zc0)."""
+    nw = zc1 - zc0
+    nr = zr1 - zr0 + 2 * rz
+    hr0 = zr0 - rz
+    hmv = hm[:nr, :nw]
+    hov = ho[:nr, :nw]
+    hmv[:, :] = rz + 1
+    hov[:, :] = rz + 1
+    _paint_rows(mine, m0, m1, hr0, zc0, rz, hmv)
+    _paint_rows(other, 0, n_other, hr0, zc0, rz, hov)
+    nz = 0
+    for y in range(zr0, zr1):
+        _column_min(hmv, y - hr0, rz, dm)
+        _column_min(hov, y - hr0, rz, do)
+        x = 0
+        while x < nw:
+            if dm[x] <= rz and dm[x] < do[x]:
+                a = x
+                while x < nw and dm[x] <= rz and dm[x] < do[x]:
+                    x += 1
+                z[0, nz], z[1, nz], z[2, nz] = y, zc0 + a, zc0 + x
+                nz += 1
+            else:
+                x += 1
+    return nz
+
+
+@njit(cache=True, nogil=True)
+def _zone_small(white, lab, runs, body, label, rz, h, w, other, hm, ho, dm, do, z):
+    """The zone of small body ``label`` (``body``: its row of the bodies table): runs of the
+    pixels within ``rz`` of it and nearer to it than to any other white pixel.  A body alone
+    within twice ``rz`` with one run a row (a disk) takes the fast way: each zone row is one
+    interval, the body's extent over the rows within ``rz`` widened by ``rz``."""
+    q0, q1 = body[0], body[1]
+    br0, br1, bc0, bc1 = body[3], body[4], body[5], body[6]
+    zr0, zr1 = max(br0 - rz, 0), min(br1 + rz, h)
+    zc0, zc1 = max(bc0 - rz, 0), min(bc1 + rz, w)
+    n_other = _scan_runs(
+        white, lab, br0 - 2 * rz, br1 + 2 * rz, bc0 - 2 * rz, bc1 + 2 * rz, label, False, other
+    )
+    if n_other > 0 or q1 - q0 != br1 - br0:
+        return _zone_general(
+            runs, q0, q1, other, n_other, zr0, zr1, zc0, zc1, rz, hm, ho, dm, do, z
+        )
+    nz = 0
+    for y in range(zr0, zr1):
+        a = w
+        b = 0
+        for q in range(q0, q1):
+            if abs(runs[0, q] - y) <= rz:
+                a = min(a, runs[1, q])
+                b = max(b, runs[2, q])
+        if b > a:
+            z[0, nz], z[1, nz], z[2, nz] = y, max(a - rz, 0), min(b + rz, w)
+            nz += 1
+    return nz
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _span(z, t, h, w, ir, ic, margin):
+    """Columns [x0, x1) of zone run t whose pixels, and their partners (ir, ic) away in frame
+    b, are inside the margin (empty if the row or its partner is not)."""
+    y = z[0, t]
+    if not (margin <= y < h - margin and margin <= y + ir < h - margin):
+        return 0, 0
+    x0 = max(z[1, t], margin, margin - ic)
+    x1 = min(z[2, t], w - margin, w - margin - ic)
+    return x0, x1
+
+
+@njit(cache=True, nogil=True, fastmath=_DETERMINISTIC_FASTMATH)
+def _zone_ssd(af, bf, h, w, z, nz, ir, ic, margin):
+    """Mean squared difference b(p + (ir, ic)) - a(p) over every other row of the zone (inf
+    if empty): enough to tell a start that is pixels off."""
+    s = 0.0
+    n = 0
+    for t in range(0, nz, 2):
+        x0, x1 = _span(z, t, h, w, ir, ic, margin)
+        if x1 <= x0:
+            continue
+        # unsigned indices: no negative-index wrap-around test on each load
+        pa = np.uint64(z[0, t] * w + x0)
+        pb = np.uint64((z[0, t] + ir) * w + x0 + ic)
+        for x in range(np.uint64(x1 - x0)):
+            d = bf[pb + x] - af[pa + x]
+            s += d * d
+        n += x1 - x0
+    return s / n if n > 0 else np.inf
+
+
+@njit(cache=True, nogil=True, fastmath=_DETERMINISTIC_FASTMATH)
+def _zone_sums(af, bf, h, w, z, nz, ir, ic, margin, acc):
+    """Gradient-fit sums (srr, src, scc, srt, sct, stt, pixel count) of the zone at the integer
+    displacement (ir, ic): frame a at each zone pixel p, frame b at p + (ir, ic).  Runs are
+    taken 8 pixels at a time into 8 float32 lanes (``acc``, (6, 8)), added up in a fixed
+    order at the end (vectorized without reassociating a sum)."""
+    acc[:, :] = 0.0
+    off = ir * w + ic
+    cnt = 0
+    for t in range(nz):
+        x0, x1 = _span(z, t, h, w, ir, ic, margin)
+        if x1 <= x0:
+            continue
+        cnt += x1 - x0
+        p0 = z[0, t] * w
+        x = x0
+        while x + 8 <= x1:
+            for j in range(8):
+                gr, gc, it = _pixel_terms(af, bf, p0 + x + j, p0 + x + j + off, w, 1)
+                acc[0, j] += gr * gr
+                acc[1, j] += gr * gc
+                acc[2, j] += gc * gc
+                acc[3, j] += gr * it
+                acc[4, j] += gc * it
+                acc[5, j] += it * it
+            x += 8
+        for j in range(x1 - x):
+            gr, gc, it = _pixel_terms(af, bf, p0 + x + j, p0 + x + j + off, w, 1)
+            acc[0, j] += gr * gr
+            acc[1, j] += gr * gc
+            acc[2, j] += gc * gc
+            acc[3, j] += gr * it
+            acc[4, j] += gc * it
+            acc[5, j] += it * it
+    s = np.zeros(6)
+    for m in range(6):
+        for j in range(8):
+            s[m] += acc[m, j]
+    return s[0], s[1], s[2], s[3], s[4], s[5], float(cnt)
+
+
+@njit(cache=True, nogil=True, fastmath=_DETERMINISTIC_FASTMATH)
+def _zone_lk(af, bf, h, w, z, nz, er, ec, n_iter, margin, acc):
+    """Lucas-Kanade fit of the zone from (er, ec) (:func:`_zone_sums`: the symmetric fit of
+    :mod:`granpiv.piv._kernels`, its window given in frame a).  Returns (dr, dc, match
+    residual; NaN if singular or not converged)."""
+    q = np.nan
+    conv = 0.0
+    for _ in range(n_iter):
+        if not (np.isfinite(er) and np.isfinite(ec)):
+            return np.nan, np.nan, np.nan
+        ir = int(math.floor(er + 0.5))
+        ic = int(math.floor(ec + 0.5))
+        srr, src, scc, srt, sct, stt, cnt = _zone_sums(af, bf, h, w, z, nz, ir, ic, margin, acc)
+        er, ec, lam, conv, done = _lk_step(srr, src, scc, srt, sct, cnt, ir, ic, conv)
+        q = _match_residual(srr, src, scc, srt, sct, stt, er - ir, ec - ic)
+        if done:
+            break
+    if conv == 0.0:
+        q = np.nan
+    return er, ec, q
+
+
+@njit(cache=True, nogil=True)
+def _best_start(af, bf, h, w, z, nz, starts, k, margin):
+    """The start of window k (``starts[k, :]``, NaN rows unused) whose integer displacement
+    matches the zone best (:func:`_zone_ssd`); NaN if none."""
+    best = np.inf
+    sr = np.nan
+    sc = np.nan
+    for s in range(starts.shape[1]):
+        dr = starts[k, s, 0]
+        dc = starts[k, s, 1]
+        if not (np.isfinite(dr) and np.isfinite(dc)):
+            continue
+        ir = int(math.floor(dr + 0.5))
+        ic = int(math.floor(dc + 0.5))
+        dup = False
+        for t in range(s):
+            if int(math.floor(starts[k, t, 0] + 0.5)) == ir and (
+                int(math.floor(starts[k, t, 1] + 0.5)) == ic
+            ):
+                dup = True
+        if dup:
+            continue
+        e = _zone_ssd(af, bf, h, w, z, nz, ir, ic, margin)
+        if e < best:
+            best = e
+            sr = dr
+            sc = dc
+    return sr, sc
+
+
+@njit(cache=True, nogil=True)
+def body_fit(white, a, b, lab, r0, c0, win, wmass, starts, rz, cap, n_iter, margin, q_good,
+             out):  # fmt: skip
+    """Per-body fit of the windows with top-left corners (r0, c0), all (n,).
+
+    Each body with white pixels in window k (the 8-connected components of ``white``, frame
+    a's binary image) is fitted alone: a gradient fit (:func:`_zone_lk`) of its zone (the
+    pixels within ``rz`` px of it and nearer to it than to any other white pixel; a small
+    body's whole zone, once for all windows; a large body's part in the window) from the
+    best of window k's starts (``starts``, (n, m, 2), (dr, dc), NaN unused).  ``wmass``: the
+    white pixels of each window.  A small body
+    whose fit matches worse than ``q_good`` is tried again from the starts of the next
+    windows that hold it (at most 3 tries).
+
+    ``out[k] = (dr, dc, q, n_bodies, fitted)``: the mean displacement of the bodies weighted
+    by their white pixels in the window, the same mean of their match residuals, the number
+    of bodies and the share of the window's white pixels whose body fit converged (the mean
+    is over those; NaN when the share is under 3/4).  ``lab``: zeros of ``white``'s shape
+    (left as zeros).
+    """
+    h, w = white.shape
+    af = a.reshape(-1)
+    bf = b.reshape(-1)
+    cap_runs = h * ((w + 1) // 2) + 1
+    runs = np.empty((3, cap_runs), np.int32)
+    # bodies are found in the windows' tiles: at most one per 2 px of them
+    crop = win + 2 * TILE
+    cap_bodies = min(cap_runs, r0.shape[0] * crop * crop // 2 + 1)
+    bodies = np.empty((cap_bodies, 10), np.int64)
+    fit = np.empty((cap_bodies, 3))
+    done = np.zeros(((h + TILE - 1) // TILE, (w + TILE - 1) // TILE), np.bool_)
+    side = max(MAX_RECT, win + 4 * rz + 2)
+    scratch = (
+        np.empty((3, side * side), np.int32),  # other runs
+        np.empty((3, side * side), np.int32),  # zone runs
+        np.empty((3, side * side), np.int32),  # a large body's runs in the window
+        np.empty((side, side), np.uint8),
+        np.empty((side, side), np.uint8),
+        np.empty(side, np.uint8),
+        np.empty(side, np.uint8),
+        np.empty((6, 8), np.float32),
+    )
+    cells = np.zeros(((h + CELL - 1) // CELL, (w + CELL - 1) // CELL, CELL_SLOTS + 1), np.int32)
+    wl = np.empty(win * win + 1, np.int64)
+    wm = np.zeros(win * win + 1, np.float64)
+    n_runs = 0
+    n_bodies = 0
+    for k in range(r0.shape[0]):
+        wr0, wc0 = r0[k], c0[k]
+        wr1, wc1 = min(wr0 + win, h), min(wc0 + win, w)
+        n_runs, nb = _label_rect(
+            white, lab, done, runs, n_runs, bodies, n_bodies, wr0, wr1, wc0, wc1, cap, rz
+        )
+        for t in range(n_bodies, nb):
+            fit[t, :] = np.nan
+            bodies[t, 8] = -1
+            _register(cells, bodies[t], t)
+        n_bodies = nb
+        nl = _window_bodies(white, lab, runs, bodies, cells, k, wr0, wr1, wc0, wc1, wmass[k],
+                            wl, wm)  # fmt: skip
+        sm = sr = sc = sq = tot = 0.0
+        for t in range(nl):
+            tot += wm[t]
+            dr, dc, q = _unit_fit(white, lab, af, bf, runs, bodies, fit, wl[t], k, wr0, wr1,
+                                  wc0, wc1, starts, rz, n_iter, margin, q_good, scratch)  # fmt: skip
+            if np.isfinite(q) and np.isfinite(dr) and np.isfinite(dc):
+                sm += wm[t]
+                sr += wm[t] * dr
+                sc += wm[t] * dc
+                sq += wm[t] * q
+        ok = tot > 0.0 and sm >= 0.75 * tot
+        out[k, 0] = sr / sm if ok else np.nan
+        out[k, 1] = sc / sm if ok else np.nan
+        out[k, 2] = sq / sm if ok else np.nan
+        out[k, 3] = nl
+        out[k, 4] = sm / tot if tot > 0.0 else 0.0
+    _relabel(lab, runs, 0, n_runs, 0)
+    return out
+
+
+@njit(cache=True, nogil=True)
+def _unit_fit(white, lab, af, bf, runs, bodies, fit, v, k, wr0, wr1, wc0, wc1, starts, rz,
+              n_iter, margin, q_good, scratch):  # fmt: skip
+    """(dr, dc, q) of body ``v`` of window k (``v == -1``: the large bodies' part of the
+    window, fitted for this window only; a small body's fit is kept in ``fit`` and tried
+    again from this window's starts when it matched badly, at most 3 times)."""
+    h, w = white.shape
+    other, z, mine, hm, ho, dm, do, acc = scratch
+    if v == -1:
+        nm = _scan_runs(white, lab, wr0, wr1, wc0, wc1, -1, True, mine)
+        n_other = _scan_runs(white, lab, wr0 - 2 * rz, wr1 + 2 * rz, wc0 - 2 * rz,
+                             wc1 + 2 * rz, -1, False, other)  # fmt: skip
+        nz = _zone_general(mine, 0, nm, other, n_other, max(wr0 - rz, 0), min(wr1 + rz, h),
+                           max(wc0 - rz, 0), min(wc1 + rz, w), rz, hm, ho, dm, do, z)  # fmt: skip
+        s_r, s_c = _best_start(af, bf, h, w, z, nz, starts, k, margin)
+        return _zone_lk(af, bf, h, w, z, nz, s_r, s_c, n_iter, margin, acc)
+    row = bodies[v - 1]
+    if row[7] < MAX_TRIES and not (fit[v - 1, 2] <= q_good):
+        nz = _zone_small(white, lab, runs, row, v, rz, h, w, other, hm, ho, dm, do, z)
+        s_r, s_c = _best_start(af, bf, h, w, z, nz, starts, k, margin)
+        dr, dc, q = _zone_lk(af, bf, h, w, z, nz, s_r, s_c, n_iter, margin, acc)
+        row[7] += 1
+        if np.isfinite(q) and not (fit[v - 1, 2] <= q):
+            fit[v - 1, 0] = dr
+            fit[v - 1, 1] = dc
+            fit[v - 1, 2] = q
+    return fit[v - 1, 0], fit[v - 1, 1], fit[v - 1, 2]
+
+
+@njit(cache=True, nogil=True)
+def _register(cells, body, t):
+    """Enter body t in the cells its bounding box overlaps (a full cell: count -1)."""
+    for ci in range(body[3] // CELL, (body[4] - 1) // CELL + 1):
+        for cj in range(body[5] // CELL, (body[6] - 1) // CELL + 1):
+            m = cells[ci, cj, 0]
+            if m < 0:
+                continue
+            if m >= CELL_SLOTS:
+                cells[ci, cj, 0] = -1
+                continue
+            cells[ci, cj, m + 1] = t
+            cells[ci, cj, 0] = m + 1
+
+
+@njit(cache=True, nogil=True)
+def _window_bodies(white, lab, runs, bodies, cells, k, wr0, wr1, wc0, wc1, wmass, wl, wm):
+    """The units of window k into ``wl`` (body label; -1: the large bodies' part) and their
+    white pixels in the window into ``wm``; returns their count.  The small bodies come from
+    the cells (their runs give their pixels in the window), the large part is the rest of
+    the window's white pixels (``wmass``); a window touching a full cell is scanned pixel by
+    pixel.  A body's columns 8, 9: the last window that counted it, and its slot there."""
+    full = False
+    for ci in range(wr0 // CELL, (wr1 - 1) // CELL + 1):
+        for cj in range(wc0 // CELL, (wc1 - 1) // CELL + 1):
+            full |= cells[ci, cj, 0] < 0
+    if full:
+        return _window_bodies_scan(white, lab, bodies, k, wr0, wr1, wc0, wc1, wl, wm)
+    nl = 0
+    small = 0.0
+    for ci in range(wr0 // CELL, (wr1 - 1) // CELL + 1):
+        for cj in range(wc0 // CELL, (wc1 - 1) // CELL + 1):
+            for e in range(1, cells[ci, cj, 0] + 1):
+                t = cells[ci, cj, e]
+                row = bodies[t]
+                if row[8] == k:
+                    continue
+                row[8] = k
+                m = 0
+                for q in range(row[0], row[1]):
+                    if wr0 <= runs[0, q] < wr1:
+                        m += max(min(runs[2, q], wc1) - max(runs[1, q], wc0), 0)
+                if m > 0:
+                    wl[nl], wm[nl] = t + 1, m
+                    small += m
+                    nl += 1
+    if wmass > small:
+        wl[nl], wm[nl] = -1, wmass - small
+        nl += 1
+    return nl
+
+
+@njit(cache=True, nogil=True)
+def _window_bodies_scan(white, lab, bodies, k, wr0, wr1, wc0, wc1, wl, wm):
+    """:func:`_window_bodies` pixel by pixel."""
+    nl = 0
+    large = -1  # the slot of the large part
+    for i in range(wr0, wr1):
+        for j in range(wc0, wc1):
+            if not white[i, j]:
+                continue
+            v = lab[i, j]
+            if v == -1:
+                if large < 0:
+                    large = nl
+                    wl[nl], wm[nl] = -1, 0.0
+                    nl += 1
+                wm[large] += 1.0
+                continue
+            row = bodies[v - 1]
+            if row[8] != k:
+                row[8], row[9] = k, nl
+                wl[nl], wm[nl] = v, 0.0
+                nl += 1
+            wm[row[9]] += 1.0
+    return nl

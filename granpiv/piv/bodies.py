@@ -1,0 +1,95 @@
+"""Windows of several separate bodies: fitted body by body, mass-weighted (issue 17).
+
+One displacement cannot match a window that holds several separate bodies moving
+differently (gas disks with independent motions, a disk passing a cluster's edge).  A
+window's velocity in the kinetic energy ``E_T = sum 1/2 m_w |v_w|^2`` is its momentum over its
+mass, i.e. the mean of its bodies' displacements weighted by their white pixels in the
+window.  So where the window's fit matches badly (its match residual, the mismatch the fit
+leaves per unit of gradient energy, is above :data:`MATCH_GOOD`), every body (8-connected
+white component of frame a) with pixels in the window is fitted alone, on its own zone of
+pixels (those within :func:`zone_radius` of it and nearer to it than to any other white
+pixel), from the best of a few starts (the window's fit, its predictor, its neighbours' good
+fits), and the window gets ``sum m_i d_i / sum m_i``.  A window of one body moving rigidly
+(inside a cluster whose disks touch, or a lone disk) matches well and is left as it was.
+
+The kernels are in :mod:`granpiv.piv._body_kernels`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+#: match residual (px^2; :func:`granpiv.piv._kernels._match_residual`) up to which a window's
+#: fit explains its images: a clean rigid match leaves ~1e-3 (95 % of the correct fits of
+#: the benchmark's cluster and lone-disk windows below 0.008), a window of two bodies whose
+#: displacements differ by 1 px ~0.1 or more (docs/measurements.md, issue 17)
+MATCH_GOOD = 0.02
+
+
+def zone_radius(blur: float) -> int:
+    """How far (px) a body's zone reaches beyond its white pixels: the blurred edge's
+    gradient (3 blur widths and the 2-px derivative stencil's reach) plus half a pixel of
+    residual displacement."""
+    return int(math.ceil(3.0 * float(blur))) + 1
+
+
+def body_fit(pa, pb, st, r0, c0, mass, starts, margin):
+    """Per-body displacements of the windows with top-left corners (r0, c0) and white pixels
+    ``mass`` (each (n,)).
+
+    ``starts``: (n, m, 2) (dr, dc) starts of each window, NaN rows unused.  Returns (dr, dc,
+    q, n_bodies, fitted share), each (n,) (see :func:`granpiv.piv._body_kernels.body_fit`).
+    """
+    from granpiv.piv import _body_kernels
+
+    n = len(r0)
+    out = np.full((n, 5), np.nan)
+    if n:
+        lab = np.zeros(pa.binary.shape, np.int32)
+        window = int(st.window)
+        _body_kernels.body_fit(
+            np.ascontiguousarray(pa.binary),
+            pa.smooth,
+            pb.smooth,
+            lab,
+            np.ascontiguousarray(r0, np.int64),
+            np.ascontiguousarray(c0, np.int64),
+            window,
+            np.ascontiguousarray(mass, np.float64),
+            np.ascontiguousarray(starts, np.float64),
+            zone_radius(st.blur),
+            max(4 * window * window, 2048),
+            int(st.n_iter),
+            int(margin),
+            MATCH_GOOD,
+            out,
+        )
+    return out[:, 0], out[:, 1], out[:, 2], out[:, 3], out[:, 4]
+
+
+def neighbour_starts(u, v, q, good, idx, shape, extra=()):
+    """Starts (dr, dc) for the flat windows ``idx`` of a (ny, nx) grid: the window's own
+    fit (``u``, ``v``), the ``extra`` fields (e.g. the predictor, each a (u, v) pair) and the
+    fits of its 8 neighbours that match well (``good``).  Returns (len(idx), m, 2), NaN where
+    there is no such start."""
+    ny, nx = shape
+    jj, ii = np.divmod(np.asarray(idx), nx)
+    cols = [(u, v)] + list(extra)
+    out = [np.c_[-fv.ravel()[idx], fu.ravel()[idx]] for fu, fv in cols]
+    gu = np.where(good, u, np.nan)
+    gv = np.where(good, v, np.nan)
+    for dj in (-1, 0, 1):
+        for di in (-1, 0, 1):
+            if dj == 0 and di == 0:
+                continue
+            j = jj + dj
+            i = ii + di
+            inside = (j >= 0) & (j < ny) & (i >= 0) & (i < nx)
+            jc = np.clip(j, 0, ny - 1)
+            ic = np.clip(i, 0, nx - 1)
+            s = np.c_[-gv[jc, ic], gu[jc, ic]]
+            s[~inside] = np.nan
+            out.append(s)
+    return np.stack(out, axis=1)
