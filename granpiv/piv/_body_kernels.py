@@ -31,6 +31,10 @@ MAX_RECT = 160
 #: a small body whose fit matches badly is tried again from the starts of the next windows
 #: that hold it, up to this many fits in all
 MAX_TRIES = 1
+#: starts whose integer displacements differ by at most this (px, each direction) from one
+#: tried already are not tried; the match of a start is measured on every SSD_ROWS-th row
+SAME_START = 1
+SSD_ROWS = 3
 #: labelling works in tiles of this many px (each tile is scanned for new bodies once)
 TILE = 8
 #: bodies are indexed by the cells of this many px that their bounding boxes overlap, at most
@@ -167,6 +171,11 @@ def _scan_runs(white, lab, r0, r1, c0, c1, label, include, out):
     for y in range(max(r0, 0), min(r1, h)):
         x = max(c0, 0)
         xe = min(c1, w)
+        hit = False
+        for j in range(x, xe):  # branch-free: most rows of a body's surroundings have none
+            hit |= white[y, j] & ((lab[y, j] == label) == include)
+        if not hit:
+            continue
         while x < xe:
             if white[y, x] and (lab[y, x] == label) == include:
                 a = x
@@ -290,11 +299,11 @@ def _span(z, t, h, w, ir, ic, margin):
 
 @njit(cache=True, nogil=True, fastmath=_DETERMINISTIC_FASTMATH)
 def _zone_ssd(af, bf, h, w, z, nz, ir, ic, margin):
-    """Mean squared difference b(p + (ir, ic)) - a(p) over every other row of the zone (inf
-    if empty): enough to tell a start that is pixels off."""
+    """Mean squared difference b(p + (ir, ic)) - a(p) over every SSD_ROWS-th row of the zone
+    (inf if empty): enough to tell a start that is pixels off."""
     s = 0.0
     n = 0
-    for t in range(0, nz, 2):
+    for t in range(0, nz, SSD_ROWS):
         x0, x1 = _span(z, t, h, w, ir, ic, margin)
         if x1 <= x0:
             continue
@@ -372,46 +381,65 @@ def _zone_lk(af, bf, h, w, z, nz, er, ec, n_iter, margin, acc):
 
 
 @njit(cache=True, nogil=True)
-def _best_start(af, bf, h, w, z, nz, starts, k, margin):
-    """The start of window k (``starts[k, :]``, NaN rows unused) whose integer displacement
-    matches the zone best (:func:`_zone_ssd`); NaN if none."""
+def _best_start(af, bf, h, w, z, nz, starts, ns, margin):
+    """The start (``starts[:ns]``, (dr, dc)) whose integer displacement matches the zone best
+    (:func:`_zone_ssd`; starts within :data:`SAME_START` of one tried before are skipped, and
+    a lone start is not measured); NaN if none."""
+    if ns <= 1:
+        return (starts[0, 0], starts[0, 1]) if ns == 1 else (np.nan, np.nan)
     best = np.inf
     sr = np.nan
     sc = np.nan
-    for s in range(starts.shape[1]):
-        dr = starts[k, s, 0]
-        dc = starts[k, s, 1]
-        if not (np.isfinite(dr) and np.isfinite(dc)):
-            continue
-        ir = int(math.floor(dr + 0.5))
-        ic = int(math.floor(dc + 0.5))
-        dup = False
+    for s in range(ns):
+        ir = math.floor(starts[s, 0] + 0.5)
+        ic = math.floor(starts[s, 1] + 0.5)
+        dup = False  # within a pixel of a start tried: the fit covers both
         for t in range(s):
-            if int(math.floor(starts[k, t, 0] + 0.5)) == ir and (
-                int(math.floor(starts[k, t, 1] + 0.5)) == ic
+            if abs(math.floor(starts[t, 0] + 0.5) - ir) <= SAME_START and (
+                abs(math.floor(starts[t, 1] + 0.5) - ic) <= SAME_START
             ):
                 dup = True
         if dup:
             continue
-        e = _zone_ssd(af, bf, h, w, z, nz, ir, ic, margin)
+        e = _zone_ssd(af, bf, h, w, z, nz, int(ir), int(ic), margin)
         if e < best:
             best = e
-            sr = dr
-            sc = dc
+            sr = starts[s, 0]
+            sc = starts[s, 1]
     return sr, sc
 
 
 @njit(cache=True, nogil=True)
-def body_fit(white, a, b, lab, r0, c0, win, wmass, starts, rz, cap, n_iter, margin, q_good,
-             out):  # fmt: skip
+def _starts(g, nx, fu, fv, good, pu, pv, out):
+    """The starts (dr, dc) of flat window g of a grid nx wide into ``out`` ((10, 2)): its own
+    fit (``fu``, ``fv``: u right, v up), its predictor (``pu``, ``pv``) and the fits of its 8
+    neighbours that match well (``good``); the finite ones.  Returns their count."""
+    ny = fu.shape[0]
+    j, i = g // nx, g % nx
+    n = 0
+    for x, y in ((fu[j, i], fv[j, i]), (pu[j, i], pv[j, i])):
+        if np.isfinite(x) and np.isfinite(y):
+            out[n, 0], out[n, 1] = -y, x
+            n += 1
+    for jj in range(max(j - 1, 0), min(j + 2, ny)):
+        for ii in range(max(i - 1, 0), min(i + 2, nx)):
+            if (jj != j or ii != i) and good[jj, ii]:
+                out[n, 0], out[n, 1] = -fv[jj, ii], fu[jj, ii]
+                n += 1
+    return n
+
+
+@njit(cache=True, nogil=True)
+def body_fit(white, a, b, lab, r0, c0, win, wmass, grid, rz, cap, n_iter, margin, q_good, out):
     """Per-body fit of the windows with top-left corners (r0, c0), all (n,).
 
     Each body with white pixels in window k (the 8-connected components of ``white``, frame
     a's binary image) is fitted alone: a gradient fit (:func:`_zone_lk`) of its zone (the
     pixels within ``rz`` px of it and nearer to it than to any other white pixel; a small
     body's whole zone, once for all windows; a large body's part in the window) from the
-    best of window k's starts (``starts``, (n, m, 2), (dr, dc), NaN unused).  ``wmass``: the
-    white pixels of each window.  A small body
+    best of window k's starts (:func:`_starts`).  ``wmass``: the white pixels of each window;
+    ``grid``: (flat index of each window in a grid of nx columns, nx, the grid's fit u, v, its
+    good fits, the predictor's u, v), the fields (ny, nx).  A small body
     whose fit matches worse than ``q_good`` is tried again from the starts of the next
     windows that hold it (at most 3 tries).
 
@@ -444,6 +472,8 @@ def body_fit(white, a, b, lab, r0, c0, win, wmass, starts, rz, cap, n_iter, marg
         np.empty((6, 8), np.float32),
     )
     cells = np.zeros(((h + CELL - 1) // CELL, (w + CELL - 1) // CELL, CELL_SLOTS + 1), np.int32)
+    gidx, nx, fu, fv, good, pu, pv = grid
+    starts = np.empty((10, 2))
     wl = np.empty(win * win + 1, np.int64)
     wm = np.zeros(win * win + 1, np.float64)
     n_runs = 0
@@ -459,13 +489,35 @@ def body_fit(white, a, b, lab, r0, c0, win, wmass, starts, rz, cap, n_iter, marg
             bodies[t, 8] = -1
             _register(cells, bodies[t], t)
         n_bodies = nb
-        nl = _window_bodies(white, lab, runs, bodies, cells, k, wr0, wr1, wc0, wc1, wmass[k],
-                            wl, wm)  # fmt: skip
+        nl = _window_bodies(
+            white, lab, runs, bodies, cells, k, wr0, wr1, wc0, wc1, wmass[k], wl, wm
+        )
+        ns = _starts(gidx[k], nx, fu, fv, good, pu, pv, starts)
         sm = sr = sc = sq = tot = 0.0
         for t in range(nl):
             tot += wm[t]
-            dr, dc, q = _unit_fit(white, lab, af, bf, runs, bodies, fit, wl[t], k, wr0, wr1,
-                                  wc0, wc1, starts, rz, n_iter, margin, q_good, scratch)  # fmt: skip
+            dr, dc, q = _unit_fit(
+                white,
+                lab,
+                af,
+                bf,
+                runs,
+                bodies,
+                fit,
+                wl[t],
+                k,
+                wr0,
+                wr1,
+                wc0,
+                wc1,
+                starts,
+                ns,
+                rz,
+                n_iter,
+                margin,
+                q_good,
+                scratch,
+            )
             if np.isfinite(q) and np.isfinite(dr) and np.isfinite(dc):
                 sm += wm[t]
                 sr += wm[t] * dr
@@ -482,8 +534,28 @@ def body_fit(white, a, b, lab, r0, c0, win, wmass, starts, rz, cap, n_iter, marg
 
 
 @njit(cache=True, nogil=True)
-def _unit_fit(white, lab, af, bf, runs, bodies, fit, v, k, wr0, wr1, wc0, wc1, starts, rz,
-              n_iter, margin, q_good, scratch):  # fmt: skip
+def _unit_fit(
+    white,
+    lab,
+    af,
+    bf,
+    runs,
+    bodies,
+    fit,
+    v,
+    k,
+    wr0,
+    wr1,
+    wc0,
+    wc1,
+    starts,
+    ns,
+    rz,
+    n_iter,
+    margin,
+    q_good,
+    scratch,
+):
     """(dr, dc, q) of body ``v`` of window k (``v == -1``: the large bodies' part of the
     window, fitted for this window only; a small body's fit is kept in ``fit`` and tried
     again from this window's starts when it matched badly, at most 3 times)."""
@@ -491,16 +563,32 @@ def _unit_fit(white, lab, af, bf, runs, bodies, fit, v, k, wr0, wr1, wc0, wc1, s
     other, z, mine, hm, ho, dm, do, acc = scratch
     if v == -1:
         nm = _scan_runs(white, lab, wr0, wr1, wc0, wc1, -1, True, mine)
-        n_other = _scan_runs(white, lab, wr0 - 2 * rz, wr1 + 2 * rz, wc0 - 2 * rz,
-                             wc1 + 2 * rz, -1, False, other)  # fmt: skip
-        nz = _zone_general(mine, 0, nm, other, n_other, max(wr0 - rz, 0), min(wr1 + rz, h),
-                           max(wc0 - rz, 0), min(wc1 + rz, w), rz, hm, ho, dm, do, z)  # fmt: skip
-        s_r, s_c = _best_start(af, bf, h, w, z, nz, starts, k, margin)
+        n_other = _scan_runs(
+            white, lab, wr0 - 2 * rz, wr1 + 2 * rz, wc0 - 2 * rz, wc1 + 2 * rz, -1, False, other
+        )
+        nz = _zone_general(
+            mine,
+            0,
+            nm,
+            other,
+            n_other,
+            max(wr0 - rz, 0),
+            min(wr1 + rz, h),
+            max(wc0 - rz, 0),
+            min(wc1 + rz, w),
+            rz,
+            hm,
+            ho,
+            dm,
+            do,
+            z,
+        )
+        s_r, s_c = _best_start(af, bf, h, w, z, nz, starts, ns, margin)
         return _zone_lk(af, bf, h, w, z, nz, s_r, s_c, n_iter, margin, acc)
     row = bodies[v - 1]
     if row[7] < MAX_TRIES and not (fit[v - 1, 2] <= q_good):
         nz = _zone_small(white, lab, runs, row, v, rz, h, w, other, hm, ho, dm, do, z)
-        s_r, s_c = _best_start(af, bf, h, w, z, nz, starts, k, margin)
+        s_r, s_c = _best_start(af, bf, h, w, z, nz, starts, ns, margin)
         dr, dc, q = _zone_lk(af, bf, h, w, z, nz, s_r, s_c, n_iter, margin, acc)
         row[7] += 1
         if np.isfinite(q) and not (fit[v - 1, 2] <= q):

@@ -279,14 +279,10 @@ def lk_refine(a, b, r0, c0, win, dr, dc, n_iter, margin, out):
         out[k, 3] = used
         out[k, 4] = conv
         if out.shape[1] > 5:
-            out[k, 5] = _match_residual(*_sums6(tmp), er - ir, ec - ic)
+            out[k, 5] = _match_residual(
+                tmp[0], tmp[1], tmp[2], tmp[3], tmp[4], tmp[6], er - ir, ec - ic
+            )
     return out
-
-
-@njit(cache=True, nogil=True, inline="always")
-def _sums6(s):
-    """(srr, src, scc, srt, sct, stt) of a block-sums array."""
-    return s[0], s[1], s[2], s[3], s[4], s[6]
 
 
 @njit(cache=True, nogil=True, inline="always")

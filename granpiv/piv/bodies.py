@@ -18,6 +18,7 @@ The kernels are in :mod:`granpiv.piv._body_kernels`.
 from __future__ import annotations
 
 import math
+import threading
 
 import numpy as np
 
@@ -35,19 +36,23 @@ def zone_radius(blur: float) -> int:
     return int(math.ceil(3.0 * float(blur))) + 1
 
 
-def body_fit(pa, pb, st, r0, c0, mass, starts, margin):
-    """Per-body displacements of the windows with top-left corners (r0, c0) and white pixels
-    ``mass`` (each (n,)).
+def body_fit(pa, pb, st, r0, c0, mass, idx, fit, good, predictor, margin):
+    """Per-body displacements of the windows with top-left corners (r0, c0), white pixels
+    ``mass`` and flat grid indices ``idx`` (each (n,)).
 
-    ``starts``: (n, m, 2) (dr, dc) starts of each window, NaN rows unused.  Returns (dr, dc,
-    q, n_bodies, fitted share), each (n,) (see :func:`granpiv.piv._body_kernels.body_fit`).
+    The starts of a window's bodies: its fit (``fit``: (u, v) fields of the grid, u right,
+    v up), its predictor (the same) and the fits of its neighbours that match well
+    (``good``).  Returns (dr, dc, q, n_bodies, fitted share), each (n,) (see
+    :func:`granpiv.piv._body_kernels.body_fit`).
     """
     from granpiv.piv import _body_kernels
 
     n = len(r0)
     out = np.full((n, 5), np.nan)
     if n:
-        lab = np.zeros(pa.binary.shape, np.int32)
+        lab = getattr(_LABELS, "buffer", None)
+        if lab is None or lab.shape != pa.binary.shape:
+            lab = _LABELS.buffer = np.zeros(pa.binary.shape, np.int32)
         window = int(st.window)
         _body_kernels.body_fit(
             np.ascontiguousarray(pa.binary),
@@ -58,7 +63,13 @@ def body_fit(pa, pb, st, r0, c0, mass, starts, margin):
             np.ascontiguousarray(c0, np.int64),
             window,
             np.ascontiguousarray(mass, np.float64),
-            np.ascontiguousarray(starts, np.float64),
+            (
+                np.ascontiguousarray(idx, np.int64),
+                int(good.shape[1]),
+                *(np.ascontiguousarray(f, np.float64) for f in fit),
+                np.ascontiguousarray(good, np.bool_),
+                *(np.ascontiguousarray(f, np.float64) for f in predictor),
+            ),
             zone_radius(st.blur),
             max(4 * window * window, 2048),
             int(st.n_iter),
@@ -69,27 +80,7 @@ def body_fit(pa, pb, st, r0, c0, mass, starts, margin):
     return out[:, 0], out[:, 1], out[:, 2], out[:, 3], out[:, 4]
 
 
-def neighbour_starts(u, v, q, good, idx, shape, extra=()):
-    """Starts (dr, dc) for the flat windows ``idx`` of a (ny, nx) grid: the window's own
-    fit (``u``, ``v``), the ``extra`` fields (e.g. the predictor, each a (u, v) pair) and the
-    fits of its 8 neighbours that match well (``good``).  Returns (len(idx), m, 2), NaN where
-    there is no such start."""
-    ny, nx = shape
-    jj, ii = np.divmod(np.asarray(idx), nx)
-    cols = [(u, v)] + list(extra)
-    out = [np.c_[-fv.ravel()[idx], fu.ravel()[idx]] for fu, fv in cols]
-    gu = np.where(good, u, np.nan)
-    gv = np.where(good, v, np.nan)
-    for dj in (-1, 0, 1):
-        for di in (-1, 0, 1):
-            if dj == 0 and di == 0:
-                continue
-            j = jj + dj
-            i = ii + di
-            inside = (j >= 0) & (j < ny) & (i >= 0) & (i < nx)
-            jc = np.clip(j, 0, ny - 1)
-            ic = np.clip(i, 0, nx - 1)
-            s = np.c_[-gv[jc, ic], gu[jc, ic]]
-            s[~inside] = np.nan
-            out.append(s)
-    return np.stack(out, axis=1)
+#: this thread's label buffer of :func:`body_fit` (zeros between calls: the kernel clears
+#: what it labels): a fresh frame-sized array costs a page fault on every row it labels
+#: (~1 ms a pair with a few hundred bodies)
+_LABELS = threading.local()

@@ -194,7 +194,7 @@ def _validate(u, v, lam, st, *, ratio=None, keep=None, where=None, q=None):
         eps=st.median_eps,
         where=where,
     )
-    if q is not None:
+    if q is not None and st.body_fit:
         from granpiv.piv.bodies import MATCH_GOOD
 
         passed |= q <= MATCH_GOOD
@@ -262,6 +262,8 @@ def _body_pass(pa, pb, st, win, fit: _Fit, predictor) -> None:
     matches better."""
     from granpiv.piv import bodies
 
+    if not st.body_fit:
+        return
     good = fit.q <= bodies.MATCH_GOOD
     cand = np.zeros(fit.q.shape, bool).ravel()
     cand[win.sel] = True
@@ -269,7 +271,6 @@ def _body_pass(pa, pb, st, win, fit: _Fit, predictor) -> None:
     idx = np.flatnonzero(cand)
     if idx.size == 0:
         return
-    starts = bodies.neighbour_starts(fit.u, fit.v, fit.q, good, idx, win.shape, [predictor])
     if win.mass is None:
         from granpiv.piv.energy import mass_and_weights
 
@@ -277,7 +278,17 @@ def _body_pass(pa, pb, st, win, fit: _Fit, predictor) -> None:
     else:
         mass = win.mass
     dr, dc, q, nb, _ = bodies.body_fit(
-        pa, pb, st, win.r0[idx], win.c0[idx], mass.ravel()[idx], starts, win.margin
+        pa,
+        pb,
+        st,
+        win.r0[idx],
+        win.c0[idx],
+        mass.ravel()[idx],
+        idx,
+        (fit.u, fit.v),
+        good,
+        predictor,
+        win.margin,
     )
     old = fit.q.ravel()[idx]
     better = np.isfinite(q) & ~(old <= q)
@@ -449,6 +460,7 @@ def piv_pair(
     median_threshold: float = _PIV.median_threshold,
     median_eps: float = _PIV.median_eps,
     min_peak_ratio: float = _PIV.min_peak_ratio,
+    body_fit: bool = _PIV.body_fit,
     binarize_options: dict | None = None,
 ) -> VelocityField:
     """Mass-weighted PIV of one frame pair (DESIGN section 4; method in the module docstring).
@@ -481,6 +493,10 @@ def piv_pair(
         Normalized median test threshold and noise level (px).
     min_peak_ratio : float
         Vectors whose coarse correlation peak ratio is below this are invalid (1 = no test).
+    body_fit : bool
+        Windows whose fit matches their images badly are re-fitted body by body and get the
+        bodies' mass-weighted mean displacement (:mod:`granpiv.piv.bodies`); a vector whose
+        fit matches well is valid whatever its neighbours.
     binarize_options : dict, optional
         Keyword arguments of :func:`granpiv.image.binarize` for grey frames.
 
@@ -506,6 +522,7 @@ def piv_pair(
         median_threshold,
         median_eps,
         min_peak_ratio,
+        body_fit,
     )
     a = np.asarray(frame_a)
     b = np.asarray(frame_b)

@@ -39,6 +39,11 @@ class PIVSettings:
     min_peak_ratio: float = setting(
         1.0, "coarse peak ratio below which a vector is invalid (1 = no test)", range="[0, 1e6]"
     )
+    body_fit: bool = setting(
+        True,
+        "windows whose fit matches badly are re-fitted body by body (mass-weighted mean), "
+        "and a good match is kept whatever its neighbours",
+    )
 
     def __post_init__(self) -> None:
         check_fields(self)

@@ -27,6 +27,9 @@ MAX_DISPLACEMENT = 16.0
 LARGE_SHIFT = (13.6, -14.2)
 #: the planted predictor error: more than a disk's diameter (20 px), the fit cannot recover
 PLANTED_ERROR_PX = 25.0
+#: a window's per-body fit against its single fit on a rigid translation: the same motion
+#: measured on other pixels (each body's whole zone instead of the window)
+BODY_FIT_TOL_PX = 0.01
 
 
 def test_a_displacement_near_max_displacement_is_found():
@@ -39,12 +42,17 @@ def test_a_displacement_near_max_displacement_is_found():
     assert np.median(f.v[ok]) == pytest.approx(LARGE_SHIFT[1], abs=MEDIAN_TOL_PX)
 
 
-def test_a_window_rejected_once_is_refitted_from_its_neighbours_and_kept():
+@pytest.mark.parametrize("body_fit", [False, True])
+def test_a_window_rejected_once_is_refitted_from_its_neighbours_and_kept(body_fit):
+    """Without the per-body fit, the window is rescued by the second chance and gets the
+    same fit as from a good start; with it, its far-off fit matches badly, so it is
+    re-fitted body by body from its neighbours' starts first: each body alone, so the same
+    displacement within the fit's accuracy."""
     rng = np.random.default_rng(9)
     shift = (2.3, -1.4)
     a, b = translation_pair(rng, (192, 224), shift)
     a8, b8 = (np.round(20 + 200 * f).astype(np.uint8) for f in (a, b))
-    st = PIVSettings(window=32, step=16)
+    st = PIVSettings(window=32, step=16, body_fit=body_fit)
     level = frame_level(a8)
     pa, pb = prepare_frame(a8, st, None, level), prepare_frame(b8, st, None, level)
     ref = piv_prepared(pa, pb, st)
@@ -57,5 +65,7 @@ def test_a_window_rejected_once_is_refitted_from_its_neighbours_and_kept():
     f = piv_prepared(pa, pb, st, (pu, pv), stats=stats)
     assert stats["warm"]  # one bad window of many: the predictor is accepted
     assert f.valid[j, i]  # rescued by its re-fit, not replaced
-    assert f.u[j, i] == pytest.approx(ref.u[j, i], abs=1e-3)
-    assert f.v[j, i] == pytest.approx(ref.v[j, i], abs=1e-3)
+    tol = BODY_FIT_TOL_PX if body_fit else 1e-3
+    assert f.u[j, i] == pytest.approx(ref.u[j, i], abs=tol)
+    assert f.v[j, i] == pytest.approx(ref.v[j, i], abs=tol)
+    assert abs(f.u[j, i] - shift[0]) < MEDIAN_TOL_PX

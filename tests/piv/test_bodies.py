@@ -1,0 +1,133 @@
+"""Windows of several separate bodies are measured body by body (granpiv/piv/bodies.py).
+
+Against ground truth: the coverage-weighted mean displacement of each window
+(tests.helpers.scenes.window_truth), i.e. its momentum over its mass.
+
+* Two disks in one window moving apart: the single fit matches neither (errors up to ~1.5 px
+  here); the per-body result is the mass-weighted mean of the two motions.
+* A large body (more white pixels than a small body may have) beside a disk: the large body's
+  part of the window is fitted on its own, the disk on its own.
+* A lone disk moving unlike all its neighbours (gas) is a measurement: its fit matches, so it
+  is kept, not replaced by its neighbours' median.
+* A window of one rigidly moving body matches well and is left exactly as it was: a rigid
+  translation gives the same field bit for bit with and without the per-body fit.
+* The match residual tells the two apart: small for a rigid match, large for two motions.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from granpiv.piv import piv_pair
+from granpiv.piv.bodies import MATCH_GOOD
+from tests.helpers import scenes as S
+
+R = S.RADIUS
+#: windows scored: at least this much coverage (px), as in benchmarks/bench_piv.py
+MIN_COVERAGE = 10.0
+#: the per-body result against the truth (the brief's 0.1 px; the measured worst is ~0.01)
+TRUTH_TOL_PX = 0.1
+
+
+def _scene(centers, disp, shape, extra=None):
+    """Coverage frames (8 bits) and truth of disks (and an optional extra coverage image
+    ``extra = (a, b, ux, uy)`` added: a large body)."""
+    centers = np.asarray(centers, float)
+    disp = np.asarray(disp, float)
+    a, ux, uy = S.render(centers, R, shape, disp)
+    b = S.render(centers + disp, R, shape)
+    if extra is not None:
+        a, b = np.clip(a + extra[0], 0, 1), np.clip(b + extra[1], 0, 1)
+        ux, uy = ux + extra[2], uy + extra[3]
+    scene = S.Scene(a, b, a.astype(np.float64), ux, uy, centers, disp)
+    return scene, *(np.round(f * 255).astype(np.uint8) for f in (a, b))
+
+
+def _errors(field, scene):
+    tu, tv, cov = S.window_truth(scene, field.x, field.y, 32, return_coverage=True)
+    m = cov >= MIN_COVERAGE
+    return np.hypot(field.u - tu, field.v - tv)[m], field.valid[m]
+
+
+def test_two_disks_moving_apart_get_the_mass_weighted_mean():
+    scene, a, b = _scene([[100, 100], [123, 102]], [[-2.1, 0.7], [2.4, -1.3]], (200, 200))
+    single, _ = _errors(piv_pair(a, b, window=32, step=16, body_fit=False), scene)
+    err, valid = _errors(piv_pair(a, b, window=32, step=16), scene)
+    assert single.max() > 0.5  # the case is real: one displacement fits neither disk
+    assert err.max() < TRUTH_TOL_PX
+    assert valid.all()
+
+
+def test_a_large_body_and_a_disk_are_fitted_apart():
+    """A raft of 30 overlapping disks (one connected body of ~7000 white px: larger than a
+    small body's 4096 at 32-px windows, so fitted window by window) moving (1.6, -0.8),
+    and a disk 4 px above it moving (-2.2, 1.9)."""
+    raft = np.array(
+        [(60 + 19 * i + 9.5 * (j % 2), 60 + 16.5 * j) for j in range(5) for i in range(6)]
+    )
+    top = raft[:, 1].max() + R
+    disk = np.array([[raft[-3, 0], top + 4 + R]])
+    disp = np.vstack([np.tile([1.6, -0.8], (len(raft), 1)), [[-2.2, 1.9]]])
+    scene, a, b = _scene(np.vstack([raft, disk]), disp, (220, 240))
+    single, _ = _errors(piv_pair(a, b, window=32, step=16, body_fit=False), scene)
+    err, valid = _errors(piv_pair(a, b, window=32, step=16), scene)
+    assert single.max() > 0.5
+    assert err.max() < TRUTH_TOL_PX
+    assert valid.all()
+
+
+def test_a_lone_disk_moving_unlike_its_neighbours_is_kept():
+    """Disks on a loose lattice drift (1.0, 0.3); the one in the middle moves (-3.1, 2.6)."""
+    xs = np.arange(32, 300, 48.0)
+    centers = np.array([(x, y) for y in xs for x in xs])
+    disp = np.tile([1.0, 0.3], (len(centers), 1))
+    mid = 2 * len(xs) + 2  # (128, 128): on the windows' grid
+    disp[mid] = (-3.1, 2.6)
+    scene, a, b = _scene(centers, disp, (320, 320))
+    f = piv_pair(a, b, window=32, step=16)
+    err, valid = _errors(f, scene)
+    assert err.max() < TRUTH_TOL_PX
+    assert valid.all()
+    # the windows that hold the odd disk measured its motion
+    near = np.hypot(f.x[None, :] - centers[mid, 0], f.y[:, None] - centers[mid, 1]) < 1
+    assert near.any() and np.allclose(f.u[near], -3.1, atol=TRUTH_TOL_PX)
+
+
+def test_a_rigid_translation_is_left_bit_for_bit():
+    """Disks that stay inside the frame (none enters or leaves it)."""
+    shape = (160, 192)
+    pts = S.random_disks(np.random.default_rng(4), 40, shape, R, margin=R + 8)
+    a, b = (S.render(pts + d, R, shape) for d in (0.0, np.array([2.7, -1.2])))
+    a8, b8 = (np.round(f * 255).astype(np.uint8) for f in (a, b))
+    for window, step in ((32, 16), (16, 8)):
+        on = piv_pair(a8, b8, window=window, step=step)
+        off = piv_pair(a8, b8, window=window, step=step, body_fit=False)
+        for name in ("u", "v", "valid", "mass", "weight"):
+            assert np.array_equal(getattr(on, name), getattr(off, name), equal_nan=True), name
+
+
+@pytest.mark.parametrize("two_motions", [False, True])
+def test_the_match_residual_tells_one_motion_from_two(two_motions):
+    from granpiv.piv import passes
+    from granpiv.piv.prepare import frame_level, prepare_frame
+
+    d2 = [2.4, -1.3] if two_motions else [-2.1, 0.7]
+    scene, a, b = _scene([[100, 100], [123, 102]], [[-2.1, 0.7], d2], (200, 200))
+    st = passes.PIVSettings(window=32, step=16, body_fit=False)
+    level = frame_level(a)
+    pa, pb = prepare_frame(a, st, None, level), prepare_frame(b, st, None, level, False)
+    # the window holding both disks (centres at rows ~99, columns ~100 and ~123), started
+    # from the first disk's displacement (dr, dc) = (-0.7, -2.1)
+    dr, dc, lam, conv, q = passes._lk(
+        pa,
+        pb,
+        np.array([83]),
+        np.array([96]),
+        32,
+        np.array([-0.7]),
+        np.array([-2.1]),
+        st.n_iter,
+        5,
+    )
+    assert (q[0] > MATCH_GOOD) == two_motions
