@@ -40,11 +40,26 @@ HASHED = {
     "montage/binary_packed",
 }
 #: root attributes that differ from run to run (time, paths, version) or are checked elsewhere
-VOLATILE_ROOT = {"created", "finished", "command", "input", "fingerprint", "granpiv_version"}
+VOLATILE_ROOT = {
+    "created",
+    "finished",
+    "started_utc",
+    "finished_utc",
+    "pid",
+    "command",
+    "input",
+    "fingerprint",
+    "granpiv_version",
+}
 
 
 def _plain(value):
-    """An attribute value as JSON-able plain Python (floats exact through repr)."""
+    """An attribute value as JSON-able plain Python (floats exact through repr; an HDF5
+    object reference, as in the dimension scales' bookkeeping, as a placeholder)."""
+    import h5py
+
+    if isinstance(value, h5py.Reference):
+        return "<reference>"
     if isinstance(value, bytes):
         return value.decode()
     if isinstance(value, np.ndarray):
