@@ -446,8 +446,8 @@ def body_fit(white, a, b, lab, r0, c0, win, wmass, grid, rz, cap, n_iter, margin
     ``out[k] = (dr, dc, q, n_bodies, fitted)``: the mean displacement of the bodies weighted
     by their white pixels in the window, the same mean of their match residuals, the number
     of bodies and the share of the window's white pixels whose body fit converged (the mean
-    is over those; NaN when the share is under 3/4).  ``lab``: zeros of ``white``'s shape
-    (left as zeros).
+    is over those; NaN when the share is under 3/4, or for a window of one large body only).
+    ``lab``: zeros of ``white``'s shape (left as zeros).
     """
     h, w = white.shape
     af = a.reshape(-1)
@@ -471,7 +471,9 @@ def body_fit(white, a, b, lab, r0, c0, win, wmass, grid, rz, cap, n_iter, margin
         np.empty(side, np.uint8),
         np.empty((6, 8), np.float32),
     )
-    cells = np.zeros(((h + CELL - 1) // CELL, (w + CELL - 1) // CELL, CELL_SLOTS + 1), np.int32)
+    # cells[i, j, 0]: the count (only the counts are cleared: a frame's cells are ~0.3 MB)
+    cells = np.empty(((h + CELL - 1) // CELL, (w + CELL - 1) // CELL, CELL_SLOTS + 1), np.int32)
+    cells[:, :, 0] = 0
     gidx, nx, fu, fv, good, pu, pv = grid
     starts = np.empty((10, 2))
     wl = np.empty(win * win + 1, np.int64)
@@ -494,7 +496,9 @@ def body_fit(white, a, b, lab, r0, c0, win, wmass, grid, rz, cap, n_iter, margin
         )
         ns = _starts(gidx[k], nx, fu, fv, good, pu, pv, starts)
         sm = sr = sc = sq = tot = 0.0
-        for t in range(nl):
+        # a window of one large body only: its part is the window's own content, fitted
+        # already (the second chance re-fits it from its neighbours if it fails)
+        for t in range(nl if nl > 1 or wl[0] != -1 else 0):
             tot += wm[t]
             dr, dc, q = _unit_fit(
                 white,

@@ -40,14 +40,28 @@ def _scene(centers, disp, shape, extra=None):
     if extra is not None:
         a, b = np.clip(a + extra[0], 0, 1), np.clip(b + extra[1], 0, 1)
         ux, uy = ux + extra[2], uy + extra[3]
-    scene = S.Scene(a, b, a.astype(np.float64), ux, uy, centers, disp)
+    # the truth's weights: every disk's own coverage (overlapping disks both count: the
+    # clipped image would undercount their moving mass)
+    cov = S.render(centers, R, shape, np.c_[np.ones(len(centers)), np.zeros(len(centers))])[1]
+    if extra is not None:
+        cov = cov + extra[0]
+    scene = S.Scene(a, b, cov, ux, uy, centers, disp)
     return scene, *(np.round(f * 255).astype(np.uint8) for f in (a, b))
 
 
-def _errors(field, scene):
+def _errors(field, scene, mask=None):
     tu, tv, cov = S.window_truth(scene, field.x, field.y, 32, return_coverage=True)
     m = cov >= MIN_COVERAGE
+    if mask is not None:
+        m &= mask
     return np.hypot(field.u - tu, field.v - tv)[m], field.valid[m]
+
+
+def _holding(field, scene, sel, shape):
+    """Windows where the disks ``sel`` cover at least MIN_COVERAGE px."""
+    part = S.render(scene.centers[sel], R, shape).astype(np.float64)
+    one = S.Scene(part, part, part, part, part, scene.centers[sel], scene.disp[sel])
+    return S.window_truth(one, field.x, field.y, 32, return_coverage=True)[2] >= MIN_COVERAGE
 
 
 def test_two_disks_moving_apart_get_the_mass_weighted_mean():
@@ -69,12 +83,20 @@ def test_a_large_body_and_a_disk_are_fitted_apart():
     top = raft[:, 1].max() + R
     disk = np.array([[raft[-3, 0], top + 4 + R]])
     disp = np.vstack([np.tile([1.6, -0.8], (len(raft), 1)), [[-2.2, 1.9]]])
-    scene, a, b = _scene(np.vstack([raft, disk]), disp, (220, 240))
-    single, _ = _errors(piv_pair(a, b, window=32, step=16, body_fit=False), scene)
-    err, valid = _errors(piv_pair(a, b, window=32, step=16), scene)
+    shape = (220, 240)
+    scene, a, b = _scene(np.vstack([raft, disk]), disp, shape)
+    off = piv_pair(a, b, window=32, step=16, body_fit=False)
+    on = piv_pair(a, b, window=32, step=16)
+    both = _holding(on, scene, slice(0, len(raft)), shape)
+    both &= _holding(on, scene, slice(len(raft), None), shape)
+    assert both.sum() >= 2
+    single, _ = _errors(off, scene, both)
+    err, valid = _errors(on, scene, both)
     assert single.max() > 0.5
     assert err.max() < TRUTH_TOL_PX
     assert valid.all()
+    # and no window got worse
+    assert np.max(_errors(on, scene)[0] - _errors(off, scene)[0]) < 1e-6
 
 
 def test_a_lone_disk_moving_unlike_its_neighbours_is_kept():
