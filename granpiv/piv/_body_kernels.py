@@ -318,48 +318,39 @@ def _zone_ssd(af, bf, h, w, z, nz, ir, ic, margin):
 
 
 @njit(cache=True, nogil=True, fastmath=_DETERMINISTIC_FASTMATH)
-def _zone_sums(af, bf, h, w, z, nz, ir, ic, margin, acc):
+def _zone_sums(af, bf, h, w, z, nz, ir, ic, margin):
     """Gradient-fit sums (srr, src, scc, srt, sct, stt, pixel count) of the zone at the integer
-    displacement (ir, ic): frame a at each zone pixel p, frame b at p + (ir, ic).  Runs are
-    taken 8 pixels at a time into 8 float32 lanes (``acc``, (6, 8)), added up in a fixed
-    order at the end (vectorized without reassociating a sum)."""
-    acc[:, :] = 0.0
+    displacement (ir, ic): frame a at each zone pixel p, frame b at p + (ir, ic).  Each run's
+    sums in float32 (as the window kernels' rows), added up in float64."""
     off = ir * w + ic
     cnt = 0
+    srr = src = scc = srt = sct = stt = 0.0
     for t in range(nz):
         x0, x1 = _span(z, t, h, w, ir, ic, margin)
         if x1 <= x0:
             continue
         cnt += x1 - x0
         p0 = z[0, t] * w
-        x = x0
-        while x + 8 <= x1:
-            for j in range(8):
-                gr, gc, it = _pixel_terms(af, bf, p0 + x + j, p0 + x + j + off, w, 1)
-                acc[0, j] += gr * gr
-                acc[1, j] += gr * gc
-                acc[2, j] += gc * gc
-                acc[3, j] += gr * it
-                acc[4, j] += gc * it
-                acc[5, j] += it * it
-            x += 8
-        for j in range(x1 - x):
-            gr, gc, it = _pixel_terms(af, bf, p0 + x + j, p0 + x + j + off, w, 1)
-            acc[0, j] += gr * gr
-            acc[1, j] += gr * gc
-            acc[2, j] += gc * gc
-            acc[3, j] += gr * it
-            acc[4, j] += gc * it
-            acc[5, j] += it * it
-    s = np.zeros(6)
-    for m in range(6):
-        for j in range(8):
-            s[m] += acc[m, j]
-    return s[0], s[1], s[2], s[3], s[4], s[5], float(cnt)
+        prr = prc = pcc = prt = pct = ptt = np.float32(0.0)
+        for x in range(x0, x1):
+            gr, gc, it = _pixel_terms(af, bf, p0 + x, p0 + x + off, w, 1)
+            prr += gr * gr
+            prc += gr * gc
+            pcc += gc * gc
+            prt += gr * it
+            pct += gc * it
+            ptt += it * it
+        srr += prr
+        src += prc
+        scc += pcc
+        srt += prt
+        sct += pct
+        stt += ptt
+    return srr, src, scc, srt, sct, stt, float(cnt)
 
 
 @njit(cache=True, nogil=True, fastmath=_DETERMINISTIC_FASTMATH)
-def _zone_lk(af, bf, h, w, z, nz, er, ec, n_iter, margin, acc):
+def _zone_lk(af, bf, h, w, z, nz, er, ec, n_iter, margin):
     """Lucas-Kanade fit of the zone from (er, ec) (:func:`_zone_sums`: the symmetric fit of
     :mod:`granpiv.piv._kernels`, its window given in frame a).  Returns (dr, dc, match
     residual; NaN if singular or not converged)."""
@@ -370,7 +361,7 @@ def _zone_lk(af, bf, h, w, z, nz, er, ec, n_iter, margin, acc):
             return np.nan, np.nan, np.nan
         ir = int(math.floor(er + 0.5))
         ic = int(math.floor(ec + 0.5))
-        srr, src, scc, srt, sct, stt, cnt = _zone_sums(af, bf, h, w, z, nz, ir, ic, margin, acc)
+        srr, src, scc, srt, sct, stt, cnt = _zone_sums(af, bf, h, w, z, nz, ir, ic, margin)
         er, ec, lam, conv, done = _lk_step(srr, src, scc, srt, sct, cnt, ir, ic, conv)
         q = _match_residual(srr, src, scc, srt, sct, stt, er - ir, ec - ic)
         if done:
@@ -469,7 +460,6 @@ def body_fit(white, a, b, lab, r0, c0, win, wmass, grid, rz, cap, n_iter, margin
         np.empty((side, side), np.uint8),
         np.empty(side, np.uint8),
         np.empty(side, np.uint8),
-        np.empty((6, 8), np.float32),
     )
     # cells[i, j, 0]: the count (only the counts are cleared: a frame's cells are ~0.3 MB)
     cells = np.empty(((h + CELL - 1) // CELL, (w + CELL - 1) // CELL, CELL_SLOTS + 1), np.int32)
@@ -564,7 +554,7 @@ def _unit_fit(
     window, fitted for this window only; a small body's fit is kept in ``fit`` and tried
     again from this window's starts when it matched badly, at most 3 times)."""
     h, w = white.shape
-    other, z, mine, hm, ho, dm, do, acc = scratch
+    other, z, mine, hm, ho, dm, do = scratch
     if v == -1:
         nm = _scan_runs(white, lab, wr0, wr1, wc0, wc1, -1, True, mine)
         n_other = _scan_runs(
@@ -588,12 +578,12 @@ def _unit_fit(
             z,
         )
         s_r, s_c = _best_start(af, bf, h, w, z, nz, starts, ns, margin)
-        return _zone_lk(af, bf, h, w, z, nz, s_r, s_c, n_iter, margin, acc)
+        return _zone_lk(af, bf, h, w, z, nz, s_r, s_c, n_iter, margin)
     row = bodies[v - 1]
     if row[7] < MAX_TRIES and not (fit[v - 1, 2] <= q_good):
         nz = _zone_small(white, lab, runs, row, v, rz, h, w, other, hm, ho, dm, do, z)
         s_r, s_c = _best_start(af, bf, h, w, z, nz, starts, ns, margin)
-        dr, dc, q = _zone_lk(af, bf, h, w, z, nz, s_r, s_c, n_iter, margin, acc)
+        dr, dc, q = _zone_lk(af, bf, h, w, z, nz, s_r, s_c, n_iter, margin)
         row[7] += 1
         if np.isfinite(q) and not (fit[v - 1, 2] <= q):
             fit[v - 1, 0] = dr
