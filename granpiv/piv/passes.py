@@ -19,9 +19,15 @@ Where the sub-pixel estimate comes from (DESIGN section 4 asks to decide it deli
    solves for the residual displacement (|residual| <= 1/2 px).  The anti-aliased edges of the
    particles carry the sub-pixel information; a fit of the gradient uses all of it, so there is
    no peak locking from a correlation-peak fit.
-4. **Validation**: vectors whose fit is singular, whose coarse peak ratio is too low, or that
-   fail the normalized median test are re-fitted once from the median of their neighbours,
-   and replaced by it (``valid`` False) if they still fail.
+4. **Bodies** (``body_fit``, :mod:`granpiv.piv.bodies`): a window whose fit matches its
+   images badly (the mismatch left per unit of gradient energy, from the same sums) is
+   re-fitted body by body, each 8-connected white component of frame a alone, and gets the
+   bodies' mean displacement weighted by their white pixels in the window (its momentum over
+   its mass): one displacement cannot match gas disks moving independently.
+5. **Validation**: vectors whose fit is singular, whose coarse peak ratio is too low, or that
+   fail the normalized median test (unless their fit matches well: then they are a
+   measurement, however unlike their neighbours) are re-fitted once from the median of their
+   neighbours, and replaced by it (``valid`` False) if they still fail.
 """
 
 from __future__ import annotations
