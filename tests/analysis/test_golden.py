@@ -46,6 +46,7 @@ VOLATILE_ROOT = {
     "started_utc",
     "finished_utc",
     "pid",
+    "vcs_revision",
     "command",
     "input",
     "fingerprint",
