@@ -47,6 +47,7 @@ VOLATILE_ROOT = {
     "finished_utc",
     "pid",
     "vcs_revision",
+    "host",
     "command",
     "input",
     "fingerprint",
