@@ -468,6 +468,7 @@ def body_fit(white, a, b, lab, r0, c0, win, wmass, grid, rz, cap, n_iter, margin
     starts = np.empty((10, 2))
     wl = np.empty(win * win + 1, np.int64)
     wm = np.zeros(win * win + 1, np.float64)
+    ctx = (white, lab, af, bf, runs, bodies, fit, starts, rz, n_iter, margin, q_good, scratch)
     n_runs = 0
     n_bodies = 0
     for k in range(r0.shape[0]):
@@ -490,28 +491,7 @@ def body_fit(white, a, b, lab, r0, c0, win, wmass, grid, rz, cap, n_iter, margin
         # already (the second chance re-fits it from its neighbours if it fails)
         for t in range(nl if nl > 1 or wl[0] != -1 else 0):
             tot += wm[t]
-            dr, dc, q = _unit_fit(
-                white,
-                lab,
-                af,
-                bf,
-                runs,
-                bodies,
-                fit,
-                wl[t],
-                k,
-                wr0,
-                wr1,
-                wc0,
-                wc1,
-                starts,
-                ns,
-                rz,
-                n_iter,
-                margin,
-                q_good,
-                scratch,
-            )
+            dr, dc, q = _unit_fit(ctx, wl[t], k, wr0, wr1, wc0, wc1, ns)
             if np.isfinite(q) and np.isfinite(dr) and np.isfinite(dc):
                 sm += wm[t]
                 sr += wm[t] * dr
@@ -528,31 +508,12 @@ def body_fit(white, a, b, lab, r0, c0, win, wmass, grid, rz, cap, n_iter, margin
 
 
 @njit(cache=True, nogil=True)
-def _unit_fit(
-    white,
-    lab,
-    af,
-    bf,
-    runs,
-    bodies,
-    fit,
-    v,
-    k,
-    wr0,
-    wr1,
-    wc0,
-    wc1,
-    starts,
-    ns,
-    rz,
-    n_iter,
-    margin,
-    q_good,
-    scratch,
-):
+def _unit_fit(ctx, v, k, wr0, wr1, wc0, wc1, ns):
     """(dr, dc, q) of body ``v`` of window k (``v == -1``: the large bodies' part of the
     window, fitted for this window only; a small body's fit is kept in ``fit`` and tried
-    again from this window's starts when it matched badly, at most 3 times)."""
+    again from this window's starts when it matched badly, up to MAX_TRIES fits).  ``ctx``:
+    the frame's arrays and settings (see :func:`body_fit`)."""
+    white, lab, af, bf, runs, bodies, fit, starts, rz, n_iter, margin, q_good, scratch = ctx
     h, w = white.shape
     other, z, mine, hm, ho, dm, do = scratch
     if v == -1:
