@@ -265,7 +265,7 @@ def _fit(pa, pb, st: PIVSettings, win: _Windows, dr0, dc0, idx=None) -> _Fit:
 def _body_pass(pa, pb, st, win, fit: _Fit, predictor) -> None:
     """Re-fit body by body (:mod:`granpiv.piv.bodies`) the windows with mass whose fit
     matches badly (or is singular), in place: a window takes the per-body result when that
-    matches better."""
+    matches well (``q <= MATCH_GOOD``) and better than its own fit."""
     from granpiv.piv import bodies
 
     if not st.body_fit:
@@ -297,7 +297,9 @@ def _body_pass(pa, pb, st, win, fit: _Fit, predictor) -> None:
         win.margin,
     )
     old = fit.q.ravel()[idx]
-    better = np.isfinite(q) & ~(old <= q)
+    # taken only where the bodies explain the images as a good rigid fit does: a window
+    # whose bodies match badly too keeps its own fit (and faces the median test as before)
+    better = (q <= bodies.MATCH_GOOD) & ~(old <= q)
     k = idx[better]
     for name, val in (("u", dc), ("v", -dr), ("q", q), ("bodies", nb)):
         getattr(fit, name).ravel()[k] = val[better]
