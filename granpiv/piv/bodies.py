@@ -10,8 +10,9 @@ white component of frame a) with pixels in the window is fitted alone, on its ow
 pixels (those within :func:`zone_radius` of it and nearer to it than to any other white
 pixel), from the best of a few starts (the window's fit, its predictor, its neighbours' good
 fits), and the window gets ``sum m_i d_i / sum m_i`` when the bodies match well (their
-mass-weighted residual at most :data:`MATCH_GOOD`) and better than its own fit.  A window of one body moving rigidly
-(inside a cluster whose disks touch, or a lone disk) matches well and is left as it was.
+mass-weighted residual at most :data:`MATCH_GOOD`) and better than its own fit.  A window of
+one body moving rigidly (inside a cluster whose disks touch, or a lone disk) matches well and
+is left as it was.
 
 The kernels are in :mod:`granpiv.piv._body_kernels`.
 """
