@@ -298,9 +298,10 @@ def _span(z, t, h, w, ir, ic, margin):
 
 
 @njit(cache=True, nogil=True, fastmath=_DETERMINISTIC_FASTMATH)
-def _zone_ssd(af, bf, h, w, z, nz, ir, ic, margin):
+def _zone_ssd(af, bf, h, w, sr, sc, z, nz, ir, ic, margin):
     """Mean squared difference b(p + (ir, ic)) - a(p) over every SSD_ROWS-th row of the zone
-    (inf if empty): enough to tell a start that is pixels off."""
+    (inf if empty): enough to tell a start that is pixels off.  ``sr``, ``sc``: the flat-index
+    steps of a row and a column of the images (``w, 1``, or ``1, h`` for transposed ones)."""
     s = 0.0
     n = 0
     for t in range(0, nz, SSD_ROWS):
@@ -308,21 +309,23 @@ def _zone_ssd(af, bf, h, w, z, nz, ir, ic, margin):
         if x1 <= x0:
             continue
         # unsigned indices: no negative-index wrap-around test on each load
-        pa = np.uint64(z[0, t] * w + x0)
-        pb = np.uint64((z[0, t] + ir) * w + x0 + ic)
+        pa = np.uint64(z[0, t] * sr + x0 * sc)
+        pb = np.uint64((z[0, t] + ir) * sr + (x0 + ic) * sc)
+        step = np.uint64(sc)
         for x in range(np.uint64(x1 - x0)):
-            d = bf[pb + x] - af[pa + x]
+            d = bf[pb + x * step] - af[pa + x * step]
             s += d * d
         n += x1 - x0
     return s / n if n > 0 else np.inf
 
 
 @njit(cache=True, nogil=True, fastmath=_DETERMINISTIC_FASTMATH)
-def _zone_sums(af, bf, h, w, z, nz, ir, ic, margin):
+def _zone_sums(af, bf, h, w, sr, sc, z, nz, ir, ic, margin):
     """Gradient-fit sums (srr, src, scc, srt, sct, stt, pixel count) of the zone at the integer
     displacement (ir, ic): frame a at each zone pixel p, frame b at p + (ir, ic).  Each run's
-    sums in float32 (as the window kernels' rows), added up in float64."""
-    off = ir * w + ic
+    sums in float32 (as the window kernels' rows), added up in float64.  ``sr``, ``sc``: as
+    :func:`_zone_ssd` (the same numbers either way)."""
+    off = ir * sr + ic * sc
     cnt = 0
     srr = src = scc = srt = sct = stt = 0.0
     for t in range(nz):
@@ -330,10 +333,10 @@ def _zone_sums(af, bf, h, w, z, nz, ir, ic, margin):
         if x1 <= x0:
             continue
         cnt += x1 - x0
-        p0 = z[0, t] * w
+        p0 = z[0, t] * sr
         prr = prc = pcc = prt = pct = ptt = np.float32(0.0)
         for x in range(x0, x1):
-            gr, gc, it = _pixel_terms(af, bf, p0 + x, p0 + x + off, w, 1)
+            gr, gc, it = _pixel_terms(af, bf, p0 + x * sc, p0 + x * sc + off, sr, sc)
             prr += gr * gr
             prc += gr * gc
             pcc += gc * gc
@@ -350,7 +353,7 @@ def _zone_sums(af, bf, h, w, z, nz, ir, ic, margin):
 
 
 @njit(cache=True, nogil=True, fastmath=_DETERMINISTIC_FASTMATH)
-def _zone_lk(af, bf, h, w, z, nz, er, ec, n_iter, margin):
+def _zone_lk(af, bf, h, w, sr, sc, z, nz, er, ec, n_iter, margin):
     """Lucas-Kanade fit of the zone from (er, ec) (:func:`_zone_sums`: the symmetric fit of
     :mod:`granpiv.piv._kernels`, its window given in frame a).  Returns (dr, dc, match
     residual; NaN if singular or not converged)."""
@@ -361,7 +364,7 @@ def _zone_lk(af, bf, h, w, z, nz, er, ec, n_iter, margin):
             return np.nan, np.nan, np.nan
         ir = int(math.floor(er + 0.5))
         ic = int(math.floor(ec + 0.5))
-        srr, src, scc, srt, sct, stt, cnt = _zone_sums(af, bf, h, w, z, nz, ir, ic, margin)
+        srr, src, scc, srt, sct, stt, cnt = _zone_sums(af, bf, h, w, sr, sc, z, nz, ir, ic, margin)
         er, ec, lam, conv, done = _lk_step(srr, src, scc, srt, sct, cnt, ir, ic, conv)
         q = _match_residual(srr, src, scc, srt, sct, stt, er - ir, ec - ic)
         if done:
@@ -372,7 +375,7 @@ def _zone_lk(af, bf, h, w, z, nz, er, ec, n_iter, margin):
 
 
 @njit(cache=True, nogil=True)
-def _best_start(af, bf, h, w, z, nz, starts, ns, margin):
+def _best_start(af, bf, h, w, sr, sc, z, nz, starts, ns, margin):
     """The start (``starts[:ns]``, (dr, dc)) whose integer displacement matches the zone best
     (:func:`_zone_ssd`; starts within :data:`SAME_START` of one tried before are skipped, and
     a lone start is not measured); NaN if none."""
@@ -392,7 +395,7 @@ def _best_start(af, bf, h, w, z, nz, starts, ns, margin):
                 dup = True
         if dup:
             continue
-        e = _zone_ssd(af, bf, h, w, z, nz, int(ir), int(ic), margin)
+        e = _zone_ssd(af, bf, h, w, sr, sc, z, nz, int(ir), int(ic), margin)
         if e < best:
             best = e
             sr = starts[s, 0]
@@ -421,7 +424,7 @@ def _starts(g, nx, fu, fv, good, pu, pv, out):
 
 
 @njit(cache=True, nogil=True)
-def body_fit(white, a, b, lab, r0, c0, win, wmass, grid, rz, cap, n_iter, margin, q_good, out):
+def body_fit(white, a, b, tr, lab, r0, c0, win, wmass, grid, rz, cap, n_iter, margin, q_good, out):
     """Per-body fit of the windows with top-left corners (r0, c0), all (n,).
 
     Each body with white pixels in window k (the 8-connected components of ``white``, frame
@@ -438,11 +441,13 @@ def body_fit(white, a, b, lab, r0, c0, win, wmass, grid, rz, cap, n_iter, margin
     by their white pixels in the window, the same mean of their match residuals, the number
     of bodies and the share of the window's white pixels whose body fit converged (the mean
     is over those; NaN when the share is under 3/4, or for a window of one large body only).
-    ``lab``: zeros of ``white``'s shape (left as zeros).
+    ``lab``: zeros of ``white``'s shape (left as zeros).  ``a``, ``b``: the smoothed frames,
+    transposed (shape (w, h), what the fine fit reads on 8-16 px blocks) when ``tr``.
     """
     h, w = white.shape
     af = a.reshape(-1)
     bf = b.reshape(-1)
+    sr, sc = (1, h) if tr else (w, 1)
     cap_runs = h * ((w + 1) // 2) + 1
     runs = np.empty((3, cap_runs), np.int32)
     # bodies are found in the windows' tiles: at most one per 2 px of them
@@ -468,7 +473,23 @@ def body_fit(white, a, b, lab, r0, c0, win, wmass, grid, rz, cap, n_iter, margin
     starts = np.empty((10, 2))
     wl = np.empty(win * win + 1, np.int64)
     wm = np.zeros(win * win + 1, np.float64)
-    ctx = (white, lab, af, bf, runs, bodies, fit, starts, rz, n_iter, margin, q_good, scratch)
+    ctx = (
+        white,
+        lab,
+        af,
+        bf,
+        sr,
+        sc,
+        runs,
+        bodies,
+        fit,
+        starts,
+        rz,
+        n_iter,
+        margin,
+        q_good,
+        scratch,
+    )
     n_runs = 0
     n_bodies = 0
     for k in range(r0.shape[0]):
@@ -513,7 +534,7 @@ def _unit_fit(ctx, v, k, wr0, wr1, wc0, wc1, ns):
     window, fitted for this window only; a small body's fit is kept in ``fit`` and tried
     again from this window's starts when it matched badly, up to MAX_TRIES fits).  ``ctx``:
     the frame's arrays and settings (see :func:`body_fit`)."""
-    white, lab, af, bf, runs, bodies, fit, starts, rz, n_iter, margin, q_good, scratch = ctx
+    white, lab, af, bf, sr, sc, runs, bodies, fit, starts, rz, n_iter, margin, q_good, scratch = ctx
     h, w = white.shape
     other, z, mine, hm, ho, dm, do = scratch
     if v == -1:
@@ -538,13 +559,13 @@ def _unit_fit(ctx, v, k, wr0, wr1, wc0, wc1, ns):
             do,
             z,
         )
-        s_r, s_c = _best_start(af, bf, h, w, z, nz, starts, ns, margin)
-        return _zone_lk(af, bf, h, w, z, nz, s_r, s_c, n_iter, margin)
+        s_r, s_c = _best_start(af, bf, h, w, sr, sc, z, nz, starts, ns, margin)
+        return _zone_lk(af, bf, h, w, sr, sc, z, nz, s_r, s_c, n_iter, margin)
     row = bodies[v - 1]
     if row[7] < MAX_TRIES and not (fit[v - 1, 2] <= q_good):
         nz = _zone_small(white, lab, runs, row, v, rz, h, w, other, hm, ho, dm, do, z)
-        s_r, s_c = _best_start(af, bf, h, w, z, nz, starts, ns, margin)
-        dr, dc, q = _zone_lk(af, bf, h, w, z, nz, s_r, s_c, n_iter, margin)
+        s_r, s_c = _best_start(af, bf, h, w, sr, sc, z, nz, starts, ns, margin)
+        dr, dc, q = _zone_lk(af, bf, h, w, sr, sc, z, nz, s_r, s_c, n_iter, margin)
         row[7] += 1
         if np.isfinite(q) and not (fit[v - 1, 2] <= q):
             fit[v - 1, 0] = dr

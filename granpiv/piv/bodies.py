@@ -48,6 +48,7 @@ def body_fit(pa, pb, st, r0, c0, mass, idx, fit, good, predictor, margin):
     :func:`granpiv.piv._body_kernels.body_fit`).
     """
     from granpiv.piv import _body_kernels
+    from granpiv.piv.prepare import _fit_reads_transposed
 
     n = len(r0)
     out = np.full((n, 5), np.nan)
@@ -56,10 +57,14 @@ def body_fit(pa, pb, st, r0, c0, mass, idx, fit, good, predictor, margin):
         if lab is None or lab.shape != pa.binary.shape:
             lab = _LABELS.buffer = np.zeros(pa.binary.shape, np.int32)
         window = int(st.window)
+        # the images the fine fit read: transposed ones on 8-16 px blocks (a video frame may
+        # have only those, and making the row-major image costs a frame's transpose)
+        tr = _fit_reads_transposed(st)
         _body_kernels.body_fit(
             np.ascontiguousarray(pa.binary),
-            pa.smooth,
-            pb.smooth,
+            pa.smooth_t if tr else pa.smooth,
+            pb.smooth_t if tr else pb.smooth,
+            tr,
             lab,
             np.ascontiguousarray(r0, np.int64),
             np.ascontiguousarray(c0, np.int64),
