@@ -298,9 +298,9 @@ def _span(z, t, h, w, ir, ic, margin):
 
 
 @njit(cache=True, nogil=True, fastmath=_DETERMINISTIC_FASTMATH)
-def _zone_ssd(af, bf, h, w, sr, sc, z, nz, ir, ic, margin):
+def _zone_ssd(af, bf, h, w, srow, scol, z, nz, ir, ic, margin):
     """Mean squared difference b(p + (ir, ic)) - a(p) over every SSD_ROWS-th row of the zone
-    (inf if empty): enough to tell a start that is pixels off.  ``sr``, ``sc``: the flat-index
+    (inf if empty): enough to tell a start that is pixels off.  ``srow``, ``scol``: the flat-index
     steps of a row and a column of the images (``w, 1``, or ``1, h`` for transposed ones)."""
     s = 0.0
     n = 0
@@ -309,9 +309,9 @@ def _zone_ssd(af, bf, h, w, sr, sc, z, nz, ir, ic, margin):
         if x1 <= x0:
             continue
         # unsigned indices: no negative-index wrap-around test on each load
-        pa = np.uint64(z[0, t] * sr + x0 * sc)
-        pb = np.uint64((z[0, t] + ir) * sr + (x0 + ic) * sc)
-        step = np.uint64(sc)
+        pa = np.uint64(z[0, t] * srow + x0 * scol)
+        pb = np.uint64((z[0, t] + ir) * srow + (x0 + ic) * scol)
+        step = np.uint64(scol)
         for x in range(np.uint64(x1 - x0)):
             d = bf[pb + x * step] - af[pa + x * step]
             s += d * d
@@ -320,12 +320,12 @@ def _zone_ssd(af, bf, h, w, sr, sc, z, nz, ir, ic, margin):
 
 
 @njit(cache=True, nogil=True, fastmath=_DETERMINISTIC_FASTMATH)
-def _zone_sums(af, bf, h, w, sr, sc, z, nz, ir, ic, margin):
+def _zone_sums(af, bf, h, w, srow, scol, z, nz, ir, ic, margin):
     """Gradient-fit sums (srr, src, scc, srt, sct, stt, pixel count) of the zone at the integer
     displacement (ir, ic): frame a at each zone pixel p, frame b at p + (ir, ic).  Each run's
-    sums in float32 (as the window kernels' rows), added up in float64.  ``sr``, ``sc``: as
+    sums in float32 (as the window kernels' rows), added up in float64.  ``srow``, ``scol``: as
     :func:`_zone_ssd` (the same numbers either way)."""
-    off = ir * sr + ic * sc
+    off = ir * srow + ic * scol
     cnt = 0
     srr = src = scc = srt = sct = stt = 0.0
     for t in range(nz):
@@ -333,10 +333,10 @@ def _zone_sums(af, bf, h, w, sr, sc, z, nz, ir, ic, margin):
         if x1 <= x0:
             continue
         cnt += x1 - x0
-        p0 = z[0, t] * sr
+        p0 = z[0, t] * srow
         prr = prc = pcc = prt = pct = ptt = np.float32(0.0)
         for x in range(x0, x1):
-            gr, gc, it = _pixel_terms(af, bf, p0 + x * sc, p0 + x * sc + off, sr, sc)
+            gr, gc, it = _pixel_terms(af, bf, p0 + x * scol, p0 + x * scol + off, srow, scol)
             prr += gr * gr
             prc += gr * gc
             pcc += gc * gc
@@ -353,7 +353,7 @@ def _zone_sums(af, bf, h, w, sr, sc, z, nz, ir, ic, margin):
 
 
 @njit(cache=True, nogil=True, fastmath=_DETERMINISTIC_FASTMATH)
-def _zone_lk(af, bf, h, w, sr, sc, z, nz, er, ec, n_iter, margin):
+def _zone_lk(af, bf, h, w, srow, scol, z, nz, er, ec, n_iter, margin):
     """Lucas-Kanade fit of the zone from (er, ec) (:func:`_zone_sums`: the symmetric fit of
     :mod:`granpiv.piv._kernels`, its window given in frame a).  Returns (dr, dc, match
     residual; NaN if singular or not converged)."""
@@ -364,7 +364,9 @@ def _zone_lk(af, bf, h, w, sr, sc, z, nz, er, ec, n_iter, margin):
             return np.nan, np.nan, np.nan
         ir = int(math.floor(er + 0.5))
         ic = int(math.floor(ec + 0.5))
-        srr, src, scc, srt, sct, stt, cnt = _zone_sums(af, bf, h, w, sr, sc, z, nz, ir, ic, margin)
+        srr, src, scc, srt, sct, stt, cnt = _zone_sums(
+            af, bf, h, w, srow, scol, z, nz, ir, ic, margin
+        )
         er, ec, lam, conv, done = _lk_step(srr, src, scc, srt, sct, cnt, ir, ic, conv)
         q = _match_residual(srr, src, scc, srt, sct, stt, er - ir, ec - ic)
         if done:
@@ -375,7 +377,7 @@ def _zone_lk(af, bf, h, w, sr, sc, z, nz, er, ec, n_iter, margin):
 
 
 @njit(cache=True, nogil=True)
-def _best_start(af, bf, h, w, sr, sc, z, nz, starts, ns, margin):
+def _best_start(af, bf, h, w, srow, scol, z, nz, starts, ns, margin):
     """The start (``starts[:ns]``, (dr, dc)) whose integer displacement matches the zone best
     (:func:`_zone_ssd`; starts within :data:`SAME_START` of one tried before are skipped, and
     a lone start is not measured); NaN if none."""
@@ -395,7 +397,7 @@ def _best_start(af, bf, h, w, sr, sc, z, nz, starts, ns, margin):
                 dup = True
         if dup:
             continue
-        e = _zone_ssd(af, bf, h, w, sr, sc, z, nz, int(ir), int(ic), margin)
+        e = _zone_ssd(af, bf, h, w, srow, scol, z, nz, int(ir), int(ic), margin)
         if e < best:
             best = e
             sr = starts[s, 0]
@@ -447,7 +449,7 @@ def body_fit(white, a, b, tr, lab, r0, c0, win, wmass, grid, rz, cap, n_iter, ma
     h, w = white.shape
     af = a.reshape(-1)
     bf = b.reshape(-1)
-    sr, sc = (1, h) if tr else (w, 1)
+    srow, scol = (1, h) if tr else (w, 1)
     cap_runs = h * ((w + 1) // 2) + 1
     runs = np.empty((3, cap_runs), np.int32)
     # bodies are found in the windows' tiles: at most one per 2 px of them
@@ -478,8 +480,8 @@ def body_fit(white, a, b, tr, lab, r0, c0, win, wmass, grid, rz, cap, n_iter, ma
         lab,
         af,
         bf,
-        sr,
-        sc,
+        srow,
+        scol,
         runs,
         bodies,
         fit,
@@ -534,7 +536,23 @@ def _unit_fit(ctx, v, k, wr0, wr1, wc0, wc1, ns):
     window, fitted for this window only; a small body's fit is kept in ``fit`` and tried
     again from this window's starts when it matched badly, up to MAX_TRIES fits).  ``ctx``:
     the frame's arrays and settings (see :func:`body_fit`)."""
-    white, lab, af, bf, sr, sc, runs, bodies, fit, starts, rz, n_iter, margin, q_good, scratch = ctx
+    (
+        white,
+        lab,
+        af,
+        bf,
+        srow,
+        scol,
+        runs,
+        bodies,
+        fit,
+        starts,
+        rz,
+        n_iter,
+        margin,
+        q_good,
+        scratch,
+    ) = ctx
     h, w = white.shape
     other, z, mine, hm, ho, dm, do = scratch
     if v == -1:
@@ -559,13 +577,13 @@ def _unit_fit(ctx, v, k, wr0, wr1, wc0, wc1, ns):
             do,
             z,
         )
-        s_r, s_c = _best_start(af, bf, h, w, sr, sc, z, nz, starts, ns, margin)
-        return _zone_lk(af, bf, h, w, sr, sc, z, nz, s_r, s_c, n_iter, margin)
+        s_r, s_c = _best_start(af, bf, h, w, srow, scol, z, nz, starts, ns, margin)
+        return _zone_lk(af, bf, h, w, srow, scol, z, nz, s_r, s_c, n_iter, margin)
     row = bodies[v - 1]
     if row[7] < MAX_TRIES and not (fit[v - 1, 2] <= q_good):
         nz = _zone_small(white, lab, runs, row, v, rz, h, w, other, hm, ho, dm, do, z)
-        s_r, s_c = _best_start(af, bf, h, w, sr, sc, z, nz, starts, ns, margin)
-        dr, dc, q = _zone_lk(af, bf, h, w, sr, sc, z, nz, s_r, s_c, n_iter, margin)
+        s_r, s_c = _best_start(af, bf, h, w, srow, scol, z, nz, starts, ns, margin)
+        dr, dc, q = _zone_lk(af, bf, h, w, srow, scol, z, nz, s_r, s_c, n_iter, margin)
         row[7] += 1
         if np.isfinite(q) and not (fit[v - 1, 2] <= q):
             fit[v - 1, 0] = dr
