@@ -153,3 +153,25 @@ def test_the_match_residual_tells_one_motion_from_two(two_motions):
         5,
     )
     assert (q[0] > MATCH_GOOD) == two_motions
+
+
+@pytest.mark.parametrize("window, step", [(32, 16), (16, 8), (32, 32)])
+def test_the_body_pass_reads_transposed_images_as_row_major_ones(window, step, monkeypatch):
+    """The body kernels read the images the fine fit read: transposed ones on 8-16 px blocks
+    (steps 1, h), row-major ones otherwise (w, 1).  Both give the same numbers bit for bit,
+    on a gas of 40 disks with independent motions (many windows of two bodies, several
+    starts each)."""
+    from granpiv.piv import prepare
+
+    rng = np.random.default_rng(17)
+    centers = S.random_disks(rng, 40, (260, 300), R, gap=3.0, margin=14.0)
+    disp = rng.uniform(-3.5, 3.5, (len(centers), 2))
+    _, a, b = _scene(centers, disp, (260, 300))
+    here = piv_pair(a, b, window=window, step=step)
+    flipped = not prepare._fit_reads_transposed(type("S", (), {"window": window, "step": step}))
+    monkeypatch.setattr(prepare, "_fit_reads_transposed", lambda st: flipped)
+    there = piv_pair(a, b, window=window, step=step)
+    off = piv_pair(a, b, window=window, step=step, body_fit=False)
+    assert not np.array_equal(here.u, off.u, equal_nan=True)  # the body pass changed windows
+    np.testing.assert_array_equal(here.u, there.u)
+    np.testing.assert_array_equal(here.v, there.v)
