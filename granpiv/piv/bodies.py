@@ -30,6 +30,29 @@ import numpy as np
 #: displacements differ by 1 px ~0.1 or more (docs/measurements.md, issue 17)
 MATCH_GOOD = 0.02
 
+#: a pair's match threshold is at least this many times the median match residual of its
+#: windows with mass (:func:`match_good`): sensor noise adds ~2 sigma^2 N / sum|g|^2 to every
+#: window's residual, so on noisy frames a correct fit leaves ~10x a clean one's and the
+#: fixed :data:`MATCH_GOOD` would call most of them bad (docs/measurements.md, issue 17)
+MATCH_NOISE = 8.0
+
+#: the largest threshold :func:`match_good` gives: wrong fits leave 0.14 or more even on
+#: clean frames, so a pair whose windows mostly match badly (bodies passing through each
+#: other) does not call them good
+MATCH_MAX = 0.1
+
+
+def match_good(q: np.ndarray) -> float:
+    """The match residual (px^2) up to which a fit of this pair explains its images:
+    :data:`MATCH_GOOD`, or :data:`MATCH_NOISE` times the median residual ``q`` of the pair's
+    fitted windows when that is larger (the residual a correct fit leaves at this pair's noise
+    level: most windows with mass are rigid matches), at most :data:`MATCH_MAX`.  On clean
+    frames the median is 0.001-0.002 and the threshold stays :data:`MATCH_GOOD`."""
+    q = q[np.isfinite(q)]
+    if q.size == 0:
+        return MATCH_GOOD
+    return min(max(MATCH_GOOD, MATCH_NOISE * float(np.median(q))), MATCH_MAX)
+
 
 def zone_radius(blur: float) -> int:
     """How far (px) a body's zone reaches beyond its white pixels: the blurred edge's
@@ -38,13 +61,14 @@ def zone_radius(blur: float) -> int:
     return int(math.ceil(3.0 * float(blur))) + 1
 
 
-def body_fit(pa, pb, st, r0, c0, mass, idx, fit, good, predictor, margin):
+def body_fit(pa, pb, st, r0, c0, mass, idx, fit, good, predictor, margin, q_good=MATCH_GOOD):
     """Per-body displacements of the windows with top-left corners (r0, c0), white pixels
     ``mass`` and flat grid indices ``idx`` (each (n,)).
 
     The starts of a window's bodies: its fit (``fit``: (u, v) fields of the grid, u right,
     v up), its predictor (the same) and the fits of its neighbours that match well
-    (``good``).  Returns (dr, dc, q, n_bodies, fitted share), each (n,) (see
+    (``good``); ``q_good``: the pair's match threshold (:func:`match_good`).  Returns (dr,
+    dc, q, n_bodies, fitted share), each (n,) (see
     :func:`granpiv.piv._body_kernels.body_fit`).
     """
     from granpiv.piv import _body_kernels
@@ -81,7 +105,7 @@ def body_fit(pa, pb, st, r0, c0, mass, idx, fit, good, predictor, margin):
             max(4 * window * window, 2048),
             int(st.n_iter),
             int(margin),
-            MATCH_GOOD,
+            float(q_good),
             out,
         )
     return out[:, 0], out[:, 1], out[:, 2], out[:, 3], out[:, 4]

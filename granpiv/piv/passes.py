@@ -176,13 +176,13 @@ def _fill_predictor(u: np.ndarray, v: np.ndarray, need: np.ndarray):
     return u, v
 
 
-def _validate(u, v, lam, st, *, ratio=None, keep=None, where=None, q=None):
+def _validate(u, v, lam, st, *, ratio=None, keep=None, where=None, q=None, q_good=None):
     """Windows whose fit is regular (finite, smallest gradient eigenvalue at least
     :data:`MIN_GRADIENT_EIGEN`), whose peak ratio passes (``ratio``, when given) and that pass
     the normalized median test among the windows that passed so far, or whose fit matches
-    its images (match residual ``q`` at most :data:`granpiv.piv.bodies.MATCH_GOOD`, when
-    given): a good match is a measurement, however it differs from its neighbours (a gas
-    disk's random motion).
+    its images (match residual ``q`` at most ``q_good``, the pair's threshold
+    :func:`granpiv.piv.bodies.match_good`, when given): a good match is a measurement, however
+    it differs from its neighbours (a gas disk's random motion).
 
     ``keep``: windows accepted whatever their fit (the valid ones of an earlier round, when
     ``u``, ``v`` hold a re-fit of the others); ``where``: only these windows are tested by the
@@ -201,9 +201,7 @@ def _validate(u, v, lam, st, *, ratio=None, keep=None, where=None, q=None):
         where=where,
     )
     if q is not None and st.body_fit:
-        from granpiv.piv.bodies import MATCH_GOOD
-
-        passed |= q <= MATCH_GOOD
+        passed |= q <= q_good
     return valid & passed
 
 
@@ -229,7 +227,7 @@ class _Windows:
 class _Fit:
     """A fine fit of the windows: displacement (u right, v up; px per frame), the smallest
     eigenvalue of the gradient matrix per pixel, whether the fit converged and its match
-    residual (px^2, :data:`granpiv.piv.bodies.MATCH_GOOD`), each (ny, nx) (NaN / False where
+    residual (px^2, :func:`granpiv.piv.bodies.match_good`), each (ny, nx) (NaN / False where
     not fitted).  ``bodies``: the number of bodies of the windows fitted body by body (0 for
     the others)."""
 
@@ -239,6 +237,7 @@ class _Fit:
     conv: np.ndarray
     q: np.ndarray
     bodies: np.ndarray
+    q_good: float = 0.0
 
 
 def _fit(pa, pb, st: PIVSettings, win: _Windows, dr0, dc0, idx=None) -> _Fit:
@@ -265,12 +264,14 @@ def _fit(pa, pb, st: PIVSettings, win: _Windows, dr0, dc0, idx=None) -> _Fit:
 def _body_pass(pa, pb, st, win, fit: _Fit, predictor) -> None:
     """Re-fit body by body (:mod:`granpiv.piv.bodies`) the windows with mass whose fit
     matches badly (or is singular), in place: a window takes the per-body result when that
-    matches well (``q <= MATCH_GOOD``) and better than its own fit."""
+    matches well (``q`` at most the pair's threshold, :func:`granpiv.piv.bodies.match_good`)
+    and better than its own fit."""
     from granpiv.piv import bodies
 
     if not st.body_fit:
         return
-    good = fit.q <= bodies.MATCH_GOOD
+    fit.q_good = q_good = bodies.match_good(fit.q.ravel()[win.sel])
+    good = fit.q <= q_good
     cand = np.zeros(fit.q.shape, bool).ravel()
     cand[win.sel] = True
     cand &= ~good.ravel()
@@ -295,11 +296,12 @@ def _body_pass(pa, pb, st, win, fit: _Fit, predictor) -> None:
         good,
         predictor,
         win.margin,
+        q_good,
     )
     old = fit.q.ravel()[idx]
     # taken only where the bodies explain the images as a good rigid fit does: a window
     # whose bodies match badly too keeps its own fit (and faces the median test as before)
-    better = (q <= bodies.MATCH_GOOD) & ~(old <= q)
+    better = (q <= q_good) & ~(old <= q)
     k = idx[better]
     for name, val in (("u", dc), ("v", -dr), ("q", q), ("bodies", nb)):
         getattr(fit, name).ravel()[k] = val[better]
@@ -319,7 +321,9 @@ def _warm_fit(pa, pb, st, win, predictor, has_mass):
     _body_pass(pa, pb, st, win, fit, (pu, pv))
     # a fit that did not converge from the predictor is not trusted (a uniformly wrong
     # predictor would give a uniformly wrong field that passes the median test)
-    valid = _validate(np.where(fit.conv, fit.u, np.nan), fit.v, fit.lam, st, q=fit.q)
+    valid = _validate(
+        np.where(fit.conv, fit.u, np.nan), fit.v, fit.lam, st, q=fit.q, q_good=fit.q_good
+    )
     return fit, valid
 
 
@@ -336,21 +340,21 @@ def _cold_fit(pa, pb, st, win):
     ]
     fit = _fit(pa, pb, st, win, dr0[win.sel], dc0[win.sel])
     _body_pass(pa, pb, st, win, fit, (dc0.reshape(ny, nx), -dr0.reshape(ny, nx)))
-    valid = _validate(fit.u, fit.v, fit.lam, st, ratio=ratio, q=fit.q)
+    valid = _validate(fit.u, fit.v, fit.lam, st, ratio=ratio, q=fit.q, q_good=fit.q_good)
     return fit, ratio, valid
 
 
-def _second_chance(pa, pb, st, win, u, v, valid, bad, ratio_ok):
+def _second_chance(pa, pb, st, win, u, v, valid, bad, ratio_ok, q_good):
     """Re-fit the rejected windows ``bad`` from the median of their valid neighbours; keep the
     re-fits that validate (and whose peak ratio passes, ``ratio_ok``), replace the others by
-    that median.  Returns (u, v, valid)."""
+    that median (``q_good``: the pair's match threshold).  Returns (u, v, valid)."""
     ru, rv = _replace(np.where(valid, u, np.nan), np.where(valid, v, np.nan), bad)
     idx = np.flatnonzero(bad & np.isfinite(ru))
     refit = _fit(pa, pb, st, win, -rv.ravel()[idx], ru.ravel()[idx], idx)
     u2 = np.where(valid, u, refit.u)
     v2 = np.where(valid, v, refit.v)
     # only the re-fitted windows' verdicts are used
-    ok2 = _validate(u2, v2, refit.lam, st, keep=valid, where=bad, q=refit.q)
+    ok2 = _validate(u2, v2, refit.lam, st, keep=valid, where=bad, q=refit.q, q_good=q_good)
     rescued = bad & ok2 & ratio_ok
     u = np.where(rescued, u2, u)
     v = np.where(rescued, v2, v)
@@ -434,7 +438,7 @@ def piv_prepared(
     bad = has_mass & ~valid
     if bad.any():
         ratio_ok = np.ones((ny, nx), bool) if warm else ratio >= st.min_peak_ratio
-        u, v, valid = _second_chance(pa, pb, st, win, u, v, valid, bad, ratio_ok)
+        u, v, valid = _second_chance(pa, pb, st, win, u, v, valid, bad, ratio_ok, fit.q_good)
     valid &= has_mass
     u = np.where(has_mass, u, np.nan)
     v = np.where(has_mass, v, np.nan)

@@ -175,3 +175,62 @@ def test_the_body_pass_reads_transposed_images_as_row_major_ones(window, step, m
     assert not np.array_equal(here.u, off.u, equal_nan=True)  # the body pass changed windows
     np.testing.assert_array_equal(here.u, there.u)
     np.testing.assert_array_equal(here.v, there.v)
+
+
+def _noisy(frames, sigma, seed=1):
+    """8-bit frames with additive Gaussian sensor noise of ``sigma`` (fraction of full
+    scale) added to the coverage images."""
+    rng = np.random.default_rng(seed)
+    return [
+        np.round(np.clip(f + rng.normal(0.0, sigma, f.shape), 0, 1) * 255).astype(np.uint8)
+        for f in frames
+    ]
+
+
+def _match_residuals(a, b, shift, window):
+    """Match residual and displacement error of every window with mass of a pair whose truth
+    is one translation ``shift`` (dx, dy), fitted from the truth."""
+    from granpiv.piv import passes
+    from granpiv.piv.energy import mass_and_weights
+    from granpiv.piv.grid import make_grid
+    from granpiv.piv.prepare import frame_level, prepare_frame
+
+    st = passes.PIVSettings(window=window, step=window // 2)
+    level = frame_level(a)
+    pa, pb = prepare_frame(a, st, None, level), prepare_frame(b, st, None, level, False)
+    grid = make_grid(a.shape, window, window // 2)
+    has = mass_and_weights(pa.binary, grid, pa.integral)[0].ravel() > 0
+    r0, c0 = np.repeat(grid.r0, grid.n[1])[has], np.tile(grid.c0, grid.n[0])[has]
+    n = r0.size
+    dr, dc, _, _, q = passes._lk(
+        pa, pb, r0, c0, window, np.full(n, -shift[1]), np.full(n, shift[0]), st.n_iter, 5
+    )
+    return q, np.hypot(dc - shift[0], -dr - shift[1])
+
+
+@pytest.mark.parametrize("window", [32, 16])
+def test_the_match_threshold_follows_the_noise(window):
+    """A rigid translation: every correct fit matches.  On clean frames the pair's threshold
+    is MATCH_GOOD itself; with 3x the paper preset's read noise the fixed MATCH_GOOD calls
+    many correct fits bad (they would be re-fitted body by body for nothing), the pair's
+    threshold (:func:`match_good`, from its own residuals) almost none, and still calls a
+    window of two motions under the same noise bad."""
+    from granpiv.piv.bodies import match_good
+
+    shift = (2.3, -1.4)
+    clean = S.translation_pair(np.random.default_rng(5), (320, 320), shift)
+    q, err = _match_residuals(*_noisy(clean, 0.0), shift, window)
+    assert match_good(q) == MATCH_GOOD
+    q, err = _match_residuals(*_noisy(clean, 0.045), shift, window)
+    correct = err < 0.1
+    assert correct.mean() > 0.8  # windows at the frame edge see disks enter and leave
+    thr = match_good(q)
+    fixed_bad, bad = np.mean(q[correct] > MATCH_GOOD), np.mean(q[correct] > thr)
+    assert fixed_bad > 0.03  # the case is real
+    assert bad < 0.5 * fixed_bad
+    assert bad < 0.02
+    # two disks moving 4.5 px apart in one window, the same noise
+    scene, *_ = _scene([[100, 100], [123, 102]], [[-2.1, 0.7], [2.4, -1.3]], (200, 200))
+    a, b = _noisy((scene.a, scene.b), 0.045)
+    q2, _ = _match_residuals(a, b, (-2.1, 0.7), 32)
+    assert np.nanmax(q2) > thr
