@@ -7,7 +7,11 @@ seeds 12 and 13, ``spin`` with seeds 100 and 101, and ``three`` variants: disks 
 ``bench_piv.py`` (inlier RMS and share of errors above 1 px against each window's
 coverage-weighted displacement); "gas 2+": gas windows holding two or more gas disks.
 
-Run:  python benchmarks/bench_gas_accuracy.py [--only three,spin]   (~1 min)
+``--noise K``: K times the ``paper`` realism preset's sensor noise (read 0.015, shot 0.01 of
+full scale) added to both frames (the match threshold then rises with the pair's residual
+floor, ``bodies.match_good``).
+
+Run:  python benchmarks/bench_gas_accuracy.py [--only three,spin] [--noise 3]   (~1 min)
 """
 
 from __future__ import annotations
@@ -91,16 +95,29 @@ def masks(sc, x, y):
     }
 
 
+def noisy(img, rng, k):
+    """``img`` (coverage, 0-1) with k x the paper preset's read and shot noise, 8 bits."""
+    from granpiv.synth.realism import PAPER
+
+    sd = np.sqrt((k * PAPER.noise) ** 2 + (k * PAPER.shot_noise) ** 2 * np.clip(img, 0, 1))
+    return bp._u8(np.clip(img + rng.normal(0.0, 1.0, img.shape) * sd, 0, 1))
+
+
 def main(argv=None) -> None:
     from granpiv.piv import piv_pair
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--only", default=None, help="comma-separated pair names")
+    ap.add_argument("--noise", type=float, default=0.0, help="x the paper preset's noise")
     args = ap.parse_args(argv)
     for name, sc in scenes().items():
         if args.only and name not in args.only.split(","):
             continue
-        a, b = bp._u8(sc.a), bp._u8(sc.b)
+        if args.noise > 0:
+            rng = np.random.default_rng(7)
+            a, b = noisy(sc.a, rng, args.noise), noisy(sc.b, rng, args.noise)
+        else:
+            a, b = bp._u8(sc.a), bp._u8(sc.b)
         for body_fit in (False, True):
             f = piv_pair(a, b, window=bp.WINDOW, step=16, body_fit=body_fit)
             tu, tv = S.window_truth(sc, f.x, f.y, bp.WINDOW)
