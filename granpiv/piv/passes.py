@@ -20,7 +20,8 @@ Where the sub-pixel estimate comes from (DESIGN section 4 asks to decide it deli
    particles carry the sub-pixel information; a fit of the gradient uses all of it, so there is
    no peak locking from a correlation-peak fit.
 4. **Bodies** (``body_fit``, :mod:`granpiv.piv.bodies`): a window whose fit matches its
-   images badly (the mismatch left per unit of gradient energy, from the same sums) is
+   images badly (the mismatch left per unit of gradient energy, from the same sums, above
+   the pair's threshold, which rises with its noise: ``bodies.match_good``) is
    re-fitted body by body, each 8-connected white component of frame a alone, and gets the
    bodies' mean displacement weighted by their white pixels in the window (its momentum over
    its mass): one displacement cannot match gas disks moving independently.
