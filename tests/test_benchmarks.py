@@ -3,25 +3,36 @@ private stages of granpiv.piv, so a changed signature there breaks them silently
 
 from __future__ import annotations
 
-import sys
+import importlib
+import os
 from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+from tests.helpers import scenes
 
-import bench_piv  # noqa: E402
-
-from tests.helpers import scenes  # noqa: E402
+BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
 
 
-def test_bench_piv_stage_times_time_every_stage_of_a_pair():
+def _bench_piv(monkeypatch):
+    """benchmarks/bench_piv.py, imported without keeping the thread variables it sets for
+    its own process (later subprocesses of the suite must not inherit them)."""
+    monkeypatch.syspath_prepend(str(BENCHMARKS))
+    saved = dict(os.environ)
+    try:
+        return importlib.import_module("bench_piv")
+    finally:
+        os.environ.clear()
+        os.environ.update(saved)
+
+
+def test_bench_piv_stage_times_time_every_stage_of_a_pair(monkeypatch):
     """Each stage of a cold pair is timed on a small paper-like pair: a positive CPU time per
     stage, and the stages add up to less than a few seconds."""
     sc = scenes.paper_scene(np.random.default_rng(3), size=300)
     a = np.round(sc.a * 255).astype(np.uint8)
     b = np.round(sc.b * 255).astype(np.uint8)
-    times = bench_piv.stage_times(a, b, repeat=1)
+    times = _bench_piv(monkeypatch).stage_times(a, b, repeat=1)
     assert set(times) >= {"prepare a", "coarse predictor", "fine fit + validation", "second chance"}
     assert all(np.isfinite(v) and v >= 0 for v in times.values())
     assert 0 < sum(times.values()) < 5.0
