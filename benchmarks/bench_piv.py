@@ -415,8 +415,9 @@ def stage_times(a, b, repeat=7):
     )
     mass, _ = t("mass, weights", lambda: mass_and_weights(pa.binary, grid, pa.integral))
     win = _Windows(
-        grid, np.repeat(grid.r0, nx), np.tile(grid.c0, ny), np.flatnonzero(mass.ravel() > 0), 5
-    )
+        grid, np.repeat(grid.r0, nx), np.tile(grid.c0, ny), np.flatnonzero(mass.ravel() > 0), 5,
+        mass,
+    )  # fmt: skip
     from granpiv.piv import passes
 
     t("coarse predictor", lambda: passes._coarse(pa, pb, grid, st))

@@ -68,8 +68,8 @@ def body_fit(pa, pb, st, r0, c0, mass, idx, fit, good, predictor, margin, q_good
     The starts of a window's bodies: its fit (``fit``: (u, v) fields of the grid, u right,
     v up), its predictor (the same) and the fits of its neighbours that match well
     (``good``); ``q_good``: the pair's match threshold (:func:`match_good`).  Returns (dr,
-    dc, q, n_bodies, fitted share), each (n,) (see
-    :func:`granpiv.piv._body_kernels.body_fit`).
+    dc, q), each (n,): the windows' mass-weighted displacement of their bodies and its match
+    residual, NaN where not measured (see :func:`granpiv.piv._body_kernels.body_fit`).
     """
     from granpiv.piv import _body_kernels
     from granpiv.piv.prepare import _fit_reads_transposed
@@ -108,7 +108,7 @@ def body_fit(pa, pb, st, r0, c0, mass, idx, fit, good, predictor, margin, q_good
             float(q_good),
             out,
         )
-    return out[:, 0], out[:, 1], out[:, 2], out[:, 3], out[:, 4]
+    return out[:, 0], out[:, 1], out[:, 2]
 
 
 #: this thread's label buffer of :func:`body_fit` (zeros between calls: the kernel clears

@@ -217,7 +217,7 @@ class _Windows:
     c0: np.ndarray
     sel: np.ndarray
     margin: int
-    mass: np.ndarray | None = None
+    mass: np.ndarray
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -229,15 +229,13 @@ class _Fit:
     """A fine fit of the windows: displacement (u right, v up; px per frame), the smallest
     eigenvalue of the gradient matrix per pixel, whether the fit converged and its match
     residual (px^2, :func:`granpiv.piv.bodies.match_good`), each (ny, nx) (NaN / False where
-    not fitted).  ``bodies``: the number of bodies of the windows fitted body by body (0 for
-    the others)."""
+    not fitted); ``q_good``: the pair's match threshold (set by the body pass)."""
 
     u: np.ndarray
     v: np.ndarray
     lam: np.ndarray
     conv: np.ndarray
     q: np.ndarray
-    bodies: np.ndarray
     q_good: float = 0.0
 
 
@@ -251,13 +249,13 @@ def _fit(pa, pb, st: PIVSettings, win: _Windows, dr0, dc0, idx=None) -> _Fit:
     )
     n = win.r0.size
     nan = np.full((3, n), np.nan)
-    out = _Fit(nan[0], nan[1], nan[2], np.zeros(n, bool), np.full(n, np.nan), np.zeros(n))
+    out = _Fit(nan[0], nan[1], nan[2], np.zeros(n, bool), np.full(n, np.nan))
     out.u[idx] = dc
     out.v[idx] = -dr
     out.lam[idx] = lam
     out.conv[idx] = conv
     out.q[idx] = q
-    for name in ("u", "v", "lam", "conv", "q", "bodies"):
+    for name in ("u", "v", "lam", "conv", "q"):
         setattr(out, name, getattr(out, name).reshape(win.shape))
     return out
 
@@ -279,19 +277,13 @@ def _body_pass(pa, pb, st, win, fit: _Fit, predictor) -> None:
     idx = np.flatnonzero(cand)
     if idx.size == 0:
         return
-    if win.mass is None:
-        from granpiv.piv.energy import mass_and_weights
-
-        mass = mass_and_weights(pa.binary, win.grid, pa.integral)[0]
-    else:
-        mass = win.mass
-    dr, dc, q, nb, _ = bodies.body_fit(
+    dr, dc, q = bodies.body_fit(
         pa,
         pb,
         st,
         win.r0[idx],
         win.c0[idx],
-        mass.ravel()[idx],
+        win.mass.ravel()[idx],
         idx,
         (fit.u, fit.v),
         good,
@@ -304,7 +296,7 @@ def _body_pass(pa, pb, st, win, fit: _Fit, predictor) -> None:
     # whose bodies match badly too keeps its own fit (and faces the median test as before)
     better = (q <= q_good) & ~(old <= q)
     k = idx[better]
-    for name, val in (("u", dc), ("v", -dr), ("q", q), ("bodies", nb)):
+    for name, val in (("u", dc), ("v", -dr), ("q", q)):
         getattr(fit, name).ravel()[k] = val[better]
     fit.conv.ravel()[k] = True
     fit.lam.ravel()[k] = np.inf  # regular: every body's fit converged

@@ -515,7 +515,7 @@ def _soft_and_smooth(reuse, halo, shape):
     """The soft and smooth buffers of a new frame: the recycled frame's, cleared where the new
     halo does not overwrite them, else new zero images."""
     if reuse is not None and reuse.soft.shape == shape and reuse._smooth is not None:
-        if reuse._smooth is not reuse.soft:
+        if reuse._smooth is not reuse.soft:  # (a frame without blur has smooth = soft)
             _cleared((reuse.soft, reuse._smooth), reuse.spans, halo, shape)
             return reuse.soft, reuse._smooth
     return np.zeros(shape, np.float32), np.zeros(shape, np.float32)
