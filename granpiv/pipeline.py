@@ -726,5 +726,7 @@ def _warnings(ctx) -> list[str]:
             requested_times=wanted,
             tail_times=di.times,
             tail_slopes={"vx": di.exp_slope_vx, "vy": di.exp_slope_vy},
+            tail_kurtosis={"vx": di.kurtosis_vx, "vy": di.kurtosis_vy},
+            kurtosis_support={"vx": di.kurtosis_vx_windows, "vy": di.kurtosis_vy_windows},
         )
     return analysis_warnings(**kw)

@@ -67,6 +67,22 @@ def weighted_kurtosis(values: np.ndarray, weights: np.ndarray) -> float:
     return float(np.average((v - mu) ** 4, weights=w) / var**2)
 
 
+def kurtosis_support(values: np.ndarray, weights: np.ndarray) -> float:
+    """How many windows carry the mass-weighted fourth central moment of ``values``:
+    ``(sum t)^2 / sum t^2`` of the terms ``t = w (v - mean)^4`` (n for n equal terms, 1 when one
+    window makes it all).  A kurtosis carried by a few windows is their shape, not the
+    distribution's (:data:`granpiv.analysis.warnings.MIN_KURTOSIS_WINDOWS`)."""
+    v = np.asarray(values, dtype=np.float64).ravel()
+    w = np.asarray(weights, dtype=np.float64).ravel()
+    ok = np.isfinite(v) & (w > 0)
+    v, w = v[ok], w[ok]
+    if w.sum() <= 0:
+        return float("nan")
+    t = w * (v - np.average(v, weights=w)) ** 4
+    t2 = float(np.sum(t * t))
+    return float(np.sum(t) ** 2 / t2) if t2 > 0 else float("nan")
+
+
 def one_particle_floor(particle_mass: float, total_mass: float, bin_width: float) -> float:
     """Density that a single particle's mass makes in one bin."""
     if total_mass <= 0 or bin_width <= 0:

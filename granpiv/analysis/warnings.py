@@ -23,6 +23,12 @@ MIN_DECAY_POINTS = 8
 #: E_T after contact within 10 %, 32 px windows 20 % low, measured on synthetic video), so 2
 #: would refuse the paper's own validated settings.  Half a diameter is where it breaks.
 MIN_WINDOW_DIAMETERS = 0.5
+#: a kurtosis is a measurement of a distribution only if at least this many windows carry its
+#: fourth moment (:func:`granpiv.analysis.distributions.kurtosis_support`): an exponential
+#: distribution's is carried by ~1/70 of its windows, a Gaussian's by ~1/12 (so ~20 and ~120
+#: of the ~1500 windows with mass of a paper-like frame at 16/8); the pre-contact P(v_y) of the
+#: experiment film, a spike at 0 with one window off it, by 1.0 (kurtosis 4.4e3)
+MIN_KURTOSIS_WINDOWS = 10.0
 
 
 def _finite(*values) -> bool:
@@ -128,6 +134,33 @@ def tail_warnings(times: Sequence[float], slopes: Mapping[str, Sequence[float]])
     return out
 
 
+def kurtosis_warnings(
+    times: Sequence[float],
+    kurtosis: Mapping[str, Sequence[float]],
+    support: Mapping[str, Sequence[float]],
+) -> list[str]:
+    """Warnings on the kurtoses of the distributions that a few windows make.
+
+    ``times`` (s from contact) of each distribution; ``kurtosis`` and ``support`` map a
+    component ("vx", "vy") to one value per time: the kurtosis and the number of windows that
+    carry its fourth moment (:func:`granpiv.analysis.distributions.kurtosis_support`).  Under
+    :data:`MIN_KURTOSIS_WINDOWS` the number is the shape of those few windows' velocities (a
+    window at a cluster's edge, before contact when P(v_y) is a spike at 0), not of the
+    distribution.
+    """
+    out: list[str] = []
+    for i, t in enumerate(times):
+        for comp, values in kurtosis.items():
+            k, n = values[i], support.get(comp, [math.nan] * len(times))[i]
+            if _finite(k, n) and float(n) < MIN_KURTOSIS_WINDOWS:
+                out.append(
+                    f"kurtosis of P({comp}) at t = {float(t):+.3g} s ({float(k):.3g}) is carried "
+                    f"by {float(n):.1f} window(s) (fewer than {MIN_KURTOSIS_WINDOWS:g}): it is "
+                    "the shape of those few velocities, not of the distribution"
+                )
+    return out
+
+
 def analysis_warnings(
     *,
     sigma_exponent=None,
@@ -142,6 +175,8 @@ def analysis_warnings(
     dt: float = math.nan,
     tail_times: Sequence[float] = (),
     tail_slopes: Mapping[str, Sequence[float]] | None = None,
+    tail_kurtosis: Mapping[str, Sequence[float]] | None = None,
+    kurtosis_support: Mapping[str, Sequence[float]] | None = None,
 ) -> list[str]:
     """Every warning of one analysed video (see the module docstring), in a fixed order.
 
@@ -164,6 +199,8 @@ def analysis_warnings(
     tail_times : sequence of s from contact
         The time of each distribution fitted.
     tail_slopes : mapping component -> slopes, one per ``tail_times``
+    tail_kurtosis, kurtosis_support : mappings component -> kurtoses and the windows
+        carrying their fourth moments, one per ``tail_times``
     """
     out: list[str] = []
     out += fit_warnings("Sigma exponent", sigma_exponent, sigma_exponent_ci)
@@ -173,6 +210,7 @@ def analysis_warnings(
         out += fit_warnings(name, value, ci)
     out += distribution_time_warnings(requested_times, pair_times, dt)
     out += tail_warnings(list(tail_times), tail_slopes or {})
+    out += kurtosis_warnings(list(tail_times), tail_kurtosis or {}, kurtosis_support or {})
     return out
 
 

@@ -5,6 +5,7 @@ import pytest
 
 from granpiv.analysis.decay import late_decay
 from granpiv.analysis.distributions import (
+    kurtosis_support,
     nearest_indices,
     one_particle_floor,
     tail_fits,
@@ -55,6 +56,23 @@ def test_exponential_tails_are_found(rng):
     assert abs(tf.exp_slope + 1 / lam) < SLOPE_TOL / lam
     assert tf.exp_rms < tf.gauss_rms
     assert abs(weighted_kurtosis(v, np.ones_like(v)) - 6.0) < 2 * KURTOSIS_TOL
+
+
+def test_kurtosis_support_counts_the_windows_carrying_the_fourth_moment(rng):
+    # n equal terms: n; one window far off a spike: 1
+    assert kurtosis_support(np.array([1.0, -1.0] * 50), np.ones(100)) == pytest.approx(100)
+    spike = np.r_[np.zeros(999), 5.0]
+    assert kurtosis_support(spike, np.ones(1000)) == pytest.approx(1.0, abs=0.01)
+    # known limits: n E[x^4]^2 / E[x^8] = n / 11.67 for a Gaussian, n / 70 for an exponential
+    n = 400_000
+    assert kurtosis_support(rng.normal(0, 1, n), np.ones(n)) / n == pytest.approx(9 / 105, rel=0.1)
+    lap = kurtosis_support(rng.laplace(0, 1, n), np.ones(n)) / n
+    assert lap == pytest.approx(1 / 70, rel=0.3)
+    # weights count as mass: a window of weight 0 carries nothing
+    assert kurtosis_support(np.r_[spike, 50.0], np.r_[np.ones(1000), 0.0]) == pytest.approx(
+        1.0, abs=0.01
+    )
+    assert np.isnan(kurtosis_support(np.zeros(10), np.ones(10)))  # no fourth moment at all
 
 
 def test_mass_weighting_counts_mass_not_windows():

@@ -11,10 +11,12 @@ import pytest
 from granpiv.analysis.warnings import (
     MIN_DECAY_FACTOR,
     MIN_DECAY_POINTS,
+    MIN_KURTOSIS_WINDOWS,
     analysis_warnings,
     decay_warnings,
     distribution_time_warnings,
     fit_warnings,
+    kurtosis_warnings,
     settings_errors,
     tail_warnings,
 )
@@ -60,6 +62,26 @@ def test_tail_fits_before_contact_and_rising_tails():
     assert len(ws) == 2
     assert "P(vx) at t = -0.005 s" in ws[0] and "pre-contact" in ws[0]
     assert "P(vx) at t = +0.7 s" in ws[1] and "not a decaying tail" in ws[1]
+
+
+def test_a_kurtosis_carried_by_a_few_windows_is_flagged():
+    # the experiment film's pre-contact P(vy): a spike at 0 and one window off it
+    ws = kurtosis_warnings(
+        [-0.005, 0.5],
+        {"vx": [1.0, 3.5], "vy": [4.44e3, 8.1]},
+        {"vx": [1424, 158], "vy": [1.0, 9.9]},
+    )
+    assert len(ws) == 2
+    assert "P(vy) at t = -0.005 s (4.44e+03)" in ws[0] and "1.0 window(s)" in ws[0]
+    assert "P(vy) at t = +0.5 s (8.1)" in ws[1]
+    assert kurtosis_warnings([0.5], {"vy": [8.0]}, {"vy": [MIN_KURTOSIS_WINDOWS]}) == []
+    assert kurtosis_warnings([0.5], {"vy": [np.nan]}, {"vy": [1.0]}) == []  # nothing printed
+    assert kurtosis_warnings([0.5], {"vy": [8.0]}, {}) == []  # an older file: not known
+    ws = analysis_warnings(
+        tail_times=[-0.01, 0.5], tail_kurtosis={"vy": [900.0, 8.0]},
+        kurtosis_support={"vy": [2.0, 300.0]},
+    )  # fmt: skip
+    assert len(ws) == 1 and "kurtosis of P(vy) at t = -0.01 s" in ws[0]
 
 
 def test_no_warning_when_all_is_well():
@@ -149,3 +171,22 @@ def test_report_json_warnings_is_an_empty_list_when_there_are_none(short_run, tm
         del f.attrs["warnings"]
     assert main(["report", str(clean), "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["warnings"] == []
+
+
+def test_a_result_file_written_before_the_kurtosis_support_still_reads(short_run, tmp_path):
+    """``kurtosis_v*_windows`` were added after result files were written: such a file reads
+    (the support None) and ``report`` prints it."""
+    import shutil
+
+    from granpiv.analysis.stages.distributions import DistributionsResult
+
+    out = tmp_path / "old.h5"
+    shutil.copy(short_run[0], out)
+    with h5py.File(out, "r+") as f:
+        assert np.isfinite(DistributionsResult.read(f).kurtosis_vy_windows).all()
+        del f["distributions/kurtosis_vx_windows"], f["distributions/kurtosis_vy_windows"]
+    with h5py.File(out, "r") as f:
+        old = DistributionsResult.read(f)
+    assert old.kurtosis_vx_windows is None and old.kurtosis_vy_windows is None
+    assert np.isfinite(old.kurtosis_vy).all()
+    assert main(["report", str(out)]) == 0

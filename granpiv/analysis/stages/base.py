@@ -160,9 +160,13 @@ class PairStage:
 # --------------------------------------------------------------------------- typed results
 
 
-def dataset(units: str, name: str | None = None) -> Any:
-    """A result field stored as a dataset of the group (with its ``units`` attribute)."""
-    return field(metadata={"kind": "dataset", "units": units, "name": name})
+_REQUIRED = object()
+
+
+def dataset(units: str, name: str | None = None, *, missing: Any = _REQUIRED) -> Any:
+    """A result field stored as a dataset of the group (with its ``units`` attribute);
+    ``missing`` as for :func:`attribute` (a dataset added after result files were written)."""
+    return field(metadata={"kind": "dataset", "units": units, "name": name, "missing": missing})
 
 
 class Like:
@@ -170,9 +174,6 @@ class Like:
 
     def __init__(self, other: str) -> None:
         self.other = other
-
-
-_REQUIRED = object()
 
 
 def attribute(name: str | None = None, *, missing: Any = _REQUIRED) -> Any:
@@ -227,13 +228,14 @@ class StageResult:
             meta = f.metadata
             key = meta.get("name") or f.name
             if meta.get("kind") == "dataset":
-                values[f.name] = g[key][()]
+                if key in g or meta["missing"] is _REQUIRED:
+                    values[f.name] = g[key][()]
             elif meta.get("kind") == "prefixed":
                 values[f.name] = {float(k[len(key) :]): g[k][()] for k in g if k.startswith(key)}
             elif meta.get("kind") == "attribute":
                 if key in g.attrs or meta["missing"] is _REQUIRED:
                     values[f.name] = plain_attr(g.attrs[key])
-        for f in dataclasses.fields(cls):  # absent optional attributes (older files)
+        for f in dataclasses.fields(cls):  # absent optional fields (older files)
             missing = f.metadata.get("missing", _REQUIRED)
             if f.name not in values and missing is not _REQUIRED:
                 values[f.name] = values[missing.other] if isinstance(missing, Like) else missing

@@ -31,6 +31,10 @@ class DistributionsResult(StageResult):
     floor: np.ndarray = dataset(PER_V)
     kurtosis_vx: np.ndarray = dataset("1")
     kurtosis_vy: np.ndarray = dataset("1")
+    #: windows that carry each kurtosis's fourth moment (kurtosis_support; None: a file
+    #: written before they were stored)
+    kurtosis_vx_windows: np.ndarray | None = dataset("1", missing=None)
+    kurtosis_vy_windows: np.ndarray | None = dataset("1", missing=None)
     exp_slope_vx: np.ndarray = dataset("1/(v/v0)")
     exp_slope_vy: np.ndarray = dataset("1/(v/v0)")
     exp_slope_vx_ci: np.ndarray = dataset("1/(v/v0)")
@@ -68,6 +72,7 @@ class DistributionsStage(PairStage):
 
     def conclude(self) -> DistributionsResult:
         from granpiv.analysis.distributions import (
+            kurtosis_support,
             one_particle_floor,
             tail_fits,
             velocity_histogram,
@@ -95,6 +100,7 @@ class DistributionsStage(PairStage):
                 hists[name], _ = velocity_histogram(vals, w, edges)
                 add(f"P_{name}", hists[name])
                 add(f"kurtosis_{name}", weighted_kurtosis(vals, w))
+                add(f"kurtosis_{name}_windows", kurtosis_support(vals, w))
             floor = one_particle_floor(part, float(w[w > 0].sum()), bw)
             add("floor", floor)
             for name in ("vx", "vy"):
