@@ -21,7 +21,7 @@ import numpy as np
 from llvmlite import ir
 from numba import njit, types
 from numba.core import cgutils
-from numba.extending import intrinsic
+from numba.extending import intrinsic, overload
 
 
 @intrinsic
@@ -151,12 +151,60 @@ def _col_pass(m, p1, q1, p2, q2, p3, q3, c3, c4, c5, c6, n, e, out):
         out[j] = s
 
 
+def _direct(src):
+    """Whether ``gauss7_t`` reads the rows of ``src`` in place (float32) rather than through
+    its lookup table (8/16-bit frames)."""
+
+
+@overload(_direct)
+def _direct_impl(src):
+    direct = isinstance(src.dtype, types.Float)
+    return lambda src: direct
+
+
+def _load_row(src, floor, inv, rr, lo, hi, x, off):
+    """``x[off + c - lo]`` for ``lo <= c < hi``: ``src[rr, c]`` of a float32 ``src``; of an
+    8/16-bit one, its soft value ``clip((v - floor) * inv, 0, 1)`` in float32 (the operations
+    of :func:`granpiv.piv.prepare._soft_lut`: the same values)."""
+
+
+@overload(_load_row)
+def _load_row_impl(src, floor, inv, rr, lo, hi, x, off):
+    if isinstance(src.dtype, types.Float):
+
+        def copy(src, floor, inv, rr, lo, hi, x, off):
+            x[off : off + hi - lo] = src[rr, lo:hi]
+
+        return copy
+
+    def mapped(src, floor, inv, rr, lo, hi, x, off):
+        row, out = src[rr, lo:hi], x[off : off + hi - lo]  # (slices: a vectorized loop)
+        f, s = np.float32(floor), np.float32(inv)
+        zero, one = np.float32(0.0), np.float32(1.0)
+        for j in range(row.size):
+            out[j] = min(max((np.float32(row[j]) - f) * s, zero), one)
+
+    return mapped
+
+
 @njit(cache=True, nogil=True)
-def gauss7_t(src, hr0, hr1, hc0, hc1, or0, or1, oc0, oc1, k, dst_t):
+def soft_values(levels, floor, inv):
+    """The soft value of every grey level in ``levels`` as :func:`gauss7_t` maps them
+    (float32): compared with the lookup table before the kernel is trusted with a frame."""
+    x = np.zeros(levels.size, np.float32)
+    _load_row(levels.reshape(1, levels.size), floor, inv, 0, 0, levels.size, x, 0)
+    return x
+
+
+@njit(cache=True, nogil=True)
+def gauss7_t(src, hr0, hr1, hc0, hc1, or0, or1, oc0, oc1, k, dst_t, floor=0.0, inv=1.0):
     """``cv2.GaussianBlur(src[hr0:hr1, hc0:hc1], (7, 7), ..., BORDER_CONSTANT)`` (the kernel
     ``k``, float32, 7 taps; zero beyond the region: OpenCV 5 filters a region of a larger image
     as if it stood alone) at the pixels ``or0 <= r < or1``, ``oc0 <= c < oc1`` (inside the
-    region), written to ``dst_t[c, r]``."""
+    region), written to ``dst_t[c, r]``.
+
+    ``src`` float32, or an 8/16-bit frame read as its soft image ``clip((src - floor) * inv, 0,
+    1)`` (float32, :func:`_load_row`): the blur of that image without making it."""
     width = hc1 - hc0
     nv = (width // LANES) * LANES
     nu = nv + 4 if width - nv >= 4 else nv
@@ -168,7 +216,7 @@ def gauss7_t(src, hr0, hr1, hc0, hc1, or0, or1, oc0, oc1, k, dst_t):
     e_col = nv - (oc0 - hc0)  # ... with the column pairs fused
     x = np.zeros(n + 6, np.float32)  # x[j + 3]: column oc0 + j of the row
     lo, hi = max(oc0 - 3, hc0), min(oc1 + 3, hc1)  # the region's columns the row reads
-    inner = lo == oc0 - 3 and hi == oc1 + 3
+    inner = lo == oc0 - 3 and hi == oc1 + 3 and _direct(src)
     ring = np.zeros((8, n), np.float32)  # row-filtered rows r - 3 .. r + 3 (slot r & 7)
     band = np.zeros((16, n), np.float32)  # 16 output rows, then stored transposed
     c3, c4, c5, c6 = k[3], k[4], k[5], k[6]
@@ -177,7 +225,7 @@ def gauss7_t(src, hr0, hr1, hc0, hc1, or0, or1, oc0, oc1, k, dst_t):
         if hr0 <= rr < hr1 and inner:  # the row's columns all inside the region: no copy
             _row_pass(src[rr, oc0 - 3 : oc1 + 3], k, n, e_row, special, slot)
         elif hr0 <= rr < hr1:  # (rows beyond the region: OpenCV's constant row, zeros)
-            x[lo - oc0 + 3 : hi - oc0 + 3] = src[rr, lo:hi]
+            _load_row(src, floor, inv, rr, lo, hi, x, lo - oc0 + 3)
             _row_pass(x, k, n, e_row, special, slot)
         else:
             slot[:] = 0.0

@@ -106,7 +106,8 @@ class PreparedFrame:
     """
 
     binary: np.ndarray
-    soft: np.ndarray
+    #: ``soft`` when made (None: made from :attr:`_frame` on first use)
+    _soft: np.ndarray | None
     #: ``smooth`` when made (None: made from :attr:`smooth_t` on first use)
     _smooth: np.ndarray | None
     downsample: int = 1
@@ -123,10 +124,26 @@ class PreparedFrame:
     #: the buffer may be non-zero; None: anywhere)
     _smooth_t_spare: np.ndarray | None = None
     _spare_spans: np.ndarray | None = None
+    #: the grey frame (a private copy) and its soft map (the lookup table of
+    #: :func:`soft_image`), when ``soft`` is made on first use (:func:`_prepare_active`)
+    _frame: np.ndarray | None = None
+    _lut: np.ndarray | None = None
+    #: buffers a recycled frame hands to the next (``"frame"``, ``"white"``, ``"integral"``)
+    _buffers: dict | None = None
 
     @property
     def shape(self) -> tuple[int, int]:
-        return self.soft.shape
+        return self.binary.shape
+
+    @property
+    def soft(self) -> np.ndarray:
+        """Background 0, binarization level 1/2, bright particles 1 (:func:`soft_image`); a
+        frame blurred straight from its grey values (:func:`_prepare_active`) makes it on first
+        use (the coarse correlation of a cold pair): the lookup table over :attr:`spans`, zero
+        elsewhere."""
+        if self._soft is None:
+            self._soft = _soft_in(self._frame, self._lut, self.spans)
+        return self._soft
 
     @property
     def smooth(self) -> np.ndarray:
@@ -183,6 +200,20 @@ def _reduce(soft: np.ndarray, f: int) -> np.ndarray:
     hc, wc = h // f, w // f
     if f > 1 and hc > 0 and wc > 0:
         return cv2.resize(soft[: hc * f, : wc * f], (wc, hc), interpolation=cv2.INTER_AREA)
+    return soft
+
+
+def _soft_in(frame: np.ndarray, lut: np.ndarray, spans) -> np.ndarray:
+    """The soft image of an 8/16-bit ``frame`` (the lookup table ``lut``) in the rectangles
+    ``spans`` (r0, r1, c0, c1), zero elsewhere (overlapping rectangles get the same values)."""
+    import cv2
+
+    soft = np.zeros(frame.shape, np.float32)
+    for r0, r1, c0, c1 in spans:
+        if frame.dtype == np.uint8:
+            cv2.LUT(frame[r0:r1, c0:c1], lut.reshape(1, 256), dst=soft[r0:r1, c0:c1])
+        else:
+            np.take(lut, frame[r0:r1, c0:c1], out=soft[r0:r1, c0:c1])
     return soft
 
 
@@ -259,7 +290,7 @@ def prepare_frame(
         if level is None:
             level = frame_level(arr, opts)
         bg = opts.get("background")
-        out = reuse.soft if reuse is not None else None
+        out = reuse._soft if reuse is not None else None
         soft = soft_image(arr, level, bg, out=out, floor=floor)
         if roi is not None:
             soft *= roi_mask(roi, arr.shape)
@@ -393,13 +424,18 @@ def _scratch(shape: tuple[int, int]) -> np.ndarray:
     return buf
 
 
+@functools.lru_cache(maxsize=16)
 def _soft_lut(dtype, level: float, floor: float) -> np.ndarray:
-    """The lookup table of :func:`soft_image` for 8- or 16-bit frames (float32)."""
+    """The lookup table of :func:`soft_image` for 8- or 16-bit frames (float32, read-only:
+    one table per level and floor, made once)."""
     levels = np.arange(256 if dtype == np.uint8 else 65536, dtype=np.float32)
     span = 2.0 * (float(level) - float(floor))
     if span > 0:
-        return np.clip((levels - np.float32(floor)) * np.float32(1.0 / span), 0.0, 1.0)
-    return (levels > level).astype(np.float32)
+        lut = np.clip((levels - np.float32(floor)) * np.float32(1.0 / span), 0.0, 1.0)
+    else:
+        lut = (levels > level).astype(np.float32)
+    lut.setflags(write=False)
+    return lut
 
 
 def _prepare_active(arr, st, opts, level, floor, need_binary, reuse, near) -> PreparedFrame:
@@ -412,6 +448,11 @@ def _prepare_active(arr, st, opts, level, floor, need_binary, reuse, near) -> Pr
     too, the fields equal those of full frames even where a particle dims below the level in
     frame b.  (The coarse correlation, run only on cold pairs, also sees zeros far from any
     particle, where full frames have the plate's noise: ``peak_ratio`` may differ there.)
+
+    Where the fit reads the transposed image and the blur is the 7-tap kernel, the frame is
+    blurred straight from its grey values (:func:`_blur_t`): the soft image is made only if
+    a cold pair's coarse correlation asks for it.  The frame's copy, binary and integral
+    images reuse the buffers of the recycled frame ``reuse``.
     """
     import cv2
 
@@ -419,18 +460,21 @@ def _prepare_active(arr, st, opts, level, floor, need_binary, reuse, near) -> Pr
     from granpiv.piv import _prep_kernels
 
     h, w = arr.shape
-    arr = np.ascontiguousarray(arr)  # (bottom-up .cine frames are views with negative strides)
-    roi = opts.get("roi")
+    bufs = _buffers(reuse, arr)
+    grey = bufs["frame"]  # a private copy (bottom-up .cine frames are views of the file)
+    np.copyto(grey, arr)
+    white = bufs["white"]
     if arr.dtype == np.uint8:  # x > level; OpenCV compares with floor(level) for 8-bit data
-        white = cv2.threshold(arr, float(level), 1, cv2.THRESH_BINARY)[1].view(bool)
+        cv2.threshold(grey, float(level), 1, cv2.THRESH_BINARY, dst=white.view(np.uint8))
     else:
-        white = arr > level
+        np.greater(grey, level, out=white)
+    roi = opts.get("roi")
     if roi is not None:
         roi = roi_mask(roi, arr.shape)
         white &= roi
     kr = int(math.ceil(3 * st.blur))
     radius = st.window + 2 * int(math.ceil(st.max_displacement)) + kr + 4
-    integ = cv2.integral(white.view(np.uint8), sdepth=cv2.CV_32S)
+    integ = cv2.integral(white.view(np.uint8), bufs["integral"], sdepth=cv2.CV_32S)
     tiles = _prep_kernels.white_tiles(integ, ACTIVE_TILE)  # as _white_tiles
     near_tiles = tiles
     if near is not None and near.tiles is not None and near.tiles.shape == tiles.shape:
@@ -439,43 +483,106 @@ def _prepare_active(arr, st, opts, level, floor, need_binary, reuse, near) -> Pr
     # radius: the soft image is computed there
     k = -(-int(radius) // ACTIVE_TILE)
     rects, halo = _prep_kernels.active_regions(near_tiles, h, w, ACTIVE_TILE, k, kr, 1.3)
-    if kr == 3 and _fit_reads_transposed(st) and _opencv_blurs_avx2():  # blur into smooth_t
-        soft, smooth, smooth_t = (
-            _soft_only(reuse, halo, (h, w)),
-            None,
-            _t_buffer(reuse, halo, (w, h)),
-        )
-    else:
-        soft, smooth = _soft_and_smooth(reuse, halo, (h, w))
-        smooth_t = None
     lut = _soft_lut(arr.dtype, level, floor)
-    for r0, r1, c0, c1 in halo:  # overlapping halos get the same exact values
-        if arr.dtype == np.uint8:
-            cv2.LUT(arr[r0:r1, c0:c1], lut.reshape(1, 256), dst=soft[r0:r1, c0:c1])
-        else:
-            np.take(lut, arr[r0:r1, c0:c1], out=soft[r0:r1, c0:c1])
-        if roi is not None:
-            soft[r0:r1, c0:c1] *= roi[r0:r1, c0:c1]
+    soft = smooth = smooth_t = None
+    if kr == 3 and _fit_reads_transposed(st) and _opencv_blurs_avx2():  # blur into smooth_t
+        smooth_t = _t_buffer(reuse, halo, (w, h))
+        direct = roi is None and _soft_map(arr.dtype, level, floor) is not None
+        if not direct:
+            soft = _soft_only(reuse, halo, (h, w))
+    else:
+        direct = False
+        soft, smooth = _soft_and_smooth(reuse, halo, (h, w))
+    if not direct:
+        for r0, r1, c0, c1 in halo:  # overlapping halos get the same exact values
+            if arr.dtype == np.uint8:
+                cv2.LUT(grey[r0:r1, c0:c1], lut.reshape(1, 256), dst=soft[r0:r1, c0:c1])
+            else:
+                np.take(lut, grey[r0:r1, c0:c1], out=soft[r0:r1, c0:c1])
+            if roi is not None:
+                soft[r0:r1, c0:c1] *= roi[r0:r1, c0:c1]
     if smooth_t is not None:
-        _blur_t(soft, rects, halo, st.blur, smooth_t)
+        mapping = _soft_map(arr.dtype, level, floor) if direct else None
+        _blur_t(grey if direct else soft, rects, halo, st.blur, smooth_t, mapping)
     else:
         _blur(soft, rects, halo, st.blur, smooth)
-    binary = white
+    binary, exact = white, True  # exact: integ is binary's integral image
     if need_binary and _cleans(opts):
-        binary = _clean(white, opts, tiles)
+        removed = _drop_small_in_place(white, opts, tiles)
+        if removed is None:  # other clean-up options: a cleaned copy
+            binary = _clean(white, opts, tiles)
+            exact = binary is white
+        elif removed:
+            cv2.integral(white.view(np.uint8), integ, sdepth=cv2.CV_32S)
     frame = PreparedFrame(
         binary,
         soft,
         smooth,
         st.downsample,
         spans=halo,
-        integral=integ if binary is white else None,  # nothing dropped: still its integral
+        integral=integ if exact else None,
         tiles=tiles,
+        _frame=grey if soft is None else None,
+        _lut=lut,
+        _buffers=bufs,
     )
     if smooth_t is not None:
         frame._smooth_t = smooth_t
         return frame
     return _with_spare(frame, reuse)
+
+
+def _buffers(reuse, arr) -> dict:
+    """The copy, binary and integral image buffers for frame ``arr``: the recycled frame's
+    (which gives them up), else new ones."""
+    h, w = arr.shape
+    bufs = reuse._buffers if reuse is not None else None
+    if reuse is not None:
+        reuse._buffers = None
+    if bufs is None or bufs["frame"].shape != (h, w) or bufs["frame"].dtype != arr.dtype:
+        bufs = {
+            "frame": np.empty((h, w), arr.dtype),
+            "white": np.empty((h, w), bool),
+            "integral": np.empty((h + 1, w + 1), np.int32),
+        }
+    return bufs
+
+
+def _drop_small_in_place(white: np.ndarray, opts: dict, tiles: np.ndarray) -> int | None:
+    """:func:`_clean` of the common case, a minimum area alone, done in ``white`` itself
+    (which must be C-contiguous): the number of pixels cleared; None for other options.
+
+    In place is the same result: a component is cleared only once walked in full, and no
+    other component reaches its pixels."""
+    min_area = opts.get("min_area", 0)
+    whole = isinstance(min_area, int | np.integer) and not isinstance(min_area, bool)
+    if not whole or min_area < 0 or opts.get("opening_radius") or opts.get("fill_holes"):
+        return None
+    if min_area <= 1:
+        return 0
+    from granpiv.piv import _kernels
+
+    return int(_kernels.drop_small_tiles(white, int(min_area), white, tiles, ACTIVE_TILE))
+
+
+@functools.lru_cache(maxsize=16)
+def _soft_map(dtype, level: float, floor: float) -> tuple[np.float32, np.float32] | None:
+    """``(floor, 1 / span)`` (float32) with which :func:`granpiv.piv._prep_kernels.gauss7_t`
+    maps grey values to the soft image, when that gives every value of the lookup table
+    (:func:`_soft_lut`) bit for bit; None when it does not (a step: no grey levels between the
+    floor and the level)."""
+    from granpiv.piv import _prep_kernels
+
+    span = 2.0 * (float(level) - float(floor))
+    if not span > 0:
+        return None
+    f, inv = np.float32(floor), np.float32(1.0 / span)
+    levels = np.arange(256 if dtype == np.uint8 else 65536).astype(dtype)
+    got = _prep_kernels.soft_values(levels, f, inv)
+    want = _soft_lut(dtype, level, floor)
+    if not np.array_equal(got.view(np.uint32), want.view(np.uint32)):
+        return None
+    return f, inv
 
 
 @functools.cache
@@ -514,18 +621,20 @@ def _cleared(bufs, old, halo, shape) -> None:
 def _soft_and_smooth(reuse, halo, shape):
     """The soft and smooth buffers of a new frame: the recycled frame's, cleared where the new
     halo does not overwrite them, else new zero images."""
-    if reuse is not None and reuse.soft.shape == shape and reuse._smooth is not None:
-        if reuse._smooth is not reuse.soft:  # (a frame without blur has smooth = soft)
-            _cleared((reuse.soft, reuse._smooth), reuse.spans, halo, shape)
-            return reuse.soft, reuse._smooth
+    soft = reuse._soft if reuse is not None else None
+    if soft is not None and soft.shape == shape and reuse._smooth is not None:
+        if reuse._smooth is not soft:  # (a frame without blur has smooth = soft)
+            _cleared((soft, reuse._smooth), reuse.spans, halo, shape)
+            return soft, reuse._smooth
     return np.zeros(shape, np.float32), np.zeros(shape, np.float32)
 
 
 def _soft_only(reuse, halo, shape):
     """The soft buffer of a new frame (as :func:`_soft_and_smooth`, without ``smooth``)."""
-    if reuse is not None and reuse.soft.shape == shape and reuse.soft is not reuse._smooth:
-        _cleared((reuse.soft,), reuse.spans, halo, shape)
-        return reuse.soft
+    soft = reuse._soft if reuse is not None else None
+    if soft is not None and soft.shape == shape and soft is not reuse._smooth:
+        _cleared((soft,), reuse.spans, halo, shape)
+        return soft
     return np.zeros(shape, np.float32)
 
 
@@ -569,18 +678,20 @@ def _blur(soft, rects, halo, blur, smooth) -> None:
         smooth[r0:r1, c0:c1] = tmp[r0 - hr0 : r1 - hr0, c0 - hc0 : c1 - hc0]
 
 
-def _blur_t(soft, rects, halo, blur, smooth_t) -> None:
+def _blur_t(soft, rects, halo, blur, smooth_t, mapping=None) -> None:
     """:func:`_blur` written transposed, straight into ``smooth_t`` (shape (w, h)): the same
-    values bit for bit (:func:`granpiv.piv._prep_kernels.gauss7_t`, 7-tap kernels only)."""
+    values bit for bit (:func:`granpiv.piv._prep_kernels.gauss7_t`, 7-tap kernels only).
+    With ``mapping`` (:func:`_soft_map`), ``soft`` is the grey frame, read as its soft image."""
     import cv2
 
     from granpiv.piv._prep_kernels import gauss7_t
 
     kern = cv2.getGaussianKernel(7, blur, cv2.CV_32F).ravel()
     single = len(rects) == 1
+    f, inv = mapping if mapping is not None else (0.0, 1.0)
     for (r0, r1, c0, c1), (hr0, hr1, hc0, hc1) in zip(rects, halo, strict=True):
         out = (hr0, hr1, hc0, hc1) if single else (r0, r1, c0, c1)
-        gauss7_t(soft, hr0, hr1, hc0, hc1, *out, kern, smooth_t)
+        gauss7_t(soft, hr0, hr1, hc0, hc1, *out, kern, smooth_t, f, inv)
 
 
 def _with_spare(frame: PreparedFrame, reuse: PreparedFrame | None) -> PreparedFrame:

@@ -122,3 +122,81 @@ def test_active_regions_equal_the_numpy_reference(seed):
     np.testing.assert_array_equal(rects, want)
     grown = want + np.array([-kr, kr, -kr, kr])
     np.testing.assert_array_equal(halo, np.clip(grown, 0, [h, h, w, w]))
+
+
+@needs_avx2
+@pytest.mark.parametrize("dtype", [np.uint8, np.uint16])
+def test_gauss7_t_of_grey_values_equals_the_blur_of_their_soft_image(dtype):
+    """gauss7_t reading an 8/16-bit frame through the soft map gives, bit for bit, OpenCV's
+    blur of the soft image the lookup table makes, on every region width 1-300 and 1190-1207
+    (a stale or wrong map, or a load that skips or shifts a column, fails)."""
+    from granpiv.piv.prepare import _soft_lut, _soft_map
+
+    rng = np.random.default_rng(3 if dtype == np.uint8 else 4)
+    top = 255 if dtype == np.uint8 else 4095
+    grey = rng.integers(0, top + 1, (40, 1300)).astype(dtype)
+    level, floor = 0.43 * top + 0.37, 0.05 * top
+    lut = _soft_lut(np.dtype(dtype), level, floor)
+    soft = lut[grey]
+    f, inv = _soft_map(np.dtype(dtype), level, floor)
+    kern = cv2.getGaussianKernel(7, 1.0, cv2.CV_32F).ravel()
+    for w in list(range(1, 301)) + list(range(1190, 1208)):
+        h = int(rng.choice([1, 2, 5, 30]))
+        r0, c0 = int(rng.integers(0, 40 - h + 1)), int(rng.integers(0, 1300 - w + 1))
+        region = (slice(r0, r0 + h), slice(c0, c0 + w))
+        want = np.zeros_like(soft)
+        cv2.GaussianBlur(soft[region], (7, 7), 1.0, dst=want[region],
+                         borderType=cv2.BORDER_CONSTANT)  # fmt: skip
+        got = np.zeros(soft.shape[::-1], np.float32)
+        args = (r0, r0 + h, c0, c0 + w)
+        _prep_kernels.gauss7_t(grey, *args, *args, kern, got, f, inv)
+        np.testing.assert_array_equal(got.T, want, err_msg=f"width {w}, height {h}")
+        flipped = grey[::-1][::-1]  # a view with negative strides reads the same
+        back = np.zeros_like(got)
+        _prep_kernels.gauss7_t(flipped, *args, *args, kern, back, f, inv)
+        np.testing.assert_array_equal(back, got)
+
+
+@pytest.mark.parametrize("dtype", [np.uint8, np.uint16])
+@pytest.mark.parametrize(("level", "floor"), [(124.48, 0.0), (60.5, 17.0), (31.0, 30.0)])
+def test_the_kernels_soft_map_is_the_lookup_table(dtype, level, floor):
+    """soft_values (the blur kernel's map of grey values) equals _soft_lut on every grey level;
+    a step (level at the floor) has no map and keeps the table."""
+    from granpiv.piv.prepare import _soft_lut, _soft_map
+
+    d = np.dtype(dtype)
+    levels = np.arange(256 if dtype == np.uint8 else 65536).astype(dtype)
+    f, inv = _soft_map(d, level, floor)
+    got = _prep_kernels.soft_values(levels, f, inv)
+    np.testing.assert_array_equal(got.view(np.uint32), _soft_lut(d, level, floor).view(np.uint32))
+    assert _soft_map(d, 20.0, 20.0) is None and _soft_map(d, 19.0, 20.0) is None
+
+
+def test_active_frames_with_specks_drop_them_in_place_as_the_clean_up_does():
+    """The minimum area applied in the frame's own binary buffer (recycled frame after frame)
+    gives _clean's pixels, and the frame's integral image is that of the cleaned binary."""
+    from granpiv.piv.prepare import _clean
+
+    rng = np.random.default_rng(11)
+    frames = []
+    for f in _video():
+        f = f.copy()
+        r, c = rng.integers(0, f.shape[0] - 3, 12), rng.integers(0, f.shape[1] - 3, 12)
+        for i in range(12):  # specks of 1-9 px, some beside a disk
+            f[r[i] : r[i] + 1 + i % 3, c[i] : c[i] + 1 + i // 4] = 250
+        frames.append(f)
+    st = PIVSettings(window=16, step=8)
+    level, floor = frame_level(frames[0]), soft_floor(frames[0])
+    opts = {"min_area": 20}
+    prev = spare = None
+    dropped = 0
+    for f in frames:
+        cur = prepare_frame(f, st, opts, level, True, spare, floor, near=prev)
+        want = _clean(f > level, opts)
+        dropped += int((f > level).sum() - want.sum())
+        np.testing.assert_array_equal(cur.binary, want)
+        np.testing.assert_array_equal(
+            cur.integral, cv2.integral(want.view(np.uint8), sdepth=cv2.CV_32S)
+        )
+        spare, prev = prev, cur
+    assert dropped > 0
