@@ -94,12 +94,22 @@ def load_config(path: str | Path | None = None, overrides: dict | None = None) -
 
 
 def _binarizer(opts: dict, level: float | None):
-    """frame -> binary frame, at the video's level (as the PIV sees the frames)."""
+    """frame -> binary frame, at the video's level (as the PIV sees the frames): the PIV's
+    kernels where the options allow (:func:`granpiv.piv.prepare.binary_frame`, the same
+    pixels), else :func:`granpiv.image.binarize`."""
     from granpiv.image import binarize
 
-    if level is not None:
-        opts = {**opts, "method": "fixed", "threshold": level}
-    return lambda frame: binarize(frame, **opts)
+    if level is None:
+        return lambda frame: binarize(frame, **opts)
+    from granpiv.piv.prepare import binary_frame
+
+    opts = {**opts, "method": "fixed", "threshold": level}
+
+    def fn(frame):
+        fast = binary_frame(frame, level, opts)
+        return fast if fast is not None else binarize(frame, **opts)
+
+    return fn
 
 
 # --------------------------------------------------------------------------- the run
@@ -429,6 +439,9 @@ def analyze_video(
         jobs = _capped_jobs(cfg["pipeline"]["jobs"] if jobs is None else jobs, notes)
         _check_memory(tuple(src.shape[:2]), cfg, jobs)
         _check_contrast(video, src, a, b, cfg)
+        # issue 17: the input's hash runs beside everything that follows (it holds Python's
+        # GIL once per 64 MB: a core idle while numba loads the PIV's kernels does it)
+        content_hash = _in_background(_content_hash, src, path, provenance)
 
         from granpiv.piv.video import video_binarization
         from granpiv.progress import stage  # issue 10: progress of every stage
@@ -439,7 +452,6 @@ def analyze_video(
         fresh = not (resume and partial_path(out).exists())
         run = (src, cfg, a, b, full_times, jobs, binarization)
         early = stack.enter_context(_started(*run)) if fresh else None
-        content_hash = _in_background(_content_hash, src, path, provenance)
         stage(progress, "contact scan")
         binarize_fn = _binarizer(binarization.options, binarization.level)
         settings = AnalysisSettings.from_config(cfg)
@@ -601,8 +613,8 @@ def _start_stream(src, cfg, a, b, times, jobs, skip, binarization):
 @contextlib.contextmanager
 def _started(src, cfg, a, b, times, jobs, binarization):
     """The PIV stream of frames ``a:b`` from the first pair (:func:`_start_stream`), entered
-    once a thread has measured its first pair: the contact scan and the input's hash come
-    after, as numba's first call holds the GIL and a core for ~1 s; stopped on leaving."""
+    once a thread has measured its first pair: the contact scan comes after, as numba's first
+    call holds the GIL and a core for ~1 s; stopped on leaving."""
     stream = _start_stream(src, cfg, a, b, times, jobs, 0, binarization)
     with contextlib.closing(stream):
         stream.wait_first_pair()

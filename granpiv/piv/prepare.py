@@ -548,9 +548,12 @@ def _buffers(reuse, arr) -> dict:
     return bufs
 
 
-def _drop_small_in_place(white: np.ndarray, opts: dict, tiles: np.ndarray) -> int | None:
+def _drop_small_in_place(
+    white: np.ndarray, opts: dict, tiles: np.ndarray, tile: int = ACTIVE_TILE
+) -> int | None:
     """:func:`_clean` of the common case, a minimum area alone, done in ``white`` itself
-    (which must be C-contiguous): the number of pixels cleared; None for other options.
+    (which must be C-contiguous; its white pixels all in the ``tile`` px tiles marked in
+    ``tiles``): the number of pixels cleared; None for other options.
 
     In place is the same result: a component is cleared only once walked in full, and no
     other component reaches its pixels."""
@@ -562,7 +565,31 @@ def _drop_small_in_place(white: np.ndarray, opts: dict, tiles: np.ndarray) -> in
         return 0
     from granpiv.piv import _kernels
 
-    return int(_kernels.drop_small_tiles(white, int(min_area), white, tiles, ACTIVE_TILE))
+    return int(_kernels.drop_small_tiles(white, int(min_area), white, tiles, tile))
+
+
+def binary_frame(frame, level: float, opts: dict) -> np.ndarray | None:
+    """``binarize(frame, method="fixed", threshold=level, **opts)`` (the same pixels) for an
+    8/16-bit frame whose options ask for a minimum area at most: the threshold, then the PIV's
+    small-component kernel (:func:`_drop_small_in_place`: ~10x faster than labelling every
+    component, and free of the GIL), then the region of interest; None for other options
+    (a background frame, an opening, hole filling)."""
+    from granpiv.image import roi_mask
+
+    arr = np.asarray(frame)
+    if arr.ndim != 2 or arr.dtype not in (np.uint8, np.uint16) or not math.isfinite(level):
+        return None
+    if opts.get("background") is not None:
+        return None
+    white = np.greater(arr, level, out=np.empty(arr.shape, bool))  # (C order: the kernel's)
+    if (
+        _cleans(opts)
+        and _drop_small_in_place(white, opts, np.ones((1, 1), bool), max(arr.shape)) is None
+    ):
+        return None
+    if opts.get("roi") is not None:
+        white &= roi_mask(opts["roi"], white.shape)
+    return white
 
 
 @functools.lru_cache(maxsize=16)

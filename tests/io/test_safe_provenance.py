@@ -5,6 +5,7 @@ from __future__ import annotations
 import hashlib
 import os
 
+import numpy as np
 import pytest
 
 from granpiv.errors import InputError
@@ -146,3 +147,18 @@ def test_a_result_that_lost_the_race_is_kept_under_a_visible_name(tmp_path):
     assert final.read_text() == "another run's rows"
     remove_stale_temps(final)
     assert kept.exists()  # not a temporary: a later run does not clean it up
+
+
+@pytest.mark.parametrize("size", [0, 1, 8191, 8192, 3 * 8192, 3 * 8192 + 5, 70_001])
+def test_input_sha256_of_a_file_mapped_window_by_window_is_the_sha256_of_its_bytes(
+    tmp_path, monkeypatch, size
+):
+    """Large files are hashed through memory maps of _WINDOW bytes, then the rest read: the
+    digest is still SHA-256 of every byte, in order, whatever the size."""
+    from granpiv.io import provenance
+
+    monkeypatch.setattr(provenance, "_WINDOW", 8192)
+    data = np.random.default_rng(size).integers(0, 256, size, dtype=np.uint8).tobytes()
+    f = tmp_path / "v.cine"
+    f.write_bytes(data)
+    assert input_sha256(f) == hashlib.sha256(data).hexdigest()

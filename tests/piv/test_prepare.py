@@ -80,3 +80,29 @@ def test_a_uniform_float_frame_is_a_step_not_an_error(value):
     assert np.all(s == 1.0)
     field = piv_pair(a, a)
     assert not np.isfinite(field.u).any()
+
+
+@pytest.mark.parametrize("dtype", [np.uint8, np.uint16])
+@pytest.mark.parametrize("seed", range(4))
+def test_binary_frame_equals_binarize_at_the_videos_level(dtype, seed):
+    """The contact scan's fast binarization (threshold, small components dropped in place,
+    then the ROI, on a bottom-up view) gives binarize's pixels; options it does not do are
+    left to binarize (None)."""
+    from granpiv.image import Rectangle, binarize
+    from granpiv.piv.prepare import binary_frame
+
+    rng = np.random.default_rng(seed)
+    shape = (int(rng.integers(40, 160)), int(rng.integers(40, 160)))
+    top = 255 if dtype == np.uint8 else 4095
+    grey = np.where(_specks(rng, shape, 0.08), rng.integers(top // 2, top + 1, shape), 3)
+    frame = grey.astype(dtype)[::-1]  # as a .cine frame: a view with a negative row stride
+    level = float(rng.uniform(0.3, 0.6) * top)
+    roi = Rectangle(5, 7, shape[1] - 20, shape[0] - 15)  # cuts components: drop, then ROI
+    for opts in ({}, {"min_area": 1}, {"min_area": 20}, {"min_area": 60, "roi": roi}):
+        want = binarize(frame, method="fixed", threshold=level, **opts)
+        got = binary_frame(frame, level, opts)
+        np.testing.assert_array_equal(got, want, err_msg=str(opts))
+    for other in ({"opening_radius": 1, "min_area": 20}, {"fill_holes": True},
+                  {"background": np.zeros(shape)}):  # fmt: skip
+        assert binary_frame(frame, level, other) is None
+    assert binary_frame(frame.astype(np.float32), level, {}) is None
