@@ -207,10 +207,16 @@ def _env() -> dict:
     return dict(os.environ, OMP_NUM_THREADS="1", NUMBA_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1")
 
 
-def run_analyze(cine: Path, out: Path, jobs: int, extra=("--px-per-cm", str(PX_PER_CM))) -> dict:
+def run_analyze(
+    cine: Path, out: Path, jobs: int, extra=("--px-per-cm", str(PX_PER_CM)), code=None
+) -> dict:
+    """One ``granpiv analyze`` process (``code``: the granpiv checkout to run, default the
+    installed one): wall time, CPU time of all its threads, peak memory, its output."""
     import psutil
 
     env = _env()
+    if code is not None:
+        env["PYTHONPATH"] = str(code)
     cmd = [sys.executable, "-m", "granpiv", "analyze", str(cine), "--out", str(out)]
     cmd += [*extra, "--jobs", str(jobs)]
     t0 = time.perf_counter()
@@ -317,6 +323,7 @@ def main() -> None:
     ap.add_argument("--film-seconds", type=float, default=10.0, help="0 = no film")
     ap.add_argument("--film-runs", type=int, default=2)
     ap.add_argument("--film-only", action="store_true")
+    ap.add_argument("--film-peer", default=None, help="another granpiv checkout to alternate")
     ap.add_argument("--startup-runs", type=int, default=0, help="start-up rounds on the film")
     ap.add_argument("--startup-peer", default=None, help="another granpiv checkout to alternate")
     ap.add_argument("--startup-only", action="store_true")
@@ -410,13 +417,19 @@ def film(tmp: Path, args) -> None:
     with open_frames(cine) as src:
         n = len(src)
     rates, cpus, starts = [], [], []
+    peer: dict = {"rates": [], "cpus": []}
     for _ in range(args.film_runs):
         out = tmp / "experiment.result.h5"
         out.unlink(missing_ok=True)
         starts.append(startup(cine, tmp / "startup.result.h5", args.jobs)[0])
-        r = run_analyze(cine, out, args.jobs, extra=("-c", "paper"))
+        r = run_analyze(cine, out, args.jobs, extra=("-c", "paper"), code=ROOT)
         rates.append((n - 1) / r["wall"])
         cpus.append(r["cpu"] / (n - 1))
+        if args.film_peer:  # the peer right after, on the same machine state
+            out.unlink(missing_ok=True)
+            r = run_analyze(cine, out, args.jobs, extra=("-c", "paper"), code=args.film_peer)
+            peer["rates"].append((n - 1) / r["wall"])
+            peer["cpus"].append(r["cpu"] / (n - 1))
     print(
         f"experiment film ({n} frames of 1200 x 1200, 200 disks), granpiv analyze -c paper "
         f"--jobs {args.jobs}, {args.film_runs} runs: {min(rates):.1f}-{max(rates):.1f} pairs/s "
@@ -425,6 +438,14 @@ def film(tmp: Path, args) -> None:
         f"{args.jobs / max(cpus):.0f}-{args.jobs / min(cpus):.0f} pairs/s if {args.jobs} cores "
         f"were free for it)"
     )
+    if args.film_peer:
+        pr, pc = peer["rates"], peer["cpus"]
+        ratio = [a / b for a, b in zip(rates, pr, strict=True)]
+        print(
+            f"  peer {args.film_peer}, alternated: {min(pr):.1f}-{max(pr):.1f} pairs/s, CPU "
+            f"{min(pc) * 1e3:.1f}-{max(pc) * 1e3:.1f} ms a pair; this checkout / peer "
+            f"{min(ratio):.2f}-{max(ratio):.2f}x in wall time"
+        )
     print(
         f"start-up (process start to the first PIV pair): {min(starts):.2f}-{max(starts):.2f} s "
         f"(target <= 0.5 s: {'met' if max(starts) <= 0.5 else 'NOT met'}); load average "
