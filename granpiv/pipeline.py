@@ -612,12 +612,12 @@ def _start_stream(src, cfg, a, b, times, jobs, skip, binarization):
 
 @contextlib.contextmanager
 def _started(src, cfg, a, b, times, jobs, binarization):
-    """The PIV stream of frames ``a:b`` from the first pair (:func:`_start_stream`), entered
-    once a thread has measured its first pair: the contact scan comes after, as numba's first
-    call holds the GIL and a core for ~1 s; stopped on leaving."""
+    """The PIV stream of frames ``a:b`` from the first pair (:func:`_start_stream`), stopped
+    on leaving.  The contact scan runs while the threads load numba's kernels (~1 s): it
+    used to wait for their first pair, but then the result file was made only after it, and
+    the threads, their blocks in flight done, stood idle (issue 17: the film)."""
     stream = _start_stream(src, cfg, a, b, times, jobs, 0, binarization)
     with contextlib.closing(stream):
-        stream.wait_first_pair()
         yield stream
 
 
