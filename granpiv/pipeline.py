@@ -409,7 +409,7 @@ def analyze_video(
     from granpiv.config import merge
     from granpiv.io.arrays import InvertedFrames, as_frame_source
     from granpiv.io.provenance import utc_now
-    from granpiv.io.results import ResultWriter, partial_path
+    from granpiv.io.results import PENDING, ResultWriter, partial_path
     from granpiv.io.safe import check_output, output_lock
 
     # a partial config (any subset of the sections and keys) takes the defaults for the rest
@@ -457,12 +457,13 @@ def analyze_video(
         settings = AnalysisSettings.from_config(cfg)
         frames = src if early is None else early  # reads beside the PIV threads
         contact = _checked_contact(frames, a, b, cfg, settings, scale, binarize_fn)
-        content = content_hash()
+        # a resumed run checks its input first; a new one stores the hash once it is done
+        content = None if fresh else content_hash.result()
         writer = ResultWriter(
             out,
             fingerprint=_fingerprint(src, path, (a, b), scale, fps_eff, cfg),
             resume=resume,
-            input_sha256=content,
+            input_sha256=PENDING if fresh else content,
             overwrite=overwrite,
             root_attrs={
                 "command": command,
@@ -481,21 +482,18 @@ def analyze_video(
                 settings=settings, binarize=binarize_fn, notes=notes,
             )  # fmt: skip
             feed = _feeder(stages)
+            if fresh:  # stored with the first block appended after it is done
+                writer.hash_later(content_hash)
             stage(progress, "PIV", total=b - a - 1, unit="pairs")
             piv = (cfg, jobs, binarization, early)
             _run_piv(src, writer, a, b, full_times, scale, piv, progress, feed)
+            if fresh:
+                writer.set_input_sha256(content_hash.result())
             stage(progress, "energy, jamming, decay, distributions")
             _conclude_stages(ctx, stages, writer)
             writer.set_root_attrs({"finished_utc": utc_now()})  # provenance
         except KeyboardInterrupt:
-            done = writer.pairs_done if writer.file is not None else 0
-            writer.close()
-            from granpiv.errors import Interrupted
-
-            raise Interrupted(
-                f"{done} of {b - a - 1} pairs kept in {partial_path(out)}; "
-                "rerun with --resume to continue"
-            ) from None
+            raise _interrupted(writer, b - a - 1) from None
         except BaseException:
             writer.close()
             raise
@@ -508,6 +506,22 @@ def analyze_video(
 
     with open_result(final) as f:
         return summary(f)
+
+
+def _interrupted(writer, total: int):
+    """The :class:`~granpiv.errors.Interrupted` of a run stopped by Ctrl-C, its writer closed
+    (the input's hash stored first if it is done: else a --resume starts over)."""
+    from granpiv.errors import Interrupted
+    from granpiv.io.results import partial_path
+
+    done = writer.pairs_done if writer.file is not None else 0
+    if done:
+        writer.take_hash()
+    writer.close()
+    return Interrupted(
+        f"{done} of {total} pairs kept in {partial_path(writer.out)}; "
+        "rerun with --resume to continue"
+    )
 
 
 def _checked_contact(frames, a, b, cfg, settings, scale, binarize_fn):
@@ -621,9 +635,9 @@ def _started(src, cfg, a, b, times, jobs, binarization):
         yield stream
 
 
-def _in_background(fn, *args) -> Callable[[], Any]:
-    """Start ``fn(*args)`` in a thread; returns the function that waits for its value (and
-    raises its exception).  For the input's SHA-256: hashlib and file reads release the GIL.
+def _in_background(fn, *args):
+    """Start ``fn(*args)`` in a thread; returns its Future (``result()`` waits for the value
+    and raises its exception).  For the input's SHA-256: hashlib and file reads release the GIL.
     A daemon thread, not an executor's: an interrupted run exits at once instead of waiting
     for the hash of a long video to finish."""
     import threading
@@ -638,7 +652,7 @@ def _in_background(fn, *args) -> Callable[[], Any]:
             fut.set_exception(exc)
 
     threading.Thread(target=run, name="granpiv-hash", daemon=True).start()
-    return fut.result
+    return fut
 
 
 def _block(start: int, arrays: dict, *, x: np.ndarray, y: np.ndarray):

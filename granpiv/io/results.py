@@ -32,6 +32,8 @@ from granpiv._version import __version__
 from granpiv.errors import FormatError, InputError, OutputError
 from granpiv.io.safe import abandon, check_room, output_lock, publish, write_failure
 
+#: ``input_sha256`` of a writer whose input is still being hashed (:class:`ResultWriter`)
+PENDING = "pending"
 PAIR_CHUNK = 16  # pairs per HDF5 chunk along the time axis
 GZIP_LEVEL = 1  # the /piv fields compress ~20x even so (mostly empty or smooth windows)
 PIV_DATASETS = {
@@ -84,7 +86,10 @@ class ResultWriter:
     root_attrs : mapping
         Stored on ``/`` (granpiv_version and created are added).
     input_sha256 : str, optional
-        Content hash of the input; a resumed ``.partial`` must hold the same.
+        Content hash of the input; a resumed ``.partial`` must hold the same.  ``PENDING``:
+        not known yet (a new run hashes the input while its pairs are stored; it is set with
+        :meth:`set_input_sha256` before :meth:`finalize`, and a ``.partial`` left without it
+        is not resumed: its input cannot be checked).
     overwrite : bool
         May :meth:`finalize` replace an existing ``out`` (default True: the caller has
         checked with :func:`granpiv.io.safe.check_output`; False never replaces a file that
@@ -106,6 +111,7 @@ class ResultWriter:
         if not self.out.parent.is_dir():
             raise InputError(f"output folder does not exist: {self.out.parent}")
         self._file = None
+        self._hash_future = None
         self.overwrite = overwrite
         self._lock = output_lock(self.out)
         try:
@@ -150,7 +156,9 @@ class ResultWriter:
                     _check_readable(ro, int(ro.attrs.get("pairs_done", 0)))
                     stored = ro.attrs.get("input_sha256", None)
                     stored_fp = ro.attrs.get("fingerprint", "")
-                if (input_sha256 is None or stored is None or stored == input_sha256) and (
+                if stored == PENDING:  # killed before its input was hashed: start over
+                    f = None
+                elif (input_sha256 is None or stored is None or stored == input_sha256) and (
                     stored_fp == fingerprint
                 ):
                     f = h5py.File(self.tmp, "r+")
@@ -201,6 +209,28 @@ class ResultWriter:
     @property
     def file(self):
         return self._file
+
+    def hash_later(self, future) -> None:
+        """Store the input's content hash when ``future`` (a ``concurrent.futures.Future``
+        of it) is done: checked before each block of pairs is appended, so the block's flush
+        writes it too (see :meth:`set_input_sha256`)."""
+        self._hash_future = future
+
+    def take_hash(self) -> None:
+        """Store the hash of :meth:`hash_later` if it is done (and did not fail)."""
+        fut = self._hash_future
+        if fut is not None and fut.done() and fut.exception() is None:
+            self._hash_future = None
+            self.set_input_sha256(fut.result())
+
+    def set_input_sha256(self, digest: str | None) -> None:
+        """The input's content hash, once known (a writer made with ``PENDING``); None: the
+        input has none (frames in memory)."""
+        with self._guard():
+            if digest is not None:
+                self._file.attrs["input_sha256"] = str(digest)
+            elif "input_sha256" in self._file.attrs:
+                del self._file.attrs["input_sha256"]
 
     @property
     def pairs_done(self) -> int:
@@ -291,6 +321,7 @@ class ResultWriter:
         with self._guard():
             # uncompressed size: an upper bound of what the block adds
             check_room(self.tmp, sum(np.asarray(v).nbytes for v in arrays.values()))
+            self.take_hash()
             self._append_pairs(arrays)
 
     def _append_pairs(self, arrays) -> None:
@@ -342,6 +373,8 @@ class ResultWriter:
 
     def finalize(self) -> Path:
         """Mark complete, close and move into place; returns the final path."""
+        if self._file.attrs.get("input_sha256") == PENDING:
+            raise RuntimeError("ResultWriter.finalize: the input's hash was never set")
         try:
             with self._guard():
                 self._file.attrs["complete"] = True

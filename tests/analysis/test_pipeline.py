@@ -168,3 +168,18 @@ def test_roi_masks_the_frames_before_cluster_finding(toy, tmp_path):
     cfg, _ = load_config(overrides={"roi": {"rectangle": [0, 0, w / 2, h]}})  # left half only
     with pytest.raises(InputError, match="cluster"):
         analyze_video(_source(toy), out=tmp_path / "a.h5", config=cfg)
+
+
+def test_a_new_runs_result_holds_its_inputs_sha256(toy, tmp_path):
+    """The input is hashed while the pairs are stored (issue 17): the finished result holds
+    SHA-256 of the file's bytes."""
+    import hashlib
+
+    from granpiv.io.cine_writer import write_cine
+
+    video = write_cine(tmp_path / "toy.cine", toy.frames, times=toy.times)
+    cfg, _ = load_config(overrides={"pipeline": {"chunk_pairs": 5}})
+    out = tmp_path / "toy.h5"
+    analyze_video(str(video), out=out, config=cfg, px_per_cm=toy.px_per_cm)
+    with h5py.File(out, "r") as f:
+        assert f.attrs["input_sha256"] == hashlib.sha256(video.read_bytes()).hexdigest()

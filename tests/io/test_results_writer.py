@@ -8,6 +8,7 @@ import h5py
 import numpy as np
 import pytest
 
+from granpiv.errors import InputError
 from granpiv.io.results import PAIR_CHUNK, PIV_DATASETS, SERIES, ResultWriter
 
 
@@ -84,3 +85,48 @@ def test_shuffle_kernel_orders_bytes_as_hdf5s_filter():
         size = a.dtype.itemsize
         want = np.stack([a.reshape(-1).view(np.uint8)[k::size] for k in range(size)])
         np.testing.assert_array_equal(_shuffled(a), want.reshape(-1))
+
+
+def test_a_partial_whose_input_was_never_hashed_is_started_over(tmp_path):
+    """A new run hashes its input while it stores pairs (ResultWriter made with PENDING): a
+    .partial killed before the hash was set cannot show its input is the same, so --resume
+    starts over instead of continuing it; once set, it resumes as usual, and a writer whose
+    hash was never set refuses to finalize."""
+    from granpiv.io.results import PENDING
+
+    rng = np.random.default_rng(5)
+    ny, nx = 4, 5
+    out = tmp_path / "r.h5"
+
+    def started(resume, sha):
+        w = ResultWriter(out, fingerprint="t", resume=resume, input_sha256=sha, root_attrs={})
+        if "piv" not in w.file:
+            w.init_piv(np.arange(nx, dtype=float), np.arange(ny, dtype=float))
+        w.append_pairs(_block(rng, 3, ny, nx))
+        return w
+
+    w = started(False, PENDING)
+    with pytest.raises(RuntimeError, match="hash was never set"):
+        w.finalize()
+    w.close()
+    w = started(True, "abc")  # the killed run's pairs are not kept: its input is unknown
+    assert w.resumed_from == 0 and w.pairs_done == 3
+    w.set_input_sha256("abc")
+    w.close()
+    w = started(True, "abc")  # hashed: resumed
+    assert w.resumed_from == 3 and w.pairs_done == 6
+    w.close()
+    from concurrent.futures import Future
+
+    later, fut = tmp_path / "later.h5", Future()
+    w = ResultWriter(later, fingerprint="t", input_sha256=PENDING, root_attrs={})
+    w.init_piv(np.arange(nx, dtype=float), np.arange(ny, dtype=float))
+    w.hash_later(fut)
+    w.append_pairs(_block(rng, 3, ny, nx))  # not done yet: still pending
+    assert w.file.attrs["input_sha256"] == PENDING
+    fut.set_result("d1g")
+    w.append_pairs(_block(rng, 3, ny, nx))  # stored with this block
+    assert w.file.attrs["input_sha256"] == "d1g"
+    w.finalize()
+    with pytest.raises(InputError, match="input changed"):  # and checked
+        ResultWriter(out, fingerprint="t", resume=True, input_sha256="abd", root_attrs={})
