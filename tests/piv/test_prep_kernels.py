@@ -71,19 +71,29 @@ def _video(n=8, shape=(300, 420)):
 
 
 @needs_avx2
-def test_active_frames_blurred_transposed_equal_the_opencv_path(monkeypatch):
-    """prepare_frame's active path with the kernel gives the images of the cv2.GaussianBlur
-    + transpose path, frame after frame with recycled buffers, one or several rectangles."""
+@pytest.mark.parametrize(
+    ("dtype", "roi"), [(np.uint8, False), (np.uint16, False), (np.uint8, True)]
+)
+def test_active_frames_blurred_transposed_equal_the_opencv_path(monkeypatch, dtype, roi):
+    """prepare_frame's active path with the kernel (8/16-bit frames read as their soft image;
+    with a region of interest, through the soft image) gives the images of the
+    cv2.GaussianBlur + transpose path, frame after frame with recycled buffers, one or several
+    rectangles; the soft image made on first use is the one the other paths make."""
     from granpiv.piv import prepare
 
-    frames = _video()
+    frames = [f.astype(dtype) * (16 if dtype == np.uint16 else 1) for f in _video()]
     st = PIVSettings(window=16, step=8)
     level, floor = frame_level(frames[0]), soft_floor(frames[0])
+    opts = None
+    if roi:
+        mask = np.zeros(frames[0].shape, bool)
+        mask[20:280, 30:400] = True
+        opts = {"roi": mask}
 
     def run():
         prev, spare, out = None, None, []
         for f in frames:
-            cur = prepare_frame(f, st, None, level, True, spare, floor, near=prev)
+            cur = prepare_frame(f, st, opts, level, True, spare, floor, near=prev)
             out.append((cur.smooth_t.copy(), cur.smooth.copy(), cur.soft.copy(), len(cur.spans)))
             spare, prev = prev, cur
         return out
