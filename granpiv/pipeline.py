@@ -94,12 +94,22 @@ def load_config(path: str | Path | None = None, overrides: dict | None = None) -
 
 
 def _binarizer(opts: dict, level: float | None):
-    """frame -> binary frame, at the video's level (as the PIV sees the frames)."""
+    """frame -> binary frame, at the video's level (as the PIV sees the frames): the PIV's
+    kernels where the options allow (:func:`granpiv.piv.prepare.binary_frame`, the same
+    pixels), else :func:`granpiv.image.binarize`."""
     from granpiv.image import binarize
 
-    if level is not None:
-        opts = {**opts, "method": "fixed", "threshold": level}
-    return lambda frame: binarize(frame, **opts)
+    if level is None:
+        return lambda frame: binarize(frame, **opts)
+    from granpiv.piv.prepare import binary_frame
+
+    opts = {**opts, "method": "fixed", "threshold": level}
+
+    def fn(frame):
+        fast = binary_frame(frame, level, opts)
+        return fast if fast is not None else binarize(frame, **opts)
+
+    return fn
 
 
 # --------------------------------------------------------------------------- the run
@@ -399,7 +409,7 @@ def analyze_video(
     from granpiv.config import merge
     from granpiv.io.arrays import InvertedFrames, as_frame_source
     from granpiv.io.provenance import utc_now
-    from granpiv.io.results import ResultWriter, partial_path
+    from granpiv.io.results import PENDING, ResultWriter, partial_path
     from granpiv.io.safe import check_output, output_lock
 
     # a partial config (any subset of the sections and keys) takes the defaults for the rest
@@ -429,6 +439,9 @@ def analyze_video(
         jobs = _capped_jobs(cfg["pipeline"]["jobs"] if jobs is None else jobs, notes)
         _check_memory(tuple(src.shape[:2]), cfg, jobs)
         _check_contrast(video, src, a, b, cfg)
+        # issue 17: the input's hash runs beside everything that follows (it holds Python's
+        # GIL once per 64 MB: a core idle while numba loads the PIV's kernels does it)
+        content_hash = _in_background(_content_hash, src, path, provenance)
 
         from granpiv.piv.video import video_binarization
         from granpiv.progress import stage  # issue 10: progress of every stage
@@ -439,18 +452,18 @@ def analyze_video(
         fresh = not (resume and partial_path(out).exists())
         run = (src, cfg, a, b, full_times, jobs, binarization)
         early = stack.enter_context(_started(*run)) if fresh else None
-        content_hash = _in_background(_content_hash, src, path, provenance)
         stage(progress, "contact scan")
         binarize_fn = _binarizer(binarization.options, binarization.level)
         settings = AnalysisSettings.from_config(cfg)
         frames = src if early is None else early  # reads beside the PIV threads
         contact = _checked_contact(frames, a, b, cfg, settings, scale, binarize_fn)
-        content = content_hash()
+        # a resumed run checks its input first; a new one stores the hash once it is done
+        content = None if fresh else content_hash.result()
         writer = ResultWriter(
             out,
             fingerprint=_fingerprint(src, path, (a, b), scale, fps_eff, cfg),
             resume=resume,
-            input_sha256=content,
+            input_sha256=PENDING if fresh else content,
             overwrite=overwrite,
             root_attrs={
                 "command": command,
@@ -469,21 +482,18 @@ def analyze_video(
                 settings=settings, binarize=binarize_fn, notes=notes,
             )  # fmt: skip
             feed = _feeder(stages)
+            if fresh:  # stored with the first block appended after it is done
+                writer.hash_later(content_hash)
             stage(progress, "PIV", total=b - a - 1, unit="pairs")
             piv = (cfg, jobs, binarization, early)
             _run_piv(src, writer, a, b, full_times, scale, piv, progress, feed)
+            if fresh:
+                writer.set_input_sha256(content_hash.result())
             stage(progress, "energy, jamming, decay, distributions")
             _conclude_stages(ctx, stages, writer)
             writer.set_root_attrs({"finished_utc": utc_now()})  # provenance
         except KeyboardInterrupt:
-            done = writer.pairs_done if writer.file is not None else 0
-            writer.close()
-            from granpiv.errors import Interrupted
-
-            raise Interrupted(
-                f"{done} of {b - a - 1} pairs kept in {partial_path(out)}; "
-                "rerun with --resume to continue"
-            ) from None
+            raise _interrupted(writer, b - a - 1) from None
         except BaseException:
             writer.close()
             raise
@@ -496,6 +506,22 @@ def analyze_video(
 
     with open_result(final) as f:
         return summary(f)
+
+
+def _interrupted(writer, total: int):
+    """The :class:`~granpiv.errors.Interrupted` of a run stopped by Ctrl-C, its writer closed
+    (the input's hash stored first if it is done: else a --resume starts over)."""
+    from granpiv.errors import Interrupted
+    from granpiv.io.results import partial_path
+
+    done = writer.pairs_done if writer.file is not None else 0
+    if done:
+        writer.take_hash()
+    writer.close()
+    return Interrupted(
+        f"{done} of {total} pairs kept in {partial_path(writer.out)}; "
+        "rerun with --resume to continue"
+    )
 
 
 def _checked_contact(frames, a, b, cfg, settings, scale, binarize_fn):
@@ -600,18 +626,18 @@ def _start_stream(src, cfg, a, b, times, jobs, skip, binarization):
 
 @contextlib.contextmanager
 def _started(src, cfg, a, b, times, jobs, binarization):
-    """The PIV stream of frames ``a:b`` from the first pair (:func:`_start_stream`), entered
-    once a thread has measured its first pair: the contact scan and the input's hash come
-    after, as numba's first call holds the GIL and a core for ~1 s; stopped on leaving."""
+    """The PIV stream of frames ``a:b`` from the first pair (:func:`_start_stream`), stopped
+    on leaving.  The contact scan runs while the threads load numba's kernels (~1 s): it
+    used to wait for their first pair, but then the result file was made only after it, and
+    the threads, their blocks in flight done, stood idle (issue 17: the film)."""
     stream = _start_stream(src, cfg, a, b, times, jobs, 0, binarization)
     with contextlib.closing(stream):
-        stream.wait_first_pair()
         yield stream
 
 
-def _in_background(fn, *args) -> Callable[[], Any]:
-    """Start ``fn(*args)`` in a thread; returns the function that waits for its value (and
-    raises its exception).  For the input's SHA-256: hashlib and file reads release the GIL.
+def _in_background(fn, *args):
+    """Start ``fn(*args)`` in a thread; returns its Future (``result()`` waits for the value
+    and raises its exception).  For the input's SHA-256: hashlib and file reads release the GIL.
     A daemon thread, not an executor's: an interrupted run exits at once instead of waiting
     for the hash of a long video to finish."""
     import threading
@@ -626,7 +652,7 @@ def _in_background(fn, *args) -> Callable[[], Any]:
             fut.set_exception(exc)
 
     threading.Thread(target=run, name="granpiv-hash", daemon=True).start()
-    return fut.result
+    return fut
 
 
 def _block(start: int, arrays: dict, *, x: np.ndarray, y: np.ndarray):
