@@ -426,7 +426,9 @@ def _starts(g, nx, fu, fv, good, pu, pv, out):
 
 
 @njit(cache=True, nogil=True)
-def body_fit(white, a, b, tr, lab, r0, c0, win, wmass, grid, rz, cap, n_iter, margin, q_good, out):
+def body_fit(
+    white, a, b, tr, lab, r0, c0, win, wmass, q_fit, grid, rz, cap, n_iter, margin, q_good, out
+):
     """Per-body fit of the windows with top-left corners (r0, c0), all (n,).
 
     Each body with white pixels in window k (the 8-connected components of ``white``, frame
@@ -434,15 +436,18 @@ def body_fit(white, a, b, tr, lab, r0, c0, win, wmass, grid, rz, cap, n_iter, ma
     pixels within ``rz`` px of it and nearer to it than to any other white pixel; a small
     body's whole zone, once for all windows; a large body's part in the window) from the
     best of window k's starts (:func:`_starts`).  ``wmass``: the white pixels of each window;
-    ``grid``: (flat index of each window in a grid of nx columns, nx, the grid's fit u, v, its
-    good fits, the predictor's u, v), the fields (ny, nx).  A small body
+    ``q_fit``: the match residual of each window's own fit (NaN: none; a window whose result
+    cannot beat it or ``q_good`` is not fitted further, :func:`_window_result`); ``grid``:
+    (flat index of each window in a grid of nx columns, nx, the grid's fit u, v, its good
+    fits, the predictor's u, v), the fields (ny, nx).  A small body
     whose fit matches worse than ``q_good`` is tried again from the starts of the next
     windows that hold it (at most 3 tries).
 
     ``out[k] = (dr, dc, q, n_bodies, fitted)``: the mean displacement of the bodies weighted
     by their white pixels in the window, the same mean of their match residuals, the number
     of bodies and the share of the window's white pixels whose body fit converged (the mean
-    is over those; NaN when the share is under 3/4, or for a window of one large body only).
+    is over those; NaN when the share is under 3/4, for a window of one large body only, or
+    for a window that would be refused).
     ``lab``: zeros of ``white``'s shape (left as zeros).  ``a``, ``b``: the smoothed frames,
     transposed (shape (w, h), what the fine fit reads on 8-16 px blocks) when ``tr``.
     """
@@ -473,6 +478,7 @@ def body_fit(white, a, b, tr, lab, r0, c0, win, wmass, grid, rz, cap, n_iter, ma
     cells[:, :, 0] = 0
     gidx, nx, fu, fv, good, pu, pv = grid
     starts = np.empty((10, 2))
+    units = np.empty((win * win + 1, 3))
     wl = np.empty(win * win + 1, np.int64)
     wm = np.zeros(win * win + 1, np.float64)
     ctx = (
@@ -509,25 +515,64 @@ def body_fit(white, a, b, tr, lab, r0, c0, win, wmass, grid, rz, cap, n_iter, ma
             white, lab, runs, bodies, cells, k, wr0, wr1, wc0, wc1, wmass[k], wl, wm
         )
         ns = _starts(gidx[k], nx, fu, fv, good, pu, pv, starts)
-        sm = sr = sc = sq = tot = 0.0
         # a window of one large body only: its part is the window's own content, fitted
         # already (the second chance re-fits it from its neighbours if it fails)
-        for t in range(nl if nl > 1 or wl[0] != -1 else 0):
-            tot += wm[t]
-            dr, dc, q = _unit_fit(ctx, wl[t], k, wr0, wr1, wc0, wc1, ns)
-            if np.isfinite(q) and np.isfinite(dr) and np.isfinite(dc):
-                sm += wm[t]
-                sr += wm[t] * dr
-                sc += wm[t] * dc
-                sq += wm[t] * q
-        ok = tot > 0.0 and sm >= 0.75 * tot
-        out[k, 0] = sr / sm if ok else np.nan
-        out[k, 1] = sc / sm if ok else np.nan
-        out[k, 2] = sq / sm if ok else np.nan
-        out[k, 3] = nl
-        out[k, 4] = sm / tot if tot > 0.0 else 0.0
+        nu = nl if nl > 1 or wl[0] != -1 else 0
+        _window_result(ctx, k, wr0, wr1, wc0, wc1, ns, wl, wm, nu, q_fit[k], units, out[k])
     _relabel(lab, runs, 0, n_runs, 0)
     return out
+
+
+@njit(cache=True, nogil=True)
+def _window_result(ctx, k, wr0, wr1, wc0, wc1, ns, wl, wm, nu, q_own, units, res):
+    """``res`` = (dr, dc, q, units, fitted share) of window k from its first ``nu`` units
+    (``wl``, ``wm``: see :func:`_window_bodies`; ``units``: scratch of (dr, dc, q) a unit).
+
+    The small bodies are fitted first (in order: their fits are kept for the next windows);
+    the large bodies' part (fitted for this window alone) only if the window can still be
+    taken: its result is the mass-weighted mean q over its fitted units, so once the small
+    bodies' share of ``sum m_i q_i`` exceeds the window's mass times min(``q_good``,
+    ``q_own``, its own fit's residual) the result is rejected whatever the large part gives;
+    likewise once more than 1/4 of its mass failed to fit.  Such a window's result is NaN.
+    """
+    q_good = ctx[13]
+    tot = 0.0
+    for t in range(nu):
+        tot += wm[t]
+    bound = min(q_good, q_own) if q_own == q_own else q_good
+    sq = lost = 0.0
+    big = -1
+    for t in range(nu):
+        if wl[t] == -1:
+            big = t
+            continue
+        dr, dc, q = _unit_fit(ctx, wl[t], k, wr0, wr1, wc0, wc1, ns)
+        units[t, 0], units[t, 1], units[t, 2] = dr, dc, q
+        if np.isfinite(q) and np.isfinite(dr) and np.isfinite(dc):
+            sq += wm[t] * q
+        else:
+            lost += wm[t]
+    # the margin covers the rounding of the sums (a rejection here is certain)
+    doomed = lost > 0.25 * tot or sq > bound * tot * (1.0 + 1e-9)
+    if big >= 0:
+        units[big, :] = np.nan
+        if not doomed:
+            dr, dc, q = _unit_fit(ctx, -1, k, wr0, wr1, wc0, wc1, ns)
+            units[big, 0], units[big, 1], units[big, 2] = dr, dc, q
+    sm = sr = sc = sq = 0.0
+    for t in range(nu):
+        dr, dc, q = units[t, 0], units[t, 1], units[t, 2]
+        if np.isfinite(q) and np.isfinite(dr) and np.isfinite(dc):
+            sm += wm[t]
+            sr += wm[t] * dr
+            sc += wm[t] * dc
+            sq += wm[t] * q
+    ok = tot > 0.0 and sm >= 0.75 * tot and not doomed
+    res[0] = sr / sm if ok else np.nan
+    res[1] = sc / sm if ok else np.nan
+    res[2] = sq / sm if ok else np.nan
+    res[3] = nu
+    res[4] = sm / tot if tot > 0.0 else 0.0
 
 
 @njit(cache=True, nogil=True)

@@ -606,8 +606,9 @@ def lk_refine_blocks(a, b, r0, c0, win, g, org_r, org_c, dr, dc, n_iter, margin,
     Same output as :func:`lk_refine` (to round-off).
     """
     h, w = a.shape
+    cache = block_cache(h, w, g, org_r, org_c, False)
     args = (r0, c0, win, g, org_r, org_c, dr, dc, n_iter, margin, out)
-    return _refine_blocks(a, b, h, w, False, *args)
+    return _refine_blocks(a, b, h, w, False, *args, *cache, 1)
 
 
 @njit(cache=True, nogil=True)
@@ -615,22 +616,69 @@ def lk_refine_blocks_t(at, bt, r0, c0, win, g, org_r, org_c, dr, dc, n_iter, mar
     """:func:`lk_refine_blocks` on the transposed images ``at = a.T``, ``bt = b.T`` (C-contiguous,
     shape (w, h)): the same numbers (:func:`_block_sums_t`), several times faster; g <= 16."""
     w, h = at.shape
+    cache = block_cache(h, w, g, org_r, org_c, True)
     args = (r0, c0, win, g, org_r, org_c, dr, dc, n_iter, margin, out)
-    return _refine_blocks(at, bt, h, w, True, *args)
+    return _refine_blocks(at, bt, h, w, True, *args, *cache, 1)
+
+
+@njit(cache=True, nogil=True)
+def block_cache(h, w, g, org_r, org_c, transposed):
+    """A fresh block cache of :func:`lk_refine_blocks_cached` for (h, w) images (stamp 0:
+    nothing cached for stamps >= 1).  Its blocks are laid out as the images' memory: block
+    rows first, or block columns first for transposed images."""
+    nbr = (h - org_r) // g + 1
+    nbc = (w - org_c) // g + 1
+    n0, n1 = (nbc, nbr) if transposed else (nbr, nbc)
+    return (
+        np.zeros((n0, n1, 2, 3), np.int64),
+        np.zeros((n0, n1, 2, 7)),
+        np.zeros((n0, n1), np.int64),
+    )
+
+
+@njit(cache=True, nogil=True)
+def lk_refine_blocks_cached(
+    a,
+    b,
+    transposed,
+    r0,
+    c0,
+    win,
+    g,
+    org_r,
+    org_c,
+    dr,
+    dc,
+    n_iter,
+    margin,
+    key,
+    val,
+    slot,
+    stamp,
+    out,
+):
+    """:func:`lk_refine_blocks` (or ``_t`` when ``transposed``) with the block cache given
+    (:func:`block_cache`): entries stamped ``stamp`` (>= 1) are taken as computed on these
+    images with these settings, so the fits of one pair may share one cache under one stamp
+    (a new pair takes a new stamp: nothing is cleared).  The same numbers: a block's sums
+    do not depend on when they are computed."""
+    if transposed:
+        w, h = a.shape
+    else:
+        h, w = a.shape
+    args = (r0, c0, win, g, org_r, org_c, dr, dc, n_iter, margin, out)
+    return _refine_blocks(a, b, h, w, transposed, *args, key, val, slot, stamp)
 
 
 @njit(cache=True, nogil=True)
 def _refine_blocks(
-    a, b, h, w, transposed, r0, c0, win, g, org_r, org_c, dr, dc, n_iter, margin, out
-):
-    """The body of :func:`lk_refine_blocks` (images of shape (h, w), or transposed)."""
+    a, b, h, w, transposed, r0, c0, win, g, org_r, org_c, dr, dc, n_iter, margin, out, key,
+    val, slot, stamp
+):  # fmt: skip
+    """The body of :func:`lk_refine_blocks` (images of shape (h, w), or transposed; the
+    block cache ``key``, ``val``, ``slot`` as :func:`block_cache`, entries of ``stamp``)."""
     acc = np.zeros(96, np.float32)
     n = r0.shape[0]
-    nbr = (h - org_r) // g + 1
-    nbc = (w - org_c) // g + 1
-    key = np.full((nbr, nbc, 2, 2), -(2**30), np.int64)
-    val = np.zeros((nbr, nbc, 2, 7))
-    slot = np.zeros((nbr, nbc), np.int64)
     nb = win // g
     tmp = np.zeros(7)
     af = a.reshape(-1)
@@ -655,14 +703,19 @@ def _refine_blocks(
             stt = 0.0
             for p in range(p0, p0 + nb):
                 for q in range(q0, q0 + nb):
+                    i0, i1 = (q, p) if transposed else (p, q)
                     # two cache entries per block: the predictor's and the converged offset
                     e = -1
                     for z in range(2):
-                        if key[p, q, z, 0] == ir and key[p, q, z, 1] == ic:
+                        if (
+                            key[i0, i1, z, 0] == ir
+                            and key[i0, i1, z, 1] == ic
+                            and key[i0, i1, z, 2] == stamp
+                        ):
                             e = z
                     if e < 0:
-                        e = slot[p, q]
-                        slot[p, q] = 1 - e
+                        e = slot[i0, i1]
+                        slot[i0, i1] = 1 - e
                         rb = org_r + p * g
                         cb = org_c + q * g
                         if transposed:
@@ -670,16 +723,17 @@ def _refine_blocks(
                         else:
                             _block_sums(af, bf, h, w, rb, cb, g, ir, ic, margin, tmp)
                         for t in range(7):
-                            val[p, q, e, t] = tmp[t]
-                        key[p, q, e, 0] = ir
-                        key[p, q, e, 1] = ic
-                    srr += val[p, q, e, 0]
-                    src += val[p, q, e, 1]
-                    scc += val[p, q, e, 2]
-                    srt += val[p, q, e, 3]
-                    sct += val[p, q, e, 4]
-                    cnt += val[p, q, e, 5]
-                    stt += val[p, q, e, 6]
+                            val[i0, i1, e, t] = tmp[t]
+                        key[i0, i1, e, 0] = ir
+                        key[i0, i1, e, 1] = ic
+                        key[i0, i1, e, 2] = stamp
+                    srr += val[i0, i1, e, 0]
+                    src += val[i0, i1, e, 1]
+                    scc += val[i0, i1, e, 2]
+                    srt += val[i0, i1, e, 3]
+                    sct += val[i0, i1, e, 4]
+                    cnt += val[i0, i1, e, 5]
+                    stt += val[i0, i1, e, 6]
             used = cnt
             er, ec, lam, conv, done = _lk_step(srr, src, scc, srt, sct, cnt, ir, ic, conv)
             if done:

@@ -61,15 +61,20 @@ def zone_radius(blur: float) -> int:
     return int(math.ceil(3.0 * float(blur))) + 1
 
 
-def body_fit(pa, pb, st, r0, c0, mass, idx, fit, good, predictor, margin, q_good=MATCH_GOOD):
+def body_fit(
+    pa, pb, st, r0, c0, mass, idx, fit, good, predictor, margin, q_good=MATCH_GOOD, q_fit=None
+):
     """Per-body displacements of the windows with top-left corners (r0, c0), white pixels
     ``mass`` and flat grid indices ``idx`` (each (n,)).
 
     The starts of a window's bodies: its fit (``fit``: (u, v) fields of the grid, u right,
     v up), its predictor (the same) and the fits of its neighbours that match well
-    (``good``); ``q_good``: the pair's match threshold (:func:`match_good`).  Returns (dr,
-    dc, q), each (n,): the windows' mass-weighted displacement of their bodies and its match
-    residual, NaN where not measured (see :func:`granpiv.piv._body_kernels.body_fit`).
+    (``good``); ``q_good``: the pair's match threshold (:func:`match_good`); ``q_fit``: the
+    match residuals of the windows' own fits, (n,), if known.  Returns (dr, dc, q), each (n,):
+    the windows' mass-weighted displacement of their bodies and its match residual, NaN
+    where not measured, and where the result would not be taken (``q`` above ``q_good`` or
+    ``q_fit``: such a window is not fitted further once that is certain; see
+    :func:`granpiv.piv._body_kernels.body_fit`).
     """
     from granpiv.piv import _body_kernels
     from granpiv.piv.prepare import _fit_reads_transposed
@@ -94,6 +99,7 @@ def body_fit(pa, pb, st, r0, c0, mass, idx, fit, good, predictor, margin, q_good
             np.ascontiguousarray(c0, np.int64),
             window,
             np.ascontiguousarray(mass, np.float64),
+            np.full(n, np.nan) if q_fit is None else np.ascontiguousarray(q_fit, np.float64),
             (
                 np.ascontiguousarray(idx, np.int64),
                 int(good.shape[1]),

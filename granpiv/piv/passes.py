@@ -33,9 +33,10 @@ Where the sub-pixel estimate comes from (DESIGN section 4 asks to decide it deli
 
 from __future__ import annotations
 
+import itertools
 import math
 import threading
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -125,11 +126,26 @@ def _to_fine(f: np.ndarray, shape: tuple[int, int], k: int) -> np.ndarray:
     return top * (1 - ty) + bot * ty
 
 
-def _lk(pa: PreparedFrame, pb: PreparedFrame, r0, c0, window, dr, dc, n_iter, margin, step=None):
+def _lk(
+    pa: PreparedFrame,
+    pb: PreparedFrame,
+    r0,
+    c0,
+    window,
+    dr,
+    dc,
+    n_iter,
+    margin,
+    step=None,
+    stamp=None,
+):
     """Gradient refinement of the windows with top-left corners (r0, c0), all (n,).
 
     With a grid step, windows are assembled from shared blocks of ``gcd(window, step)`` px
-    (the same numbers, computed ~2x faster for overlapping windows).
+    (the same numbers, computed ~2x faster for overlapping windows), through this thread's
+    block cache: ``stamp`` (from :func:`_new_stamp`) names the pair, so the fits of one pair
+    given the same stamp reuse each other's block sums (the same frames and grid only);
+    None: a new stamp.
     """
     from granpiv.piv import _kernels
 
@@ -144,15 +160,57 @@ def _lk(pa: PreparedFrame, pb: PreparedFrame, r0, c0, window, dr, dc, n_iter, ma
     if g >= 8:
         org_r = int(r0[0] % g)
         org_c = int(c0[0] % g)
-        args = (r0, c0, int(window), g, org_r, org_c, dr, dc, int(n_iter), int(margin), out)
-        if g <= 16:  # the same numbers from the transposed images, ~4x faster
-            _kernels.lk_refine_blocks_t(pa.smooth_t, pb.smooth_t, *args)
+        tr = g <= 16  # the same numbers from the transposed images, ~4x faster
+        a, b = (pa.smooth_t, pb.smooth_t) if tr else (pa.smooth, pb.smooth)
+        h, w = a.shape[::-1] if tr else a.shape
+        cache = _block_cache(h, w, g, org_r, org_c, tr)
+        stamp = _new_stamp() if stamp is None else stamp
+        order = np.lexsort((r0, c0) if tr else (c0, r0))
+        if np.any(order[1:] < order[:-1]):
+            # windows in the order of the images' memory (for transposed images column by
+            # column: along a grid row a block's columns are a frame height apart), ~3x
+            # fewer cache misses; a window's numbers do not depend on the order (a block's
+            # sums are the same whenever they are computed)
+            part = np.empty_like(out)
+            args = (int(window), g, org_r, org_c, dr[order], dc[order], int(n_iter), int(margin))
+            _kernels.lk_refine_blocks_cached(
+                a, b, tr, r0[order], c0[order], *args, *cache, stamp, part
+            )
+            out[order] = part
         else:
-            _kernels.lk_refine_blocks(pa.smooth, pb.smooth, *args)
+            args = (int(window), g, org_r, org_c, dr, dc, int(n_iter), int(margin))
+            _kernels.lk_refine_blocks_cached(a, b, tr, r0, c0, *args, *cache, stamp, out)
     else:
         imgs = (pa.smooth, pb.smooth)
         _kernels.lk_refine(*imgs, r0, c0, int(window), dr, dc, int(n_iter), int(margin), out)
     return out[:, 0], out[:, 1], out[:, 2], out[:, 4] > 0, out[:, 5]
+
+
+#: stamps of the block caches' entries: one a pair (:func:`_lk`)
+_STAMPS = itertools.count(1)
+
+
+def _new_stamp() -> int:
+    """A stamp no block cache has seen (unique in the process: each thread's cache may take
+    it)."""
+    return next(_STAMPS)
+
+
+def _block_cache(h, w, g, org_r, org_c, transposed):
+    """This thread's block cache of the fine fit (:func:`_kernels.block_cache`) for this frame
+    size and block grid: kept between pairs (a fresh one costs ~1000 page faults and a clear
+    of 4 MB a call; stale entries have other stamps)."""
+    from granpiv.piv import _kernels
+
+    spec = (h, w, g, org_r, org_c, bool(transposed))
+    held = getattr(_CACHES, "block", None)
+    if held is None or held[0] != spec:
+        held = _CACHES.block = (spec, _kernels.block_cache(h, w, g, org_r, org_c, transposed))
+    return held[1]
+
+
+#: this thread's block cache of the fine fit (:func:`_block_cache`)
+_CACHES = threading.local()
 
 
 #: a predictor (e.g. the previous pair's field) is accepted when at most this share of the
@@ -210,7 +268,8 @@ def _validate(u, v, lam, st, *, ratio=None, keep=None, where=None, q=None, q_goo
 class _Windows:
     """The windows of one pair: grid, top-left corners (flat, (ny * nx,)), the flat indices
     of the windows with mass (the only ones fitted), the border margin of the fit (px) and
-    the white pixels of each window, (ny, nx)."""
+    the white pixels of each window, (ny, nx); ``stamp``: this pair's entries in the fine
+    fit's block cache (:func:`_lk`: the windows of one pair share it)."""
 
     grid: Grid
     r0: np.ndarray
@@ -218,6 +277,7 @@ class _Windows:
     sel: np.ndarray
     margin: int
     mass: np.ndarray
+    stamp: int = field(default_factory=_new_stamp)
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -244,8 +304,9 @@ def _fit(pa, pb, st: PIVSettings, win: _Windows, dr0, dc0, idx=None) -> _Fit:
     starting displacements ``dr0``, ``dc0`` (rows down, columns right; px, given for those
     windows: shape (len(idx),))."""
     idx = win.sel if idx is None else idx
+    r0, c0 = win.r0[idx], win.c0[idx]
     dr, dc, lam, conv, q = _lk(
-        pa, pb, win.r0[idx], win.c0[idx], st.window, dr0, dc0, st.n_iter, win.margin, st.step
+        pa, pb, r0, c0, st.window, dr0, dc0, st.n_iter, win.margin, st.step, win.stamp
     )
     n = win.r0.size
     nan = np.full((3, n), np.nan)
@@ -277,6 +338,7 @@ def _body_pass(pa, pb, st, win, fit: _Fit, predictor) -> None:
     idx = np.flatnonzero(cand)
     if idx.size == 0:
         return
+    old = fit.q.ravel()[idx]
     dr, dc, q = bodies.body_fit(
         pa,
         pb,
@@ -290,8 +352,8 @@ def _body_pass(pa, pb, st, win, fit: _Fit, predictor) -> None:
         predictor,
         win.margin,
         q_good,
+        old,
     )
-    old = fit.q.ravel()[idx]
     # taken only where the bodies explain the images as a good rigid fit does: a window
     # whose bodies match badly too keeps its own fit (and faces the median test as before)
     better = (q <= q_good) & ~(old <= q)

@@ -234,3 +234,56 @@ def test_the_match_threshold_follows_the_noise(window):
     a, b = _noisy((scene.a, scene.b), 0.045)
     q2, _ = _match_residuals(a, b, (-2.1, 0.7), 32)
     assert np.nanmax(q2) > thr
+
+
+@pytest.mark.parametrize("window, step", [(16, 8), (32, 16)])
+def test_a_window_already_rejected_is_not_fitted_further(window, step, monkeypatch):
+    """A window takes its bodies' result only when their mass-weighted match residual is
+    within the pair's threshold and below its own fit's, so once its small bodies' share of
+    that sum passes either bound the large body's part (fitted for that window alone) is not
+    fitted: the window's result is NaN instead of a value that would be refused.  Every
+    result that would be taken is the same bit for bit (and so is the field), and the rule
+    does skip windows here: a raft of overlapping disks (one large body) ringed by 16 disks
+    2 px from its edge, each moving at random (many windows hold the raft's edge and a disk
+    whose own fit fails)."""
+    from granpiv.piv import bodies
+
+    rng = np.random.default_rng(8)
+    shape = (240, 280)
+    raft = np.array(
+        [(70 + 19 * i + 9.5 * (j % 2), 70 + 16.5 * j) for j in range(5) for i in range(6)]
+    )
+    ring = []
+    for angle in np.linspace(0, 2 * np.pi, 16, endpoint=False):
+        out = np.array([np.cos(angle), np.sin(angle)])
+        t = 0.0
+        while np.min(np.hypot(*(raft - raft.mean(0) - t * out).T)) < 2 * R + 2:
+            t += 0.5
+        ring.append(raft.mean(0) + t * out)
+    centers = np.vstack([raft, ring])
+    disp = np.vstack([np.tile([1.6, -0.8], (len(raft), 1)), rng.uniform(-4, 4, (16, 2))])
+    _, a, b = _scene(centers, disp, shape)
+    real = bodies.body_fit
+    calls = []
+
+    def both(*args):
+        *head, q_good, q_fit = args
+        got = np.array(real(*head, q_good, q_fit))
+        full = np.array(real(*head, np.inf, None))  # no bound: every unit fitted
+        calls.append((got, full, q_good, q_fit))
+        return tuple(got)
+
+    monkeypatch.setattr(bodies, "body_fit", both)
+    on = piv_pair(a, b, window=window, step=step)
+    skipped = 0
+    for got, full, q_good, q_fit in calls:
+        taken = (full[2] <= q_good) & ~(q_fit <= full[2])
+        np.testing.assert_array_equal(got[:, taken], full[:, taken])
+        np.testing.assert_array_equal(np.where(np.isnan(got), full, got), full)
+        skipped += int(np.sum(np.isnan(got[2]) & np.isfinite(full[2])))
+    assert skipped > 0
+    # the field is the one from the results with nothing skipped
+    monkeypatch.setattr(bodies, "body_fit", lambda *args: real(*args[:-2], np.inf, None))
+    full = piv_pair(a, b, window=window, step=step)
+    for name in ("u", "v", "valid"):
+        np.testing.assert_array_equal(getattr(on, name), getattr(full, name))

@@ -86,3 +86,55 @@ def test_kernels_match_the_reference(frames):
     assert np.all(out[fitted, 4] == 1.0) and np.all(blk[fitted, 4] == 1.0)
     # frame b is frame a moved right 2.6 px and down 1.3 px: rows +1.3, columns +2.6
     assert np.allclose(np.nanmedian(out[:, :2], axis=0), [1.3, 2.6], atol=0.05)
+
+
+def _pair_fits(window, step, seed):
+    """Prepared frames of a drifting pair, the windows of its grid and two sets of starts
+    (rows, columns: px) a pixel apart."""
+    from granpiv.piv.grid import make_grid
+
+    a, b = translation_pair(np.random.default_rng(seed), (160, 176), (2.6, -1.3))
+    st = PIVSettings(window=window, step=step)
+    pa, pb = prepare_frame(a, st), prepare_frame(b, st)
+    grid = make_grid(a.shape, window, step)
+    r0 = np.repeat(grid.r0, grid.n[1])
+    c0 = np.tile(grid.c0, grid.n[0])
+    rng = np.random.default_rng(seed)
+    d1 = np.c_[1.3 + rng.uniform(-1, 1, r0.size), 2.6 + rng.uniform(-1, 1, r0.size)]
+    d2 = d1 + rng.choice([-1.0, 0.0, 1.0], d1.shape)
+    return pa, pb, r0, c0, d1, d2
+
+
+@pytest.mark.parametrize("window, step", [(16, 8), (32, 16), (32, 32)])
+def test_the_block_cache_shared_by_a_pairs_fits_gives_the_same_numbers(window, step):
+    """The fits of one pair share the thread's block cache under the pair's stamp
+    (passes._lk): a second fit of some windows from other starts, windows in any order,
+    and a fit of another pair after it give bit for bit what fresh fits give."""
+    from granpiv.piv import passes
+
+    pa, pb, r0, c0, d1, d2 = _pair_fits(window, step, 3)
+    qa, qb, *_ = _pair_fits(window, step, 4)  # another pair, the same grid
+
+    def fit(a, b, sel, d, stamp=None):
+        out = passes._lk(a, b, r0[sel], c0[sel], window, d[sel, 0], d[sel, 1], 6, 5, step, stamp)
+        return np.array(out, dtype=np.float64)
+
+    every = np.arange(r0.size)
+    some = np.random.default_rng(0).permutation(r0.size)[: r0.size // 3]
+    stamp = passes._new_stamp()
+    first = fit(pa, pb, every, d1, stamp)
+    again = fit(pa, pb, some, d2, stamp)  # many blocks from the first fit's entries
+    other = fit(qa, qb, every, d1)  # the same cache, another pair's stamp
+    np.testing.assert_array_equal(first, fit(pa, pb, every, d1))
+    np.testing.assert_array_equal(again, fit(pa, pb, some, d2))
+    np.testing.assert_array_equal(other, fit(qa, qb, every, d1, passes._new_stamp()))
+    # and as the kernel that makes its own cache, windows in grid order
+    g = np.gcd(window, step)
+    kern = _kernels.lk_refine_blocks_t if g <= 16 else _kernels.lk_refine_blocks
+    imgs = (pa.smooth_t, pb.smooth_t) if g <= 16 else (pa.smooth, pb.smooth)
+    out = np.empty((some.size, 6))
+    org = (int(r0[0] % g), int(c0[0] % g))
+    kern(*imgs, r0[some], c0[some], window, g, *org, d2[some, 0], d2[some, 1], 6, 5, out)
+    want = np.array([out[:, 0], out[:, 1], out[:, 2], out[:, 4] > 0, out[:, 5]])
+    np.testing.assert_array_equal(again, want)
+    assert np.isfinite(first[0]).mean() > 0.5  # the windows were fitted
