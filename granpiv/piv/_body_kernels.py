@@ -211,15 +211,18 @@ def _column_min(hd, yy, rz, d):
     """``d[x]`` = the chessboard distance from (yy, x) to the pixels behind ``hd`` (the row
     distances of :func:`_paint_rows`): the least of max(|dy|, hd[yy + dy, x]), |dy| <= rz."""
     nr, nw = hd.shape
-    d[:nw] = rz + 1
+    far = np.uint8(rz + 1)
+    for x in range(nw):
+        d[x] = far
     for dy in range(-rz, rz + 1):
         y = yy + dy
         if y < 0 or y >= nr:
             continue
-        ady = abs(dy)
-        row = hd[y]
+        ady = np.uint8(abs(dy))
+        # uint8 throughout: the loop runs 32 columns a vector instruction
         for x in range(nw):
-            d[x] = min(d[x], max(ady, row[x]))
+            v = max(ady, hd[y, x])
+            d[x] = min(d[x], v)
 
 
 @njit(cache=True, nogil=True)

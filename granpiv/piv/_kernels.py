@@ -894,3 +894,50 @@ def _block_sums_t(at, bt, h, w, r, c, g, ir, ic, margin, s, acc):
     s[4] = sct
     s[5] = max(ihi - ilo, 0) * max(jhi - jlo, 0)
     s[6] = stt
+
+
+@njit(cache=True, nogil=True)
+def block_mass_weights(integ, r00, c00, g, nb, sb, mass, weight):
+    """White pixels and mass share of each window of a grid whose window and step are ``nb``
+    and ``sb`` blocks of g x g px, the first window's top-left at (r00, c00), from the
+    integral image ``integ`` (int32, (h + 1, w + 1)); into ``mass`` and ``weight``, (ny, nx).
+
+    The same operations in the same order as the NumPy block path of
+    :func:`granpiv.piv.energy.mass_and_weights` (block counts from the integral image's
+    corners, each block's count shared among the windows over it, the windows' sums block
+    by block in row order), so the same numbers, without the ~20 frame-grid temporaries."""
+    ny, nx = mass.shape
+    nr = (ny - 1) * sb + nb
+    nc = (nx - 1) * sb + nb
+    cover_r = np.zeros(nr)
+    cover_c = np.zeros(nc)
+    for k in range(nb):
+        for j in range(ny):
+            cover_r[k + sb * j] += 1.0
+        for i in range(nx):
+            cover_c[k + sb * i] += 1.0
+    blocks = np.empty((nr, nc))
+    share = np.empty((nr, nc))
+    for i in range(nr):
+        ra = r00 + g * i
+        for j in range(nc):
+            ca = c00 + g * j
+            d = (
+                np.float64(integ[ra + g, ca + g])
+                - np.float64(integ[ra, ca + g])
+                - np.float64(integ[ra + g, ca])
+                + np.float64(integ[ra, ca])
+            )
+            blocks[i, j] = d
+            cover = cover_r[i] * cover_c[j]  # 0 between windows when step > window
+            share[i, j] = d / max(cover, 1.0) if cover > 0 else 0.0
+    for j in range(ny):
+        for i in range(nx):
+            m = 0.0
+            s = 0.0
+            for p in range(nb):
+                for q in range(nb):
+                    m += blocks[j * sb + p, i * sb + q]
+                    s += share[j * sb + p, i * sb + q]
+            mass[j, i] = m
+            weight[j, i] = s

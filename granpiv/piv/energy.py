@@ -108,29 +108,16 @@ def mass_and_weights(
             np.float64
         )
         return mass, window_weights(b, grid, integ)
-    nb, sb = grid.window // g, grid.step // g
+    from granpiv.piv import _kernels
+
     ny, nx = grid.n
-    shape = ((ny - 1) * sb + nb, (nx - 1) * sb + nb)
-    rows = grid.r0[0] + g * np.arange(shape[0] + 1)
-    cols = grid.c0[0] + g * np.arange(shape[1] + 1)
-    corner = integ[np.ix_(rows, cols)].astype(np.float64)
-    blocks = corner[1:, 1:] - corner[:-1, 1:] - corner[1:, :-1] + corner[:-1, :-1]
-    cover_r = np.zeros(shape[0])
-    cover_c = np.zeros(shape[1])
-    for k in range(nb):
-        cover_r[k + sb * np.arange(ny)] += 1
-        cover_c[k + sb * np.arange(nx)] += 1
-    cover = cover_r[:, None] * cover_c[None, :]  # 0 between windows when step > window
-    share = np.where(cover > 0, blocks / np.maximum(cover, 1.0), 0.0)
-
-    def window_sum(f):  # window (i, j) holds blocks (i sb + p, j sb + q), 0 <= p, q < nb
-        out = np.zeros((ny, nx))
-        for p in range(nb):
-            for q in range(nb):
-                out += f[p : p + sb * (ny - 1) + 1 : sb, q : q + sb * (nx - 1) + 1 : sb]
-        return out
-
-    return window_sum(blocks), window_sum(share)
+    mass = np.empty((ny, nx))
+    weight = np.empty((ny, nx))
+    integ = np.ascontiguousarray(integ, np.int32)
+    r00, c00 = int(grid.r0[0]), int(grid.c0[0])
+    nb, sb = grid.window // g, grid.step // g
+    _kernels.block_mass_weights(integ, r00, c00, g, nb, sb, mass, weight)
+    return mass, weight
 
 
 def translational_energy(weight, u, v) -> float:

@@ -247,20 +247,24 @@ def _validate(u, v, lam, st, *, ratio=None, keep=None, where=None, q=None, q_goo
     ``u``, ``v`` hold a re-fit of the others); ``where``: only these windows are tested by the
     median test (the others pass it).  All arrays of shape (ny, nx).
     """
-    valid = np.isfinite(u) & (np.nan_to_num(lam) >= MIN_GRADIENT_EIGEN)
+    valid = np.isfinite(u) & (lam >= MIN_GRADIENT_EIGEN)  # (NaN: False)
     if ratio is not None:
         valid &= ratio >= st.min_peak_ratio
     if keep is not None:
         valid |= keep
+    good = q <= q_good if q is not None and st.body_fit else None
+    # only the windows whose verdict depends on it face the median test (the neighbours
+    # it compares with are all the valid ones)
+    test = valid if good is None else valid & ~good
     passed = normalized_median_test(
         np.where(valid, u, np.nan),
         np.where(valid, v, np.nan),
         threshold=st.median_threshold,
         eps=st.median_eps,
-        where=where,
+        where=test if where is None else test & where,
     )
-    if q is not None and st.body_fit:
-        passed |= q <= q_good
+    if good is not None:
+        passed |= good
     return valid & passed
 
 

@@ -59,6 +59,52 @@ def test_block_mass_and_weights_match_the_pixel_reference(rng, shape, window, st
     np.testing.assert_array_equal(mass, ref_mass)
 
 
+def numpy_block_mass_and_weights(binary, grid):
+    """The NumPy block path that mass_and_weights used before its kernel (issue 17)."""
+    import math
+
+    import cv2
+
+    integ = cv2.integral(binary.astype(np.uint8), sdepth=cv2.CV_32S)
+    g = math.gcd(grid.window, grid.step)
+    nb, sb = grid.window // g, grid.step // g
+    ny, nx = grid.n
+    shape = ((ny - 1) * sb + nb, (nx - 1) * sb + nb)
+    rows = grid.r0[0] + g * np.arange(shape[0] + 1)
+    cols = grid.c0[0] + g * np.arange(shape[1] + 1)
+    corner = integ[np.ix_(rows, cols)].astype(np.float64)
+    blocks = corner[1:, 1:] - corner[:-1, 1:] - corner[1:, :-1] + corner[:-1, :-1]
+    cover_r = np.zeros(shape[0])
+    cover_c = np.zeros(shape[1])
+    for k in range(nb):
+        cover_r[k + sb * np.arange(ny)] += 1
+        cover_c[k + sb * np.arange(nx)] += 1
+    cover = cover_r[:, None] * cover_c[None, :]
+    share = np.where(cover > 0, blocks / np.maximum(cover, 1.0), 0.0)
+
+    def window_sum(f):
+        out = np.zeros((ny, nx))
+        for p in range(nb):
+            for q in range(nb):
+                out += f[p : p + sb * (ny - 1) + 1 : sb, q : q + sb * (nx - 1) + 1 : sb]
+        return out
+
+    return window_sum(blocks), window_sum(share)
+
+
+@pytest.mark.parametrize(
+    "shape,window,step",
+    [((97, 131), 32, 16), ((150, 163), 16, 8), ((88, 90), 24, 8), ((61, 70), 16, 32)],
+)
+def test_the_block_kernel_gives_the_numpy_block_numbers_bit_for_bit(rng, shape, window, step):
+    binary = rng.random(shape) < 0.4
+    g = make_grid(shape, window, step)
+    got = mass_and_weights(binary, g)
+    want = numpy_block_mass_and_weights(binary, g)
+    for a, b in zip(got, want, strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
 def test_uniform_translation_energy_is_half_mass_speed_squared():
     rng = np.random.default_rng(2)
     shift = (2.5, -1.5)
