@@ -624,16 +624,22 @@ def lk_refine_blocks_t(at, bt, r0, c0, win, g, org_r, org_c, dr, dc, n_iter, mar
 @njit(cache=True, nogil=True)
 def block_cache(h, w, g, org_r, org_c, transposed):
     """A fresh block cache of :func:`lk_refine_blocks_cached` for (h, w) images (stamp 0:
-    nothing cached for stamps >= 1).  Its blocks are laid out as the images' memory: block
-    rows first, or block columns first for transposed images."""
+    nothing cached for stamps >= 1): two entries a block, each a key (stamp and integer
+    offset in one int64, :func:`_block_key`) and the block's 7 sums (padded to 8); the
+    blocks laid out as the images' memory, block rows first, or block columns first for
+    transposed images."""
     nbr = (h - org_r) // g + 1
     nbc = (w - org_c) // g + 1
-    n0, n1 = (nbc, nbr) if transposed else (nbr, nbc)
-    return (
-        np.zeros((n0, n1, 2, 3), np.int64),
-        np.zeros((n0, n1, 2, 7)),
-        np.zeros((n0, n1), np.int64),
-    )
+    n = nbr * nbc
+    return np.full(2 * n, -1, np.int64), np.zeros((2 * n, 8)), np.zeros(n, np.uint8)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _block_key(stamp, ir, ic):
+    """One int64 for (stamp, ir, ic), |ir|, |ic| < 2^15 (-1 when outside: not cached)."""
+    if abs(ir) >= 32768 or abs(ic) >= 32768:
+        return -1
+    return (stamp << 32) | ((ir + 32768) << 16) | (ic + 32768)
 
 
 @njit(cache=True, nogil=True)
@@ -683,7 +689,15 @@ def _refine_blocks(
     tmp = np.zeros(7)
     af = a.reshape(-1)
     bf = b.reshape(-1)
-    for k in range(n):
+    nbr = (h - org_r) // g + 1
+    nbc = (w - org_c) // g + 1
+    # windows in the order of the images' memory: for transposed images column by column
+    # (along a grid row a block's columns are a frame height apart: ~3x the cache misses);
+    # a window's numbers do not depend on the order (a block's sums are the same whenever
+    # they are computed)
+    order = _column_order(c0, org_c, g, w) if transposed else np.arange(n)
+    for kk in range(n):
+        k = order[kk]
         er = dr[k]
         ec = dc[k]
         lam = np.nan
@@ -701,21 +715,15 @@ def _refine_blocks(
             sct = 0.0
             cnt = 0.0
             stt = 0.0
+            kv = _block_key(stamp, ir, ic)
             for p in range(p0, p0 + nb):
                 for q in range(q0, q0 + nb):
-                    i0, i1 = (q, p) if transposed else (p, q)
+                    b0 = q * nbr + p if transposed else p * nbc + q
                     # two cache entries per block: the predictor's and the converged offset
-                    e = -1
-                    for z in range(2):
-                        if (
-                            key[i0, i1, z, 0] == ir
-                            and key[i0, i1, z, 1] == ic
-                            and key[i0, i1, z, 2] == stamp
-                        ):
-                            e = z
-                    if e < 0:
-                        e = slot[i0, i1]
-                        slot[i0, i1] = 1 - e
+                    e = 2 * b0
+                    if kv < 0 or (key[e] != kv and key[e + 1] != kv):
+                        e += slot[b0]
+                        slot[b0] = 1 - slot[b0]
                         rb = org_r + p * g
                         cb = org_c + q * g
                         if transposed:
@@ -723,17 +731,17 @@ def _refine_blocks(
                         else:
                             _block_sums(af, bf, h, w, rb, cb, g, ir, ic, margin, tmp)
                         for t in range(7):
-                            val[i0, i1, e, t] = tmp[t]
-                        key[i0, i1, e, 0] = ir
-                        key[i0, i1, e, 1] = ic
-                        key[i0, i1, e, 2] = stamp
-                    srr += val[i0, i1, e, 0]
-                    src += val[i0, i1, e, 1]
-                    scc += val[i0, i1, e, 2]
-                    srt += val[i0, i1, e, 3]
-                    sct += val[i0, i1, e, 4]
-                    cnt += val[i0, i1, e, 5]
-                    stt += val[i0, i1, e, 6]
+                            val[e, t] = tmp[t]
+                        key[e] = kv
+                    elif key[e] != kv:
+                        e += 1
+                    srr += val[e, 0]
+                    src += val[e, 1]
+                    scc += val[e, 2]
+                    srt += val[e, 3]
+                    sct += val[e, 4]
+                    cnt += val[e, 5]
+                    stt += val[e, 6]
             used = cnt
             er, ec, lam, conv, done = _lk_step(srr, src, scc, srt, sct, cnt, ir, ic, conv)
             if done:
@@ -746,6 +754,25 @@ def _refine_blocks(
         if out.shape[1] > 5:
             out[k, 5] = _match_residual(srr, src, scc, srt, sct, stt, er - ir, ec - ic)
     return out
+
+
+@njit(cache=True, nogil=True)
+def _column_order(c0, org_c, g, w):
+    """The indices of the windows sorted by block column ``(c0 - org_c) // g`` (stable: a
+    counting sort, O(n))."""
+    n = c0.shape[0]
+    nbc = (w - org_c) // g + 2
+    start = np.zeros(nbc + 1, np.int64)
+    for k in range(n):
+        start[(c0[k] - org_c) // g + 1] += 1
+    for j in range(nbc):
+        start[j + 1] += start[j]
+    order = np.empty(n, np.int64)
+    for k in range(n):
+        j = (c0[k] - org_c) // g
+        order[start[j]] = k
+        start[j] += 1
+    return order
 
 
 @njit(cache=True, nogil=True)

@@ -165,21 +165,8 @@ def _lk(
         h, w = a.shape[::-1] if tr else a.shape
         cache = _block_cache(h, w, g, org_r, org_c, tr)
         stamp = _new_stamp() if stamp is None else stamp
-        order = np.lexsort((r0, c0) if tr else (c0, r0))
-        if np.any(order[1:] < order[:-1]):
-            # windows in the order of the images' memory (for transposed images column by
-            # column: along a grid row a block's columns are a frame height apart), ~3x
-            # fewer cache misses; a window's numbers do not depend on the order (a block's
-            # sums are the same whenever they are computed)
-            part = np.empty_like(out)
-            args = (int(window), g, org_r, org_c, dr[order], dc[order], int(n_iter), int(margin))
-            _kernels.lk_refine_blocks_cached(
-                a, b, tr, r0[order], c0[order], *args, *cache, stamp, part
-            )
-            out[order] = part
-        else:
-            args = (int(window), g, org_r, org_c, dr, dc, int(n_iter), int(margin))
-            _kernels.lk_refine_blocks_cached(a, b, tr, r0, c0, *args, *cache, stamp, out)
+        args = (int(window), g, org_r, org_c, dr, dc, int(n_iter), int(margin))
+        _kernels.lk_refine_blocks_cached(a, b, tr, r0, c0, *args, *cache, stamp, out)
     else:
         imgs = (pa.smooth, pb.smooth)
         _kernels.lk_refine(*imgs, r0, c0, int(window), dr, dc, int(n_iter), int(margin), out)
