@@ -426,7 +426,7 @@ def stage_times(a, b, repeat=7):
     bad = (mass > 0) & ~valid
     t(
         "second chance",
-        lambda: _second_chance(pa, pb, st, win, fit.u, fit.v, valid, bad, ratio >= 1.0, fit.q_good),
+        lambda: _second_chance(pa, pb, st, win, fit, valid, bad, ratio >= 1.0),
     )
     return out
 

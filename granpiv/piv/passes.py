@@ -280,7 +280,9 @@ class _Fit:
     """A fine fit of the windows: displacement (u right, v up; px per frame), the smallest
     eigenvalue of the gradient matrix per pixel, whether the fit converged and its match
     residual (px^2, :func:`granpiv.piv.bodies.match_good`), each (ny, nx) (NaN / False where
-    not fitted); ``q_good``: the pair's match threshold (set by the body pass)."""
+    not fitted); ``q_good``: the pair's match threshold (set by the body pass); ``start``:
+    the starting displacements (dr, dc), (2, ny, nx); ``body``: the windows that took the
+    body pass's result instead (None: none)."""
 
     u: np.ndarray
     v: np.ndarray
@@ -288,6 +290,8 @@ class _Fit:
     conv: np.ndarray
     q: np.ndarray
     q_good: float = 0.0
+    start: np.ndarray | None = None
+    body: np.ndarray | None = None
 
 
 def _fit(pa, pb, st: PIVSettings, win: _Windows, dr0, dc0, idx=None) -> _Fit:
@@ -300,15 +304,18 @@ def _fit(pa, pb, st: PIVSettings, win: _Windows, dr0, dc0, idx=None) -> _Fit:
         pa, pb, r0, c0, st.window, dr0, dc0, st.n_iter, win.margin, st.step, win.stamp
     )
     n = win.r0.size
-    nan = np.full((3, n), np.nan)
-    out = _Fit(nan[0], nan[1], nan[2], np.zeros(n, bool), np.full(n, np.nan))
+    nan = np.full((6, n), np.nan)
+    out = _Fit(nan[0], nan[1], nan[2], np.zeros(n, bool), nan[3], start=nan[4:])
     out.u[idx] = dc
     out.v[idx] = -dr
     out.lam[idx] = lam
     out.conv[idx] = conv
     out.q[idx] = q
+    out.start[0, idx] = dr0
+    out.start[1, idx] = dc0
     for name in ("u", "v", "lam", "conv", "q"):
         setattr(out, name, getattr(out, name).reshape(win.shape))
+    out.start = out.start.reshape(2, *win.shape)
     return out
 
 
@@ -349,6 +356,8 @@ def _body_pass(pa, pb, st, win, fit: _Fit, predictor) -> None:
     # whose bodies match badly too keeps its own fit (and faces the median test as before)
     better = (q <= q_good) & ~(old <= q)
     k = idx[better]
+    fit.body = np.zeros(fit.q.shape, bool)
+    fit.body.ravel()[k] = True
     for name, val in (("u", dc), ("v", -dr), ("q", q)):
         getattr(fit, name).ravel()[k] = val[better]
     fit.conv.ravel()[k] = True
@@ -390,17 +399,31 @@ def _cold_fit(pa, pb, st, win):
     return fit, ratio, valid
 
 
-def _second_chance(pa, pb, st, win, u, v, valid, bad, ratio_ok, q_good):
-    """Re-fit the rejected windows ``bad`` from the median of their valid neighbours; keep the
-    re-fits that validate (and whose peak ratio passes, ``ratio_ok``), replace the others by
-    that median (``q_good``: the pair's match threshold).  Returns (u, v, valid)."""
+def _second_chance(pa, pb, st, win, fit: _Fit, valid, bad, ratio_ok):
+    """Re-fit the rejected windows ``bad`` of ``fit`` from the median of their valid
+    neighbours; keep the re-fits that validate (and whose peak ratio passes, ``ratio_ok``),
+    replace the others by that median.  Returns (u, v, valid).
+
+    A fit depends on its start only through the start's integer displacement (its first
+    step is taken from there), so a window whose median rounds as its first start would
+    repeat its first fit: that fit is taken again instead of re-computed (the same numbers).
+    """
+    u, v = fit.u, fit.v
     ru, rv = _replace(np.where(valid, u, np.nan), np.where(valid, v, np.nan), bad)
     idx = np.flatnonzero(bad & np.isfinite(ru))
-    refit = _fit(pa, pb, st, win, -rv.ravel()[idx], ru.ravel()[idx], idx)
+    dr0, dc0 = -rv.ravel()[idx], ru.ravel()[idx]
+    same = np.floor(dr0 + 0.5) == np.floor(fit.start[0].ravel()[idx] + 0.5)
+    same &= np.floor(dc0 + 0.5) == np.floor(fit.start[1].ravel()[idx] + 0.5)
+    if fit.body is not None:
+        same &= ~fit.body.ravel()[idx]
+    refit = _fit(pa, pb, st, win, dr0[~same], dc0[~same], idx[~same])
+    k = idx[same]
+    for name in ("u", "v", "lam", "q"):
+        getattr(refit, name).ravel()[k] = getattr(fit, name).ravel()[k]
     u2 = np.where(valid, u, refit.u)
     v2 = np.where(valid, v, refit.v)
     # only the re-fitted windows' verdicts are used
-    ok2 = _validate(u2, v2, refit.lam, st, keep=valid, where=bad, q=refit.q, q_good=q_good)
+    ok2 = _validate(u2, v2, refit.lam, st, keep=valid, where=bad, q=refit.q, q_good=fit.q_good)
     rescued = bad & ok2 & ratio_ok
     u = np.where(rescued, u2, u)
     v = np.where(rescued, v2, v)
@@ -484,7 +507,7 @@ def piv_prepared(
     bad = has_mass & ~valid
     if bad.any():
         ratio_ok = np.ones((ny, nx), bool) if warm else ratio >= st.min_peak_ratio
-        u, v, valid = _second_chance(pa, pb, st, win, u, v, valid, bad, ratio_ok, fit.q_good)
+        u, v, valid = _second_chance(pa, pb, st, win, fit, valid, bad, ratio_ok)
     valid &= has_mass
     u = np.where(has_mass, u, np.nan)
     v = np.where(has_mass, v, np.nan)
