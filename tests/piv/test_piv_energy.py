@@ -47,7 +47,8 @@ def test_weights_match_reference_and_count_each_white_pixel_once(rng, shape, win
     [((97, 131), 32, 16), ((150, 163), 16, 8), ((88, 90), 24, 8), ((61, 70), 16, 32)],
 )
 def test_block_mass_and_weights_match_the_pixel_reference(rng, shape, window, step):
-    """The g x g block path (g = gcd(window, step) >= 4) against the per-pixel reference."""
+    """The g x g block path (g = gcd(window, step) >= 4) against the per-pixel reference
+    and against the NumPy block path it replaced (bit for bit)."""
     binary = rng.random(shape) < 0.4
     g = make_grid(shape, window, step)
     mass, weight = mass_and_weights(binary, g)
@@ -57,6 +58,9 @@ def test_block_mass_and_weights_match_the_pixel_reference(rng, shape, window, st
         [[binary[r : r + window, c : c + window].sum() for c in g.c0] for r in g.r0]
     )
     np.testing.assert_array_equal(mass, ref_mass)
+    # the kernel gives the former NumPy block path's numbers bit for bit
+    for got, want in zip((mass, weight), numpy_block_mass_and_weights(binary, g), strict=True):
+        np.testing.assert_array_equal(got, want)
 
 
 def numpy_block_mass_and_weights(binary, grid):
@@ -90,19 +94,6 @@ def numpy_block_mass_and_weights(binary, grid):
         return out
 
     return window_sum(blocks), window_sum(share)
-
-
-@pytest.mark.parametrize(
-    "shape,window,step",
-    [((97, 131), 32, 16), ((150, 163), 16, 8), ((88, 90), 24, 8), ((61, 70), 16, 32)],
-)
-def test_the_block_kernel_gives_the_numpy_block_numbers_bit_for_bit(rng, shape, window, step):
-    binary = rng.random(shape) < 0.4
-    g = make_grid(shape, window, step)
-    got = mass_and_weights(binary, g)
-    want = numpy_block_mass_and_weights(binary, g)
-    for a, b in zip(got, want, strict=True):
-        np.testing.assert_array_equal(a, b)
 
 
 def test_uniform_translation_energy_is_half_mass_speed_squared():
