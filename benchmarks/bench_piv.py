@@ -29,6 +29,7 @@ The peers are in the ``bench`` extra: pip install 'openpiv==0.26.*' 'fluidimage=
 
 from __future__ import annotations
 
+import dataclasses
 import os
 
 for _var in (
@@ -420,13 +421,16 @@ def stage_times(a, b, repeat=7):
     )  # fmt: skip
     from granpiv.piv import passes
 
+    def fresh():  # each call a new pair's stamp: the block cache does not carry over
+        return dataclasses.replace(win, stamp=passes._new_stamp())
+
     t("coarse predictor", lambda: passes._coarse(pa, pb, grid, st))
-    fit, ratio, valid = t("fine fit + validation", lambda: _cold_fit(pa, pb, st, win))
+    fit, ratio, valid = t("fine fit + validation", lambda: _cold_fit(pa, pb, st, fresh()))
     out["fine fit + validation"] -= out["coarse predictor"]
     bad = (mass > 0) & ~valid
     t(
         "second chance",
-        lambda: _second_chance(pa, pb, st, win, fit, valid, bad, ratio >= 1.0),
+        lambda: _second_chance(pa, pb, st, fresh(), fit, valid, bad, ratio >= 1.0),
     )
     return out
 
