@@ -623,11 +623,11 @@ def lk_refine_blocks_t(at, bt, r0, c0, win, g, org_r, org_c, dr, dc, n_iter, mar
 
 @njit(cache=True, nogil=True)
 def block_cache(h, w, g, org_r, org_c, transposed):
-    """A fresh block cache of :func:`lk_refine_blocks_cached` for (h, w) images (stamp 0:
-    nothing cached for stamps >= 1): two entries a block, each a key (stamp and integer
-    offset in one int64, :func:`_block_key`) and the block's 7 sums (padded to 8); the
-    blocks laid out as the images' memory, block rows first, or block columns first for
-    transposed images."""
+    """A fresh block cache of :func:`lk_refine_blocks_cached` for (h, w) images (keys -1:
+    nothing cached): two entries a block, each a key (stamp and integer offset in one int64,
+    :func:`_block_key`) and the block's 7 sums (padded to 8), and which entry is replaced
+    next; the blocks laid out as the images' memory, block rows first, or block columns
+    first for transposed images."""
     nbr = (h - org_r) // g + 1
     nbc = (w - org_c) // g + 1
     n = nbr * nbc
@@ -636,7 +636,8 @@ def block_cache(h, w, g, org_r, org_c, transposed):
 
 @njit(cache=True, nogil=True, inline="always")
 def _block_key(stamp, ir, ic):
-    """One int64 for (stamp, ir, ic), |ir|, |ic| < 2^15 (-1 when outside: not cached)."""
+    """One int64 for (stamp, ir, ic), 1 <= stamp < 2^31, |ir|, |ic| < 2^15 (-1 when the
+    offset is outside: such a block is computed, not cached)."""
     if abs(ir) >= 32768 or abs(ic) >= 32768:
         return -1
     return (stamp << 32) | ((ir + 32768) << 16) | (ic + 32768)
