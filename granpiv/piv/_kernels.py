@@ -606,8 +606,9 @@ def lk_refine_blocks(a, b, r0, c0, win, g, org_r, org_c, dr, dc, n_iter, margin,
     Same output as :func:`lk_refine` (to round-off).
     """
     h, w = a.shape
+    cache = block_cache(h, w, g, org_r, org_c, False)
     args = (r0, c0, win, g, org_r, org_c, dr, dc, n_iter, margin, out)
-    return _refine_blocks(a, b, h, w, False, *args)
+    return _refine_blocks(a, b, h, w, False, *args, *cache, 1)
 
 
 @njit(cache=True, nogil=True)
@@ -615,27 +616,89 @@ def lk_refine_blocks_t(at, bt, r0, c0, win, g, org_r, org_c, dr, dc, n_iter, mar
     """:func:`lk_refine_blocks` on the transposed images ``at = a.T``, ``bt = b.T`` (C-contiguous,
     shape (w, h)): the same numbers (:func:`_block_sums_t`), several times faster; g <= 16."""
     w, h = at.shape
+    cache = block_cache(h, w, g, org_r, org_c, True)
     args = (r0, c0, win, g, org_r, org_c, dr, dc, n_iter, margin, out)
-    return _refine_blocks(at, bt, h, w, True, *args)
+    return _refine_blocks(at, bt, h, w, True, *args, *cache, 1)
+
+
+@njit(cache=True, nogil=True)
+def block_cache(h, w, g, org_r, org_c, transposed):
+    """A fresh block cache of :func:`lk_refine_blocks_cached` for (h, w) images (keys -1:
+    nothing cached): two entries a block, each a key (stamp and integer offset in one int64,
+    :func:`_block_key`) and the block's 7 sums (padded to 8), and which entry is replaced
+    next; the blocks laid out as the images' memory, block rows first, or block columns
+    first for transposed images."""
+    nbr = (h - org_r) // g + 1
+    nbc = (w - org_c) // g + 1
+    n = nbr * nbc
+    return np.full(2 * n, -1, np.int64), np.zeros((2 * n, 8)), np.zeros(n, np.uint8)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _block_key(stamp, ir, ic):
+    """One int64 for (stamp, ir, ic), 1 <= stamp < 2^31, |ir|, |ic| < 2^15 (-1 when the
+    offset is outside: such a block is computed, not cached)."""
+    if abs(ir) >= 32768 or abs(ic) >= 32768:
+        return -1
+    return (stamp << 32) | ((ir + 32768) << 16) | (ic + 32768)
+
+
+@njit(cache=True, nogil=True)
+def lk_refine_blocks_cached(
+    a,
+    b,
+    transposed,
+    r0,
+    c0,
+    win,
+    g,
+    org_r,
+    org_c,
+    dr,
+    dc,
+    n_iter,
+    margin,
+    key,
+    val,
+    slot,
+    stamp,
+    out,
+):
+    """:func:`lk_refine_blocks` (or ``_t`` when ``transposed``) with the block cache given
+    (:func:`block_cache`): entries stamped ``stamp`` (>= 1) are taken as computed on these
+    images with these settings, so the fits of one pair may share one cache under one stamp
+    (a new pair takes a new stamp: nothing is cleared).  The same numbers: a block's sums
+    do not depend on when they are computed."""
+    if transposed:
+        w, h = a.shape
+    else:
+        h, w = a.shape
+    args = (r0, c0, win, g, org_r, org_c, dr, dc, n_iter, margin, out)
+    return _refine_blocks(a, b, h, w, transposed, *args, key, val, slot, stamp)
 
 
 @njit(cache=True, nogil=True)
 def _refine_blocks(
-    a, b, h, w, transposed, r0, c0, win, g, org_r, org_c, dr, dc, n_iter, margin, out
-):
-    """The body of :func:`lk_refine_blocks` (images of shape (h, w), or transposed)."""
+    a, b, h, w, transposed, r0, c0, win, g, org_r, org_c, dr, dc, n_iter, margin, out, key,
+    val, slot, stamp
+):  # fmt: skip
+    """The body of :func:`lk_refine_blocks` (images of shape (h, w), or transposed; the
+    block cache ``key``, ``val``, ``slot`` as :func:`block_cache`, entries of ``stamp``)."""
     acc = np.zeros(96, np.float32)
     n = r0.shape[0]
-    nbr = (h - org_r) // g + 1
-    nbc = (w - org_c) // g + 1
-    key = np.full((nbr, nbc, 2, 2), -(2**30), np.int64)
-    val = np.zeros((nbr, nbc, 2, 7))
-    slot = np.zeros((nbr, nbc), np.int64)
     nb = win // g
     tmp = np.zeros(7)
     af = a.reshape(-1)
     bf = b.reshape(-1)
-    for k in range(n):
+    nbr = (h - org_r) // g + 1
+    nbc = (w - org_c) // g + 1
+    # windows in the order of the images' memory: for transposed images column by column
+    # (along a grid row a block's columns are a frame height apart: ~3x the cache misses);
+    # a window's numbers do not depend on the order (a block's sums are the same whenever
+    # they are computed)
+    order = _column_order(c0, org_c, g, w) if transposed else np.arange(n)
+    for kk in range(n):
+        k = order[kk]
         er = dr[k]
         ec = dc[k]
         lam = np.nan
@@ -653,16 +716,15 @@ def _refine_blocks(
             sct = 0.0
             cnt = 0.0
             stt = 0.0
+            kv = _block_key(stamp, ir, ic)
             for p in range(p0, p0 + nb):
                 for q in range(q0, q0 + nb):
+                    b0 = q * nbr + p if transposed else p * nbc + q
                     # two cache entries per block: the predictor's and the converged offset
-                    e = -1
-                    for z in range(2):
-                        if key[p, q, z, 0] == ir and key[p, q, z, 1] == ic:
-                            e = z
-                    if e < 0:
-                        e = slot[p, q]
-                        slot[p, q] = 1 - e
+                    e = 2 * b0
+                    if kv < 0 or (key[e] != kv and key[e + 1] != kv):
+                        e += slot[b0]
+                        slot[b0] = 1 - slot[b0]
                         rb = org_r + p * g
                         cb = org_c + q * g
                         if transposed:
@@ -670,16 +732,17 @@ def _refine_blocks(
                         else:
                             _block_sums(af, bf, h, w, rb, cb, g, ir, ic, margin, tmp)
                         for t in range(7):
-                            val[p, q, e, t] = tmp[t]
-                        key[p, q, e, 0] = ir
-                        key[p, q, e, 1] = ic
-                    srr += val[p, q, e, 0]
-                    src += val[p, q, e, 1]
-                    scc += val[p, q, e, 2]
-                    srt += val[p, q, e, 3]
-                    sct += val[p, q, e, 4]
-                    cnt += val[p, q, e, 5]
-                    stt += val[p, q, e, 6]
+                            val[e, t] = tmp[t]
+                        key[e] = kv
+                    elif key[e] != kv:
+                        e += 1
+                    srr += val[e, 0]
+                    src += val[e, 1]
+                    scc += val[e, 2]
+                    srt += val[e, 3]
+                    sct += val[e, 4]
+                    cnt += val[e, 5]
+                    stt += val[e, 6]
             used = cnt
             er, ec, lam, conv, done = _lk_step(srr, src, scc, srt, sct, cnt, ir, ic, conv)
             if done:
@@ -692,6 +755,25 @@ def _refine_blocks(
         if out.shape[1] > 5:
             out[k, 5] = _match_residual(srr, src, scc, srt, sct, stt, er - ir, ec - ic)
     return out
+
+
+@njit(cache=True, nogil=True)
+def _column_order(c0, org_c, g, w):
+    """The indices of the windows sorted by block column ``(c0 - org_c) // g`` (stable: a
+    counting sort, O(n))."""
+    n = c0.shape[0]
+    nbc = (w - org_c) // g + 2
+    start = np.zeros(nbc + 1, np.int64)
+    for k in range(n):
+        start[(c0[k] - org_c) // g + 1] += 1
+    for j in range(nbc):
+        start[j + 1] += start[j]
+    order = np.empty(n, np.int64)
+    for k in range(n):
+        j = (c0[k] - org_c) // g
+        order[start[j]] = k
+        start[j] += 1
+    return order
 
 
 @njit(cache=True, nogil=True)
@@ -840,3 +922,50 @@ def _block_sums_t(at, bt, h, w, r, c, g, ir, ic, margin, s, acc):
     s[4] = sct
     s[5] = max(ihi - ilo, 0) * max(jhi - jlo, 0)
     s[6] = stt
+
+
+@njit(cache=True, nogil=True)
+def block_mass_weights(integ, r00, c00, g, nb, sb, mass, weight):
+    """White pixels and mass share of each window of a grid whose window and step are ``nb``
+    and ``sb`` blocks of g x g px, the first window's top-left at (r00, c00), from the
+    integral image ``integ`` (int32, (h + 1, w + 1)); into ``mass`` and ``weight``, (ny, nx).
+
+    The same operations in the same order as the NumPy block path of
+    :func:`granpiv.piv.energy.mass_and_weights` (block counts from the integral image's
+    corners, each block's count shared among the windows over it, the windows' sums block
+    by block in row order), so the same numbers, without the ~20 frame-grid temporaries."""
+    ny, nx = mass.shape
+    nr = (ny - 1) * sb + nb
+    nc = (nx - 1) * sb + nb
+    cover_r = np.zeros(nr)
+    cover_c = np.zeros(nc)
+    for k in range(nb):
+        for j in range(ny):
+            cover_r[k + sb * j] += 1.0
+        for i in range(nx):
+            cover_c[k + sb * i] += 1.0
+    blocks = np.empty((nr, nc))
+    share = np.empty((nr, nc))
+    for i in range(nr):
+        ra = r00 + g * i
+        for j in range(nc):
+            ca = c00 + g * j
+            d = (
+                np.float64(integ[ra + g, ca + g])
+                - np.float64(integ[ra, ca + g])
+                - np.float64(integ[ra + g, ca])
+                + np.float64(integ[ra, ca])
+            )
+            blocks[i, j] = d
+            cover = cover_r[i] * cover_c[j]  # 0 between windows when step > window
+            share[i, j] = d / max(cover, 1.0) if cover > 0 else 0.0
+    for j in range(ny):
+        for i in range(nx):
+            m = 0.0
+            s = 0.0
+            for p in range(nb):
+                for q in range(nb):
+                    m += blocks[j * sb + p, i * sb + q]
+                    s += share[j * sb + p, i * sb + q]
+            mass[j, i] = m
+            weight[j, i] = s

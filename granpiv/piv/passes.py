@@ -33,9 +33,10 @@ Where the sub-pixel estimate comes from (DESIGN section 4 asks to decide it deli
 
 from __future__ import annotations
 
+import itertools
 import math
 import threading
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -125,11 +126,26 @@ def _to_fine(f: np.ndarray, shape: tuple[int, int], k: int) -> np.ndarray:
     return top * (1 - ty) + bot * ty
 
 
-def _lk(pa: PreparedFrame, pb: PreparedFrame, r0, c0, window, dr, dc, n_iter, margin, step=None):
+def _lk(
+    pa: PreparedFrame,
+    pb: PreparedFrame,
+    r0,
+    c0,
+    window,
+    dr,
+    dc,
+    n_iter,
+    margin,
+    step=None,
+    stamp=None,
+):
     """Gradient refinement of the windows with top-left corners (r0, c0), all (n,).
 
     With a grid step, windows are assembled from shared blocks of ``gcd(window, step)`` px
-    (the same numbers, computed ~2x faster for overlapping windows).
+    (the same numbers, computed ~2x faster for overlapping windows), through this thread's
+    block cache: ``stamp`` (from :func:`_new_stamp`) names the pair, so the fits of one pair
+    given the same stamp reuse each other's block sums (the same frames and grid only);
+    None: a new stamp.
     """
     from granpiv.piv import _kernels
 
@@ -144,15 +160,44 @@ def _lk(pa: PreparedFrame, pb: PreparedFrame, r0, c0, window, dr, dc, n_iter, ma
     if g >= 8:
         org_r = int(r0[0] % g)
         org_c = int(c0[0] % g)
-        args = (r0, c0, int(window), g, org_r, org_c, dr, dc, int(n_iter), int(margin), out)
-        if g <= 16:  # the same numbers from the transposed images, ~4x faster
-            _kernels.lk_refine_blocks_t(pa.smooth_t, pb.smooth_t, *args)
-        else:
-            _kernels.lk_refine_blocks(pa.smooth, pb.smooth, *args)
+        tr = g <= 16  # the same numbers from the transposed images, ~4x faster
+        a, b = (pa.smooth_t, pb.smooth_t) if tr else (pa.smooth, pb.smooth)
+        h, w = a.shape[::-1] if tr else a.shape
+        cache = _block_cache(h, w, g, org_r, org_c, tr)
+        stamp = _new_stamp() if stamp is None else stamp
+        args = (int(window), g, org_r, org_c, dr, dc, int(n_iter), int(margin))
+        _kernels.lk_refine_blocks_cached(a, b, tr, r0, c0, *args, *cache, stamp, out)
     else:
         imgs = (pa.smooth, pb.smooth)
         _kernels.lk_refine(*imgs, r0, c0, int(window), dr, dc, int(n_iter), int(margin), out)
     return out[:, 0], out[:, 1], out[:, 2], out[:, 4] > 0, out[:, 5]
+
+
+#: stamps of the block caches' entries: one a pair (:func:`_lk`)
+_STAMPS = itertools.count(1)
+
+
+def _new_stamp() -> int:
+    """A stamp no block cache has seen (unique in the process: each thread's cache may take
+    it)."""
+    return next(_STAMPS)
+
+
+def _block_cache(h, w, g, org_r, org_c, transposed):
+    """This thread's block cache of the fine fit (:func:`_kernels.block_cache`) for this frame
+    size and block grid: kept between pairs (a fresh one costs ~1000 page faults and a clear
+    of 4 MB a call; stale entries have other stamps)."""
+    from granpiv.piv import _kernels
+
+    spec = (h, w, g, org_r, org_c, bool(transposed))
+    held = getattr(_CACHES, "block", None)
+    if held is None or held[0] != spec:
+        held = _CACHES.block = (spec, _kernels.block_cache(h, w, g, org_r, org_c, transposed))
+    return held[1]
+
+
+#: this thread's block cache of the fine fit (:func:`_block_cache`)
+_CACHES = threading.local()
 
 
 #: a predictor (e.g. the previous pair's field) is accepted when at most this share of the
@@ -189,20 +234,24 @@ def _validate(u, v, lam, st, *, ratio=None, keep=None, where=None, q=None, q_goo
     ``u``, ``v`` hold a re-fit of the others); ``where``: only these windows are tested by the
     median test (the others pass it).  All arrays of shape (ny, nx).
     """
-    valid = np.isfinite(u) & (np.nan_to_num(lam) >= MIN_GRADIENT_EIGEN)
+    valid = np.isfinite(u) & (lam >= MIN_GRADIENT_EIGEN)  # (NaN: False)
     if ratio is not None:
         valid &= ratio >= st.min_peak_ratio
     if keep is not None:
         valid |= keep
+    good = q <= q_good if q is not None and st.body_fit else None
+    # only the windows whose verdict depends on it face the median test (the neighbours
+    # it compares with are all the valid ones)
+    test = valid if good is None else valid & ~good
     passed = normalized_median_test(
         np.where(valid, u, np.nan),
         np.where(valid, v, np.nan),
         threshold=st.median_threshold,
         eps=st.median_eps,
-        where=where,
+        where=test if where is None else test & where,
     )
-    if q is not None and st.body_fit:
-        passed |= q <= q_good
+    if good is not None:
+        passed |= good
     return valid & passed
 
 
@@ -210,7 +259,8 @@ def _validate(u, v, lam, st, *, ratio=None, keep=None, where=None, q=None, q_goo
 class _Windows:
     """The windows of one pair: grid, top-left corners (flat, (ny * nx,)), the flat indices
     of the windows with mass (the only ones fitted), the border margin of the fit (px) and
-    the white pixels of each window, (ny, nx)."""
+    the white pixels of each window, (ny, nx); ``stamp``: this pair's entries in the fine
+    fit's block cache (:func:`_lk`: the windows of one pair share it)."""
 
     grid: Grid
     r0: np.ndarray
@@ -218,6 +268,7 @@ class _Windows:
     sel: np.ndarray
     margin: int
     mass: np.ndarray
+    stamp: int = field(default_factory=_new_stamp)
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -229,7 +280,9 @@ class _Fit:
     """A fine fit of the windows: displacement (u right, v up; px per frame), the smallest
     eigenvalue of the gradient matrix per pixel, whether the fit converged and its match
     residual (px^2, :func:`granpiv.piv.bodies.match_good`), each (ny, nx) (NaN / False where
-    not fitted); ``q_good``: the pair's match threshold (set by the body pass)."""
+    not fitted); ``q_good``: the pair's match threshold (set by the body pass); ``start``:
+    the starting displacements (dr, dc), (2, ny, nx); ``body``: the windows that took the
+    body pass's result instead (None: none)."""
 
     u: np.ndarray
     v: np.ndarray
@@ -237,6 +290,8 @@ class _Fit:
     conv: np.ndarray
     q: np.ndarray
     q_good: float = 0.0
+    start: np.ndarray | None = None
+    body: np.ndarray | None = None
 
 
 def _fit(pa, pb, st: PIVSettings, win: _Windows, dr0, dc0, idx=None) -> _Fit:
@@ -244,19 +299,23 @@ def _fit(pa, pb, st: PIVSettings, win: _Windows, dr0, dc0, idx=None) -> _Fit:
     starting displacements ``dr0``, ``dc0`` (rows down, columns right; px, given for those
     windows: shape (len(idx),))."""
     idx = win.sel if idx is None else idx
+    r0, c0 = win.r0[idx], win.c0[idx]
     dr, dc, lam, conv, q = _lk(
-        pa, pb, win.r0[idx], win.c0[idx], st.window, dr0, dc0, st.n_iter, win.margin, st.step
+        pa, pb, r0, c0, st.window, dr0, dc0, st.n_iter, win.margin, st.step, win.stamp
     )
     n = win.r0.size
-    nan = np.full((3, n), np.nan)
-    out = _Fit(nan[0], nan[1], nan[2], np.zeros(n, bool), np.full(n, np.nan))
+    nan = np.full((6, n), np.nan)
+    out = _Fit(nan[0], nan[1], nan[2], np.zeros(n, bool), nan[3], start=nan[4:])
     out.u[idx] = dc
     out.v[idx] = -dr
     out.lam[idx] = lam
     out.conv[idx] = conv
     out.q[idx] = q
+    out.start[0, idx] = dr0
+    out.start[1, idx] = dc0
     for name in ("u", "v", "lam", "conv", "q"):
         setattr(out, name, getattr(out, name).reshape(win.shape))
+    out.start = out.start.reshape(2, *win.shape)
     return out
 
 
@@ -277,6 +336,7 @@ def _body_pass(pa, pb, st, win, fit: _Fit, predictor) -> None:
     idx = np.flatnonzero(cand)
     if idx.size == 0:
         return
+    old = fit.q.ravel()[idx]
     dr, dc, q = bodies.body_fit(
         pa,
         pb,
@@ -290,12 +350,14 @@ def _body_pass(pa, pb, st, win, fit: _Fit, predictor) -> None:
         predictor,
         win.margin,
         q_good,
+        old,
     )
-    old = fit.q.ravel()[idx]
     # taken only where the bodies explain the images as a good rigid fit does: a window
     # whose bodies match badly too keeps its own fit (and faces the median test as before)
     better = (q <= q_good) & ~(old <= q)
     k = idx[better]
+    fit.body = np.zeros(fit.q.shape, bool)
+    fit.body.ravel()[k] = True
     for name, val in (("u", dc), ("v", -dr), ("q", q)):
         getattr(fit, name).ravel()[k] = val[better]
     fit.conv.ravel()[k] = True
@@ -337,17 +399,31 @@ def _cold_fit(pa, pb, st, win):
     return fit, ratio, valid
 
 
-def _second_chance(pa, pb, st, win, u, v, valid, bad, ratio_ok, q_good):
-    """Re-fit the rejected windows ``bad`` from the median of their valid neighbours; keep the
-    re-fits that validate (and whose peak ratio passes, ``ratio_ok``), replace the others by
-    that median (``q_good``: the pair's match threshold).  Returns (u, v, valid)."""
+def _second_chance(pa, pb, st, win, fit: _Fit, valid, bad, ratio_ok):
+    """Re-fit the rejected windows ``bad`` of ``fit`` from the median of their valid
+    neighbours; keep the re-fits that validate (and whose peak ratio passes, ``ratio_ok``),
+    replace the others by that median.  Returns (u, v, valid).
+
+    A fit depends on its start only through the start's integer displacement (its first
+    step is taken from there), so a window whose median rounds as its first start would
+    repeat its first fit: that fit is taken again instead of re-computed (the same numbers).
+    """
+    u, v = fit.u, fit.v
     ru, rv = _replace(np.where(valid, u, np.nan), np.where(valid, v, np.nan), bad)
     idx = np.flatnonzero(bad & np.isfinite(ru))
-    refit = _fit(pa, pb, st, win, -rv.ravel()[idx], ru.ravel()[idx], idx)
+    dr0, dc0 = -rv.ravel()[idx], ru.ravel()[idx]
+    same = np.floor(dr0 + 0.5) == np.floor(fit.start[0].ravel()[idx] + 0.5)
+    same &= np.floor(dc0 + 0.5) == np.floor(fit.start[1].ravel()[idx] + 0.5)
+    if fit.body is not None:
+        same &= ~fit.body.ravel()[idx]
+    refit = _fit(pa, pb, st, win, dr0[~same], dc0[~same], idx[~same])
+    k = idx[same]
+    for name in ("u", "v", "lam", "q"):
+        getattr(refit, name).ravel()[k] = getattr(fit, name).ravel()[k]
     u2 = np.where(valid, u, refit.u)
     v2 = np.where(valid, v, refit.v)
     # only the re-fitted windows' verdicts are used
-    ok2 = _validate(u2, v2, refit.lam, st, keep=valid, where=bad, q=refit.q, q_good=q_good)
+    ok2 = _validate(u2, v2, refit.lam, st, keep=valid, where=bad, q=refit.q, q_good=fit.q_good)
     rescued = bad & ok2 & ratio_ok
     u = np.where(rescued, u2, u)
     v = np.where(rescued, v2, v)
@@ -431,7 +507,7 @@ def piv_prepared(
     bad = has_mass & ~valid
     if bad.any():
         ratio_ok = np.ones((ny, nx), bool) if warm else ratio >= st.min_peak_ratio
-        u, v, valid = _second_chance(pa, pb, st, win, u, v, valid, bad, ratio_ok, fit.q_good)
+        u, v, valid = _second_chance(pa, pb, st, win, fit, valid, bad, ratio_ok)
     valid &= has_mass
     u = np.where(has_mass, u, np.nan)
     v = np.where(has_mass, v, np.nan)
