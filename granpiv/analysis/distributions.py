@@ -52,12 +52,17 @@ def velocity_histogram(
     return h / (total * np.diff(edges)), total
 
 
-def weighted_kurtosis(values: np.ndarray, weights: np.ndarray) -> float:
-    """Mass-weighted fourth standardized moment (3 for a Gaussian, 6 for an exponential)."""
+def _weighted(values: np.ndarray, weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The finite values with positive weight, and their weights (float64, flat)."""
     v = np.asarray(values, dtype=np.float64).ravel()
     w = np.asarray(weights, dtype=np.float64).ravel()
     ok = np.isfinite(v) & (w > 0)
-    v, w = v[ok], w[ok]
+    return v[ok], w[ok]
+
+
+def weighted_kurtosis(values: np.ndarray, weights: np.ndarray) -> float:
+    """Mass-weighted fourth standardized moment (3 for a Gaussian, 6 for an exponential)."""
+    v, w = _weighted(values, weights)
     if w.sum() <= 0:
         return float("nan")
     mu = np.average(v, weights=w)
@@ -72,10 +77,7 @@ def kurtosis_support(values: np.ndarray, weights: np.ndarray) -> float:
     ``(sum t)^2 / sum t^2`` of the terms ``t = w (v - mean)^4`` (n for n equal terms, 1 when one
     window makes it all).  A kurtosis carried by a few windows is their shape, not the
     distribution's (:data:`granpiv.analysis.warnings.MIN_KURTOSIS_WINDOWS`)."""
-    v = np.asarray(values, dtype=np.float64).ravel()
-    w = np.asarray(weights, dtype=np.float64).ravel()
-    ok = np.isfinite(v) & (w > 0)
-    v, w = v[ok], w[ok]
+    v, w = _weighted(values, weights)
     if w.sum() <= 0:
         return float("nan")
     t = w * (v - np.average(v, weights=w)) ** 4
