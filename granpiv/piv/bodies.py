@@ -51,6 +51,11 @@ def match_good(q: np.ndarray) -> float:
     q = q[np.isfinite(q)]
     if q.size == 0:
         return MATCH_GOOD
+    # MATCH_NOISE * x is monotone in x, so when more than half the residuals give at most
+    # MATCH_GOOD, so does the median (either middle value, or their mean): the threshold is
+    # MATCH_GOOD without sorting (the common case on clean frames)
+    if np.count_nonzero(np.multiply(q, MATCH_NOISE, dtype=np.float64) <= MATCH_GOOD) > q.size // 2:
+        return MATCH_GOOD
     return min(max(MATCH_GOOD, MATCH_NOISE * float(np.median(q))), MATCH_MAX)
 
 

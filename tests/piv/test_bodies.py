@@ -236,6 +236,35 @@ def test_the_match_threshold_follows_the_noise(window):
     assert np.nanmax(q2) > thr
 
 
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_the_match_threshold_is_the_median_rule_bit_for_bit(dtype):
+    """:func:`match_good` skips the median when most residuals are small; the threshold is
+    still the rule's own (MATCH_NOISE times the median, within [MATCH_GOOD, MATCH_MAX]) on
+    residuals around the point where the median starts to count, of odd and even counts,
+    with NaN and infinities among them."""
+    from granpiv.piv.bodies import MATCH_MAX, MATCH_NOISE, match_good
+
+    def rule(q):
+        q = q[np.isfinite(q)]
+        if q.size == 0:
+            return MATCH_GOOD
+        return min(max(MATCH_GOOD, MATCH_NOISE * float(np.median(q))), MATCH_MAX)
+
+    edge = MATCH_GOOD / MATCH_NOISE
+    near = np.array([np.nextafter(edge, 0), edge, np.nextafter(edge, 1)], dtype)
+    rng = np.random.default_rng(3)
+    above = 0
+    for n in range(1, 40):
+        for _ in range(30):
+            q = rng.choice(near, n) if rng.random() < 0.5 else rng.uniform(0, 2 * edge, n)
+            q = q.astype(dtype)
+            q[rng.random(n) < 0.1] = rng.choice([np.nan, np.inf])
+            want = rule(q)
+            assert match_good(q) == want, q
+            above += want > MATCH_GOOD
+    assert above > 100  # the median counts in many of the cases
+
+
 @pytest.mark.parametrize("window, step", [(16, 8), (32, 16)])
 def test_a_window_already_rejected_is_not_fitted_further(window, step, monkeypatch):
     """A window takes its bodies' result only when their mass-weighted match residual is
