@@ -34,3 +34,22 @@ class OutputError(GranpivError):
 
 class Interrupted(KeyboardInterrupt):
     """Ctrl-C, with a note on what was kept (e.g. a resumable ``.partial``)."""
+
+
+#: set by the CLI's Ctrl-C handler (:func:`granpiv.cli.main`): a KeyboardInterrupt that Python
+#: raises inside a weakref callback or a ``__del__`` is printed as "Exception ignored" and
+#: lost, so long work also checks this at its safe points (:func:`check_interrupted`)
+_INTERRUPTED: list[bool] = []
+
+
+def request_interrupt() -> None:
+    """Remember that the user pressed Ctrl-C (called by the CLI's SIGINT handler)."""
+    _INTERRUPTED.append(True)
+
+
+def check_interrupted() -> None:
+    """Raise KeyboardInterrupt if Ctrl-C was pressed, even if its first KeyboardInterrupt was
+    lost (see :data:`_INTERRUPTED`): called between blocks of long work and before a result
+    is published."""
+    if _INTERRUPTED:
+        raise KeyboardInterrupt

@@ -39,7 +39,7 @@ import numpy as np
 from granpiv.analysis.settings import SECTIONS, AnalysisSettings
 from granpiv.analysis.stages import scan_contact
 from granpiv.config import schema_of
-from granpiv.errors import ConfigError, InputError
+from granpiv.errors import ConfigError, InputError, check_interrupted
 
 #: the analyze configuration: section -> key -> default, derived from the settings dataclasses
 #: (:data:`granpiv.analysis.settings.SECTIONS`; configs/default.toml documents each)
@@ -492,6 +492,7 @@ def analyze_video(
             stage(progress, "energy, jamming, decay, distributions")
             _conclude_stages(ctx, stages, writer)
             writer.set_root_attrs({"finished_utc": utc_now()})  # provenance
+            check_interrupted()  # a Ctrl-C that Python lost is still one: nothing published
         except KeyboardInterrupt:
             raise _interrupted(writer, b - a - 1) from None
         except BaseException:
@@ -568,6 +569,7 @@ def _run_piv(src, writer, a, b, times, scale, piv, progress, feed):
     grid: dict = {}
 
     def store(s: int, fields: list) -> None:
+        check_interrupted()
         e = s + len(fields)
         if "piv" not in writer.file:
             writer.init_piv(fields[0].x / scale, fields[0].y / scale)

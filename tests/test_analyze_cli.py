@@ -209,3 +209,40 @@ def test_killed_and_resumed_run_equals_an_uninterrupted_one(long_toy_cine, tmp_p
                 x, y = np.asarray(v), np.asarray(b[grp].attrs[k])
                 nan_ok = np.issubdtype(x.dtype, np.floating)
                 assert np.array_equal(x, y, equal_nan=nan_ok), (grp, k)
+
+
+def test_a_ctrl_c_that_python_lost_still_stops_the_run(toy_cine, tmp_path, monkeypatch):
+    """Python drops a KeyboardInterrupt raised inside a weakref callback or ``__del__``
+    ("Exception ignored"; seen on CI in the kill-and-resume test, which then exited 0). The
+    CLI's handler remembers Ctrl-C, and the run checks it: it stops with its .partial kept and
+    publishes nothing, as for a Ctrl-C that arrived."""
+    from granpiv import errors
+
+    monkeypatch.setattr(errors, "_INTERRUPTED", [])
+    cfg = tmp_path / "c.toml"
+    cfg.write_text("[pipeline]\nchunk_pairs = 2\n")
+    out = tmp_path / "r.h5"
+    errors.request_interrupt()  # Ctrl-C pressed, its KeyboardInterrupt lost
+    args = ["analyze", str(toy_cine), "-c", str(cfg), "--out", str(out), "--px-per-cm", "12.5"]
+    assert main(args) == 130
+    assert not out.exists() and (tmp_path / "r.h5.partial").exists()
+    monkeypatch.setattr(errors, "_INTERRUPTED", [])
+    assert main([*args, "--resume"]) == 0 and out.exists()
+
+
+def test_the_cli_handler_raises_and_remembers_ctrl_c(monkeypatch):
+    from granpiv import cli, errors
+
+    monkeypatch.setattr(errors, "_INTERRUPTED", [])
+    old = signal.getsignal(signal.SIGINT)
+    try:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+        cli._remember_interrupts()
+        handler = signal.getsignal(signal.SIGINT)
+        assert handler is not signal.default_int_handler
+        with pytest.raises(KeyboardInterrupt):
+            handler(signal.SIGINT, None)
+        with pytest.raises(KeyboardInterrupt):  # and later, at the run's next check
+            errors.check_interrupted()
+    finally:
+        signal.signal(signal.SIGINT, old)

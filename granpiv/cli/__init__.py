@@ -132,6 +132,8 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point: run the CLI, turning user errors into one line and exit 1."""
     args = sys.argv[1:] if argv is None else argv
     verbose = any(a in ("-v", "--verbose") for a in args)
+    if argv is None:  # the process's own command line: Ctrl-C is remembered too
+        _remember_interrupts()
     with _c_stderr_aside(not verbose):
         code = _main(args, verbose)
     from granpiv.io.safe import ABANDONED
@@ -151,6 +153,23 @@ def main(argv: list[str] | None = None) -> int:
         # so they are left to it (objects still die by reference counting, files are closed)
         gc.freeze()
     return code
+
+
+def _remember_interrupts() -> None:
+    """SIGINT raises KeyboardInterrupt as Python's default handler does, and is remembered
+    (:func:`granpiv.errors.request_interrupt`): Python drops a KeyboardInterrupt raised while
+    a weakref callback or ``__del__`` runs ("Exception ignored"), and a run must not then
+    finish as if no one had pressed Ctrl-C."""
+    import signal
+
+    from granpiv.errors import request_interrupt
+
+    def handler(signum, frame):
+        request_interrupt()
+        raise KeyboardInterrupt
+
+    if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+        signal.signal(signal.SIGINT, handler)
 
 
 def _main(args: list[str], verbose: bool) -> int:
