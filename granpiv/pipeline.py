@@ -439,8 +439,7 @@ def analyze_video(
         jobs = _capped_jobs(cfg["pipeline"]["jobs"] if jobs is None else jobs, notes)
         _check_memory(tuple(src.shape[:2]), cfg, jobs)
         _check_contrast(video, src, a, b, cfg)
-        # issue 17: the input's hash runs beside everything that follows (it holds Python's
-        # GIL once per 64 MB: a core idle while numba loads the PIV's kernels does it)
+        # issue 17: the input's hash runs beside all that follows (GIL-free per 64 MB)
         content_hash = _in_background(_content_hash, src, path, provenance)
 
         from granpiv.piv.video import video_binarization
