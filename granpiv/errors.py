@@ -6,6 +6,9 @@ one line ``granpiv: error: ...`` and exits 1; anything else is a bug and shows
 a traceback only with ``--verbose``.
 """
 
+import contextlib
+import threading
+
 
 class GranpivError(Exception):
     """Base class of all user-facing errors."""
@@ -42,9 +45,33 @@ class Interrupted(KeyboardInterrupt):
 _INTERRUPTED: list[bool] = []
 
 
-def request_interrupt() -> None:
-    """Remember that the user pressed Ctrl-C (called by the CLI's SIGINT handler)."""
+#: how deep the main thread is in sections a KeyboardInterrupt must not cut in half (an HDF5
+#: attribute or dataset half written: :func:`deferred_interrupts`)
+_DEFERRING = [0]
+
+
+def request_interrupt() -> bool:
+    """Remember that the user pressed Ctrl-C (called by the CLI's SIGINT handler); returns
+    whether the KeyboardInterrupt may be raised now (False inside :func:`deferred_interrupts`:
+    it is raised when the section ends)."""
     _INTERRUPTED.append(True)
+    return _DEFERRING[0] == 0
+
+
+@contextlib.contextmanager
+def deferred_interrupts():
+    """A section of the main thread that Ctrl-C does not cut: the CLI's handler only
+    remembers it there, and it is raised when the section ends (other threads: no effect)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    _DEFERRING[0] += 1
+    try:
+        yield
+    finally:
+        _DEFERRING[0] -= 1
+    if _DEFERRING[0] == 0:
+        check_interrupted()
 
 
 def check_interrupted() -> None:
@@ -52,4 +79,11 @@ def check_interrupted() -> None:
     lost (see :data:`_INTERRUPTED`): called between blocks of long work and before a result
     is published."""
     if _INTERRUPTED:
+        clear_interrupt()
         raise KeyboardInterrupt
+
+
+def clear_interrupt() -> None:
+    """Forget a Ctrl-C once its KeyboardInterrupt is being handled (so the clean-up's own
+    writes do not raise it again)."""
+    _INTERRUPTED.clear()

@@ -39,7 +39,7 @@ import numpy as np
 from granpiv.analysis.settings import SECTIONS, AnalysisSettings
 from granpiv.analysis.stages import scan_contact
 from granpiv.config import schema_of
-from granpiv.errors import ConfigError, InputError, check_interrupted
+from granpiv.errors import ConfigError, InputError, check_interrupted, clear_interrupt
 
 #: the analyze configuration: section -> key -> default, derived from the settings dataclasses
 #: (:data:`granpiv.analysis.settings.SECTIONS`; configs/default.toml documents each)
@@ -514,6 +514,7 @@ def _interrupted(writer, total: int):
     from granpiv.errors import Interrupted
     from granpiv.io.results import partial_path
 
+    clear_interrupt()  # delivered: the clean-up's writes must not raise it again
     done = writer.pairs_done if writer.file is not None else 0
     if done:
         writer.take_hash()

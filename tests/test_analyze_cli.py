@@ -234,7 +234,7 @@ def test_the_cli_handler_raises_and_remembers_ctrl_c(monkeypatch):
     from granpiv import cli, errors
 
     monkeypatch.setattr(errors, "_INTERRUPTED", [])
-    old = signal.getsignal(signal.SIGINT)
+    old, old_hook = signal.getsignal(signal.SIGINT), sys.unraisablehook
     try:
         signal.signal(signal.SIGINT, signal.default_int_handler)
         cli._remember_interrupts()
@@ -244,5 +244,32 @@ def test_the_cli_handler_raises_and_remembers_ctrl_c(monkeypatch):
             handler(signal.SIGINT, None)
         with pytest.raises(KeyboardInterrupt):  # and later, at the run's next check
             errors.check_interrupted()
+        # the dropped KeyboardInterrupt prints no traceback; other unraisables still do
+        assert sys.unraisablehook is cli._unraisable
+        seen = []
+        monkeypatch.setattr(sys, "__unraisablehook__", seen.append)
+        for exc in (KeyboardInterrupt(), ValueError("x")):
+            info = type("U", (), {"exc_type": type(exc), "exc_value": exc})()
+            cli._unraisable(info)
+        assert [u.exc_type for u in seen] == [ValueError]
     finally:
         signal.signal(signal.SIGINT, old)
+        sys.unraisablehook = old_hook
+
+
+def test_ctrl_c_inside_a_write_waits_for_its_end(monkeypatch):
+    """The handler only remembers a Ctrl-C inside a deferred section (an HDF5 write: a
+    KeyboardInterrupt there left an attribute half written, and the clean-up then failed on
+    it); the section's end raises it once."""
+    from granpiv import errors
+
+    monkeypatch.setattr(errors, "_INTERRUPTED", [])
+    with pytest.raises(KeyboardInterrupt):
+        with errors.deferred_interrupts():
+            with errors.deferred_interrupts():
+                assert errors.request_interrupt() is False  # not raised here
+            reached = True  # the inner end does not raise: still inside the outer section
+    assert reached
+    errors.check_interrupted()  # raised once: forgotten
+    assert errors.request_interrupt() is True  # outside a section: raise at once
+    errors.clear_interrupt()

@@ -165,11 +165,21 @@ def _remember_interrupts() -> None:
     from granpiv.errors import request_interrupt
 
     def handler(signum, frame):
-        request_interrupt()
-        raise KeyboardInterrupt
+        if request_interrupt():
+            raise KeyboardInterrupt
 
     if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
         signal.signal(signal.SIGINT, handler)
+        sys.unraisablehook = _unraisable
+
+
+def _unraisable(info) -> None:
+    """``sys.unraisablehook`` of the CLI: a KeyboardInterrupt Python dropped (remembered by the
+    SIGINT handler, so the run still stops with one line) prints no traceback; anything else
+    as Python prints it."""
+    if info.exc_type is not None and issubclass(info.exc_type, KeyboardInterrupt):
+        return
+    sys.__unraisablehook__(info)
 
 
 def _main(args: list[str], verbose: bool) -> int:

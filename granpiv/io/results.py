@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from granpiv._version import __version__
-from granpiv.errors import FormatError, InputError, OutputError
+from granpiv.errors import FormatError, InputError, OutputError, deferred_interrupts
 from granpiv.io.safe import abandon, check_room, output_lock, publish, write_failure
 
 #: ``input_sha256`` of a writer whose input is still being hashed (:class:`ResultWriter`)
@@ -127,7 +127,8 @@ class ResultWriter:
         ``OutputError``; the HDF5 file is then abandoned, not closed (see
         :func:`granpiv.io.safe.abandon`)."""
         try:
-            yield
+            with deferred_interrupts():  # Ctrl-C waits for the write (no half attribute)
+                yield
         except OutputError as exc:  # check_room refused before writing: the file is whole
             if self.tmp.exists() and self._file is not None:
                 raise OutputError(f"{exc}; {self.pairs_done} pairs are kept in {self.tmp}: "
