@@ -73,27 +73,10 @@ def _tr8(typingctx, src, i0, j, dst, c, r):
         for p in range(0, 8, 2):
             t += [shuf(rows[p], rows[p + 1], lo), shuf(rows[p], rows[p + 1], hi)]
         l2, h2 = [0, 1, 8, 9, 4, 5, 12, 13], [2, 3, 10, 11, 6, 7, 14, 15]
-        u = [
-            shuf(t[0], t[2], l2),
-            shuf(t[0], t[2], h2),
-            shuf(t[1], t[3], l2),
-            shuf(t[1], t[3], h2),
-            shuf(t[4], t[6], l2),
-            shuf(t[4], t[6], h2),
-            shuf(t[5], t[7], l2),
-            shuf(t[5], t[7], h2),
-        ]
+        # (t0, t2), (t1, t3), (t4, t6), (t5, t7), each low then high; then (u_i, u_i+4)
+        u = [shuf(t[i], t[i + 2], m) for i in (0, 1, 4, 5) for m in (l2, h2)]
         l4, h4 = [0, 1, 2, 3, 8, 9, 10, 11], [4, 5, 6, 7, 12, 13, 14, 15]
-        out = [
-            shuf(u[0], u[4], l4),
-            shuf(u[1], u[5], l4),
-            shuf(u[2], u[6], l4),
-            shuf(u[3], u[7], l4),
-            shuf(u[0], u[4], h4),
-            shuf(u[1], u[5], h4),
-            shuf(u[2], u[6], h4),
-            shuf(u[3], u[7], h4),
-        ]
+        out = [shuf(u[i], u[i + 4], m) for m in (l4, h4) for i in range(4)]
         for q in range(8):
             cq = builder.add(args[4], ir.Constant(i64, q))
             builder.store(out[q], ptr(db, cq, ds, args[5]), align=4)

@@ -203,17 +203,22 @@ def _reduce(soft: np.ndarray, f: int) -> np.ndarray:
     return soft
 
 
-def _soft_in(frame: np.ndarray, lut: np.ndarray, spans) -> np.ndarray:
+def _soft_in(frame: np.ndarray, lut: np.ndarray, spans, soft=None, roi=None) -> np.ndarray:
     """The soft image of an 8/16-bit ``frame`` (the lookup table ``lut``) in the rectangles
-    ``spans`` (r0, r1, c0, c1), zero elsewhere (overlapping rectangles get the same values)."""
+    ``spans`` (r0, r1, c0, c1), written into ``soft`` (default: a new zero image: zero
+    elsewhere) and multiplied by the mask ``roi`` when given (overlapping rectangles get the
+    same values)."""
     import cv2
 
-    soft = np.zeros(frame.shape, np.float32)
+    if soft is None:
+        soft = np.zeros(frame.shape, np.float32)
     for r0, r1, c0, c1 in spans:
         if frame.dtype == np.uint8:
             cv2.LUT(frame[r0:r1, c0:c1], lut.reshape(1, 256), dst=soft[r0:r1, c0:c1])
         else:
             np.take(lut, frame[r0:r1, c0:c1], out=soft[r0:r1, c0:c1])
+        if roi is not None:
+            soft[r0:r1, c0:c1] *= roi[r0:r1, c0:c1]
     return soft
 
 
@@ -494,13 +499,7 @@ def _prepare_active(arr, st, opts, level, floor, need_binary, reuse, near) -> Pr
         direct = False
         soft, smooth = _soft_and_smooth(reuse, halo, (h, w))
     if not direct:
-        for r0, r1, c0, c1 in halo:  # overlapping halos get the same exact values
-            if arr.dtype == np.uint8:
-                cv2.LUT(grey[r0:r1, c0:c1], lut.reshape(1, 256), dst=soft[r0:r1, c0:c1])
-            else:
-                np.take(lut, grey[r0:r1, c0:c1], out=soft[r0:r1, c0:c1])
-            if roi is not None:
-                soft[r0:r1, c0:c1] *= roi[r0:r1, c0:c1]
+        _soft_in(grey, lut, halo, soft, roi)
     if smooth_t is not None:
         mapping = _soft_map(arr.dtype, level, floor) if direct else None
         _blur_t(grey if direct else soft, rects, halo, st.blur, smooth_t, mapping)
