@@ -206,6 +206,13 @@ def _main(args: list[str], verbose: bool) -> int:
         return 130
     except BrokenPipeError:
         return 1
+    except SystemError as exc:  # a Ctrl-C inside a compiled call is wrapped in one
+        if _from_interrupt(exc):
+            _say("granpiv: interrupted")
+            return 130
+        if verbose:
+            raise
+        return _internal(exc)
     except (OSError, RuntimeError) as exc:  # a full disk, a read-only or vanished folder
         if verbose:
             raise
@@ -221,6 +228,18 @@ def _main(args: list[str], verbose: bool) -> int:
             raise
         return _internal(exc)
     return 0
+
+
+def _from_interrupt(exc: BaseException) -> bool:
+    """Whether ``exc`` was raised because of a KeyboardInterrupt (numba's dispatcher turns a
+    Ctrl-C during its call into "SystemError: ... returned a result with an exception set")."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return False
 
 
 def _internal(exc: BaseException) -> int:

@@ -153,12 +153,7 @@ def command(
     then replaced by one snapshot per frame): synthetic video with a ground-truth file whose
     masses are disk areas in white pixels, so PIV results compare with it directly.
     """
-    from granpiv.errors import InputError
     from granpiv.io.safe import MAX_CONFIG_BYTES, check_input_file
-    from granpiv.io.trajectory import TrajectoryWriter
-    from granpiv.md import auto_dt, simulate
-    from granpiv.md.model import STEPS_PER_CONTACT
-    from granpiv.simconfig import load_simulation
 
     if out is None and video is None:
         raise click.UsageError("give --out (trajectory) and/or --video (synthetic video)")
@@ -166,7 +161,21 @@ def command(
     if video is not None and truth is None:
         vp = Path(video.rstrip("/"))
         truth = str(vp.parent / (vp.stem + ".truth.h5"))
-    outputs = _check_outputs(config, out, video, truth, overwrite)
+    locks = _check_outputs(config, out, video, truth, overwrite)
+    with contextlib.ExitStack() as held:  # released (lock files removed) however the run ends
+        for lock in locks:
+            held.enter_context(lock)
+        _simulate(config, out, video, realism, truth, threads, overwrite, unsafe_dt, quiet)
+
+
+def _simulate(config, out, video, realism, truth, threads, overwrite, unsafe_dt, quiet) -> None:
+    """:func:`command` once its outputs are checked and locked."""
+    from granpiv.errors import InputError, check_interrupted
+    from granpiv.io.trajectory import TrajectoryWriter
+    from granpiv.md import auto_dt, simulate
+    from granpiv.md.model import STEPS_PER_CONTACT
+    from granpiv.simconfig import load_simulation
+
     _precheck(config, out or video)
     setup = load_simulation(config)
     safe_dt = auto_dt(setup.state, setup.model, setup.box)
@@ -212,8 +221,6 @@ def command(
     )
     progress = ProgressLine(n, enabled=not quiet)
     with contextlib.ExitStack() as stack:
-        for lock in outputs["locks"]:
-            stack.enter_context(lock)
         sinks = []
         film_done: list = []
         if film is not None:
@@ -229,6 +236,7 @@ def command(
             sinks.append(film.add_snapshot)
 
         def on_snapshot(snap) -> None:
+            check_interrupted()  # a Ctrl-C that Python lost still stops the run
             for sink in sinks:
                 sink(snap)
 
@@ -248,9 +256,10 @@ def command(
     )
 
 
-def _check_outputs(config, out, video, truth, overwrite: bool) -> dict:
+def _check_outputs(config, out, video, truth, overwrite: bool) -> list:
     """Check every output before the run: not the config, not one another, not an existing
-    file without ``overwrite``; take each one's lock (a second run is refused at once)."""
+    file without ``overwrite``; take each one's lock (a second run is refused at once) and
+    return the locks."""
     from granpiv.errors import InputError
     from granpiv.io.safe import check_output, output_lock
     from granpiv.synth.video import infer_format
@@ -265,7 +274,15 @@ def _check_outputs(config, out, video, truth, overwrite: bool) -> dict:
             _check_frame_folder(p, overwrite, config)
             continue
         check_output(p, overwrite=overwrite, inputs=[config], what=f"{what} file")
-    return {"locks": [output_lock(Path(p.rstrip("/"))) for _, p in named]}
+    locks: list = []
+    try:
+        for _, p in named:
+            locks.append(output_lock(Path(p.rstrip("/"))))
+    except BaseException:
+        for lock in locks:
+            lock.release()
+        raise
+    return locks
 
 
 def _check_frame_folder(video: str, overwrite: bool, config) -> None:

@@ -29,7 +29,7 @@ import stat
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 
-from granpiv.errors import InputError, OutputError
+from granpiv.errors import InputError, OutputError, check_interrupted
 
 
 def _same_or_inside(out: Path, other: Path) -> bool:
@@ -196,6 +196,7 @@ def atomic_output(path: str | Path, *, overwrite: bool = True) -> Iterator[Path]
     tmp = temp_path(final)
     try:
         yield tmp
+        check_interrupted()  # a Ctrl-C that Python lost: nothing is published
         publish(tmp, final, overwrite=overwrite)
     except BaseException as exc:
         with contextlib.suppress(OSError):
@@ -248,6 +249,7 @@ def atomic_folder(path: str | Path, *, overwrite: bool = False) -> Iterator[Path
     tmp.mkdir()
     try:
         yield tmp
+        check_interrupted()
         old = None
         if final.exists():
             old = final.with_name(f".{final.name}.{os.getpid()}.old")
@@ -312,6 +314,7 @@ def atomic_files(folder: str | Path, *, overwrite: bool = False) -> Iterator[Pat
     tmp.mkdir()
     try:
         yield tmp
+        check_interrupted()
         dest.mkdir(exist_ok=True)
         for q in sorted(tmp.iterdir()):
             publish(q, dest / q.name, overwrite=overwrite)

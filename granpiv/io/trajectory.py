@@ -27,7 +27,7 @@ from pathlib import Path
 import h5py
 
 from granpiv._version import __version__
-from granpiv.errors import FormatError, InputError
+from granpiv.errors import FormatError, InputError, check_interrupted, deferred_interrupts
 from granpiv.md import Box, ContactModel, Snapshot, Trajectory, Units
 
 KIND = "granpiv.md.trajectory"
@@ -114,9 +114,10 @@ class TrajectoryWriter:
             "E_R": snap.E_R,
             "contacts": snap.contacts,
         }
-        for name, ds in self._d.items():
-            ds.resize(k + 1, axis=0)
-            ds[k] = values[name]
+        with deferred_interrupts():  # Ctrl-C waits for the snapshot's writes
+            for name, ds in self._d.items():
+                ds.resize(k + 1, axis=0)
+                ds[k] = values[name]
         self._count += 1
 
     def close(self, ok: bool = True) -> None:
@@ -126,6 +127,11 @@ class TrajectoryWriter:
         self._f.close()
         self._f = None
         if ok:
+            try:
+                check_interrupted()  # a Ctrl-C that Python lost: nothing is published
+            except KeyboardInterrupt:
+                self._tmp.unlink(missing_ok=True)
+                raise
             os.replace(self._tmp, self.path)
         else:
             self._tmp.unlink(missing_ok=True)

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from granpiv.errors import InputError
+from granpiv.errors import InputError, deferred_interrupts
 from granpiv.md.model import INERTIA, Box, ContactModel, State, auto_dt
 
 #: Verlet-list skin (σ): the list holds pairs closer than 2 + skin and is rebuilt when some
@@ -355,10 +355,11 @@ def simulate(
                 frac = 0.0
             while step < k_s:
                 m = min(block, k_s - step)
-                x, xb, vp, vpb, wp, wpb, *lists, _, nc = K.run_block(
-                    m, dt, x, xb, v, vp, vpb, w, wp, wpb, f, tq, xref, *lists, skin,
-                    *margs, *bargs,
-                )  # fmt: skip
+                with deferred_interrupts():  # Ctrl-C: raised cleanly after the block
+                    x, xb, vp, vpb, wp, wpb, *lists, _, nc = K.run_block(
+                        m, dt, x, xb, v, vp, vpb, w, wp, wpb, f, tq, xref, *lists, skin,
+                        *margs, *bargs,
+                    )  # fmt: skip
                 step += m
                 if progress is not None:
                     progress(step * dt, float(t_end), step)
