@@ -20,20 +20,19 @@ def column_masses(u, m, keep, xs, xc, d0, d1, u_cm, thr, mt, mj, fl, fr):
     for b in range(n):
         nleft = 0
         for j in range(nx):
-            left = xs[j] < xc[b]
-            nleft += left
-            d = d0 if left else d1
-            st = 0.0
-            sj = 0.0
-            for i in range(ny):
+            nleft += xs[j] < xc[b]
+            mt[b, j] = 0.0
+            mj[b, j] = 0.0
+        for i in range(ny):  # row by row (memory order), each column's sum still in row order
+            for j in range(nx):
+                d = d0 if xs[j] < xc[b] else d1
                 along = (u[b, i, j] - u_cm) * d
                 mo = m[b, i, j]
-                if not (mo > 0 and np.isfinite(along)) or (masked and not keep[b, i, j]):
+                kept = keep[b, i, j] if masked else True
+                if not ((mo > 0) & np.isfinite(along) & kept):  # (no branches: random masks)
                     mo = 0.0
-                st += mo
-                sj += mo if along < thr else 0.0
-            mt[b, j] = st
-            mj[b, j] = sj
+                mt[b, j] += mo
+                mj[b, j] += mo if along < thr else 0.0
         fl[b] = np.nan  # walking away from the contact plane: leftwards, then rightwards
         for j in range(nleft - 1, -1, -1):
             if mt[b, j] > 0:

@@ -142,8 +142,11 @@ def translational_energy(weight, u, v) -> float:
         raise InputError(
             f"weight, u, v must share a shape (..., ny, nx), got {m.shape}, {uu.shape}, {vv.shape}"
         )
-    e = 0.5 * m * (uu * uu + vv * vv)
-    e = np.where(np.isfinite(e), e, 0.0)
+    e = uu * uu  # 1/2 m (u^2 + v^2) in place (the same numbers: x 0.5 is exact)
+    e += vv * vv
+    e *= m
+    e *= 0.5
+    e[~np.isfinite(e)] = 0.0
     out = e.sum(axis=(-2, -1))
     return float(out) if out.ndim == 0 else out
 
