@@ -408,7 +408,7 @@ def analyze_video(
     from granpiv.analysis.results import summary
     from granpiv.config import merge
     from granpiv.io.arrays import InvertedFrames, as_frame_source
-    from granpiv.io.provenance import utc_now
+    from granpiv.io.provenance import in_background, utc_now
     from granpiv.io.results import PENDING, ResultWriter, partial_path
     from granpiv.io.safe import check_output, output_lock
 
@@ -440,7 +440,7 @@ def analyze_video(
         _check_memory(tuple(src.shape[:2]), cfg, jobs)
         _check_contrast(video, src, a, b, cfg)
         # issue 17: the input's hash runs beside all that follows (GIL-free per 64 MB)
-        content_hash = _in_background(_content_hash, src, path, provenance)
+        content_hash = in_background(_content_hash, src, path, provenance)
 
         from granpiv.piv.video import video_binarization
         from granpiv.progress import stage  # issue 10: progress of every stage
@@ -635,26 +635,6 @@ def _started(src, cfg, a, b, times, jobs, binarization):
     stream = _start_stream(src, cfg, a, b, times, jobs, 0, binarization)
     with contextlib.closing(stream):
         yield stream
-
-
-def _in_background(fn, *args):
-    """Start ``fn(*args)`` in a thread; returns its Future (``result()`` waits for the value
-    and raises its exception).  For the input's SHA-256: hashlib and file reads release the GIL.
-    A daemon thread, not an executor's: an interrupted run exits at once instead of waiting
-    for the hash of a long video to finish."""
-    import threading
-    from concurrent.futures import Future
-
-    fut: Future = Future()
-
-    def run() -> None:
-        try:
-            fut.set_result(fn(*args))
-        except BaseException as exc:  # re-raised in the caller's thread
-            fut.set_exception(exc)
-
-    threading.Thread(target=run, name="granpiv-hash", daemon=True).start()
-    return fut
 
 
 def _block(start: int, arrays: dict, *, x: np.ndarray, y: np.ndarray):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import signal
@@ -273,3 +274,17 @@ def test_ctrl_c_inside_a_write_waits_for_its_end(monkeypatch):
     errors.check_interrupted()  # raised once: forgotten
     assert errors.request_interrupt() is True  # outside a section: raise at once
     errors.clear_interrupt()
+
+
+def test_analyze_reads_its_input_once_for_the_hash(toy_cine, tmp_path, monkeypatch):
+    from granpiv.io import provenance
+
+    monkeypatch.setattr(provenance, "_AHEAD", {})
+    started = []
+    start = provenance.start_sha256
+    monkeypatch.setattr(provenance, "start_sha256", lambda p: (started.append(p), start(p)))
+    out = tmp_path / "r.h5"
+    assert main(["analyze", str(toy_cine), "--out", str(out), "--px-per-cm", "12.5", "-q"]) == 0
+    assert started == [str(toy_cine)] and provenance._AHEAD == {}  # started, then taken
+    with h5py.File(out) as r:
+        assert r.attrs["input_sha256"] == hashlib.sha256(toy_cine.read_bytes()).hexdigest()

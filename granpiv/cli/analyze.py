@@ -69,6 +69,9 @@ def command(
     """
     from pathlib import Path
 
+    from granpiv.io.provenance import start_sha256
+
+    start_sha256(video)  # the input's hash runs beside everything that follows
     from granpiv.io.open import gap_options
     from granpiv.io.safe import MAX_CONFIG_BYTES, check_input_file, check_output
     from granpiv.pipeline import analyze_video, load_config, resolve_config_path

@@ -40,6 +40,52 @@ def _hash_file(h, path: Path) -> None:
             h.update(chunk)
 
 
+def in_background(fn, *args):
+    """Start ``fn(*args)`` in a thread; returns its Future (``result()`` waits for the value
+    and raises its exception).  For the input's SHA-256: hashlib and file reads release the
+    GIL.  A daemon thread, not an executor's: an interrupted run exits at once instead of
+    waiting for the hash of a long video to finish."""
+    import threading
+    from concurrent.futures import Future
+
+    fut: Future = Future()
+
+    def run() -> None:
+        try:
+            fut.set_result(fn(*args))
+        except BaseException as exc:  # re-raised in the caller's thread
+            fut.set_exception(exc)
+
+    threading.Thread(target=run, name="granpiv-hash", daemon=True).start()
+    return fut
+
+
+#: SHA-256s of video files started ahead (:func:`start_sha256`), by the file's identity
+_AHEAD: dict = {}
+
+
+def _identity(p: Path) -> tuple:
+    st = p.stat()
+    return (str(p.resolve()), st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns)
+
+
+def start_sha256(path: str | Path) -> None:
+    """Start the SHA-256 of the video file ``path`` now, in a thread: a later
+    :func:`input_sha256` of the same, unchanged file (path, inode, size and modification time)
+    waits for it instead of hashing again.  The CLI calls it first, so that the hash (~1 s a
+    1.4 GB film) runs beside the imports and checks.  Anything but a readable regular file is
+    left to :func:`input_sha256`."""
+    p = Path(path)
+    try:
+        if not p.is_file():
+            return
+        key = _identity(p)
+    except OSError:
+        return
+    if key not in _AHEAD:
+        _AHEAD[key] = in_background(input_sha256, p)
+
+
 def input_sha256(path: str | Path, files: list[Path] | None = None) -> str:
     """SHA-256 (hex) of a video file, or of an image folder's names and contents.
 
@@ -53,6 +99,9 @@ def input_sha256(path: str | Path, files: list[Path] | None = None) -> str:
     p = Path(path)
     h = hashlib.sha256()
     if p.is_file():
+        ahead = _AHEAD.pop(_identity(p), None)
+        if ahead is not None:
+            return ahead.result()
         _hash_file(h, p)
         return h.hexdigest()
     if files is None:

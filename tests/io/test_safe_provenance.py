@@ -162,3 +162,30 @@ def test_input_sha256_of_a_file_mapped_window_by_window_is_the_sha256_of_its_byt
     f = tmp_path / "v.cine"
     f.write_bytes(data)
     assert input_sha256(f) == hashlib.sha256(data).hexdigest()
+
+
+def test_a_hash_started_ahead_is_used_once_and_only_for_the_unchanged_file(tmp_path, monkeypatch):
+    """``start_sha256`` (called by the CLI first) hashes in a thread; ``input_sha256`` of
+    the same file then takes that result instead of reading the file again, and a file
+    changed since (size or modification time) is hashed anew."""
+    from granpiv.io import provenance
+
+    monkeypatch.setattr(provenance, "_AHEAD", {})
+    reads = []
+    hash_file = provenance._hash_file
+    monkeypatch.setattr(provenance, "_hash_file", lambda h, p: (reads.append(p), hash_file(h, p)))
+    f = tmp_path / "v.cine"
+    data = os.urandom(3 << 20)
+    f.write_bytes(data)
+    provenance.start_sha256(f)
+    assert input_sha256(f) == hashlib.sha256(data).hexdigest()
+    assert len(reads) == 1  # the early hash's read only
+    assert input_sha256(f) == hashlib.sha256(data).hexdigest() and len(reads) == 2  # once
+    provenance.start_sha256(f)
+    f.write_bytes(data[:-1])  # changed after the start: its hash is not the early one
+    os.utime(f, ns=(1, 1))
+    assert input_sha256(f) == hashlib.sha256(data[:-1]).hexdigest()
+    provenance.start_sha256(tmp_path / "missing.cine")  # left to input_sha256 (and its error)
+    provenance.start_sha256(tmp_path)
+    with pytest.raises(FileNotFoundError):
+        input_sha256(tmp_path / "missing.cine")
