@@ -306,3 +306,186 @@ def active_regions(tiles, h, w, t, k, kr, slack):
         halo[n, 2] = max(rects[n, 2] - kr, 0)
         halo[n, 3] = min(rects[n, 3] + kr, w)
     return rects, halo
+
+
+@intrinsic
+def _word(typingctx, a, i):
+    """The 8 bytes ``a[i : i + 8]`` of a C-contiguous 1-D bool/uint8 array as one uint64
+    (an unaligned load, no bounds checks)."""
+    if not (isinstance(a, types.Array) and a.ndim == 1 and a.layout == "C"):
+        return None
+    if a.dtype not in (types.boolean, types.uint8):
+        return None
+    sig = types.uint64(a, i)
+
+    def codegen(context, builder, signature, args):
+        arr = context.make_array(signature.args[0])(context, builder, value=args[0])
+        p = builder.gep(builder.bitcast(arr.data, ir.IntType(8).as_pointer()), [args[1]])
+        return builder.load(builder.bitcast(p, ir.IntType(64).as_pointer()), align=1)
+
+    return sig, codegen
+
+
+@intrinsic
+def _ctz(typingctx, x):
+    """The number of trailing zero bits of ``x`` (uint64, non-zero)."""
+    sig = types.uint64(types.uint64)
+
+    def codegen(context, builder, signature, args):
+        return builder.cttz(args[0], ir.Constant(ir.IntType(1), 1))
+
+    return sig, codegen
+
+
+#: eight white bytes (bool True is byte 1)
+_ALL_WHITE = np.uint64(0x0101010101010101)
+#: multiplies eight 0/1 bytes into one byte of their bits (byte i -> bit i) in the top byte
+_GATHER = np.uint64(0x0102040810204080)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _row_runs(flat, base, c0, c1, starts, ends, n):
+    """Write to ``starts[n:]``, ``ends[n:]`` (room for (c1 - c0 + 1) // 2 more) the white
+    runs ``[start, end)`` of ``row[c0:c1]``, ``row = flat[base:]`` (a run touching c0 or c1
+    stops there); return the new count.  Eight pixels at a time: skipped where all black outside a run or all white
+    inside one, else their bits' edges (white after black: a start; black after white: an
+    end)."""
+    ns = ne = n
+    c = c0
+    inside = np.uint64(0)  # the pixel before c is white (in a run)
+    zero, one, byte = np.uint64(0), np.uint64(1), np.uint64(0xFF)
+    while c < c1:
+        skip = _ALL_WHITE if inside else zero  # 8 pixels that change nothing
+        while c + 8 <= c1 and _word(flat, base + c) == skip:
+            c += 8
+        if c >= c1:
+            break
+        if c + 8 <= c1:
+            bits = (_word(flat, base + c) * _GATHER) >> np.uint64(56)
+            last = (bits >> np.uint64(7)) & one
+        else:  # the last 1-7 pixels; the black beyond ends an open run
+            bits = zero
+            for q in range(c1 - c):
+                bits |= np.uint64(flat[base + c + q]) << np.uint64(q)
+            last = zero
+        before = ((bits << one) | inside) & byte
+        up, down = bits & ~before & byte, ~bits & before & byte
+        while up:
+            starts[ns] = c + np.int64(_ctz(up))
+            ns += 1
+            up &= up - one
+        while down:
+            ends[ne] = c + np.int64(_ctz(down))
+            ne += 1
+            down &= down - one
+        inside = last
+        c += 8
+    if inside:
+        ends[ne] = c1
+        ne += 1
+    return ne
+
+
+@njit(cache=True, nogil=True)
+def _grown(a, need):
+    """``a`` copied into an array of at least ``need`` values (twice as many, or more)."""
+    out = np.empty(max(2 * a.size, need), a.dtype)
+    out[: a.size] = a
+    return out
+
+
+@njit(cache=True, nogil=True)
+def _root(parent, i):
+    """The root of ``i`` in the union-find forest ``parent`` (paths halved on the way)."""
+    while parent[i] != i:
+        parent[i] = parent[parent[i]]
+        i = parent[i]
+    return i
+
+
+@njit(cache=True, nogil=True)
+def _runs_in_tiles(white, tiles, t):
+    """The white runs of every row of ``white`` scanned over the ``t`` px tiles marked in
+    ``tiles`` (:func:`_row_runs`): starts, ends (int64) and the index of each row's first
+    run (row r: ``first[r]`` .. ``first[r + 1] - 1``, in column order)."""
+    h, w = white.shape
+    flat = white.reshape(h * w)
+    starts = np.empty(4096, np.int64)
+    ends = np.empty(4096, np.int64)
+    first = np.zeros(h + 1, np.int64)
+    span = np.empty((tiles.shape[1], 2), np.int64)  # a row of tiles' stretches of marked tiles
+    n = 0
+    for ti in range(tiles.shape[0]):
+        m = 0
+        j = 0
+        while j < tiles.shape[1]:
+            if tiles[ti, j]:
+                k = j
+                while k < tiles.shape[1] and tiles[ti, k]:
+                    k += 1
+                span[m, 0], span[m, 1] = j * t, min(k * t, w)
+                m += 1
+                j = k
+            j += 1
+        rows = range(ti * t, min((ti + 1) * t, h))
+        room = 0  # the most runs these rows can hold
+        for q in range(m):
+            room += (span[q, 1] - span[q, 0] + 1) // 2
+        need = n + room * len(rows)
+        if need > starts.size:  # (not in the loops below: no reference counting there)
+            starts, ends = _grown(starts, need), _grown(ends, need)
+        for r in rows:
+            first[r] = n
+            for q in range(m):
+                n = _row_runs(flat, r * w, span[q, 0], span[q, 1], starts, ends, n)
+    first[h] = n
+    return starts, ends, first
+
+
+@njit(cache=True, nogil=True)
+def drop_small_runs(white, min_area, out, tiles, t):
+    """Clear in ``out`` (``white`` itself or a copy) the white 8-connected components of
+    ``white`` with fewer than ``min_area`` pixels, whose white pixels all lie in the ``t`` px
+    tiles marked in ``tiles`` (shape (ceil(h / t), ceil(w / t))); return how many pixels were
+    cleared.
+
+    Labels runs, not pixels: the white runs of each row (:func:`_runs_in_tiles`), joined by
+    union-find to the runs of the row above they touch (8-connected: their columns overlap
+    once each is widened by one); a component's area is the sum of its runs' lengths.  The
+    same result as labelling every pixel (``cv2.connectedComponentsWithStats``, connectivity
+    8) and dropping the small components; every run is found before any is cleared."""
+    h, w = white.shape
+    starts, ends, first = _runs_in_tiles(white, tiles, t)
+    n = first[h]
+    parent = np.arange(n)
+    for r in range(1, h):
+        p, p1 = first[r - 1], first[r]  # runs of the row above, in column order
+        for q in range(first[r], first[r + 1]):
+            s, e = starts[q], ends[q]
+            while p < p1 and ends[p] < s:  # ends left of s - 1: touches no later run either
+                p += 1
+            m = p
+            while m < p1 and starts[m] <= e:  # (and ends at s - 1 or later): touches
+                a, b = _root(parent, q), _root(parent, m)
+                if a != b:
+                    parent[max(a, b)] = min(a, b)
+                m += 1
+    area = np.zeros(n, np.int64)
+    for q in range(n):
+        area[_root(parent, q)] += ends[q] - starts[q]
+    removed = 0
+    for r in range(h):
+        for q in range(first[r], first[r + 1]):
+            if area[_root(parent, q)] < min_area:
+                out[r, starts[q] : ends[q]] = False
+                removed += ends[q] - starts[q]
+    return removed
+
+
+@njit(cache=True, nogil=True)
+def drop_small(white, min_area, out):
+    """Clear in ``out`` (``white`` itself or a copy; C-contiguous bool) the white 8-connected
+    components of fewer than ``min_area`` pixels; return how many pixels were cleared
+    (:func:`drop_small_runs` over the whole frame)."""
+    h, w = white.shape
+    return drop_small_runs(white, min_area, out, np.ones((1, 1), np.bool_), max(h, w, 1))

@@ -393,7 +393,7 @@ def _clean(white: np.ndarray, opts: dict, tiles: np.ndarray | None = None) -> np
     """The thresholded frame ``white`` cleaned as :func:`granpiv.image.binarize` does with the
     options' opening, hole filling and minimum area (the same pixels).
 
-    The common case, a minimum area alone, is done by :func:`granpiv.piv._kernels.drop_small`
+    The common case, a minimum area alone, is done by :func:`granpiv.piv._prep_kernels.drop_small`
     (each search stops once a component is known to be large: ~10x faster than labelling
     every component of a 1200 x 1200 frame; with ``tiles``, the :data:`ACTIVE_TILE` px tiles
     holding every white pixel, only those are scanned); the returned array is ``white`` itself
@@ -405,14 +405,14 @@ def _clean(white: np.ndarray, opts: dict, tiles: np.ndarray | None = None) -> np
     if whole and min_area >= 0 and not opts.get("opening_radius") and not opts.get("fill_holes"):
         if min_area <= 1:
             return white
-        from granpiv.piv import _kernels
+        from granpiv.piv import _prep_kernels
 
         white = np.ascontiguousarray(white, dtype=bool)
         out = white.copy()
         if tiles is None:
-            removed = _kernels.drop_small(white, int(min_area), out)
+            removed = _prep_kernels.drop_small(white, int(min_area), out)
         else:
-            removed = _kernels.drop_small_tiles(white, int(min_area), out, tiles, ACTIVE_TILE)
+            removed = _prep_kernels.drop_small_runs(white, int(min_area), out, tiles, ACTIVE_TILE)
         return out if removed else white
     keys = ("opening_radius", "fill_holes", "max_hole_area", "min_area")
     return binarize(white, **{k: opts[k] for k in keys if k in opts})
@@ -562,9 +562,9 @@ def _drop_small_in_place(
         return None
     if min_area <= 1:
         return 0
-    from granpiv.piv import _kernels
+    from granpiv.piv import _prep_kernels
 
-    return int(_kernels.drop_small_tiles(white, int(min_area), white, tiles, tile))
+    return int(_prep_kernels.drop_small_runs(white, int(min_area), white, tiles, tile))
 
 
 def binary_frame(frame, level: float, opts: dict) -> np.ndarray | None:

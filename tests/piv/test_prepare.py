@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from granpiv.image.morphology import remove_small
-from granpiv.piv import _kernels
+from granpiv.piv import _prep_kernels
 from granpiv.piv.prepare import _clean
 
 
@@ -27,7 +27,7 @@ def test_drop_small_equals_connected_components(seed, min_area):
     shape = (int(rng.integers(20, 120)), int(rng.integers(20, 120)))
     white = _specks(rng, shape, float(rng.uniform(0.01, 0.3)))
     out = white.copy()
-    removed = _kernels.drop_small(white, min_area, out)
+    removed = _prep_kernels.drop_small(white, min_area, out)
     want = remove_small(white, min_area)  # the reference: label every component
     np.testing.assert_array_equal(out, want)
     assert removed == int(white.sum() - want.sum())
