@@ -347,9 +347,9 @@ _GATHER = np.uint64(0x0102040810204080)
 def _row_runs(flat, base, c0, c1, starts, ends, n):
     """Write to ``starts[n:]``, ``ends[n:]`` (room for (c1 - c0 + 1) // 2 more) the white
     runs ``[start, end)`` of ``row[c0:c1]``, ``row = flat[base:]`` (a run touching c0 or c1
-    stops there); return the new count.  Eight pixels at a time: skipped where all black outside a run or all white
-    inside one, else their bits' edges (white after black: a start; black after white: an
-    end)."""
+    stops there); return the new count.  Eight pixels at a time: skipped where all black
+    outside a run or all white inside one, else their bits' edges (white after black: a
+    start; black after white: an end)."""
     ns = ne = n
     c = c0
     inside = np.uint64(0)  # the pixel before c is white (in a run)
@@ -404,7 +404,7 @@ def _root(parent, i):
 
 
 @njit(cache=True, nogil=True)
-def _runs_in_tiles(white, tiles, t):
+def runs_in_tiles(white, tiles, t):
     """The white runs of every row of ``white`` scanned over the ``t`` px tiles marked in
     ``tiles`` (:func:`_row_runs`): starts, ends (int64) and the index of each row's first
     run (row r: ``first[r]`` .. ``first[r + 1] - 1``, in column order)."""
@@ -447,15 +447,23 @@ def drop_small_runs(white, min_area, out, tiles, t):
     """Clear in ``out`` (``white`` itself or a copy) the white 8-connected components of
     ``white`` with fewer than ``min_area`` pixels, whose white pixels all lie in the ``t`` px
     tiles marked in ``tiles`` (shape (ceil(h / t), ceil(w / t))); return how many pixels were
-    cleared.
+    cleared (:func:`drop_runs` of :func:`runs_in_tiles`)."""
+    starts, ends, first = runs_in_tiles(white, tiles, t)
+    return drop_runs(starts, ends, first, min_area, out)
 
-    Labels runs, not pixels: the white runs of each row (:func:`_runs_in_tiles`), joined by
-    union-find to the runs of the row above they touch (8-connected: their columns overlap
-    once each is widened by one); a component's area is the sum of its runs' lengths.  The
-    same result as labelling every pixel (``cv2.connectedComponentsWithStats``, connectivity
-    8) and dropping the small components; every run is found before any is cleared."""
-    h, w = white.shape
-    starts, ends, first = _runs_in_tiles(white, tiles, t)
+
+@njit(cache=True, nogil=True)
+def drop_runs(starts, ends, first, min_area, out):
+    """Clear in ``out`` the white 8-connected components of fewer than ``min_area`` pixels
+    of the frame whose white runs are ``starts``, ``ends``, ``first`` (:func:`runs_in_tiles`),
+    and empty their runs (``ends = starts``); return how many pixels were cleared.
+
+    Labels runs, not pixels: each run joined by union-find to the runs of the row above it
+    touches (8-connected: their columns overlap once each is widened by one); a component's
+    area is the sum of its runs' lengths.  The same result as labelling every pixel
+    (``cv2.connectedComponentsWithStats``, connectivity 8) and dropping the small
+    components; the runs were all found before any is cleared, so ``out`` may be the frame."""
+    h = first.size - 1
     n = first[h]
     parent = np.arange(n)
     for r in range(1, h):
@@ -479,7 +487,99 @@ def drop_small_runs(white, min_area, out, tiles, t):
             if area[_root(parent, q)] < min_area:
                 out[r, starts[q] : ends[q]] = False
                 removed += ends[q] - starts[q]
+                ends[q] = starts[q]
     return removed
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _add(a, k, out):
+    """``out[:] = a + k`` (int32; indices from 0: a vectorized loop)."""
+    for j in range(out.size):
+        out[j] = a[j] + k
+
+
+@njit(cache=True, nogil=True)
+def integral_of_runs(starts, ends, first, integ):
+    """``cv2.integral`` (int32, shape (h + 1, w + 1)) of the binary frame whose white runs
+    are ``starts``, ``ends``, ``first`` (:func:`runs_in_tiles`; empty runs skipped), written
+    into ``integ``: row r + 1 is row r plus the white count of frame row r left of each
+    column, which is constant between runs and rises by one a pixel along them; returns
+    ``integ``."""
+    h = integ.shape[0] - 1
+    integ[0, :] = 0
+    for r in range(h):
+        prev, out = integ[r], integ[r + 1]
+        out[0] = 0
+        k = np.int32(0)  # white pixels of the row left of column c
+        c = 0
+        for q in range(first[r], first[r + 1]):
+            s, e = starts[q], ends[q]
+            if e <= s:
+                continue
+            _add(prev[c + 1 : s + 1], k, out[c + 1 : s + 1])
+            ramp, base = out[s + 1 : e + 1], prev[s + 1 : e + 1]
+            for j in range(ramp.size):
+                ramp[j] = base[j] + k + np.int32(j + 1)
+            k += np.int32(e - s)
+            c = e
+        _add(prev[c + 1 :], k, out[c + 1 :])
+    return integ
+
+
+@njit(cache=True, nogil=True)
+def threshold_tiles(frame, flipped, thr, grey, white, t):
+    """``grey[:] = frame`` (``frame[::-1]`` when ``flipped``: a bottom-up view) and ``white =
+    grey > thr`` (``thr`` in the frame's dtype; all C-contiguous), and which ``t`` px tiles
+    hold a white pixel (:func:`tiles_of`), in one pass."""
+    h, w = grey.shape
+    tiles = np.zeros((-(-h // t), -(-w // t)), np.bool_)
+    seen = np.zeros(w, np.bool_)  # white anywhere in the column, in this row of tiles
+    for r in range(h):
+        f, g, out = frame[h - 1 - r if flipped else r], grey[r], white[r]
+        for c in range(w):
+            v = f[c]
+            g[c] = v
+            b = v > thr
+            out[c] = b
+            seen[c] |= b
+        if r % t == t - 1 or r == h - 1:
+            _mark_tiles(seen, t, tiles[r // t])
+            seen[:] = False
+    return tiles
+
+
+@njit(cache=True, nogil=True)
+def _mark_tiles(seen, t, marks):
+    """``marks[j] = any(seen[j t : (j + 1) t])`` (bool; 8 pixels a load)."""
+    zero = np.uint64(0)
+    w = seen.size
+    for j in range(marks.size):
+        c, c1 = j * t, min((j + 1) * t, w)
+        hit = False
+        while c + 8 <= c1 and not hit:
+            hit = _word(seen, c) != zero
+            c += 8
+        while c < c1 and not hit:
+            hit = seen[c]
+            c += 1
+        marks[j] = hit
+
+
+@njit(cache=True, nogil=True)
+def tiles_of(white, t):
+    """Which ``t`` px tiles of ``white`` (bool) hold a white pixel; bool, shape (ceil(h / t),
+    ceil(w / t))."""
+    h, w = white.shape
+    tiles = np.zeros((-(-h // t), -(-w // t)), np.bool_)
+    seen = np.zeros(w, np.bool_)
+    for r in range(h):
+        row = white[r]
+        for c in range(w):
+            seen[c] |= row[c]
+        if r % t == t - 1 or r == h - 1:
+            _mark_tiles(seen, t, tiles[r // t])
+            seen[:] = False
+    return tiles
 
 
 @njit(cache=True, nogil=True)

@@ -459,28 +459,30 @@ def _prepare_active(arr, st, opts, level, floor, need_binary, reuse, near) -> Pr
     a cold pair's coarse correlation asks for it.  The frame's copy, binary and integral
     images reuse the buffers of the recycled frame ``reuse``.
     """
-    import cv2
-
     from granpiv.image import roi_mask
     from granpiv.piv import _prep_kernels
 
     h, w = arr.shape
     bufs = _buffers(reuse, arr)
     grey = bufs["frame"]  # a private copy (bottom-up .cine frames are views of the file)
-    np.copyto(grey, arr)
     white = bufs["white"]
-    if arr.dtype == np.uint8:  # x > level; OpenCV compares with floor(level) for 8-bit data
-        cv2.threshold(grey, float(level), 1, cv2.THRESH_BINARY, dst=white.view(np.uint8))
-    else:
-        np.greater(grey, level, out=white)
     roi = opts.get("roi")
     if roi is not None:
         roi = roi_mask(roi, arr.shape)
-        white &= roi
+    tiles = _threshold(arr, level, grey, white, roi)
+    # the binary frame and its integral image from its white runs (while it is in the cache)
+    runs = _prep_kernels.runs_in_tiles(white, tiles, ACTIVE_TILE)
+    binary, exact = white, True  # exact: the runs are binary's
+    if need_binary and _cleans(opts):
+        min_area = _min_area_alone(opts)
+        if min_area is None:  # other clean-up options: a cleaned copy
+            binary = _clean(white, opts, tiles)
+            exact = binary is white
+        elif min_area > 1:  # in place: the same pixels (drop_runs)
+            _prep_kernels.drop_runs(*runs, min_area, white)
+    integ = _prep_kernels.integral_of_runs(*runs, bufs["integral"]) if exact else None
     kr = int(math.ceil(3 * st.blur))
     radius = st.window + 2 * int(math.ceil(st.max_displacement)) + kr + 4
-    integ = cv2.integral(white.view(np.uint8), bufs["integral"], sdepth=cv2.CV_32S)
-    tiles = _prep_kernels.white_tiles(integ, ACTIVE_TILE)  # as _white_tiles
     near_tiles = tiles
     if near is not None and near.tiles is not None and near.tiles.shape == tiles.shape:
         near_tiles = tiles | near.tiles  # frame b of a pair is read around frame a's particles
@@ -505,21 +507,13 @@ def _prepare_active(arr, st, opts, level, floor, need_binary, reuse, near) -> Pr
         _blur_t(grey if direct else soft, rects, halo, st.blur, smooth_t, mapping)
     else:
         _blur(soft, rects, halo, st.blur, smooth)
-    binary, exact = white, True  # exact: integ is binary's integral image
-    if need_binary and _cleans(opts):
-        removed = _drop_small_in_place(white, opts, tiles)
-        if removed is None:  # other clean-up options: a cleaned copy
-            binary = _clean(white, opts, tiles)
-            exact = binary is white
-        elif removed:
-            cv2.integral(white.view(np.uint8), integ, sdepth=cv2.CV_32S)
     frame = PreparedFrame(
         binary,
         soft,
         smooth,
         st.downsample,
         spans=halo,
-        integral=integ if exact else None,
+        integral=integ,
         tiles=tiles,
         _frame=grey if soft is None else None,
         _lut=lut,
@@ -529,6 +523,44 @@ def _prepare_active(arr, st, opts, level, floor, need_binary, reuse, near) -> Pr
         frame._smooth_t = smooth_t
         return frame
     return _with_spare(frame, reuse)
+
+
+def _threshold(arr, level, grey, white, roi) -> np.ndarray:
+    """``grey[:] = arr`` and ``white = arr > level`` (OpenCV's and numpy's comparison: for
+    integer grey values, ``> floor(level)``) within the mask ``roi`` (None: everywhere), and
+    which :data:`ACTIVE_TILE` px tiles hold a white pixel (:func:`_white_tiles`' tiles)."""
+    import cv2
+
+    from granpiv.piv import _prep_kernels
+
+    top = np.iinfo(grey.dtype).max
+    if roi is None and math.isfinite(level) and level >= 0:  # one pass
+        thr = grey.dtype.type(min(math.floor(level), top))
+        src, flipped = arr, False  # (C-contiguous rows: the kernel's vectorized loop)
+        if not arr.flags.c_contiguous:
+            src, flipped = arr[::-1], True
+            if not src.flags.c_contiguous:
+                np.copyto(grey, arr)
+                src, flipped = grey, False
+        return _prep_kernels.threshold_tiles(src, flipped, thr, grey, white, ACTIVE_TILE)
+    np.copyto(grey, arr)
+    if grey.dtype == np.uint8:  # x > level; OpenCV compares with floor(level) for 8-bit data
+        cv2.threshold(grey, float(level), 1, cv2.THRESH_BINARY, dst=white.view(np.uint8))
+    else:
+        np.greater(grey, level, out=white)
+    if roi is not None:
+        white &= roi
+    return _prep_kernels.tiles_of(white, ACTIVE_TILE)
+
+
+def _min_area_alone(opts: dict) -> int | None:
+    """The minimum area when it is the only clean-up the options ask for (a whole number
+    >= 0; no opening, no hole filling), else None."""
+    min_area = opts.get("min_area", 0)
+    whole = isinstance(min_area, int | np.integer) and not isinstance(min_area, bool)
+    if not whole or min_area < 0 or opts.get("opening_radius") or opts.get("fill_holes"):
+        return None
+    return int(min_area)
 
 
 def _buffers(reuse, arr) -> dict:
@@ -554,17 +586,16 @@ def _drop_small_in_place(
     (which must be C-contiguous; its white pixels all in the ``tile`` px tiles marked in
     ``tiles``): the number of pixels cleared; None for other options.
 
-    In place is the same result: a component is cleared only once walked in full, and no
-    other component reaches its pixels."""
-    min_area = opts.get("min_area", 0)
-    whole = isinstance(min_area, int | np.integer) and not isinstance(min_area, bool)
-    if not whole or min_area < 0 or opts.get("opening_radius") or opts.get("fill_holes"):
+    In place is the same result: every white run is found before any is cleared
+    (:func:`granpiv.piv._prep_kernels.drop_runs`)."""
+    min_area = _min_area_alone(opts)
+    if min_area is None:
         return None
     if min_area <= 1:
         return 0
     from granpiv.piv import _prep_kernels
 
-    return int(_prep_kernels.drop_small_runs(white, int(min_area), white, tiles, tile))
+    return int(_prep_kernels.drop_small_runs(white, min_area, white, tiles, tile))
 
 
 def binary_frame(frame, level: float, opts: dict) -> np.ndarray | None:
