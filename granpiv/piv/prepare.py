@@ -470,7 +470,8 @@ def _prepare_active(arr, st, opts, level, floor, need_binary, reuse, near) -> Pr
     if roi is not None:
         roi = roi_mask(roi, arr.shape)
     tiles = _threshold(arr, level, grey, white, roi)
-    # the binary frame and its integral image from its white runs (while it is in the cache)
+    # the binary frame's white runs, found while it is in the cache: the minimum area is
+    # dropped on them and the integral image made from them (below)
     runs = _prep_kernels.runs_in_tiles(white, tiles, ACTIVE_TILE)
     binary, exact = white, True  # exact: the runs are binary's
     if need_binary and _cleans(opts):
@@ -480,7 +481,6 @@ def _prepare_active(arr, st, opts, level, floor, need_binary, reuse, near) -> Pr
             exact = binary is white
         elif min_area > 1:  # in place: the same pixels (drop_runs)
             _prep_kernels.drop_runs(*runs, min_area, white)
-    integ = _prep_kernels.integral_of_runs(*runs, bufs["integral"]) if exact else None
     kr = int(math.ceil(3 * st.blur))
     radius = st.window + 2 * int(math.ceil(st.max_displacement)) + kr + 4
     near_tiles = tiles
@@ -507,6 +507,8 @@ def _prepare_active(arr, st, opts, level, floor, need_binary, reuse, near) -> Pr
         _blur_t(grey if direct else soft, rects, halo, st.blur, smooth_t, mapping)
     else:
         _blur(soft, rects, halo, st.blur, smooth)
+    # (after the blur, which reads the grey frame while it is still in the cache)
+    integ = _prep_kernels.integral_of_runs(*runs, bufs["integral"]) if exact else None
     frame = PreparedFrame(
         binary,
         soft,

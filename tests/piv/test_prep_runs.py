@@ -32,7 +32,8 @@ def _blobs(rng, shape, n):
         kind = rng.integers(0, 4)
         r, c = int(rng.integers(-3, h)), int(rng.integers(-3, w))
         if kind == 0:  # a rectangle (cut by the border where it reaches it)
-            m[max(r, 0) : r + int(rng.integers(1, 9)), max(c, 0) : c + int(rng.integers(1, 9))] = True
+            dr, dc = int(rng.integers(1, 9)), int(rng.integers(1, 9))
+            m[max(r, 0) : r + dr, max(c, 0) : c + dc] = True
         elif kind == 1:  # a diagonal chain: 8-connected only
             for k in range(int(rng.integers(2, 30))):
                 if 0 <= r + k < h and 0 <= c + k < w:
