@@ -493,7 +493,7 @@ def _prepare_active(arr, st, opts, level, floor, need_binary, reuse, near) -> Pr
     lut = _soft_lut(arr.dtype, level, floor)
     soft = smooth = smooth_t = None
     if kr == 3 and _fit_reads_transposed(st) and _opencv_blurs_avx2():  # blur into smooth_t
-        smooth_t = _t_buffer(reuse, halo, (w, h))
+        smooth_t = _t_buffer(reuse, halo if len(rects) == 1 else rects, (w, h))
         direct = roi is None and _soft_map(arr.dtype, level, floor) is not None
         if not direct:
             soft = _soft_only(reuse, halo, (h, w))
@@ -697,11 +697,12 @@ def _soft_only(reuse, halo, shape):
     return np.zeros(shape, np.float32)
 
 
-def _t_buffer(reuse, halo, shape):
+def _t_buffer(reuse, written, shape):
     """The transposed smoothed image's buffer of a new frame: the recycled frame's (its own or
-    the spare it held), cleared where that frame wrote and the new halo does not overwrite; else
-    a new zero image.  In a frame of several rectangles only the rectangles are written: the
-    rest of their halos is zero, as in :func:`_blur`'s ``smooth``."""
+    the spare it held), cleared where that frame wrote (its spans) and the new frame will not
+    overwrite (``written``: the rectangles (r0, r1, c0, c1) it will write in full, which
+    :func:`_blur_t` fills: one rectangle's whole halo, or several rectangles without their
+    halos, which stay zero as in :func:`_blur`'s ``smooth``); else a new zero image."""
     buf = old = None
     if reuse is not None:
         if reuse._smooth_t is not None:
@@ -711,9 +712,21 @@ def _t_buffer(reuse, halo, shape):
         reuse._smooth_t = reuse._smooth_t_spare = reuse._spare_spans = None
     if buf is None or buf.shape != shape or buf.dtype != np.float32:
         return np.zeros(shape, np.float32)
-    flip = None if old is None else np.asarray(old)[:, [2, 3, 0, 1]]  # (c0, c1, r0, r1)
-    _cleared((buf,), flip, np.asarray(halo)[:, [2, 3, 0, 1]], shape)
+    if old is None:
+        buf.fill(0.0)
+        return buf
+    for r0, r1, c0, c1 in _outside_all(old, written):  # (transposed: columns are rows)
+        buf[c0:c1, r0:r1] = 0.0
     return buf
+
+
+def _outside_all(old, new) -> list[tuple[int, int, int, int]]:
+    """The part of the rectangles ``old`` (r0, r1, c0, c1) outside every rectangle ``new``, as
+    rectangles (:func:`_outside`, one new rectangle after the other)."""
+    pieces = [tuple(int(x) for x in b) for b in old]
+    for n in new:
+        pieces = [q for p in pieces for q in _outside(p, n)]
+    return pieces
 
 
 def _blur(soft, rects, halo, blur, smooth) -> None:

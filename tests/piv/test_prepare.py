@@ -106,3 +106,24 @@ def test_binary_frame_equals_binarize_at_the_videos_level(dtype, seed):
                   {"background": np.zeros(shape)}):  # fmt: skip
         assert binary_frame(frame, level, other) is None
     assert binary_frame(frame.astype(np.float32), level, {}) is None
+
+
+def test_outside_all_covers_exactly_the_old_rectangles_minus_every_new_one():
+    from granpiv.piv.prepare import _outside_all
+
+    rng = np.random.default_rng(1)
+    for _ in range(300):
+        old = [[*np.sort(rng.integers(0, 20, 2)), *np.sort(rng.integers(0, 20, 2))]
+               for _ in range(int(rng.integers(1, 4)))]  # fmt: skip
+        new = [[*np.sort(rng.integers(0, 20, 2)), *np.sort(rng.integers(0, 20, 2))]
+               for _ in range(int(rng.integers(0, 5)))]  # fmt: skip
+        want = np.zeros((20, 20), bool)
+        for r0, r1, c0, c1 in old:
+            want[r0:r1, c0:c1] = True
+        for r0, r1, c0, c1 in new:
+            want[r0:r1, c0:c1] = False
+        got = np.zeros((20, 20), bool)
+        for r0, r1, c0, c1 in _outside_all(old, new):
+            assert not got[r0:r1, c0:c1].any() or len(old) > 1  # one old rectangle: no overlap
+            got[r0:r1, c0:c1] = True
+        np.testing.assert_array_equal(got, want)
