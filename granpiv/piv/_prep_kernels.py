@@ -542,10 +542,17 @@ def threshold_tiles(frame, flipped, thr, grey, white, t):
             b = v > thr
             out[c] = b
             seen[c] |= b
-        if r % t == t - 1 or r == h - 1:
-            _mark_tiles(seen, t, tiles[r // t])
-            seen[:] = False
+        _close_tile_row(seen, r, h, t, tiles)
     return tiles
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _close_tile_row(seen, r, h, t, tiles):
+    """After the last row ``r`` of a row of ``t`` px tiles: mark its tiles from ``seen`` (the
+    columns with a white pixel there) and clear ``seen``."""
+    if r % t == t - 1 or r == h - 1:
+        _mark_tiles(seen, t, tiles[r // t])
+        seen[:] = False
 
 
 @njit(cache=True, nogil=True)
@@ -576,9 +583,7 @@ def tiles_of(white, t):
         row = white[r]
         for c in range(w):
             seen[c] |= row[c]
-        if r % t == t - 1 or r == h - 1:
-            _mark_tiles(seen, t, tiles[r // t])
-            seen[:] = False
+        _close_tile_row(seen, r, h, t, tiles)
     return tiles
 
 
