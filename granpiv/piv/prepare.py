@@ -254,7 +254,8 @@ def prepare_frame(
     A boolean frame is its own soft image.  A grey frame is binarized with
     :func:`granpiv.image.binarize` (``binarize_options`` passed on) at ``level`` (default: the
     method's level for this frame, :func:`frame_level`) and mapped by :func:`soft_image`
-    around that level.  ``need_binary=False`` skips the binary clean-up (frame b of a pair).
+    around that level.  ``need_binary=False`` skips the binary clean-up and its integral
+    image (frame b of a pair).
     ``reuse``: a prepared frame no longer needed, whose image buffers are overwritten (a video
     loop recycles them: fresh 6 MB arrays cost their page faults, ~2 ms a 1200 x 1200 frame).
     ``floor``: the plate's grey value for :func:`soft_image` (default: this frame's).
@@ -472,8 +473,8 @@ def _prepare_active(arr, st, opts, level, floor, need_binary, reuse, near) -> Pr
     tiles = _threshold(arr, level, grey, white, roi)
     # the binary frame's white runs, found while it is in the cache: the minimum area is
     # dropped on them and the integral image made from them (below)
-    runs = _prep_kernels.runs_in_tiles(white, tiles, ACTIVE_TILE)
-    binary, exact = white, True  # exact: the runs are binary's
+    runs = _prep_kernels.runs_in_tiles(white, tiles, ACTIVE_TILE) if need_binary else None
+    binary, exact = white, need_binary  # exact: the runs are binary's (frame b: no integral)
     if need_binary and _cleans(opts):
         min_area = _min_area_alone(opts)
         if min_area is None:  # other clean-up options: a cleaned copy
