@@ -13,6 +13,13 @@ whose row pass fuses its sixth tap only.  These were measured against ``cv2.Gaus
 (opencv-python 5.1, AVX2 dispatch) on every region width 1-1207 (tests/piv/test_prep_kernels.py
 compares them on each run); the fused steps are written as ``llvm.fma`` calls, so no compiler
 flag can change them.
+
+The binary frame is handled as white runs: :func:`threshold_tiles` thresholds (and copies) the
+frame and marks the tiles holding white pixels in one pass, :func:`runs_in_tiles` lists each
+row's runs over those tiles (8 pixels a load), :func:`drop_runs` drops the small 8-connected
+components by union-find over the runs, and :func:`integral_of_runs` writes the integral image
+from them; each equals its OpenCV counterpart (``cv2.threshold``, labelling with
+``cv2.connectedComponentsWithStats``, ``cv2.integral``): tests/piv/test_prep_runs.py.
 """
 
 from __future__ import annotations
@@ -238,21 +245,6 @@ def _store_t(band, nb, dst_t, c0, r0):
         seg = dst_t[c0 + j, r0 : r0 + nb]
         for i in range(nb):
             seg[i] = band[i, j]
-
-
-@njit(cache=True, nogil=True)
-def white_tiles(integ, t):
-    """Which ``t`` px tiles hold a white pixel, from the integral image ``integ`` (shape
-    (h + 1, w + 1)) of the white pixels; bool, shape (ceil(h / t), ceil(w / t))."""
-    h, w = integ.shape[0] - 1, integ.shape[1] - 1
-    nr, nc = -(-h // t), -(-w // t)
-    out = np.zeros((nr, nc), np.bool_)
-    for i in range(nr):
-        a, b = i * t, min((i + 1) * t, h)
-        for j in range(nc):
-            c, d = j * t, min((j + 1) * t, w)
-            out[i, j] = integ[b, d] - integ[a, d] - integ[b, c] + integ[a, c] > 0
-    return out
 
 
 @njit(cache=True, nogil=True)

@@ -531,7 +531,8 @@ def _prepare_active(arr, st, opts, level, floor, need_binary, reuse, near) -> Pr
 def _threshold(arr, level, grey, white, roi) -> np.ndarray:
     """``grey[:] = arr`` and ``white = arr > level`` (OpenCV's and numpy's comparison: for
     integer grey values, ``> floor(level)``) within the mask ``roi`` (None: everywhere), and
-    which :data:`ACTIVE_TILE` px tiles hold a white pixel (:func:`_white_tiles`' tiles)."""
+    which :data:`ACTIVE_TILE` px tiles hold a white pixel (the tiles :func:`_white_tiles`
+    finds from the integral image)."""
     import cv2
 
     from granpiv.piv import _prep_kernels

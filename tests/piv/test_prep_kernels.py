@@ -113,7 +113,7 @@ def test_active_frames_blurred_transposed_equal_the_opencv_path(monkeypatch, dty
 
 @pytest.mark.parametrize("seed", range(8))
 def test_active_regions_equal_the_numpy_reference(seed):
-    """white_tiles and active_regions against _white_tiles, _active_spans and _rectangles."""
+    """tiles_of and active_regions against _white_tiles, _active_spans and _rectangles."""
     from granpiv.piv.prepare import ACTIVE_TILE, _active_spans, _rectangles, _white_tiles
 
     rng = np.random.default_rng(seed)
@@ -123,7 +123,7 @@ def test_active_regions_equal_the_numpy_reference(seed):
         r, c = int(rng.integers(0, h)), int(rng.integers(0, w))
         white[r : r + int(rng.integers(1, 90)), c : c + int(rng.integers(1, 90))] = 1
     integ = cv2.integral(white, sdepth=cv2.CV_32S)
-    tiles = _prep_kernels.white_tiles(integ, ACTIVE_TILE)
+    tiles = _prep_kernels.tiles_of(white.view(bool), ACTIVE_TILE)
     np.testing.assert_array_equal(tiles, _white_tiles(integ))
     radius, kr = int(rng.integers(0, 80)), 3
     want = np.array(_rectangles(_active_spans(tiles, (h, w), radius), h), np.int64).reshape(-1, 4)
