@@ -254,7 +254,8 @@ def prepare_frame(
     A boolean frame is its own soft image.  A grey frame is binarized with
     :func:`granpiv.image.binarize` (``binarize_options`` passed on) at ``level`` (default: the
     method's level for this frame, :func:`frame_level`) and mapped by :func:`soft_image`
-    around that level.  ``need_binary=False`` skips the binary clean-up (frame b of a pair).
+    around that level.  ``need_binary=False`` skips the binary clean-up and its integral
+    image (frame b of a pair).
     ``reuse``: a prepared frame no longer needed, whose image buffers are overwritten (a video
     loop recycles them: fresh 6 MB arrays cost their page faults, ~2 ms a 1200 x 1200 frame).
     ``floor``: the plate's grey value for :func:`soft_image` (default: this frame's).
@@ -393,7 +394,7 @@ def _clean(white: np.ndarray, opts: dict, tiles: np.ndarray | None = None) -> np
     """The thresholded frame ``white`` cleaned as :func:`granpiv.image.binarize` does with the
     options' opening, hole filling and minimum area (the same pixels).
 
-    The common case, a minimum area alone, is done by :func:`granpiv.piv._kernels.drop_small`
+    The common case, a minimum area alone, is done by :func:`granpiv.piv._prep_kernels.drop_small`
     (each search stops once a component is known to be large: ~10x faster than labelling
     every component of a 1200 x 1200 frame; with ``tiles``, the :data:`ACTIVE_TILE` px tiles
     holding every white pixel, only those are scanned); the returned array is ``white`` itself
@@ -405,14 +406,14 @@ def _clean(white: np.ndarray, opts: dict, tiles: np.ndarray | None = None) -> np
     if whole and min_area >= 0 and not opts.get("opening_radius") and not opts.get("fill_holes"):
         if min_area <= 1:
             return white
-        from granpiv.piv import _kernels
+        from granpiv.piv import _prep_kernels
 
         white = np.ascontiguousarray(white, dtype=bool)
         out = white.copy()
         if tiles is None:
-            removed = _kernels.drop_small(white, int(min_area), out)
+            removed = _prep_kernels.drop_small(white, int(min_area), out)
         else:
-            removed = _kernels.drop_small_tiles(white, int(min_area), out, tiles, ACTIVE_TILE)
+            removed = _prep_kernels.drop_small_runs(white, int(min_area), out, tiles, ACTIVE_TILE)
         return out if removed else white
     keys = ("opening_radius", "fill_holes", "max_hole_area", "min_area")
     return binarize(white, **{k: opts[k] for k in keys if k in opts})
@@ -459,28 +460,30 @@ def _prepare_active(arr, st, opts, level, floor, need_binary, reuse, near) -> Pr
     a cold pair's coarse correlation asks for it.  The frame's copy, binary and integral
     images reuse the buffers of the recycled frame ``reuse``.
     """
-    import cv2
-
     from granpiv.image import roi_mask
     from granpiv.piv import _prep_kernels
 
     h, w = arr.shape
     bufs = _buffers(reuse, arr)
     grey = bufs["frame"]  # a private copy (bottom-up .cine frames are views of the file)
-    np.copyto(grey, arr)
     white = bufs["white"]
-    if arr.dtype == np.uint8:  # x > level; OpenCV compares with floor(level) for 8-bit data
-        cv2.threshold(grey, float(level), 1, cv2.THRESH_BINARY, dst=white.view(np.uint8))
-    else:
-        np.greater(grey, level, out=white)
     roi = opts.get("roi")
     if roi is not None:
         roi = roi_mask(roi, arr.shape)
-        white &= roi
+    tiles = _threshold(arr, level, grey, white, roi)
+    # the binary frame's white runs, found while it is in the cache: the minimum area is
+    # dropped on them and the integral image made from them (below)
+    runs = _prep_kernels.runs_in_tiles(white, tiles, ACTIVE_TILE) if need_binary else None
+    binary, exact = white, need_binary  # exact: the runs are binary's (frame b: no integral)
+    if need_binary and _cleans(opts):
+        min_area = _min_area_alone(opts)
+        if min_area is None:  # other clean-up options: a cleaned copy
+            binary = _clean(white, opts, tiles)
+            exact = binary is white
+        elif min_area > 1:  # in place: the same pixels (drop_runs)
+            _prep_kernels.drop_runs(*runs, min_area, white)
     kr = int(math.ceil(3 * st.blur))
     radius = st.window + 2 * int(math.ceil(st.max_displacement)) + kr + 4
-    integ = cv2.integral(white.view(np.uint8), bufs["integral"], sdepth=cv2.CV_32S)
-    tiles = _prep_kernels.white_tiles(integ, ACTIVE_TILE)  # as _white_tiles
     near_tiles = tiles
     if near is not None and near.tiles is not None and near.tiles.shape == tiles.shape:
         near_tiles = tiles | near.tiles  # frame b of a pair is read around frame a's particles
@@ -491,7 +494,7 @@ def _prepare_active(arr, st, opts, level, floor, need_binary, reuse, near) -> Pr
     lut = _soft_lut(arr.dtype, level, floor)
     soft = smooth = smooth_t = None
     if kr == 3 and _fit_reads_transposed(st) and _opencv_blurs_avx2():  # blur into smooth_t
-        smooth_t = _t_buffer(reuse, halo, (w, h))
+        smooth_t = _t_buffer(reuse, halo if len(rects) == 1 else rects, (w, h))
         direct = roi is None and _soft_map(arr.dtype, level, floor) is not None
         if not direct:
             soft = _soft_only(reuse, halo, (h, w))
@@ -505,21 +508,15 @@ def _prepare_active(arr, st, opts, level, floor, need_binary, reuse, near) -> Pr
         _blur_t(grey if direct else soft, rects, halo, st.blur, smooth_t, mapping)
     else:
         _blur(soft, rects, halo, st.blur, smooth)
-    binary, exact = white, True  # exact: integ is binary's integral image
-    if need_binary and _cleans(opts):
-        removed = _drop_small_in_place(white, opts, tiles)
-        if removed is None:  # other clean-up options: a cleaned copy
-            binary = _clean(white, opts, tiles)
-            exact = binary is white
-        elif removed:
-            cv2.integral(white.view(np.uint8), integ, sdepth=cv2.CV_32S)
+    # (after the blur, which reads the grey frame while it is still in the cache)
+    integ = _prep_kernels.integral_of_runs(*runs, bufs["integral"]) if exact else None
     frame = PreparedFrame(
         binary,
         soft,
         smooth,
         st.downsample,
         spans=halo,
-        integral=integ if exact else None,
+        integral=integ,
         tiles=tiles,
         _frame=grey if soft is None else None,
         _lut=lut,
@@ -529,6 +526,45 @@ def _prepare_active(arr, st, opts, level, floor, need_binary, reuse, near) -> Pr
         frame._smooth_t = smooth_t
         return frame
     return _with_spare(frame, reuse)
+
+
+def _threshold(arr, level, grey, white, roi) -> np.ndarray:
+    """``grey[:] = arr`` and ``white = arr > level`` (OpenCV's and numpy's comparison: for
+    integer grey values, ``> floor(level)``) within the mask ``roi`` (None: everywhere), and
+    which :data:`ACTIVE_TILE` px tiles hold a white pixel (the tiles :func:`_white_tiles`
+    finds from the integral image)."""
+    import cv2
+
+    from granpiv.piv import _prep_kernels
+
+    top = np.iinfo(grey.dtype).max
+    if roi is None and math.isfinite(level) and level >= 0:  # one pass
+        thr = grey.dtype.type(min(math.floor(level), top))
+        src, flipped = arr, False  # (C-contiguous rows: the kernel's vectorized loop)
+        if not arr.flags.c_contiguous:
+            src, flipped = arr[::-1], True
+            if not src.flags.c_contiguous:
+                np.copyto(grey, arr)
+                src, flipped = grey, False
+        return _prep_kernels.threshold_tiles(src, flipped, thr, grey, white, ACTIVE_TILE)
+    np.copyto(grey, arr)
+    if grey.dtype == np.uint8:  # x > level; OpenCV compares with floor(level) for 8-bit data
+        cv2.threshold(grey, float(level), 1, cv2.THRESH_BINARY, dst=white.view(np.uint8))
+    else:
+        np.greater(grey, level, out=white)
+    if roi is not None:
+        white &= roi
+    return _prep_kernels.tiles_of(white, ACTIVE_TILE)
+
+
+def _min_area_alone(opts: dict) -> int | None:
+    """The minimum area when it is the only clean-up the options ask for (a whole number
+    >= 0; no opening, no hole filling), else None."""
+    min_area = opts.get("min_area", 0)
+    whole = isinstance(min_area, int | np.integer) and not isinstance(min_area, bool)
+    if not whole or min_area < 0 or opts.get("opening_radius") or opts.get("fill_holes"):
+        return None
+    return int(min_area)
 
 
 def _buffers(reuse, arr) -> dict:
@@ -554,17 +590,16 @@ def _drop_small_in_place(
     (which must be C-contiguous; its white pixels all in the ``tile`` px tiles marked in
     ``tiles``): the number of pixels cleared; None for other options.
 
-    In place is the same result: a component is cleared only once walked in full, and no
-    other component reaches its pixels."""
-    min_area = opts.get("min_area", 0)
-    whole = isinstance(min_area, int | np.integer) and not isinstance(min_area, bool)
-    if not whole or min_area < 0 or opts.get("opening_radius") or opts.get("fill_holes"):
+    In place is the same result: every white run is found before any is cleared
+    (:func:`granpiv.piv._prep_kernels.drop_runs`)."""
+    min_area = _min_area_alone(opts)
+    if min_area is None:
         return None
     if min_area <= 1:
         return 0
-    from granpiv.piv import _kernels
+    from granpiv.piv import _prep_kernels
 
-    return int(_kernels.drop_small_tiles(white, int(min_area), white, tiles, tile))
+    return int(_prep_kernels.drop_small_runs(white, min_area, white, tiles, tile))
 
 
 def binary_frame(frame, level: float, opts: dict) -> np.ndarray | None:
@@ -664,11 +699,12 @@ def _soft_only(reuse, halo, shape):
     return np.zeros(shape, np.float32)
 
 
-def _t_buffer(reuse, halo, shape):
+def _t_buffer(reuse, written, shape):
     """The transposed smoothed image's buffer of a new frame: the recycled frame's (its own or
-    the spare it held), cleared where that frame wrote and the new halo does not overwrite; else
-    a new zero image.  In a frame of several rectangles only the rectangles are written: the
-    rest of their halos is zero, as in :func:`_blur`'s ``smooth``."""
+    the spare it held), cleared where that frame wrote (its spans) and the new frame will not
+    overwrite (``written``: the rectangles (r0, r1, c0, c1) it will write in full, which
+    :func:`_blur_t` fills: one rectangle's whole halo, or several rectangles without their
+    halos, which stay zero as in :func:`_blur`'s ``smooth``); else a new zero image."""
     buf = old = None
     if reuse is not None:
         if reuse._smooth_t is not None:
@@ -678,9 +714,21 @@ def _t_buffer(reuse, halo, shape):
         reuse._smooth_t = reuse._smooth_t_spare = reuse._spare_spans = None
     if buf is None or buf.shape != shape or buf.dtype != np.float32:
         return np.zeros(shape, np.float32)
-    flip = None if old is None else np.asarray(old)[:, [2, 3, 0, 1]]  # (c0, c1, r0, r1)
-    _cleared((buf,), flip, np.asarray(halo)[:, [2, 3, 0, 1]], shape)
+    if old is None:
+        buf.fill(0.0)
+        return buf
+    for r0, r1, c0, c1 in _outside_all(old, written):  # (transposed: columns are rows)
+        buf[c0:c1, r0:r1] = 0.0
     return buf
+
+
+def _outside_all(old, new) -> list[tuple[int, int, int, int]]:
+    """The part of the rectangles ``old`` (r0, r1, c0, c1) outside every rectangle ``new``, as
+    rectangles (:func:`_outside`, one new rectangle after the other)."""
+    pieces = [tuple(int(x) for x in b) for b in old]
+    for n in new:
+        pieces = [q for p in pieces for q in _outside(p, n)]
+    return pieces
 
 
 def _blur(soft, rects, halo, blur, smooth) -> None:
