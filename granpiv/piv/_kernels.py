@@ -516,6 +516,197 @@ def replace_median(u, v, bad, max_radius, ou, ov):
     return ou, ov
 
 
+@njit(cache=True, nogil=True)
+def replace_masked(u, v, valid, bad, max_radius, ou, ov):
+    """:func:`replace_median` of ``where(valid, u, nan)``, ``where(valid, v, nan)`` (the same
+    numbers, without making the masked fields)."""
+    ny, nx = u.shape
+    m = (2 * max_radius + 1) ** 2
+    bu = np.empty(m)
+    bv = np.empty(m)
+    for i in range(ny):
+        for j in range(nx):
+            ou[i, j] = u[i, j] if valid[i, j] else np.nan
+            ov[i, j] = v[i, j] if valid[i, j] else np.nan
+            if not bad[i, j]:
+                continue
+            ou[i, j] = np.nan
+            ov[i, j] = np.nan
+            for rad in range(1, max_radius + 1):
+                n = 0
+                for ii in range(max(0, i - rad), min(ny, i + rad + 1)):
+                    for jj in range(max(0, j - rad), min(nx, j + rad + 1)):
+                        if bad[ii, jj] or not valid[ii, jj]:
+                            continue
+                        a = u[ii, jj]
+                        b = v[ii, jj]
+                        if np.isfinite(a) and np.isfinite(b):
+                            bu[n] = a
+                            bv[n] = b
+                            n += 1
+                if n > 0:
+                    ou[i, j] = _median(bu, n)
+                    ov[i, j] = _median(bv, n)
+                    break
+    return ou, ov
+
+
+@njit(cache=True, nogil=True)
+def fill_holes(u, v, need, ou, ov):
+    """The predictor (u, v) with its non-finite points among ``need`` replaced by the median
+    of their finite neighbours (:func:`replace_median`, radius 3), else 0, into (ou, ov).
+    Returns False (and leaves ``ou``, ``ov``) when there is no such point."""
+    ny, nx = u.shape
+    hole = np.empty((ny, nx), np.bool_)
+    any_hole = False
+    for i in range(ny):
+        for j in range(nx):
+            hole[i, j] = need[i, j] and not (np.isfinite(u[i, j]) and np.isfinite(v[i, j]))
+            any_hole |= hole[i, j]
+    if not any_hole:
+        return False
+    replace_median(u, v, hole, 3, ou, ov)
+    for i in range(ny):
+        for j in range(nx):
+            if need[i, j] and not (np.isfinite(ou[i, j]) and np.isfinite(ov[i, j])):
+                ou[i, j] = 0.0
+                ov[i, j] = 0.0
+    return True
+
+
+@njit(cache=True, nogil=True)
+def fit_fields(res, idx, dr0, dc0, f, conv):
+    """A fit's fields on the grid (flat, n points) from the fine fit's rows ``res`` ((m, 6):
+    dr, dc, lambda, used, converged, q) of the points ``idx`` started at (dr0, dc0): ``f``
+    ((6, n)) = u (dc), v (-dr), lambda, q, the start's dr and dc, NaN elsewhere; ``conv``
+    ((n,)) the converged flags, False elsewhere."""
+    f[:, :] = np.nan
+    conv[:] = False
+    for k in range(idx.shape[0]):
+        i = idx[k]
+        f[0, i] = res[k, 1]
+        f[1, i] = -res[k, 0]
+        f[2, i] = res[k, 2]
+        f[3, i] = res[k, 5]
+        f[4, i] = dr0[k]
+        f[5, i] = dc0[k]
+        conv[i] = res[k, 4] > 0
+
+
+@njit(cache=True, nogil=True)
+def validate_fit(u, v, lam, opt, flags, limits, out):
+    """Validity of a fit's vectors (see :func:`granpiv.piv.passes._validate`) into ``out``.
+
+    ``opt`` = (conv, ratio, keep, where, q), each (ny, nx), used as ``flags`` (5 booleans)
+    say: u is NaN where not ``conv``; valid needs ``ratio >= min_ratio``; ``keep`` windows
+    are valid; only ``where`` windows face the median test; a window with ``q <= q_good``
+    passes it.  ``limits`` = (min_eigen, min_ratio, q_good, threshold, eps).  A window is
+    valid when its u is finite, its eigenvalue at least ``min_eigen`` (and so on), and it
+    passes the normalized median test (:func:`median_test`) among the valid ones."""
+    conv, ratio, keep, where, q = opt
+    use_conv, use_ratio, use_keep, use_where, use_good = flags
+    min_eigen, min_ratio, q_good, threshold, eps = limits
+    ny, nx = u.shape
+    mu = np.empty((ny, nx))
+    mv = np.empty((ny, nx))
+    test = np.empty((ny, nx), np.bool_)
+    for i in range(ny):
+        for j in range(nx):
+            uu = u[i, j] if not use_conv or conv[i, j] else np.nan
+            ok = np.isfinite(uu) and lam[i, j] >= min_eigen
+            if use_ratio:
+                ok = ok and ratio[i, j] >= min_ratio
+            if use_keep:
+                ok = ok or keep[i, j]
+            good = use_good and q[i, j] <= q_good
+            mu[i, j] = uu if ok else np.nan
+            mv[i, j] = v[i, j] if ok else np.nan
+            test[i, j] = ok and not good and (not use_where or where[i, j])
+            out[i, j] = ok
+    passed = median_test(mu, mv, threshold, eps, test, np.empty((ny, nx), np.bool_))
+    for i in range(ny):
+        for j in range(nx):
+            good = use_good and q[i, j] <= q_good
+            out[i, j] = out[i, j] and (passed[i, j] or good)
+    return out
+
+
+@njit(cache=True, nogil=True)
+def refit_starts(ru, rv, bad, start, body, use_body):
+    """The second chance's windows (flat indices of ``bad`` windows whose neighbours' median
+    (ru, rv) is finite): those to re-fit with their starts (dr = -rv, dc = ru), and those
+    whose start rounds as their first one (``start``, (2, ny, nx)) and did not take the body
+    pass's result (``body``, if ``use_body``): their first fit is taken again.  Returns
+    (refit, dr0, dc0, same)."""
+    ny, nx = ru.shape
+    n = 0
+    for i in range(ny):
+        for j in range(nx):
+            if bad[i, j] and np.isfinite(ru[i, j]):
+                n += 1
+    idx = np.empty(n, np.int64)
+    dr0 = np.empty(n)
+    dc0 = np.empty(n)
+    same = np.empty(n, np.int64)
+    nr = ns = 0
+    for i in range(ny):
+        for j in range(nx):
+            if not (bad[i, j] and np.isfinite(ru[i, j])):
+                continue
+            dr, dc = -rv[i, j], ru[i, j]
+            rep = np.floor(dr + 0.5) == np.floor(start[0, i, j] + 0.5)
+            rep = rep and np.floor(dc + 0.5) == np.floor(start[1, i, j] + 0.5)
+            if rep and not (use_body and body[i, j]):
+                same[ns] = i * nx + j
+                ns += 1
+            else:
+                idx[nr], dr0[nr], dc0[nr] = i * nx + j, dr, dc
+                nr += 1
+    return idx[:nr], dr0[:nr], dc0[:nr], same[:ns]
+
+
+@njit(cache=True, nogil=True)
+def second_chance_merge(first, refit, use_good, limits, uv, valid_out):
+    """The second chance's result (see :func:`granpiv.piv.passes._second_chance`) into ``uv``
+    ((2, ny, nx): u, v) and ``valid_out``.
+
+    ``first`` = (u, v, valid, bad, ratio_ok): the first fit, its validity, the windows
+    rejected and those whose peak ratio passes; ``refit`` = (u, v, lambda, q): the re-fit of
+    the rejected windows.  A re-fit is taken (rescued) when it validates among the valid
+    windows (:func:`validate_fit`, the valid windows kept) and its peak ratio passes; the
+    windows still rejected get the median of their valid neighbours (:func:`replace_masked`).
+    """
+    u, v, valid, bad, ratio_ok = first
+    ru, rv, rlam, rq = refit
+    ny, nx = u.shape
+    u2 = np.empty((ny, nx))
+    v2 = np.empty((ny, nx))
+    for i in range(ny):
+        for j in range(nx):
+            u2[i, j] = u[i, j] if valid[i, j] else ru[i, j]
+            v2[i, j] = v[i, j] if valid[i, j] else rv[i, j]
+    ok2 = np.empty((ny, nx), np.bool_)
+    spare = np.zeros((1, 1), np.bool_)
+    opt = (spare, np.zeros((1, 1)), valid, bad, rq)
+    validate_fit(u2, v2, rlam, opt, (False, False, True, True, use_good), limits, ok2)
+    still = np.empty((ny, nx), np.bool_)
+    for i in range(ny):
+        for j in range(nx):
+            rescued = bad[i, j] and ok2[i, j] and ratio_ok[i, j]
+            if not rescued:
+                u2[i, j] = u[i, j]
+                v2[i, j] = v[i, j]
+            valid_out[i, j] = valid[i, j] or rescued
+            still[i, j] = bad[i, j] and not rescued
+    mu = np.empty((ny, nx))
+    mv = np.empty((ny, nx))
+    replace_masked(u2, v2, valid_out, still, 3, mu, mv)
+    for i in range(ny):
+        for j in range(nx):
+            uv[0, i, j] = mu[i, j] if still[i, j] else u2[i, j]
+            uv[1, i, j] = mv[i, j] if still[i, j] else v2[i, j]
+
+
 @njit(cache=True, nogil=True, fastmath=_DETERMINISTIC_FASTMATH)
 def _block_sums(af, bf, h, w, r, c, g, ir, ic, margin, s):
     """Gradient-fit sums of the g x g block at (r, c) for the integer displacement (ir, ic).
@@ -959,6 +1150,9 @@ def block_mass_weights(integ, r00, c00, g, nb, sb, mass, weight):
             blocks[i, j] = d
             cover = cover_r[i] * cover_c[j]  # 0 between windows when step > window
             share[i, j] = d / max(cover, 1.0) if cover > 0 else 0.0
+    if nb == 2:  # (16/8, 24/12, 32/16): the same sums, unrolled (~3x faster)
+        _window_sums2(blocks, share, sb, mass, weight)
+        return
     for j in range(ny):
         for i in range(nx):
             m = 0.0
@@ -969,3 +1163,17 @@ def block_mass_weights(integ, r00, c00, g, nb, sb, mass, weight):
                     s += share[j * sb + p, i * sb + q]
             mass[j, i] = m
             weight[j, i] = s
+
+
+@njit(cache=True, nogil=True)
+def _window_sums2(blocks, share, sb, mass, weight):
+    """:func:`block_mass_weights`' window sums for windows of 2 x 2 blocks, in its order
+    (block rows first, from 0.0)."""
+    ny, nx = mass.shape
+    for j in range(ny):
+        b0, b1 = blocks[j * sb], blocks[j * sb + 1]
+        s0, s1 = share[j * sb], share[j * sb + 1]
+        for i in range(nx):
+            q = i * sb
+            mass[j, i] = (((0.0 + b0[q]) + b0[q + 1]) + b1[q]) + b1[q + 1]
+            weight[j, i] = (((0.0 + s0[q]) + s0[q + 1]) + s1[q]) + s1[q + 1]

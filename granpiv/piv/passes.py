@@ -147,6 +147,13 @@ def _lk(
     given the same stamp reuse each other's block sums (the same frames and grid only);
     None: a new stamp.
     """
+    out = _lk_rows(pa, pb, r0, c0, window, dr, dc, n_iter, margin, step, stamp)
+    return out[:, 0], out[:, 1], out[:, 2], out[:, 4] > 0, out[:, 5]
+
+
+def _lk_rows(pa, pb, r0, c0, window, dr, dc, n_iter, margin, step=None, stamp=None):
+    """:func:`_lk`'s fits as the kernel's rows, (n, 6): dr, dc, the smallest eigenvalue,
+    the pixels used, converged (1.0 or 0.0) and the match residual."""
     from granpiv.piv import _kernels
 
     r0 = np.ascontiguousarray(r0, np.int64)
@@ -155,7 +162,7 @@ def _lk(
     dc = np.ascontiguousarray(dc, np.float64)
     out = np.empty((r0.size, 6), np.float64)
     if r0.size == 0:
-        return out[:, 0], out[:, 1], out[:, 2], out[:, 4] > 0, out[:, 5]
+        return out
     g = math.gcd(int(window), int(step)) if step else 0
     if g >= 8:
         org_r = int(r0[0] % g)
@@ -170,7 +177,7 @@ def _lk(
     else:
         imgs = (pa.smooth, pb.smooth)
         _kernels.lk_refine(*imgs, r0, c0, int(window), dr, dc, int(n_iter), int(margin), out)
-    return out[:, 0], out[:, 1], out[:, 2], out[:, 4] > 0, out[:, 5]
+    return out
 
 
 #: stamps of the block caches' entries: one a pair (:func:`_lk`)
@@ -210,19 +217,19 @@ WARM_MAX_REJECTED = 0.05
 def _fill_predictor(u: np.ndarray, v: np.ndarray, need: np.ndarray):
     """Predictor (u, v) with its NaN windows among ``need`` filled by the median of their
     neighbours (else 0); the other windows are not fitted and may stay NaN."""
-    u = np.asarray(u, np.float64)
-    v = np.asarray(v, np.float64)
-    hole = need & ~(np.isfinite(u) & np.isfinite(v))
-    if hole.any():
-        u, v = _replace(u, v, hole, max_radius=3)
-        hole = need & ~(np.isfinite(u) & np.isfinite(v))
-        if hole.any():
-            u = np.where(hole, 0.0, u)
-            v = np.where(hole, 0.0, v)
+    from granpiv.piv import _kernels
+
+    u = np.ascontiguousarray(u, np.float64)
+    v = np.ascontiguousarray(v, np.float64)
+    ou, ov = np.empty_like(u), np.empty_like(v)
+    if _kernels.fill_holes(u, v, np.ascontiguousarray(need, bool), ou, ov):
+        return ou, ov
     return u, v
 
 
-def _validate(u, v, lam, st, *, ratio=None, keep=None, where=None, q=None, q_good=None):
+def _validate(
+    u, v, lam, st, *, ratio=None, keep=None, where=None, q=None, q_good=None, conv=None
+):
     """Windows whose fit is regular (finite, smallest gradient eigenvalue at least
     :data:`MIN_GRADIENT_EIGEN`), whose peak ratio passes (``ratio``, when given) and that pass
     the normalized median test among the windows that passed so far, or whose fit matches
@@ -232,27 +239,63 @@ def _validate(u, v, lam, st, *, ratio=None, keep=None, where=None, q=None, q_goo
 
     ``keep``: windows accepted whatever their fit (the valid ones of an earlier round, when
     ``u``, ``v`` hold a re-fit of the others); ``where``: only these windows are tested by the
-    median test (the others pass it).  All arrays of shape (ny, nx).
+    median test (the others pass it); ``conv``: windows whose fit converged (u is taken as
+    NaN elsewhere).  All arrays of shape (ny, nx).  One kernel
+    (:func:`granpiv.piv._kernels.validate_fit`); only the windows whose verdict depends on
+    it face the median test (the neighbours it compares with are all the valid ones).
     """
-    valid = np.isfinite(u) & (lam >= MIN_GRADIENT_EIGEN)  # (NaN: False)
-    if ratio is not None:
-        valid &= ratio >= st.min_peak_ratio
-    if keep is not None:
-        valid |= keep
-    good = q <= q_good if q is not None and st.body_fit else None
-    # only the windows whose verdict depends on it face the median test (the neighbours
-    # it compares with are all the valid ones)
-    test = valid if good is None else valid & ~good
-    passed = normalized_median_test(
-        np.where(valid, u, np.nan),
-        np.where(valid, v, np.nan),
-        threshold=st.median_threshold,
-        eps=st.median_eps,
-        where=test if where is None else test & where,
+    from granpiv.piv import _kernels
+
+    use_good = q is not None and st.body_fit
+    opt, flags = _validate_options(u.shape, conv, ratio, keep, where, q)
+    limits = (
+        MIN_GRADIENT_EIGEN,
+        float(st.min_peak_ratio),
+        float(q_good) if use_good else 0.0,
+        float(st.median_threshold),
+        float(st.median_eps),
     )
-    if good is not None:
-        passed |= good
-    return valid & passed
+    out = np.empty(u.shape, bool)
+    c = np.ascontiguousarray
+    _kernels.validate_fit(c(u, np.float64), c(v, np.float64), c(lam, np.float64), opt,
+                          (*flags[:4], use_good), limits, out)  # fmt: skip
+    return out
+
+
+def _validate_options(shape, conv, ratio, keep, where, q):
+    """:func:`granpiv.piv._kernels.validate_fit`'s optional fields (a 1 x 1 stand-in for
+    those not given) and whether each is given."""
+    spare_b = np.zeros((1, 1), bool)
+    spare_f = np.zeros((1, 1))
+    given = (conv, ratio, keep, where, q)
+    kinds = (bool, np.float64, bool, bool, np.float64)
+    opt = tuple(
+        (spare_b if k is bool else spare_f) if f is None else np.ascontiguousarray(f, k)
+        for f, k in zip(given, kinds, strict=True)
+    )
+    for f in opt:
+        if f.shape not in (shape, (1, 1)):
+            raise InputError(f"validation fields must have the grid's shape {shape}")
+    return opt, tuple(f is not None for f in given)
+
+
+def _grid_windows(shape, window, step):
+    """The grid of (h, w) frames and its windows' top-left corners, flat ((ny * nx,), row
+    by row; read-only, shared by the calls with these arguments)."""
+    key = (tuple(int(n) for n in shape), int(window), int(step))
+    held = _GRIDS.get(key)
+    if held is None:
+        grid = make_grid(shape, window, step)
+        ny, nx = grid.n
+        r0, c0 = np.repeat(grid.r0, nx), np.tile(grid.c0, ny)
+        for a in (grid.r0, grid.c0, r0, c0):
+            a.flags.writeable = False
+        held = _GRIDS[key] = (grid, r0, c0)
+    return held
+
+
+#: :func:`_grid_windows`' grids (a handful in a process)
+_GRIDS: dict = {}
 
 
 @dataclass(frozen=True)
@@ -298,25 +341,20 @@ def _fit(pa, pb, st: PIVSettings, win: _Windows, dr0, dc0, idx=None) -> _Fit:
     """Fine fit of the windows ``idx`` (flat indices, default: those with mass) from the
     starting displacements ``dr0``, ``dc0`` (rows down, columns right; px, given for those
     windows: shape (len(idx),))."""
-    idx = win.sel if idx is None else idx
-    r0, c0 = win.r0[idx], win.c0[idx]
-    dr, dc, lam, conv, q = _lk(
-        pa, pb, r0, c0, st.window, dr0, dc0, st.n_iter, win.margin, st.step, win.stamp
-    )
-    n = win.r0.size
-    nan = np.full((6, n), np.nan)
-    out = _Fit(nan[0], nan[1], nan[2], np.zeros(n, bool), nan[3], start=nan[4:])
-    out.u[idx] = dc
-    out.v[idx] = -dr
-    out.lam[idx] = lam
-    out.conv[idx] = conv
-    out.q[idx] = q
-    out.start[0, idx] = dr0
-    out.start[1, idx] = dc0
-    for name in ("u", "v", "lam", "conv", "q"):
-        setattr(out, name, getattr(out, name).reshape(win.shape))
-    out.start = out.start.reshape(2, *win.shape)
-    return out
+    from granpiv.piv import _kernels
+
+    idx = np.ascontiguousarray(win.sel if idx is None else idx, np.int64)
+    dr0 = np.ascontiguousarray(dr0, np.float64)
+    dc0 = np.ascontiguousarray(dc0, np.float64)
+    rows = _lk_rows(
+        pa, pb, win.r0[idx], win.c0[idx], st.window, dr0, dc0, st.n_iter, win.margin, st.step,
+        win.stamp,
+    )  # fmt: skip
+    ny, nx = win.shape
+    f = np.empty((6, ny, nx))
+    conv = np.empty((ny, nx), bool)
+    _kernels.fit_fields(rows, idx, dr0, dc0, f.reshape(6, -1), conv.reshape(-1))
+    return _Fit(f[0], f[1], f[2], conv, f[3], start=f[4:])
 
 
 def _body_pass(pa, pb, st, win, fit: _Fit, predictor) -> None:
@@ -328,15 +366,14 @@ def _body_pass(pa, pb, st, win, fit: _Fit, predictor) -> None:
 
     if not st.body_fit:
         return
-    fit.q_good = q_good = bodies.match_good(fit.q.ravel()[win.sel])
+    q_sel = fit.q.ravel()[win.sel]
+    fit.q_good = q_good = bodies.match_good(q_sel)
     good = fit.q <= q_good
-    cand = np.zeros(fit.q.shape, bool).ravel()
-    cand[win.sel] = True
-    cand &= ~good.ravel()
-    idx = np.flatnonzero(cand)
+    bad = ~(q_sel <= q_good)
+    idx = win.sel[bad]  # (in order)
     if idx.size == 0:
         return
-    old = fit.q.ravel()[idx]
+    old = q_sel[bad]
     dr, dc, q = bodies.body_fit(
         pa,
         pb,
@@ -376,9 +413,7 @@ def _warm_fit(pa, pb, st, win, predictor, has_mass):
     _body_pass(pa, pb, st, win, fit, (pu, pv))
     # a fit that did not converge from the predictor is not trusted (a uniformly wrong
     # predictor would give a uniformly wrong field that passes the median test)
-    valid = _validate(
-        np.where(fit.conv, fit.u, np.nan), fit.v, fit.lam, st, q=fit.q, q_good=fit.q_good
-    )
+    valid = _validate(fit.u, fit.v, fit.lam, st, q=fit.q, q_good=fit.q_good, conv=fit.conv)
     return fit, valid
 
 
@@ -408,29 +443,38 @@ def _second_chance(pa, pb, st, win, fit: _Fit, valid, bad, ratio_ok):
     step is taken from there), so a window whose median rounds as its first start would
     repeat its first fit: that fit is taken again instead of re-computed (the same numbers).
     """
-    u, v = fit.u, fit.v
-    ru, rv = _replace(np.where(valid, u, np.nan), np.where(valid, v, np.nan), bad)
-    idx = np.flatnonzero(bad & np.isfinite(ru))
-    dr0, dc0 = -rv.ravel()[idx], ru.ravel()[idx]
-    same = np.floor(dr0 + 0.5) == np.floor(fit.start[0].ravel()[idx] + 0.5)
-    same &= np.floor(dc0 + 0.5) == np.floor(fit.start[1].ravel()[idx] + 0.5)
-    if fit.body is not None:
-        same &= ~fit.body.ravel()[idx]
-    refit = _fit(pa, pb, st, win, dr0[~same], dc0[~same], idx[~same])
-    k = idx[same]
+    from granpiv.piv import _kernels
+
+    valid = np.ascontiguousarray(valid, bool)
+    bad = np.ascontiguousarray(bad, bool)
+    ru, rv = np.empty(valid.shape), np.empty(valid.shape)
+    # the median of each rejected window's valid neighbours
+    _kernels.replace_masked(fit.u, fit.v, valid, bad, 3, ru, rv)
+    body = fit.body is not None
+    idx, dr0, dc0, same = _kernels.refit_starts(
+        ru, rv, bad, fit.start, fit.body if body else bad, body
+    )
+    refit = _fit(pa, pb, st, win, dr0, dc0, idx)
     for name in ("u", "v", "lam", "q"):
-        getattr(refit, name).ravel()[k] = getattr(fit, name).ravel()[k]
-    u2 = np.where(valid, u, refit.u)
-    v2 = np.where(valid, v, refit.v)
-    # only the re-fitted windows' verdicts are used
-    ok2 = _validate(u2, v2, refit.lam, st, keep=valid, where=bad, q=refit.q, q_good=fit.q_good)
-    rescued = bad & ok2 & ratio_ok
-    u = np.where(rescued, u2, u)
-    v = np.where(rescued, v2, v)
-    valid = valid | rescued
-    bad = bad & ~rescued
-    ru, rv = _replace(np.where(valid, u, np.nan), np.where(valid, v, np.nan), bad)
-    return np.where(bad, ru, u), np.where(bad, rv, v), valid
+        getattr(refit, name).ravel()[same] = getattr(fit, name).ravel()[same]
+    # the re-fits validated among the valid windows (only theirs verdicts are used), the
+    # rescued ones taken, the others replaced by their valid neighbours' median
+    limits = (
+        MIN_GRADIENT_EIGEN,
+        float(st.min_peak_ratio),
+        float(fit.q_good),
+        float(st.median_threshold),
+        float(st.median_eps),
+    )
+    out = np.empty((2, *valid.shape)), np.empty(valid.shape, bool)
+    _kernels.second_chance_merge(
+        (fit.u, fit.v, valid, bad, np.ascontiguousarray(ratio_ok, bool)),
+        (refit.u, refit.v, refit.lam, refit.q),
+        bool(st.body_fit),
+        limits,
+        *out,
+    )
+    return out[0][0], out[0][1], out[1]
 
 
 def piv_prepared(
@@ -473,15 +517,15 @@ def piv_prepared(
     st = settings
     if pa.shape != pb.shape:
         raise InputError(f"frames differ in shape: {pa.shape} and {pb.shape}")
-    grid = make_grid(pa.shape, st.window, st.step)
+    grid, r0, c0 = _grid_windows(pa.shape, st.window, st.step)
     ny, nx = grid.n
     mass, weight = mass_and_weights(pa.binary, grid, pa.integral)
     has_mass = mass > 0
-    n_mass = max(int(has_mass.sum()), 1)
+    n_mass = max(int(np.count_nonzero(has_mass)), 1)
     win = _Windows(
         grid=grid,
-        r0=np.repeat(grid.r0, nx),
-        c0=np.tile(grid.c0, ny),
+        r0=r0,
+        c0=c0,
         # only windows with mass are fitted: the others get no vector anyway
         sel=np.flatnonzero(has_mass.ravel()),
         # pixels this close to the border see the blur's and derivative's zero/replicated
@@ -514,10 +558,10 @@ def piv_prepared(
     return VelocityField(
         x=grid.x.astype(np.float64),
         y=grid.y.astype(np.float64),
-        u=u.astype(np.float64),
-        v=v.astype(np.float64),
+        u=u.astype(np.float64, copy=False),  # (new arrays)
+        v=v.astype(np.float64, copy=False),
         mass=mass,
-        peak_ratio=ratio.astype(np.float64),
+        peak_ratio=ratio.astype(np.float64, copy=False),
         valid=valid,
         weight=weight,
     )

@@ -44,7 +44,14 @@ def test_weights_match_reference_and_count_each_white_pixel_once(rng, shape, win
 
 @pytest.mark.parametrize(
     "shape,window,step",
-    [((97, 131), 32, 16), ((150, 163), 16, 8), ((88, 90), 24, 8), ((61, 70), 16, 32)],
+    [
+        ((97, 131), 32, 16),
+        ((150, 163), 16, 8),
+        ((88, 90), 24, 8),
+        ((61, 70), 16, 32),
+        ((75, 99), 24, 12),
+        ((99, 120), 16, 24),
+    ],
 )
 def test_block_mass_and_weights_match_the_pixel_reference(rng, shape, window, step):
     """The g x g block path (g = gcd(window, step) >= 4) against the per-pixel reference
