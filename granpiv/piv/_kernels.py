@@ -441,45 +441,50 @@ def median_test(u, v, threshold, eps, where, out):
             if not where[i, j]:
                 out[i, j] = True
                 continue
-            if not (np.isfinite(u[i, j]) and np.isfinite(v[i, j])):
-                out[i, j] = False
-                continue
-            n = 0
-            for di in range(-1, 2):
-                for dj in range(-1, 2):
-                    if di == 0 and dj == 0:
-                        continue
-                    ii = i + di
-                    jj = j + dj
-                    if 0 <= ii < ny and 0 <= jj < nx:
-                        a = u[ii, jj]
-                        b = v[ii, jj]
-                        if np.isfinite(a) and np.isfinite(b):
-                            bu[n] = a
-                            bv[n] = b
-                            n += 1
-            if n < 2:
-                out[i, j] = True
-                continue
-            if n == 8:
-                ru = _residual8(bu, u[i, j], eps)
-                rv = _residual8(bv, v[i, j], eps)
-                out[i, j] = math.sqrt(ru * ru + rv * rv) <= threshold
-                continue
-            r2 = 0.0
-            for comp in range(2):
-                buf = bu if comp == 0 else bv
-                f = u[i, j] if comp == 0 else v[i, j]
-                for q in range(n):
-                    res[q] = buf[q]
-                med = _median(res, n)
-                for q in range(n):
-                    res[q] = abs(buf[q] - med)
-                fl = _median(res, n)
-                r = abs(f - med) / (fl + eps)
-                r2 += r * r
-            out[i, j] = math.sqrt(r2) <= threshold
+            out[i, j] = _median_point(u, v, i, j, threshold, eps, bu, bv, res)
     return out
+
+
+@njit(cache=True, nogil=True)
+def _median_point(u, v, i, j, threshold, eps, bu, bv, res):
+    """Whether point (i, j) passes :func:`median_test` (``bu``, ``bv``, ``res``: scratch of 8
+    values)."""
+    ny, nx = u.shape
+    if not (np.isfinite(u[i, j]) and np.isfinite(v[i, j])):
+        return False
+    n = 0
+    for di in range(-1, 2):
+        for dj in range(-1, 2):
+            if di == 0 and dj == 0:
+                continue
+            ii = i + di
+            jj = j + dj
+            if 0 <= ii < ny and 0 <= jj < nx:
+                a = u[ii, jj]
+                b = v[ii, jj]
+                if np.isfinite(a) and np.isfinite(b):
+                    bu[n] = a
+                    bv[n] = b
+                    n += 1
+    if n < 2:
+        return True
+    if n == 8:
+        ru = _residual8(bu, u[i, j], eps)
+        rv = _residual8(bv, v[i, j], eps)
+        return math.sqrt(ru * ru + rv * rv) <= threshold
+    r2 = 0.0
+    for comp in range(2):
+        buf = bu if comp == 0 else bv
+        f = u[i, j] if comp == 0 else v[i, j]
+        for q in range(n):
+            res[q] = buf[q]
+        med = _median(res, n)
+        for q in range(n):
+            res[q] = abs(buf[q] - med)
+        fl = _median(res, n)
+        r = abs(f - med) / (fl + eps)
+        r2 += r * r
+    return math.sqrt(r2) <= threshold
 
 
 @njit(cache=True, nogil=True)
@@ -517,60 +522,53 @@ def replace_median(u, v, bad, max_radius, ou, ov):
 
 
 @njit(cache=True, nogil=True)
-def replace_masked(u, v, valid, bad, max_radius, ou, ov):
-    """:func:`replace_median` of ``where(valid, u, nan)``, ``where(valid, v, nan)`` (the same
-    numbers, without making the masked fields)."""
+def _replace_point(u, v, i, j, max_radius, bu, bv):
+    """:func:`replace_median`'s value at (i, j): the median of the finite neighbours (both
+    components) in the smallest square of radius up to ``max_radius`` that holds one (the
+    other bad points must be NaN), NaN if none; ``bu``, ``bv``: scratch."""
     ny, nx = u.shape
-    m = (2 * max_radius + 1) ** 2
-    bu = np.empty(m)
-    bv = np.empty(m)
-    for i in range(ny):
-        for j in range(nx):
-            ou[i, j] = u[i, j] if valid[i, j] else np.nan
-            ov[i, j] = v[i, j] if valid[i, j] else np.nan
-            if not bad[i, j]:
-                continue
-            ou[i, j] = np.nan
-            ov[i, j] = np.nan
-            for rad in range(1, max_radius + 1):
-                n = 0
-                for ii in range(max(0, i - rad), min(ny, i + rad + 1)):
-                    for jj in range(max(0, j - rad), min(nx, j + rad + 1)):
-                        if bad[ii, jj] or not valid[ii, jj]:
-                            continue
-                        a = u[ii, jj]
-                        b = v[ii, jj]
-                        if np.isfinite(a) and np.isfinite(b):
-                            bu[n] = a
-                            bv[n] = b
-                            n += 1
-                if n > 0:
-                    ou[i, j] = _median(bu, n)
-                    ov[i, j] = _median(bv, n)
-                    break
-    return ou, ov
+    for rad in range(1, max_radius + 1):
+        n = 0
+        for ii in range(max(0, i - rad), min(ny, i + rad + 1)):
+            for jj in range(max(0, j - rad), min(nx, j + rad + 1)):
+                a = u[ii, jj]
+                b = v[ii, jj]
+                if np.isfinite(a) and np.isfinite(b):
+                    bu[n] = a
+                    bv[n] = b
+                    n += 1
+        if n > 0:
+            return _median(bu, n), _median(bv, n)
+    return np.nan, np.nan
 
 
 @njit(cache=True, nogil=True)
-def fill_holes(u, v, need, ou, ov):
-    """The predictor (u, v) with its non-finite points among ``need`` replaced by the median
-    of their finite neighbours (:func:`replace_median`, radius 3), else 0, into (ou, ov).
-    Returns False (and leaves ``ou``, ``ov``) when there is no such point."""
+def fill_holes(u, v, sel, ou, ov):
+    """The predictor (u, v) with its non-finite points among ``sel`` (flat indices, in
+    order) replaced by the median of their finite neighbours (as :func:`replace_median`,
+    radius 3), else 0, into (ou, ov).  Returns False (``ou``, ``ov`` untouched) when there
+    is no such point."""
     ny, nx = u.shape
-    hole = np.empty((ny, nx), np.bool_)
-    any_hole = False
-    for i in range(ny):
-        for j in range(nx):
-            hole[i, j] = need[i, j] and not (np.isfinite(u[i, j]) and np.isfinite(v[i, j]))
-            any_hole |= hole[i, j]
-    if not any_hole:
+    holes = np.empty(sel.shape[0], np.int64)
+    n = 0
+    for p in sel:
+        i, j = p // nx, p % nx
+        if not (np.isfinite(u[i, j]) and np.isfinite(v[i, j])):
+            holes[n] = p
+            n += 1
+    if n == 0:
         return False
-    replace_median(u, v, hole, 3, ou, ov)
-    for i in range(ny):
-        for j in range(nx):
-            if need[i, j] and not (np.isfinite(ou[i, j]) and np.isfinite(ov[i, j])):
-                ou[i, j] = 0.0
-                ov[i, j] = 0.0
+    ou[:, :] = u
+    ov[:, :] = v
+    bu = np.empty(49)
+    bv = np.empty(49)
+    for k in range(n):
+        i, j = holes[k] // nx, holes[k] % nx
+        a, b = _replace_point(u, v, i, j, 3, bu, bv)
+        if not (np.isfinite(a) and np.isfinite(b)):
+            a = b = 0.0
+        ou[i, j] = a
+        ov[i, j] = b
     return True
 
 
@@ -594,7 +592,7 @@ def fit_fields(res, idx, dr0, dc0, f, conv):
 
 
 @njit(cache=True, nogil=True)
-def validate_fit(u, v, lam, opt, flags, limits, out):
+def validate_fit(u, v, lam, opt, flags, limits, sel, out):
     """Validity of a fit's vectors (see :func:`granpiv.piv.passes._validate`) into ``out``.
 
     ``opt`` = (conv, ratio, keep, where, q), each (ny, nx), used as ``flags`` (5 booleans)
@@ -602,109 +600,136 @@ def validate_fit(u, v, lam, opt, flags, limits, out):
     are valid; only ``where`` windows face the median test; a window with ``q <= q_good``
     passes it.  ``limits`` = (min_eigen, min_ratio, q_good, threshold, eps).  A window is
     valid when its u is finite, its eigenvalue at least ``min_eigen`` (and so on), and it
-    passes the normalized median test (:func:`median_test`) among the valid ones."""
+    passes the normalized median test (:func:`median_test`) among the valid ones.  Only the
+    windows ``sel`` (flat indices) can be valid: u is NaN and ``keep`` False elsewhere."""
     conv, ratio, keep, where, q = opt
     use_conv, use_ratio, use_keep, use_where, use_good = flags
     min_eigen, min_ratio, q_good, threshold, eps = limits
     ny, nx = u.shape
-    mu = np.empty((ny, nx))
-    mv = np.empty((ny, nx))
-    test = np.empty((ny, nx), np.bool_)
-    for i in range(ny):
-        for j in range(nx):
-            uu = u[i, j] if not use_conv or conv[i, j] else np.nan
-            ok = np.isfinite(uu) and lam[i, j] >= min_eigen
-            if use_ratio:
-                ok = ok and ratio[i, j] >= min_ratio
-            if use_keep:
-                ok = ok or keep[i, j]
-            good = use_good and q[i, j] <= q_good
-            mu[i, j] = uu if ok else np.nan
-            mv[i, j] = v[i, j] if ok else np.nan
-            test[i, j] = ok and not good and (not use_where or where[i, j])
-            out[i, j] = ok
-    passed = median_test(mu, mv, threshold, eps, test, np.empty((ny, nx), np.bool_))
-    for i in range(ny):
-        for j in range(nx):
-            good = use_good and q[i, j] <= q_good
-            out[i, j] = out[i, j] and (passed[i, j] or good)
+    mu = np.full((ny, nx), np.nan)
+    mv = np.full((ny, nx), np.nan)
+    out[:, :] = False
+    test = np.empty(sel.shape[0], np.bool_)
+    for k in range(sel.shape[0]):
+        i, j = sel[k] // nx, sel[k] % nx
+        uu = u[i, j] if not use_conv or conv[i, j] else np.nan
+        ok = np.isfinite(uu) and lam[i, j] >= min_eigen
+        if use_ratio:
+            ok = ok and ratio[i, j] >= min_ratio
+        if use_keep:
+            ok = ok or keep[i, j]
+        good = use_good and q[i, j] <= q_good
+        if ok:
+            mu[i, j] = uu
+            mv[i, j] = v[i, j]
+        test[k] = ok and not good and (not use_where or where[i, j])
+        out[i, j] = ok
+    bu, bv, res = np.empty(8), np.empty(8), np.empty(8)
+    for k in range(sel.shape[0]):
+        if test[k]:
+            i, j = sel[k] // nx, sel[k] % nx
+            out[i, j] = _median_point(mu, mv, i, j, threshold, eps, bu, bv, res)
     return out
 
 
 @njit(cache=True, nogil=True)
-def refit_starts(ru, rv, bad, start, body, use_body):
-    """The second chance's windows (flat indices of ``bad`` windows whose neighbours' median
-    (ru, rv) is finite): those to re-fit with their starts (dr = -rv, dc = ru), and those
+def refit_starts(u, v, valid, bad, start, body, use_body):
+    """The second chance's windows: of the rejected windows ``bad`` (flat indices), those
+    whose valid neighbours' median (as :func:`replace_median` of the valid vectors, radius 3)
+    is finite.  Those to re-fit with their starts (dr = -median v, dc = median u), and those
     whose start rounds as their first one (``start``, (2, ny, nx)) and did not take the body
     pass's result (``body``, if ``use_body``): their first fit is taken again.  Returns
     (refit, dr0, dc0, same)."""
-    ny, nx = ru.shape
-    n = 0
+    ny, nx = u.shape
+    n = bad.shape[0]
+    mu = np.full((ny, nx), np.nan)
+    mv = np.full((ny, nx), np.nan)
     for i in range(ny):
         for j in range(nx):
-            if bad[i, j] and np.isfinite(ru[i, j]):
-                n += 1
+            if valid[i, j]:
+                mu[i, j] = u[i, j]
+                mv[i, j] = v[i, j]
     idx = np.empty(n, np.int64)
     dr0 = np.empty(n)
     dc0 = np.empty(n)
     same = np.empty(n, np.int64)
     nr = ns = 0
-    for i in range(ny):
-        for j in range(nx):
-            if not (bad[i, j] and np.isfinite(ru[i, j])):
-                continue
-            dr, dc = -rv[i, j], ru[i, j]
-            rep = np.floor(dr + 0.5) == np.floor(start[0, i, j] + 0.5)
-            rep = rep and np.floor(dc + 0.5) == np.floor(start[1, i, j] + 0.5)
-            if rep and not (use_body and body[i, j]):
-                same[ns] = i * nx + j
-                ns += 1
-            else:
-                idx[nr], dr0[nr], dc0[nr] = i * nx + j, dr, dc
-                nr += 1
+    bu = np.empty(49)
+    bv = np.empty(49)
+    for k in range(n):
+        i, j = bad[k] // nx, bad[k] % nx
+        ru, rv = _replace_point(mu, mv, i, j, 3, bu, bv)
+        if not np.isfinite(ru):
+            continue
+        dr, dc = -rv, ru
+        rep = np.floor(dr + 0.5) == np.floor(start[0, i, j] + 0.5)
+        rep = rep and np.floor(dc + 0.5) == np.floor(start[1, i, j] + 0.5)
+        if rep and not (use_body and body[i, j]):
+            same[ns] = bad[k]
+            ns += 1
+        else:
+            idx[nr], dr0[nr], dc0[nr] = bad[k], dr, dc
+            nr += 1
     return idx[:nr], dr0[:nr], dc0[:nr], same[:ns]
 
 
 @njit(cache=True, nogil=True)
-def second_chance_merge(first, refit, use_good, limits, uv, valid_out):
+def second_chance_merge(first, bad, refit, use_good, limits, uv, valid_out):
     """The second chance's result (see :func:`granpiv.piv.passes._second_chance`) into ``uv``
     ((2, ny, nx): u, v) and ``valid_out``.
 
-    ``first`` = (u, v, valid, bad, ratio_ok): the first fit, its validity, the windows
-    rejected and those whose peak ratio passes; ``refit`` = (u, v, lambda, q): the re-fit of
-    the rejected windows.  A re-fit is taken (rescued) when it validates among the valid
-    windows (:func:`validate_fit`, the valid windows kept) and its peak ratio passes; the
-    windows still rejected get the median of their valid neighbours (:func:`replace_masked`).
+    ``first`` = (u, v, valid, ratio_ok): the first fit, its validity and the windows whose
+    peak ratio passes; ``bad``: the rejected windows (flat indices, not valid; no other
+    window is re-fitted); ``refit`` = (u, v, lambda, q): their re-fit.  A re-fit is taken
+    (rescued) when it validates among the valid windows (as :func:`validate_fit`, the valid
+    windows kept, only the re-fits tested) and its peak ratio passes; the windows still
+    rejected get the median of their valid neighbours (as :func:`replace_median`).
     """
-    u, v, valid, bad, ratio_ok = first
+    u, v, valid, ratio_ok = first
     ru, rv, rlam, rq = refit
+    min_eigen, _, q_good, threshold, eps = limits
     ny, nx = u.shape
-    u2 = np.empty((ny, nx))
-    v2 = np.empty((ny, nx))
+    # the valid vectors, with the re-fits that are regular
+    mu = np.full((ny, nx), np.nan)
+    mv = np.full((ny, nx), np.nan)
     for i in range(ny):
         for j in range(nx):
-            u2[i, j] = u[i, j] if valid[i, j] else ru[i, j]
-            v2[i, j] = v[i, j] if valid[i, j] else rv[i, j]
-    ok2 = np.empty((ny, nx), np.bool_)
-    spare = np.zeros((1, 1), np.bool_)
-    opt = (spare, np.zeros((1, 1)), valid, bad, rq)
-    validate_fit(u2, v2, rlam, opt, (False, False, True, True, use_good), limits, ok2)
-    still = np.empty((ny, nx), np.bool_)
-    for i in range(ny):
-        for j in range(nx):
-            rescued = bad[i, j] and ok2[i, j] and ratio_ok[i, j]
-            if not rescued:
-                u2[i, j] = u[i, j]
-                v2[i, j] = v[i, j]
-            valid_out[i, j] = valid[i, j] or rescued
-            still[i, j] = bad[i, j] and not rescued
-    mu = np.empty((ny, nx))
-    mv = np.empty((ny, nx))
-    replace_masked(u2, v2, valid_out, still, 3, mu, mv)
-    for i in range(ny):
-        for j in range(nx):
-            uv[0, i, j] = mu[i, j] if still[i, j] else u2[i, j]
-            uv[1, i, j] = mv[i, j] if still[i, j] else v2[i, j]
+            uv[0, i, j] = u[i, j]
+            uv[1, i, j] = v[i, j]
+            valid_out[i, j] = valid[i, j]
+            if valid[i, j]:
+                mu[i, j] = u[i, j]
+                mv[i, j] = v[i, j]
+    n = bad.shape[0]
+    state = np.zeros(n, np.int64)  # 1 regular, 2 rescued
+    for k in range(n):
+        i, j = bad[k] // nx, bad[k] % nx
+        if np.isfinite(ru[i, j]) and rlam[i, j] >= min_eigen:
+            state[k] = 1
+            mu[i, j] = ru[i, j]
+            mv[i, j] = rv[i, j]
+    bu, bv, res = np.empty(49), np.empty(49), np.empty(8)
+    for k in range(n):
+        if state[k] == 0:
+            continue
+        i, j = bad[k] // nx, bad[k] % nx
+        good = use_good and rq[i, j] <= q_good
+        ok = good or _median_point(mu, mv, i, j, threshold, eps, bu, bv, res)
+        if ok and ratio_ok[i, j]:
+            state[k] = 2
+    for k in range(n):
+        i, j = bad[k] // nx, bad[k] % nx
+        if state[k] == 2:
+            uv[0, i, j] = ru[i, j]
+            uv[1, i, j] = rv[i, j]
+            valid_out[i, j] = True
+        else:
+            mu[i, j] = np.nan
+            mv[i, j] = np.nan
+    for k in range(n):
+        if state[k] != 2:
+            i, j = bad[k] // nx, bad[k] % nx
+            uv[0, i, j], uv[1, i, j] = _replace_point(mu, mv, i, j, 3, bu, bv)
 
 
 @njit(cache=True, nogil=True, fastmath=_DETERMINISTIC_FASTMATH)

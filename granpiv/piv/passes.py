@@ -215,20 +215,21 @@ WARM_MAX_REJECTED = 0.05
 
 
 def _fill_predictor(u: np.ndarray, v: np.ndarray, need: np.ndarray):
-    """Predictor (u, v) with its NaN windows among ``need`` filled by the median of their
-    neighbours (else 0); the other windows are not fitted and may stay NaN."""
+    """Predictor (u, v) with its NaN windows among ``need`` (flat indices, in order) filled
+    by the median of their neighbours (else 0); the other windows are not fitted and may
+    stay NaN."""
     from granpiv.piv import _kernels
 
     u = np.ascontiguousarray(u, np.float64)
     v = np.ascontiguousarray(v, np.float64)
     ou, ov = np.empty_like(u), np.empty_like(v)
-    if _kernels.fill_holes(u, v, np.ascontiguousarray(need, bool), ou, ov):
+    if _kernels.fill_holes(u, v, np.ascontiguousarray(need, np.int64), ou, ov):
         return ou, ov
     return u, v
 
 
 def _validate(
-    u, v, lam, st, *, ratio=None, keep=None, where=None, q=None, q_good=None, conv=None
+    u, v, lam, st, sel, *, ratio=None, keep=None, where=None, q=None, q_good=None, conv=None
 ):
     """Windows whose fit is regular (finite, smallest gradient eigenvalue at least
     :data:`MIN_GRADIENT_EIGEN`), whose peak ratio passes (``ratio``, when given) and that pass
@@ -240,7 +241,8 @@ def _validate(
     ``keep``: windows accepted whatever their fit (the valid ones of an earlier round, when
     ``u``, ``v`` hold a re-fit of the others); ``where``: only these windows are tested by the
     median test (the others pass it); ``conv``: windows whose fit converged (u is taken as
-    NaN elsewhere).  All arrays of shape (ny, nx).  One kernel
+    NaN elsewhere).  All arrays of shape (ny, nx); ``sel``: the flat indices of the windows
+    fitted (u is NaN, and ``keep`` False, elsewhere).  One kernel
     (:func:`granpiv.piv._kernels.validate_fit`); only the windows whose verdict depends on
     it face the median test (the neighbours it compares with are all the valid ones).
     """
@@ -258,7 +260,7 @@ def _validate(
     out = np.empty(u.shape, bool)
     c = np.ascontiguousarray
     _kernels.validate_fit(c(u, np.float64), c(v, np.float64), c(lam, np.float64), opt,
-                          (*flags[:4], use_good), limits, out)  # fmt: skip
+                          (*flags[:4], use_good), limits, c(sel, np.int64), out)  # fmt: skip
     return out
 
 
@@ -401,19 +403,21 @@ def _body_pass(pa, pb, st, win, fit: _Fit, predictor) -> None:
     fit.lam.ravel()[k] = np.inf  # regular: every body's fit converged
 
 
-def _warm_fit(pa, pb, st, win, predictor, has_mass):
+def _warm_fit(pa, pb, st, win, predictor):
     """The fit from a predictor field (u, v), its validity and its share of rejected windows
     with mass."""
     ny, nx = win.shape
     pu, pv = (np.asarray(f) for f in predictor)
     if pu.shape != (ny, nx) or pv.shape != (ny, nx):
         raise InputError(f"predictor must have the grid's shape {(ny, nx)}, got {pu.shape}")
-    pu, pv = _fill_predictor(pu, pv, has_mass)
+    pu, pv = _fill_predictor(pu, pv, win.sel)
     fit = _fit(pa, pb, st, win, -pv.ravel()[win.sel], pu.ravel()[win.sel])
     _body_pass(pa, pb, st, win, fit, (pu, pv))
     # a fit that did not converge from the predictor is not trusted (a uniformly wrong
     # predictor would give a uniformly wrong field that passes the median test)
-    valid = _validate(fit.u, fit.v, fit.lam, st, q=fit.q, q_good=fit.q_good, conv=fit.conv)
+    valid = _validate(
+        fit.u, fit.v, fit.lam, st, win.sel, q=fit.q, q_good=fit.q_good, conv=fit.conv
+    )
     return fit, valid
 
 
@@ -430,7 +434,9 @@ def _cold_fit(pa, pb, st, win):
     ]
     fit = _fit(pa, pb, st, win, dr0[win.sel], dc0[win.sel])
     _body_pass(pa, pb, st, win, fit, (dc0.reshape(ny, nx), -dr0.reshape(ny, nx)))
-    valid = _validate(fit.u, fit.v, fit.lam, st, ratio=ratio, q=fit.q, q_good=fit.q_good)
+    valid = _validate(
+        fit.u, fit.v, fit.lam, st, win.sel, ratio=ratio, q=fit.q, q_good=fit.q_good
+    )
     return fit, ratio, valid
 
 
@@ -446,13 +452,10 @@ def _second_chance(pa, pb, st, win, fit: _Fit, valid, bad, ratio_ok):
     from granpiv.piv import _kernels
 
     valid = np.ascontiguousarray(valid, bool)
-    bad = np.ascontiguousarray(bad, bool)
-    ru, rv = np.empty(valid.shape), np.empty(valid.shape)
-    # the median of each rejected window's valid neighbours
-    _kernels.replace_masked(fit.u, fit.v, valid, bad, 3, ru, rv)
+    bad = np.flatnonzero(bad)  # (not valid)
     body = fit.body is not None
     idx, dr0, dc0, same = _kernels.refit_starts(
-        ru, rv, bad, fit.start, fit.body if body else bad, body
+        fit.u, fit.v, valid, bad, fit.start, fit.body if body else valid, body
     )
     refit = _fit(pa, pb, st, win, dr0, dc0, idx)
     for name in ("u", "v", "lam", "q"):
@@ -468,7 +471,8 @@ def _second_chance(pa, pb, st, win, fit: _Fit, valid, bad, ratio_ok):
     )
     out = np.empty((2, *valid.shape)), np.empty(valid.shape, bool)
     _kernels.second_chance_merge(
-        (fit.u, fit.v, valid, bad, np.ascontiguousarray(ratio_ok, bool)),
+        (fit.u, fit.v, valid, np.ascontiguousarray(ratio_ok, bool)),
+        bad,
         (refit.u, refit.v, refit.lam, refit.q),
         bool(st.body_fit),
         limits,
@@ -535,7 +539,7 @@ def piv_prepared(
     )
     warm = False
     if predictor is not None and st.min_peak_ratio <= 1.0:
-        fit, valid = _warm_fit(pa, pb, st, win, predictor, has_mass)
+        fit, valid = _warm_fit(pa, pb, st, win, predictor)
         ratio = np.full((ny, nx), np.nan)
         rejected = float((has_mass & ~valid).sum()) / n_mass
         warm = rejected <= WARM_MAX_REJECTED + max(float(expected_rejected), 0.0)
