@@ -1141,13 +1141,10 @@ def _block_sums_t(at, bt, h, w, r, c, g, ir, ic, margin, s, acc):
 
 
 @njit(cache=True, nogil=True)
-def block_mass_weights(integ, r00, c00, g, nb, sb, mass, weight, tiles, tile):
+def block_mass_weights(integ, r00, c00, g, nb, sb, mass, weight):
     """White pixels and mass share of each window of a grid whose window and step are ``nb``
     and ``sb`` blocks of g x g px, the first window's top-left at (r00, c00), from the
     integral image ``integ`` (int32, (h + 1, w + 1)); into ``mass`` and ``weight``, (ny, nx).
-    With ``tile`` > 0, ``tiles`` flags the ``tile``-px tiles that may hold a white pixel: a
-    block over unflagged tiles only has none (its count is 0, as its corners would give;
-    the integral image is not read there).
 
     The same operations in the same order as the NumPy block path of
     :func:`granpiv.piv.energy.mass_and_weights` (block counts from the integral image's
@@ -1169,15 +1166,12 @@ def block_mass_weights(integ, r00, c00, g, nb, sb, mass, weight, tiles, tile):
         ra = r00 + g * i
         for j in range(nc):
             ca = c00 + g * j
-            if tile > 0 and not _any_tile(tiles, tile, ra, ra + g, ca, ca + g):
-                d = 0.0
-            else:
-                d = (
-                    np.float64(integ[ra + g, ca + g])
-                    - np.float64(integ[ra, ca + g])
-                    - np.float64(integ[ra + g, ca])
-                    + np.float64(integ[ra, ca])
-                )
+            d = (
+                np.float64(integ[ra + g, ca + g])
+                - np.float64(integ[ra, ca + g])
+                - np.float64(integ[ra + g, ca])
+                + np.float64(integ[ra, ca])
+            )
             blocks[i, j] = d
             cover = cover_r[i] * cover_c[j]  # 0 between windows when step > window
             share[i, j] = d / max(cover, 1.0) if cover > 0 else 0.0
@@ -1194,16 +1188,6 @@ def block_mass_weights(integ, r00, c00, g, nb, sb, mass, weight, tiles, tile):
                     s += share[j * sb + p, i * sb + q]
             mass[j, i] = m
             weight[j, i] = s
-
-
-@njit(cache=True, nogil=True, inline="always")
-def _any_tile(tiles, tile, r0, r1, c0, c1):
-    """Whether a tile of ``tiles`` (``tile`` px) over [r0, r1) x [c0, c1) is flagged."""
-    for ti in range(r0 // tile, (r1 - 1) // tile + 1):
-        for tj in range(c0 // tile, (c1 - 1) // tile + 1):
-            if tiles[ti, tj]:
-                return True
-    return False
 
 
 @njit(cache=True, nogil=True)

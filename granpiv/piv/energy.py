@@ -78,18 +78,14 @@ def window_weights(
 
 
 def mass_and_weights(
-    binary: np.ndarray,
-    grid: Grid,
-    integral: np.ndarray | None = None,
-    tiles: tuple[np.ndarray, int] | None = None,
+    binary: np.ndarray, grid: Grid, integral: np.ndarray | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
     """White pixels of each window and its mass share (:func:`window_weights`), (ny, nx) each.
 
     From one integral image (``integral``, that of ``binary != 0``, when already made).  When
     the window and the step share a divisor g >= 4, the image is cut into g x g blocks aligned
     with the grid: every pixel of a block lies in the same windows, so the blocks' white
-    counts give both, exactly, with little work.  ``tiles``: (flags, tile size in px) of the
-    tiles of ``binary`` that may hold a white pixel, if known (the others are not read).
+    counts give both, exactly, with little work.
     """
     import math
 
@@ -120,9 +116,7 @@ def mass_and_weights(
     integ = np.ascontiguousarray(integ, np.int32)
     r00, c00 = int(grid.r0[0]), int(grid.c0[0])
     nb, sb = grid.window // g, grid.step // g
-    flags, tile = (np.zeros((1, 1), bool), 0) if tiles is None else tiles
-    flags = np.ascontiguousarray(flags, bool)
-    _kernels.block_mass_weights(integ, r00, c00, g, nb, sb, mass, weight, flags, int(tile))
+    _kernels.block_mass_weights(integ, r00, c00, g, nb, sb, mass, weight)
     return mass, weight
 
 

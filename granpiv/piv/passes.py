@@ -45,7 +45,6 @@ from granpiv.piv.correlate import correlation_planes, fit_peaks
 from granpiv.piv.field import VelocityField
 from granpiv.piv.grid import Grid, make_grid
 from granpiv.piv.prepare import (  # noqa: F401  (re-exported: the preparation lived here)
-    ACTIVE_TILE,
     PreparedFrame,
     _reduce,
     frame_level,
@@ -524,10 +523,7 @@ def piv_prepared(
         raise InputError(f"frames differ in shape: {pa.shape} and {pb.shape}")
     grid, r0, c0 = _grid_windows(pa.shape, st.window, st.step)
     ny, nx = grid.n
-    # the tiles flagged empty have no white pixel when the integral image is binary's
-    exact = pa.tiles is not None and pa.integral is not None
-    tiles = (pa.tiles, ACTIVE_TILE) if exact else None
-    mass, weight = mass_and_weights(pa.binary, grid, pa.integral, tiles)
+    mass, weight = mass_and_weights(pa.binary, grid, pa.integral)
     has_mass = mass > 0
     n_mass = max(int(np.count_nonzero(has_mass)), 1)
     win = _Windows(

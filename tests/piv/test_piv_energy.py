@@ -124,34 +124,3 @@ def test_energy_of_stacked_fields_and_nan_windows():
     np.testing.assert_allclose(e, [8.0, 6.0, 8.0])
     with pytest.raises(InputError):
         translational_energy(np.ones((2, 2)), np.ones((2, 3)), np.ones((2, 2)))
-
-
-@pytest.mark.parametrize("window,step", [(16, 8), (32, 16), (24, 12), (24, 8)])
-def test_mass_and_weights_skip_the_empty_tiles_exactly(rng, window, step):
-    """Blocks over tiles flagged empty are counted 0 without reading the integral image:
-    the same numbers bit for bit as reading it (sparse blobs, a grid not aligned with the
-    tiles, extra tiles flagged that hold nothing), and a white pixel in a tile wrongly
-    flagged empty is missed (the flags are used)."""
-    import cv2
-
-    shape, tile = (203, 250), 32
-    binary = np.zeros(shape, bool)
-    for r, c in rng.integers(0, 200, size=(12, 2)):
-        binary[r : r + rng.integers(1, 12), c : c + rng.integers(1, 12)] = True
-    integ = cv2.integral(binary.view(np.uint8), sdepth=cv2.CV_32S)
-    nt = (-(-shape[0] // tile), -(-shape[1] // tile))
-    flags = np.zeros(nt, bool)
-    for ti in range(nt[0]):
-        for tj in range(nt[1]):
-            flags[ti, tj] = binary[ti * tile : (ti + 1) * tile, tj * tile : (tj + 1) * tile].any()
-    assert 0 < flags.sum() < flags.size // 2
-    extra = flags | (rng.random(nt) < 0.2)
-    g = make_grid(shape, window, step)
-    want = mass_and_weights(binary, g, integ)
-    for f in (flags, extra):
-        got = mass_and_weights(binary, g, integ, (f, tile))
-        for a, b in zip(got, want, strict=True):
-            np.testing.assert_array_equal(a, b)
-    wrong = flags.copy()
-    wrong[np.argwhere(flags)[0][0], np.argwhere(flags)[0][1]] = False
-    assert mass_and_weights(binary, g, integ, (wrong, tile))[0].sum() < want[0].sum()
