@@ -514,16 +514,33 @@ def body_fit(
             bodies[t, 8] = -1
             _register(cells, bodies[t], t)
         n_bodies = nb
+        # a window of one large body only: its part is the window's own content, fitted
+        # already (the second chance re-fits it from its neighbours if it fails); told from
+        # its pixels (cheaper than counting its bodies' pixels, the same answer)
+        if _large_only(white, lab, wr0, wr1, wc0, wc1):
+            _window_result(ctx, k, wr0, wr1, wc0, wc1, 0, wl, wm, 0, q_fit[k], units, out[k])
+            continue
         nl = _window_bodies(
             white, lab, runs, bodies, cells, k, wr0, wr1, wc0, wc1, wmass[k], wl, wm
         )
         ns = _starts(gidx[k], nx, fu, fv, good, pu, pv, starts)
-        # a window of one large body only: its part is the window's own content, fitted
-        # already (the second chance re-fits it from its neighbours if it fails)
         nu = nl if nl > 1 or wl[0] != -1 else 0
         _window_result(ctx, k, wr0, wr1, wc0, wc1, ns, wl, wm, nu, q_fit[k], units, out[k])
     _relabel(lab, runs, 0, n_runs, 0)
     return out
+
+
+@njit(cache=True, nogil=True)
+def _large_only(white, lab, r0, r1, c0, c1):
+    """Whether no white pixel of [r0, r1) x [c0, c1) (labelled) belongs to a small body:
+    the window's only unit, if any, is the large bodies' part (:func:`_window_bodies`)."""
+    for i in range(r0, r1):
+        small = False
+        for j in range(c0, c1):  # branch-free along the row
+            small |= white[i, j] & (lab[i, j] != -1)
+        if small:
+            return False
+    return True
 
 
 @njit(cache=True, nogil=True)
