@@ -415,9 +415,7 @@ def _warm_fit(pa, pb, st, win, predictor):
     _body_pass(pa, pb, st, win, fit, (pu, pv))
     # a fit that did not converge from the predictor is not trusted (a uniformly wrong
     # predictor would give a uniformly wrong field that passes the median test)
-    valid = _validate(
-        fit.u, fit.v, fit.lam, st, win.sel, q=fit.q, q_good=fit.q_good, conv=fit.conv
-    )
+    valid = _validate(fit.u, fit.v, fit.lam, st, win.sel, q=fit.q, q_good=fit.q_good, conv=fit.conv)
     return fit, valid
 
 
@@ -434,9 +432,7 @@ def _cold_fit(pa, pb, st, win):
     ]
     fit = _fit(pa, pb, st, win, dr0[win.sel], dc0[win.sel])
     _body_pass(pa, pb, st, win, fit, (dc0.reshape(ny, nx), -dr0.reshape(ny, nx)))
-    valid = _validate(
-        fit.u, fit.v, fit.lam, st, win.sel, ratio=ratio, q=fit.q, q_good=fit.q_good
-    )
+    valid = _validate(fit.u, fit.v, fit.lam, st, win.sel, ratio=ratio, q=fit.q, q_good=fit.q_good)
     return fit, ratio, valid
 
 
