@@ -445,6 +445,19 @@ def median_test(u, v, threshold, eps, where, out):
     return out
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _take_finite(u, v, i, j, bu, bv, n):
+    """Append (u, v) at (i, j) to ``bu``, ``bv`` (holding ``n``) if both are finite; the new
+    count."""
+    a = u[i, j]
+    b = v[i, j]
+    if np.isfinite(a) and np.isfinite(b):
+        bu[n] = a
+        bv[n] = b
+        n += 1
+    return n
+
+
 @njit(cache=True, nogil=True)
 def _median_point(u, v, i, j, threshold, eps, bu, bv, res):
     """Whether point (i, j) passes :func:`median_test` (``bu``, ``bv``, ``res``: scratch of 8
@@ -460,12 +473,7 @@ def _median_point(u, v, i, j, threshold, eps, bu, bv, res):
             ii = i + di
             jj = j + dj
             if 0 <= ii < ny and 0 <= jj < nx:
-                a = u[ii, jj]
-                b = v[ii, jj]
-                if np.isfinite(a) and np.isfinite(b):
-                    bu[n] = a
-                    bv[n] = b
-                    n += 1
+                n = _take_finite(u, v, ii, jj, bu, bv, n)
     if n < 2:
         return True
     if n == 8:
@@ -500,43 +508,23 @@ def replace_median(u, v, bad, max_radius, ou, ov):
             ov[i, j] = v[i, j]
             if not bad[i, j]:
                 continue
-            ou[i, j] = np.nan
-            ov[i, j] = np.nan
-            for rad in range(1, max_radius + 1):
-                n = 0
-                for ii in range(max(0, i - rad), min(ny, i + rad + 1)):
-                    for jj in range(max(0, j - rad), min(nx, j + rad + 1)):
-                        if bad[ii, jj]:
-                            continue
-                        a = u[ii, jj]
-                        b = v[ii, jj]
-                        if np.isfinite(a) and np.isfinite(b):
-                            bu[n] = a
-                            bv[n] = b
-                            n += 1
-                if n > 0:
-                    ou[i, j] = _median(bu, n)
-                    ov[i, j] = _median(bv, n)
-                    break
+            ou[i, j], ov[i, j] = _replace_point(u, v, i, j, max_radius, bu, bv, bad, True)
     return ou, ov
 
 
 @njit(cache=True, nogil=True)
-def _replace_point(u, v, i, j, max_radius, bu, bv):
+def _replace_point(u, v, i, j, max_radius, bu, bv, bad, use_bad):
     """:func:`replace_median`'s value at (i, j): the median of the finite neighbours (both
-    components) in the smallest square of radius up to ``max_radius`` that holds one (the
-    other bad points must be NaN), NaN if none; ``bu``, ``bv``: scratch."""
+    components; not ``bad`` ones if ``use_bad``, else the other bad points must be NaN) in
+    the smallest square of radius up to ``max_radius`` that holds one, NaN if none; ``bu``,
+    ``bv``: scratch."""
     ny, nx = u.shape
     for rad in range(1, max_radius + 1):
         n = 0
         for ii in range(max(0, i - rad), min(ny, i + rad + 1)):
             for jj in range(max(0, j - rad), min(nx, j + rad + 1)):
-                a = u[ii, jj]
-                b = v[ii, jj]
-                if np.isfinite(a) and np.isfinite(b):
-                    bu[n] = a
-                    bv[n] = b
-                    n += 1
+                if not (use_bad and bad[ii, jj]):
+                    n = _take_finite(u, v, ii, jj, bu, bv, n)
         if n > 0:
             return _median(bu, n), _median(bv, n)
     return np.nan, np.nan
@@ -562,9 +550,10 @@ def fill_holes(u, v, sel, ou, ov):
     ov[:, :] = v
     bu = np.empty(49)
     bv = np.empty(49)
+    nobad = np.zeros((1, 1), np.bool_)
     for k in range(n):
         i, j = holes[k] // nx, holes[k] % nx
-        a, b = _replace_point(u, v, i, j, 3, bu, bv)
+        a, b = _replace_point(u, v, i, j, 3, bu, bv, nobad, False)
         if not (np.isfinite(a) and np.isfinite(b)):
             a = b = 0.0
         ou[i, j] = a
@@ -658,7 +647,7 @@ def refit_starts(u, v, valid, bad, start, body, use_body):
     bv = np.empty(49)
     for k in range(n):
         i, j = bad[k] // nx, bad[k] % nx
-        ru, rv = _replace_point(mu, mv, i, j, 3, bu, bv)
+        ru, rv = _replace_point(mu, mv, i, j, 3, bu, bv, valid, False)
         if not np.isfinite(ru):
             continue
         dr, dc = -rv, ru
@@ -729,7 +718,7 @@ def second_chance_merge(first, bad, refit, use_good, limits, uv, valid_out):
     for k in range(n):
         if state[k] != 2:
             i, j = bad[k] // nx, bad[k] % nx
-            uv[0, i, j], uv[1, i, j] = _replace_point(mu, mv, i, j, 3, bu, bv)
+            uv[0, i, j], uv[1, i, j] = _replace_point(mu, mv, i, j, 3, bu, bv, valid, False)
 
 
 @njit(cache=True, nogil=True, fastmath=_DETERMINISTIC_FASTMATH)
