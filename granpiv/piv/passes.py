@@ -456,7 +456,7 @@ def _second_chance(pa, pb, st, win, fit: _Fit, valid, bad, ratio_ok):
     refit = _fit(pa, pb, st, win, dr0, dc0, idx)
     for name in ("u", "v", "lam", "q"):
         getattr(refit, name).ravel()[same] = getattr(fit, name).ravel()[same]
-    # the re-fits validated among the valid windows (only theirs verdicts are used), the
+    # the re-fits validated among the valid windows (only their verdicts are used), the
     # rescued ones taken, the others replaced by their valid neighbours' median
     limits = (
         MIN_GRADIENT_EIGEN,
