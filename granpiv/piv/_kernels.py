@@ -427,7 +427,23 @@ def _residual8(b, f, eps):
 @njit(cache=True, nogil=True)
 def median_test(u, v, threshold, eps, where, out):
     """Normalized median test on the 3 x 3 neighbourhood (see granpiv.piv.validate), at the
-    points where ``where`` is True (``out`` True elsewhere).
+    points where ``where`` is True (``out`` True elsewhere): :func:`median_test_at`."""
+    ny, nx = u.shape
+    at = np.empty((2, ny * nx), np.int64)
+    n = 0
+    for i in range(ny):
+        for j in range(nx):
+            out[i, j] = True
+            if where[i, j]:
+                at[0, n], at[1, n] = i, j
+                n += 1
+    return median_test_at(u, v, threshold, eps, at, n, out)
+
+
+@njit(cache=True, nogil=True)
+def median_test_at(u, v, threshold, eps, at, n, out):
+    """:func:`median_test` of the points ``at[:, :n]`` (rows, columns) into ``out`` (the
+    other points untouched).
 
     A point with all 8 neighbours finite (the common case) goes through a branch-free
     sorting network; the others through an insertion sort of their finite neighbours.
@@ -436,63 +452,47 @@ def median_test(u, v, threshold, eps, where, out):
     bu = np.empty(8)
     bv = np.empty(8)
     res = np.empty(8)
-    for i in range(ny):
-        for j in range(nx):
-            if not where[i, j]:
-                out[i, j] = True
-                continue
-            out[i, j] = _median_point(u, v, i, j, threshold, eps, bu, bv, res)
+    for k in range(n):
+        i, j = at[0, k], at[1, k]
+        if not (np.isfinite(u[i, j]) and np.isfinite(v[i, j])):
+            out[i, j] = False
+            continue
+        m = 0
+        for di in range(-1, 2):
+            for dj in range(-1, 2):
+                if di == 0 and dj == 0:
+                    continue
+                ii = i + di
+                jj = j + dj
+                if 0 <= ii < ny and 0 <= jj < nx:
+                    a = u[ii, jj]
+                    b = v[ii, jj]
+                    if np.isfinite(a) and np.isfinite(b):
+                        bu[m] = a
+                        bv[m] = b
+                        m += 1
+        if m < 2:
+            out[i, j] = True
+            continue
+        if m == 8:
+            ru = _residual8(bu, u[i, j], eps)
+            rv = _residual8(bv, v[i, j], eps)
+            out[i, j] = math.sqrt(ru * ru + rv * rv) <= threshold
+            continue
+        r2 = 0.0
+        for comp in range(2):
+            buf = bu if comp == 0 else bv
+            f = u[i, j] if comp == 0 else v[i, j]
+            for q in range(m):
+                res[q] = buf[q]
+            med = _median(res, m)
+            for q in range(m):
+                res[q] = abs(buf[q] - med)
+            fl = _median(res, m)
+            r = abs(f - med) / (fl + eps)
+            r2 += r * r
+        out[i, j] = math.sqrt(r2) <= threshold
     return out
-
-
-@njit(cache=True, nogil=True, inline="always")
-def _take_finite(u, v, i, j, bu, bv, n):
-    """Append (u, v) at (i, j) to ``bu``, ``bv`` (holding ``n``) if both are finite; the new
-    count."""
-    a = u[i, j]
-    b = v[i, j]
-    if np.isfinite(a) and np.isfinite(b):
-        bu[n] = a
-        bv[n] = b
-        n += 1
-    return n
-
-
-@njit(cache=True, nogil=True)
-def _median_point(u, v, i, j, threshold, eps, bu, bv, res):
-    """Whether point (i, j) passes :func:`median_test` (``bu``, ``bv``, ``res``: scratch of 8
-    values)."""
-    ny, nx = u.shape
-    if not (np.isfinite(u[i, j]) and np.isfinite(v[i, j])):
-        return False
-    n = 0
-    for di in range(-1, 2):
-        for dj in range(-1, 2):
-            if di == 0 and dj == 0:
-                continue
-            ii = i + di
-            jj = j + dj
-            if 0 <= ii < ny and 0 <= jj < nx:
-                n = _take_finite(u, v, ii, jj, bu, bv, n)
-    if n < 2:
-        return True
-    if n == 8:
-        ru = _residual8(bu, u[i, j], eps)
-        rv = _residual8(bv, v[i, j], eps)
-        return math.sqrt(ru * ru + rv * rv) <= threshold
-    r2 = 0.0
-    for comp in range(2):
-        buf = bu if comp == 0 else bv
-        f = u[i, j] if comp == 0 else v[i, j]
-        for q in range(n):
-            res[q] = buf[q]
-        med = _median(res, n)
-        for q in range(n):
-            res[q] = abs(buf[q] - med)
-        fl = _median(res, n)
-        r = abs(f - med) / (fl + eps)
-        r2 += r * r
-    return math.sqrt(r2) <= threshold
 
 
 @njit(cache=True, nogil=True)
@@ -523,11 +523,35 @@ def _replace_point(u, v, i, j, max_radius, bu, bv, bad, use_bad):
         n = 0
         for ii in range(max(0, i - rad), min(ny, i + rad + 1)):
             for jj in range(max(0, j - rad), min(nx, j + rad + 1)):
-                if not (use_bad and bad[ii, jj]):
-                    n = _take_finite(u, v, ii, jj, bu, bv, n)
+                if use_bad and bad[ii, jj]:
+                    continue
+                a = u[ii, jj]
+                b = v[ii, jj]
+                if np.isfinite(a) and np.isfinite(b):
+                    bu[n] = a
+                    bv[n] = b
+                    n += 1
         if n > 0:
             return _median(bu, n), _median(bv, n)
     return np.nan, np.nan
+
+
+@njit(cache=True, nogil=True)
+def grid_points(flat, nx):
+    """(rows, columns), (2, n), of the flat indices ``flat`` of a grid nx wide (a division
+    only where the row changes: the indices of a grid's windows come row by row)."""
+    out = np.empty((2, flat.shape[0]), np.int64)
+    r0 = r1 = 0
+    i = 0
+    for k in range(flat.shape[0]):
+        p = flat[k]
+        if not r0 <= p < r1:
+            i = p // nx
+            r0 = i * nx
+            r1 = r0 + nx
+        out[0, k] = i
+        out[1, k] = p - r0
+    return out
 
 
 @njit(cache=True, nogil=True)
@@ -539,8 +563,9 @@ def fill_holes(u, v, sel, ou, ov):
     ny, nx = u.shape
     holes = np.empty(sel.shape[0], np.int64)
     n = 0
-    for p in sel:
-        i, j = p // nx, p % nx
+    rc = grid_points(sel, nx)
+    for k in range(sel.shape[0]):
+        i, j, p = rc[0, k], rc[1, k], sel[k]
         if not (np.isfinite(u[i, j]) and np.isfinite(v[i, j])):
             holes[n] = p
             n += 1
@@ -598,9 +623,11 @@ def validate_fit(u, v, lam, opt, flags, limits, sel, out):
     mu = np.full((ny, nx), np.nan)
     mv = np.full((ny, nx), np.nan)
     out[:, :] = False
-    test = np.empty(sel.shape[0], np.bool_)
+    at = np.empty((2, sel.shape[0]), np.int64)
+    n = 0
+    rc = grid_points(sel, nx)
     for k in range(sel.shape[0]):
-        i, j = sel[k] // nx, sel[k] % nx
+        i, j = rc[0, k], rc[1, k]
         uu = u[i, j] if not use_conv or conv[i, j] else np.nan
         ok = np.isfinite(uu) and lam[i, j] >= min_eigen
         if use_ratio:
@@ -611,14 +638,11 @@ def validate_fit(u, v, lam, opt, flags, limits, sel, out):
         if ok:
             mu[i, j] = uu
             mv[i, j] = v[i, j]
-        test[k] = ok and not good and (not use_where or where[i, j])
+        if ok and not good and (not use_where or where[i, j]):
+            at[0, n], at[1, n] = i, j
+            n += 1
         out[i, j] = ok
-    bu, bv, res = np.empty(8), np.empty(8), np.empty(8)
-    for k in range(sel.shape[0]):
-        if test[k]:
-            i, j = sel[k] // nx, sel[k] % nx
-            out[i, j] = _median_point(mu, mv, i, j, threshold, eps, bu, bv, res)
-    return out
+    return median_test_at(mu, mv, threshold, eps, at, n, out)
 
 
 @njit(cache=True, nogil=True)
@@ -697,14 +721,18 @@ def second_chance_merge(first, bad, refit, use_good, limits, uv, valid_out):
             state[k] = 1
             mu[i, j] = ru[i, j]
             mv[i, j] = rv[i, j]
-    bu, bv, res = np.empty(49), np.empty(49), np.empty(8)
+    at = np.empty((2, n), np.int64)
+    m = 0
     for k in range(n):
-        if state[k] == 0:
-            continue
         i, j = bad[k] // nx, bad[k] % nx
-        good = use_good and rq[i, j] <= q_good
-        ok = good or _median_point(mu, mv, i, j, threshold, eps, bu, bv, res)
-        if ok and ratio_ok[i, j]:
+        if state[k] == 1 and not (use_good and rq[i, j] <= q_good):
+            at[0, m], at[1, m] = i, j
+            m += 1
+    passed = np.ones((ny, nx), np.bool_)
+    median_test_at(mu, mv, threshold, eps, at, m, passed)
+    for k in range(n):
+        i, j = bad[k] // nx, bad[k] % nx
+        if state[k] == 1 and passed[i, j] and ratio_ok[i, j]:
             state[k] = 2
     for k in range(n):
         i, j = bad[k] // nx, bad[k] % nx
@@ -715,6 +743,7 @@ def second_chance_merge(first, bad, refit, use_good, limits, uv, valid_out):
         else:
             mu[i, j] = np.nan
             mv[i, j] = np.nan
+    bu, bv = np.empty(49), np.empty(49)
     for k in range(n):
         if state[k] != 2:
             i, j = bad[k] // nx, bad[k] % nx
