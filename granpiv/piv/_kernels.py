@@ -427,7 +427,23 @@ def _residual8(b, f, eps):
 @njit(cache=True, nogil=True)
 def median_test(u, v, threshold, eps, where, out):
     """Normalized median test on the 3 x 3 neighbourhood (see granpiv.piv.validate), at the
-    points where ``where`` is True (``out`` True elsewhere).
+    points where ``where`` is True (``out`` True elsewhere): :func:`median_test_at`."""
+    ny, nx = u.shape
+    at = np.empty((2, ny * nx), np.int64)
+    n = 0
+    for i in range(ny):
+        for j in range(nx):
+            out[i, j] = True
+            if where[i, j]:
+                at[0, n], at[1, n] = i, j
+                n += 1
+    return median_test_at(u, v, threshold, eps, at, n, out)
+
+
+@njit(cache=True, nogil=True)
+def median_test_at(u, v, threshold, eps, at, n, out):
+    """:func:`median_test` of the points ``at[:, :n]`` (rows, columns) into ``out`` (the
+    other points untouched).
 
     A point with all 8 neighbours finite (the common case) goes through a branch-free
     sorting network; the others through an insertion sort of their finite neighbours.
@@ -436,49 +452,46 @@ def median_test(u, v, threshold, eps, where, out):
     bu = np.empty(8)
     bv = np.empty(8)
     res = np.empty(8)
-    for i in range(ny):
-        for j in range(nx):
-            if not where[i, j]:
-                out[i, j] = True
-                continue
-            if not (np.isfinite(u[i, j]) and np.isfinite(v[i, j])):
-                out[i, j] = False
-                continue
-            n = 0
-            for di in range(-1, 2):
-                for dj in range(-1, 2):
-                    if di == 0 and dj == 0:
-                        continue
-                    ii = i + di
-                    jj = j + dj
-                    if 0 <= ii < ny and 0 <= jj < nx:
-                        a = u[ii, jj]
-                        b = v[ii, jj]
-                        if np.isfinite(a) and np.isfinite(b):
-                            bu[n] = a
-                            bv[n] = b
-                            n += 1
-            if n < 2:
-                out[i, j] = True
-                continue
-            if n == 8:
-                ru = _residual8(bu, u[i, j], eps)
-                rv = _residual8(bv, v[i, j], eps)
-                out[i, j] = math.sqrt(ru * ru + rv * rv) <= threshold
-                continue
-            r2 = 0.0
-            for comp in range(2):
-                buf = bu if comp == 0 else bv
-                f = u[i, j] if comp == 0 else v[i, j]
-                for q in range(n):
-                    res[q] = buf[q]
-                med = _median(res, n)
-                for q in range(n):
-                    res[q] = abs(buf[q] - med)
-                fl = _median(res, n)
-                r = abs(f - med) / (fl + eps)
-                r2 += r * r
-            out[i, j] = math.sqrt(r2) <= threshold
+    for k in range(n):
+        i, j = at[0, k], at[1, k]
+        if not (np.isfinite(u[i, j]) and np.isfinite(v[i, j])):
+            out[i, j] = False
+            continue
+        m = 0
+        for di in range(-1, 2):
+            for dj in range(-1, 2):
+                if di == 0 and dj == 0:
+                    continue
+                ii = i + di
+                jj = j + dj
+                if 0 <= ii < ny and 0 <= jj < nx:
+                    a = u[ii, jj]
+                    b = v[ii, jj]
+                    if np.isfinite(a) and np.isfinite(b):
+                        bu[m] = a
+                        bv[m] = b
+                        m += 1
+        if m < 2:
+            out[i, j] = True
+            continue
+        if m == 8:
+            ru = _residual8(bu, u[i, j], eps)
+            rv = _residual8(bv, v[i, j], eps)
+            out[i, j] = math.sqrt(ru * ru + rv * rv) <= threshold
+            continue
+        r2 = 0.0
+        for comp in range(2):
+            buf = bu if comp == 0 else bv
+            f = u[i, j] if comp == 0 else v[i, j]
+            for q in range(m):
+                res[q] = buf[q]
+            med = _median(res, m)
+            for q in range(m):
+                res[q] = abs(buf[q] - med)
+            fl = _median(res, m)
+            r = abs(f - med) / (fl + eps)
+            r2 += r * r
+        out[i, j] = math.sqrt(r2) <= threshold
     return out
 
 
@@ -495,25 +508,246 @@ def replace_median(u, v, bad, max_radius, ou, ov):
             ov[i, j] = v[i, j]
             if not bad[i, j]:
                 continue
-            ou[i, j] = np.nan
-            ov[i, j] = np.nan
-            for rad in range(1, max_radius + 1):
-                n = 0
-                for ii in range(max(0, i - rad), min(ny, i + rad + 1)):
-                    for jj in range(max(0, j - rad), min(nx, j + rad + 1)):
-                        if bad[ii, jj]:
-                            continue
-                        a = u[ii, jj]
-                        b = v[ii, jj]
-                        if np.isfinite(a) and np.isfinite(b):
-                            bu[n] = a
-                            bv[n] = b
-                            n += 1
-                if n > 0:
-                    ou[i, j] = _median(bu, n)
-                    ov[i, j] = _median(bv, n)
-                    break
+            ou[i, j], ov[i, j] = _replace_point(u, v, i, j, max_radius, bu, bv, bad, True)
     return ou, ov
+
+
+@njit(cache=True, nogil=True)
+def _replace_point(u, v, i, j, max_radius, bu, bv, bad, use_bad):
+    """:func:`replace_median`'s value at (i, j): the median of the finite neighbours (both
+    components; not ``bad`` ones if ``use_bad``, else the other bad points must be NaN) in
+    the smallest square of radius up to ``max_radius`` that holds one, NaN if none; ``bu``,
+    ``bv``: scratch."""
+    ny, nx = u.shape
+    for rad in range(1, max_radius + 1):
+        n = 0
+        for ii in range(max(0, i - rad), min(ny, i + rad + 1)):
+            for jj in range(max(0, j - rad), min(nx, j + rad + 1)):
+                if use_bad and bad[ii, jj]:
+                    continue
+                a = u[ii, jj]
+                b = v[ii, jj]
+                if np.isfinite(a) and np.isfinite(b):
+                    bu[n] = a
+                    bv[n] = b
+                    n += 1
+        if n > 0:
+            return _median(bu, n), _median(bv, n)
+    return np.nan, np.nan
+
+
+@njit(cache=True, nogil=True)
+def grid_points(flat, nx):
+    """(rows, columns), (2, n), of the flat indices ``flat`` of a grid nx wide (a division
+    only where the row changes: the indices of a grid's windows come row by row)."""
+    out = np.empty((2, flat.shape[0]), np.int64)
+    r0 = r1 = 0
+    i = 0
+    for k in range(flat.shape[0]):
+        p = flat[k]
+        if not r0 <= p < r1:
+            i = p // nx
+            r0 = i * nx
+            r1 = r0 + nx
+        out[0, k] = i
+        out[1, k] = p - r0
+    return out
+
+
+@njit(cache=True, nogil=True)
+def fill_holes(u, v, sel, ou, ov):
+    """The predictor (u, v) with its non-finite points among ``sel`` (flat indices, in
+    order) replaced by the median of their finite neighbours (as :func:`replace_median`,
+    radius 3), else 0, into (ou, ov).  Returns False (``ou``, ``ov`` untouched) when there
+    is no such point."""
+    ny, nx = u.shape
+    holes = np.empty(sel.shape[0], np.int64)
+    n = 0
+    rc = grid_points(sel, nx)
+    for k in range(sel.shape[0]):
+        i, j, p = rc[0, k], rc[1, k], sel[k]
+        if not (np.isfinite(u[i, j]) and np.isfinite(v[i, j])):
+            holes[n] = p
+            n += 1
+    if n == 0:
+        return False
+    ou[:, :] = u
+    ov[:, :] = v
+    bu = np.empty(49)
+    bv = np.empty(49)
+    nobad = np.zeros((1, 1), np.bool_)
+    for k in range(n):
+        i, j = holes[k] // nx, holes[k] % nx
+        a, b = _replace_point(u, v, i, j, 3, bu, bv, nobad, False)
+        if not (np.isfinite(a) and np.isfinite(b)):
+            a = b = 0.0
+        ou[i, j] = a
+        ov[i, j] = b
+    return True
+
+
+@njit(cache=True, nogil=True)
+def fit_fields(res, idx, dr0, dc0, f, conv):
+    """A fit's fields on the grid (flat, n points) from the fine fit's rows ``res`` ((m, 6):
+    dr, dc, lambda, used, converged, q) of the points ``idx`` started at (dr0, dc0): ``f``
+    ((6, n)) = u (dc), v (-dr), lambda, q, the start's dr and dc, NaN elsewhere; ``conv``
+    ((n,)) the converged flags, False elsewhere."""
+    f[:, :] = np.nan
+    conv[:] = False
+    for k in range(idx.shape[0]):
+        i = idx[k]
+        f[0, i] = res[k, 1]
+        f[1, i] = -res[k, 0]
+        f[2, i] = res[k, 2]
+        f[3, i] = res[k, 5]
+        f[4, i] = dr0[k]
+        f[5, i] = dc0[k]
+        conv[i] = res[k, 4] > 0
+
+
+@njit(cache=True, nogil=True)
+def validate_fit(u, v, lam, opt, flags, limits, sel, out):
+    """Validity of a fit's vectors (see :func:`granpiv.piv.passes._validate`) into ``out``.
+
+    ``opt`` = (conv, ratio, keep, where, q), each (ny, nx), used as ``flags`` (5 booleans)
+    say: u is NaN where not ``conv``; valid needs ``ratio >= min_ratio``; ``keep`` windows
+    are valid; only ``where`` windows face the median test; a window with ``q <= q_good``
+    passes it.  ``limits`` = (min_eigen, min_ratio, q_good, threshold, eps).  A window is
+    valid when its u is finite, its eigenvalue at least ``min_eigen`` (and so on), and it
+    passes the normalized median test (:func:`median_test`) among the valid ones.  Only the
+    windows ``sel`` (flat indices) can be valid: u is NaN and ``keep`` False elsewhere."""
+    conv, ratio, keep, where, q = opt
+    use_conv, use_ratio, use_keep, use_where, use_good = flags
+    min_eigen, min_ratio, q_good, threshold, eps = limits
+    ny, nx = u.shape
+    mu = np.full((ny, nx), np.nan)
+    mv = np.full((ny, nx), np.nan)
+    out[:, :] = False
+    at = np.empty((2, sel.shape[0]), np.int64)
+    n = 0
+    rc = grid_points(sel, nx)
+    for k in range(sel.shape[0]):
+        i, j = rc[0, k], rc[1, k]
+        uu = u[i, j] if not use_conv or conv[i, j] else np.nan
+        ok = np.isfinite(uu) and lam[i, j] >= min_eigen
+        if use_ratio:
+            ok = ok and ratio[i, j] >= min_ratio
+        if use_keep:
+            ok = ok or keep[i, j]
+        good = use_good and q[i, j] <= q_good
+        if ok:
+            mu[i, j] = uu
+            mv[i, j] = v[i, j]
+        if ok and not good and (not use_where or where[i, j]):
+            at[0, n], at[1, n] = i, j
+            n += 1
+        out[i, j] = ok
+    return median_test_at(mu, mv, threshold, eps, at, n, out)
+
+
+@njit(cache=True, nogil=True)
+def refit_starts(u, v, valid, bad, start, body, use_body):
+    """The second chance's windows: of the rejected windows ``bad`` (flat indices), those
+    whose valid neighbours' median (as :func:`replace_median` of the valid vectors, radius 3)
+    is finite.  Those to re-fit with their starts (dr = -median v, dc = median u), and those
+    whose start rounds as their first one (``start``, (2, ny, nx)) and did not take the body
+    pass's result (``body``, if ``use_body``): their first fit is taken again.  Returns
+    (refit, dr0, dc0, same)."""
+    ny, nx = u.shape
+    n = bad.shape[0]
+    mu = np.full((ny, nx), np.nan)
+    mv = np.full((ny, nx), np.nan)
+    for i in range(ny):
+        for j in range(nx):
+            if valid[i, j]:
+                mu[i, j] = u[i, j]
+                mv[i, j] = v[i, j]
+    idx = np.empty(n, np.int64)
+    dr0 = np.empty(n)
+    dc0 = np.empty(n)
+    same = np.empty(n, np.int64)
+    nr = ns = 0
+    bu = np.empty(49)
+    bv = np.empty(49)
+    for k in range(n):
+        i, j = bad[k] // nx, bad[k] % nx
+        ru, rv = _replace_point(mu, mv, i, j, 3, bu, bv, valid, False)
+        if not np.isfinite(ru):
+            continue
+        dr, dc = -rv, ru
+        rep = np.floor(dr + 0.5) == np.floor(start[0, i, j] + 0.5)
+        rep = rep and np.floor(dc + 0.5) == np.floor(start[1, i, j] + 0.5)
+        if rep and not (use_body and body[i, j]):
+            same[ns] = bad[k]
+            ns += 1
+        else:
+            idx[nr], dr0[nr], dc0[nr] = bad[k], dr, dc
+            nr += 1
+    return idx[:nr], dr0[:nr], dc0[:nr], same[:ns]
+
+
+@njit(cache=True, nogil=True)
+def second_chance_merge(first, bad, refit, use_good, limits, uv, valid_out):
+    """The second chance's result (see :func:`granpiv.piv.passes._second_chance`) into ``uv``
+    ((2, ny, nx): u, v) and ``valid_out``.
+
+    ``first`` = (u, v, valid, ratio_ok): the first fit, its validity and the windows whose
+    peak ratio passes; ``bad``: the rejected windows (flat indices, not valid; no other
+    window is re-fitted); ``refit`` = (u, v, lambda, q): their re-fit.  A re-fit is taken
+    (rescued) when it validates among the valid windows (as :func:`validate_fit`, the valid
+    windows kept, only the re-fits tested) and its peak ratio passes; the windows still
+    rejected get the median of their valid neighbours (as :func:`replace_median`).
+    """
+    u, v, valid, ratio_ok = first
+    ru, rv, rlam, rq = refit
+    min_eigen, _, q_good, threshold, eps = limits
+    ny, nx = u.shape
+    # the valid vectors, with the re-fits that are regular
+    mu = np.full((ny, nx), np.nan)
+    mv = np.full((ny, nx), np.nan)
+    for i in range(ny):
+        for j in range(nx):
+            uv[0, i, j] = u[i, j]
+            uv[1, i, j] = v[i, j]
+            valid_out[i, j] = valid[i, j]
+            if valid[i, j]:
+                mu[i, j] = u[i, j]
+                mv[i, j] = v[i, j]
+    n = bad.shape[0]
+    state = np.zeros(n, np.int64)  # 1 regular, 2 rescued
+    for k in range(n):
+        i, j = bad[k] // nx, bad[k] % nx
+        if np.isfinite(ru[i, j]) and rlam[i, j] >= min_eigen:
+            state[k] = 1
+            mu[i, j] = ru[i, j]
+            mv[i, j] = rv[i, j]
+    at = np.empty((2, n), np.int64)
+    m = 0
+    for k in range(n):
+        i, j = bad[k] // nx, bad[k] % nx
+        if state[k] == 1 and not (use_good and rq[i, j] <= q_good):
+            at[0, m], at[1, m] = i, j
+            m += 1
+    passed = np.ones((ny, nx), np.bool_)
+    median_test_at(mu, mv, threshold, eps, at, m, passed)
+    for k in range(n):
+        i, j = bad[k] // nx, bad[k] % nx
+        if state[k] == 1 and passed[i, j] and ratio_ok[i, j]:
+            state[k] = 2
+    for k in range(n):
+        i, j = bad[k] // nx, bad[k] % nx
+        if state[k] == 2:
+            uv[0, i, j] = ru[i, j]
+            uv[1, i, j] = rv[i, j]
+            valid_out[i, j] = True
+        else:
+            mu[i, j] = np.nan
+            mv[i, j] = np.nan
+    bu, bv = np.empty(49), np.empty(49)
+    for k in range(n):
+        if state[k] != 2:
+            i, j = bad[k] // nx, bad[k] % nx
+            uv[0, i, j], uv[1, i, j] = _replace_point(mu, mv, i, j, 3, bu, bv, valid, False)
 
 
 @njit(cache=True, nogil=True, fastmath=_DETERMINISTIC_FASTMATH)
@@ -871,6 +1105,9 @@ def block_mass_weights(integ, r00, c00, g, nb, sb, mass, weight):
             blocks[i, j] = d
             cover = cover_r[i] * cover_c[j]  # 0 between windows when step > window
             share[i, j] = d / max(cover, 1.0) if cover > 0 else 0.0
+    if nb == 2:  # (16/8, 24/12, 32/16): the same sums, unrolled (~3x faster)
+        _window_sums2(blocks, share, sb, mass, weight)
+        return
     for j in range(ny):
         for i in range(nx):
             m = 0.0
@@ -881,3 +1118,17 @@ def block_mass_weights(integ, r00, c00, g, nb, sb, mass, weight):
                     s += share[j * sb + p, i * sb + q]
             mass[j, i] = m
             weight[j, i] = s
+
+
+@njit(cache=True, nogil=True)
+def _window_sums2(blocks, share, sb, mass, weight):
+    """:func:`block_mass_weights`' window sums for windows of 2 x 2 blocks, in its order
+    (block rows first, from 0.0)."""
+    ny, nx = mass.shape
+    for j in range(ny):
+        b0, b1 = blocks[j * sb], blocks[j * sb + 1]
+        s0, s1 = share[j * sb], share[j * sb + 1]
+        for i in range(nx):
+            q = i * sb
+            mass[j, i] = (((0.0 + b0[q]) + b0[q + 1]) + b1[q]) + b1[q + 1]
+            weight[j, i] = (((0.0 + s0[q]) + s0[q + 1]) + s1[q]) + s1[q + 1]
