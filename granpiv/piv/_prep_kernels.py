@@ -18,8 +18,9 @@ The binary frame is handled as white runs: :func:`threshold_tiles` thresholds (a
 frame and marks the tiles holding white pixels in one pass, :func:`runs_in_tiles` lists each
 row's runs over those tiles (8 pixels a load), :func:`drop_runs` drops the small 8-connected
 components by union-find over the runs, and :func:`integral_of_runs` writes the integral image
-from them; each equals its OpenCV counterpart (``cv2.threshold``, labelling with
-``cv2.connectedComponentsWithStats``, ``cv2.integral``): tests/piv/test_prep_runs.py.
+from them (:func:`lattice_of_runs`: only its values at a lattice of points); each equals its
+OpenCV counterpart (``cv2.threshold``, labelling with ``cv2.connectedComponentsWithStats``,
+``cv2.integral``): tests/piv/test_prep_runs.py.
 """
 
 from __future__ import annotations
@@ -516,6 +517,43 @@ def integral_of_runs(starts, ends, first, integ):
             c = e
         _add(prev[c + 1 :], k, out[c + 1 :])
     return integ
+
+
+@njit(cache=True, nogil=True)
+def lattice_of_runs(starts, ends, first, r0, c0, g, out):
+    """``cv2.integral`` of the binary frame whose white runs are ``starts``, ``ends``,
+    ``first`` (:func:`runs_in_tiles`; empty runs skipped) at the lattice points only: ``out[i,
+    j] = integral[r0 + g i, c0 + g j]`` (int32, shape (m, n); the points within the integral
+    image, r0, c0 >= 0); returns ``out``.
+
+    Down the frame rows above the last lattice row, a run [s, e) adds e - s to every lattice
+    column at or right of e (a step, summed across the columns when a lattice row is written)
+    and C - s to each lattice column C inside it: about a run's length / g operations, no
+    frame-sized image."""
+    m, n = out.shape
+    h = first.size - 1
+    steps = np.zeros(n, np.int64)  # runs' lengths, at the first column right of each run
+    part = np.zeros(n, np.int64)  # the parts left of each column of runs reaching past it
+    r = 0
+    for i in range(m):
+        last = min(r0 + g * i, h)  # integral row r0 + g i: frame rows above it
+        while r < last:
+            for q in range(first[r], first[r + 1]):
+                s, e = starts[q], ends[q]
+                if e <= s:
+                    continue
+                je = max(-((c0 - e) // g), 0)  # first lattice column at or right of e
+                if je < n:
+                    steps[je] += e - s
+                js = max(-((c0 - s - 1) // g), 0)  # first lattice column right of s
+                for j in range(js, min(je, n)):
+                    part[j] += c0 + g * j - s
+            r += 1
+        acc = np.int64(0)
+        for j in range(n):
+            acc += steps[j]
+            out[i, j] = acc + part[j]
+    return out
 
 
 @njit(cache=True, nogil=True)

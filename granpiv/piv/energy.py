@@ -16,6 +16,9 @@ overlap (``step >= window``) ``m_w`` is the window's mass.
 
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass
+
 import numpy as np
 
 from granpiv.errors import InputError
@@ -77,30 +80,58 @@ def window_weights(
     return cs[i1, j1] - cs[i0, j1] - cs[i1, j0] + cs[i0, j0]
 
 
+@dataclass(frozen=True)
+class LatticeIntegral:
+    """The integral image of a binary frame at the points (r0 + pitch i, c0 + pitch j) only:
+    ``values[i, j] = integral[r0 + pitch i, c0 + pitch j]`` (int32), all that
+    :func:`mass_and_weights` reads on a grid whose :func:`block_lattice` this is."""
+
+    values: np.ndarray
+    r0: int
+    c0: int
+    pitch: int
+
+
+def block_lattice(grid: Grid) -> tuple[int, int, int, int, int] | None:
+    """The lattice of integral-image points (r0, c0, pitch, rows, columns) that
+    :func:`mass_and_weights` reads on ``grid``: the corners of its g x g blocks (g = gcd of
+    the window and the step), from the first window's top-left corner to the last window's
+    bottom-right; None when g < 4 (no block path: the whole integral image is read)."""
+    g = math.gcd(int(grid.window), int(grid.step))
+    if g < 4:
+        return None
+    ny, nx = grid.n
+    nb, sb = grid.window // g, grid.step // g
+    return int(grid.r0[0]), int(grid.c0[0]), g, (ny - 1) * sb + nb + 1, (nx - 1) * sb + nb + 1
+
+
 def mass_and_weights(
-    binary: np.ndarray, grid: Grid, integral: np.ndarray | None = None
+    binary: np.ndarray, grid: Grid, integral: np.ndarray | LatticeIntegral | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
     """White pixels of each window and its mass share (:func:`window_weights`), (ny, nx) each.
 
-    From one integral image (``integral``, that of ``binary != 0``, when already made).  When
-    the window and the step share a divisor g >= 4, the image is cut into g x g blocks aligned
-    with the grid: every pixel of a block lies in the same windows, so the blocks' white
-    counts give both, exactly, with little work.
+    From one integral image (``integral``, that of ``binary != 0``, when already made: whole,
+    or at the grid's :func:`block_lattice` only).  When the window and the step share a
+    divisor g >= 4, the image is cut into g x g blocks aligned with the grid: every pixel of a
+    block lies in the same windows, so the blocks' white counts give both, exactly, with
+    little work.
     """
-    import math
-
     import cv2
 
     b = np.asarray(binary)
     if b.shape != tuple(grid.shape):
         raise InputError(f"binary frame {b.shape} does not match the grid {grid.shape}")
+    lattice = block_lattice(grid)
+    if isinstance(integral, LatticeIntegral):
+        if lattice is not None and _reads(integral, lattice):
+            return _block_mass_weights(integral.values, grid, 0, 0, 1)
+        integral = None
     if integral is not None and integral.shape == (b.shape[0] + 1, b.shape[1] + 1):
         integ = integral
     else:
         u8 = np.ascontiguousarray(b).view(np.uint8) if b.dtype == bool else (b != 0).view(np.uint8)
         integ = cv2.integral(u8, sdepth=cv2.CV_32S)
-    g = math.gcd(int(grid.window), int(grid.step))
-    if g < 4:
+    if lattice is None:
         r = grid.r0[:, None]
         c = grid.c0[None, :]
         w = grid.window
@@ -108,14 +139,29 @@ def mass_and_weights(
             np.float64
         )
         return mass, window_weights(b, grid, integ)
+    return _block_mass_weights(integ, grid, *lattice[:3])
+
+
+def _reads(integral: LatticeIntegral, lattice) -> bool:
+    """Whether ``integral`` holds the points of ``lattice`` (:func:`block_lattice`)."""
+    r0, c0, pitch, m, n = lattice
+    v = integral.values
+    same = (integral.r0, integral.c0, integral.pitch) == (r0, c0, pitch)
+    return same and v.ndim == 2 and v.shape[0] >= m and v.shape[1] >= n
+
+
+def _block_mass_weights(integ, grid: Grid, r00: int, c00: int, g: int):
+    """The block path of :func:`mass_and_weights` on ``integ`` (the integral image's points
+    (r00 + g i, c00 + g j) at the grid's block corners: the whole image with the grid's
+    origin and g, or its lattice of points with 0, 0, 1: the same numbers either way)."""
     from granpiv.piv import _kernels
 
     ny, nx = grid.n
     mass = np.empty((ny, nx))
     weight = np.empty((ny, nx))
+    pitch = math.gcd(int(grid.window), int(grid.step))
+    nb, sb = grid.window // pitch, grid.step // pitch
     integ = np.ascontiguousarray(integ, np.int32)
-    r00, c00 = int(grid.r0[0]), int(grid.c0[0])
-    nb, sb = grid.window // g, grid.step // g
     _kernels.block_mass_weights(integ, r00, c00, g, nb, sb, mass, weight)
     return mass, weight
 

@@ -28,6 +28,7 @@ import numpy as np
 from granpiv.errors import InputError
 
 if TYPE_CHECKING:
+    from granpiv.piv.energy import LatticeIntegral
     from granpiv.piv.settings import PIVSettings
 
 
@@ -115,8 +116,9 @@ class PreparedFrame:
     #: the regions (r0, r1, c0, c1) where ``soft`` was computed, each a rectangle of
     #: ``smooth`` plus the blur's halo (zero elsewhere), shape (m, 4); None: the whole frame
     spans: np.ndarray | None = None
-    #: the integral image of ``binary`` (``cv2.integral``), when it was made on the way
-    integral: np.ndarray | None = None
+    #: the integral image of ``binary`` (``cv2.integral``), when it was made on the way: whole,
+    #: or at the PIV grid's block lattice only (what the window weights read)
+    integral: np.ndarray | LatticeIntegral | None = None
     #: which ACTIVE_TILE px tiles hold a white pixel (active-region path only)
     tiles: np.ndarray | None = None
     _smooth_t: np.ndarray | None = None
@@ -128,7 +130,8 @@ class PreparedFrame:
     #: :func:`soft_image`), when ``soft`` is made on first use (:func:`_prepare_active`)
     _frame: np.ndarray | None = None
     _lut: np.ndarray | None = None
-    #: buffers a recycled frame hands to the next (``"frame"``, ``"white"``, ``"integral"``)
+    #: buffers a recycled frame hands to the next (``"frame"``, ``"white"``, ``"integral"``
+    #: once made)
     _buffers: dict | None = None
 
     @property
@@ -457,8 +460,9 @@ def _prepare_active(arr, st, opts, level, floor, need_binary, reuse, near) -> Pr
 
     Where the fit reads the transposed image and the blur is the 7-tap kernel, the frame is
     blurred straight from its grey values (:func:`_blur_t`): the soft image is made only if
-    a cold pair's coarse correlation asks for it.  The frame's copy, binary and integral
-    images reuse the buffers of the recycled frame ``reuse``.
+    a cold pair's coarse correlation asks for it.  The frame's copy and binary image reuse
+    the buffers of the recycled frame ``reuse``; the integral image is made only at the
+    points the window weights read (:func:`_integral`).
     """
     from granpiv.image import roi_mask
     from granpiv.piv import _prep_kernels
@@ -509,7 +513,7 @@ def _prepare_active(arr, st, opts, level, floor, need_binary, reuse, near) -> Pr
     else:
         _blur(soft, rects, halo, st.blur, smooth)
     # (after the blur, which reads the grey frame while it is still in the cache)
-    integ = _prep_kernels.integral_of_runs(*runs, bufs["integral"]) if exact else None
+    integ = _integral(runs, st, bufs, (h, w)) if exact else None
     frame = PreparedFrame(
         binary,
         soft,
@@ -526,6 +530,38 @@ def _prepare_active(arr, st, opts, level, floor, need_binary, reuse, near) -> Pr
         frame._smooth_t = smooth_t
         return frame
     return _with_spare(frame, reuse)
+
+
+def _integral(runs, st, bufs, shape):
+    """The integral image of the binary frame whose white runs are ``runs``, as far as the
+    PIV's window weights read it (:func:`granpiv.piv.energy.mass_and_weights`): at the
+    points of its grid's block lattice (:func:`_grid_lattice`), else whole (written into the
+    recycled buffer ``bufs["integral"]``)."""
+    from granpiv.piv import _prep_kernels
+    from granpiv.piv.energy import LatticeIntegral
+
+    lattice = _grid_lattice(shape, int(st.window), int(st.step))
+    if lattice is None:
+        h, w = shape
+        buf = bufs.get("integral")
+        if buf is None:
+            buf = bufs["integral"] = np.empty((h + 1, w + 1), np.int32)
+        return _prep_kernels.integral_of_runs(*runs, buf)
+    r0, c0, g, m, n = lattice
+    values = _prep_kernels.lattice_of_runs(*runs, r0, c0, g, np.empty((m, n), np.int32))
+    return LatticeIntegral(values, r0, c0, g)
+
+
+@functools.lru_cache(maxsize=16)
+def _grid_lattice(shape, window: int, step: int):
+    """:func:`granpiv.piv.energy.block_lattice` of the PIV grid of a frame of ``shape`` (None
+    also when the frame holds no window)."""
+    from granpiv.piv.energy import block_lattice
+    from granpiv.piv.grid import make_grid
+
+    if min(shape) < window or window < 4 or step < 1:
+        return None
+    return block_lattice(make_grid(shape, window, step))
 
 
 def _threshold(arr, level, grey, white, roi) -> np.ndarray:
@@ -568,8 +604,8 @@ def _min_area_alone(opts: dict) -> int | None:
 
 
 def _buffers(reuse, arr) -> dict:
-    """The copy, binary and integral image buffers for frame ``arr``: the recycled frame's
-    (which gives them up), else new ones."""
+    """The copy and binary buffers for frame ``arr`` (and the whole integral image's, once
+    made): the recycled frame's (which gives them up), else new ones."""
     h, w = arr.shape
     bufs = reuse._buffers if reuse is not None else None
     if reuse is not None:
@@ -578,7 +614,6 @@ def _buffers(reuse, arr) -> dict:
         bufs = {
             "frame": np.empty((h, w), arr.dtype),
             "white": np.empty((h, w), bool),
-            "integral": np.empty((h + 1, w + 1), np.int32),
         }
     return bufs
 

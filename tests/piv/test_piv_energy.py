@@ -63,6 +63,47 @@ def test_block_mass_and_weights_match_the_pixel_reference(rng, shape, window, st
         np.testing.assert_array_equal(got, want)
 
 
+@pytest.mark.parametrize(
+    "shape,window,step",
+    [((97, 131), 32, 16), ((120, 90), 16, 8), ((101, 77), 24, 16), ((70, 95), 12, 20),
+     ((64, 64), 16, 16), ((83, 66), 24, 12)],
+)  # fmt: skip
+def test_lattice_integral_gives_the_numbers_of_the_whole_integral_image(rng, shape, window, step):
+    """mass_and_weights from the integral image at the grid's block lattice only (origins
+    not 0: the grid's margins) equals it from the whole image, bit for bit; a lattice of
+    another grid is not used (the binary frame's own integral image is)."""
+    import cv2
+
+    from granpiv.piv.energy import LatticeIntegral, block_lattice
+
+    binary = rng.random(shape) < 0.4
+    binary[:, :3] = True  # white at the borders
+    binary[-2:, :] = True
+    grid = make_grid(shape, window, step)
+    integ = cv2.integral(binary.view(np.uint8), sdepth=cv2.CV_32S)
+    r0, c0, g, m, n = block_lattice(grid)
+    assert g == np.gcd(window, step) and (r0, c0) == (grid.r0[0], grid.c0[0])
+    assert r0 + g * (m - 1) == grid.r0[-1] + window and c0 + g * (n - 1) == grid.c0[-1] + window
+    values = np.ascontiguousarray(integ[r0 : r0 + g * m : g, c0 : c0 + g * n : g])
+    want = mass_and_weights(binary, grid, integ)
+    got = mass_and_weights(binary, grid, LatticeIntegral(values, r0, c0, g))
+    for a, b in zip(got, want, strict=True):
+        np.testing.assert_array_equal(a, b)
+    wrong = LatticeIntegral(np.zeros_like(values), r0 + 1, c0, g)  # not this grid's lattice
+    for a, b in zip(mass_and_weights(binary, grid, wrong), want, strict=True):
+        np.testing.assert_array_equal(a, b)
+    short = LatticeIntegral(np.zeros_like(values[:-1]), r0, c0, g)  # too few rows
+    for a, b in zip(mass_and_weights(binary, grid, short), want, strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_no_block_lattice_below_a_divisor_of_4():
+    from granpiv.piv.energy import block_lattice
+
+    assert block_lattice(make_grid((80, 80), 16, 6)) is None  # g = 2: the whole image is read
+    assert block_lattice(make_grid((80, 80), 15, 5))[2] == 5
+
+
 def numpy_block_mass_and_weights(binary, grid):
     """The NumPy block path that mass_and_weights used before its kernel (issue 17)."""
     import math

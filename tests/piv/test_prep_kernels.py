@@ -182,9 +182,16 @@ def test_the_kernels_soft_map_is_the_lookup_table(dtype, level, floor):
     assert _soft_map(d, 20.0, 20.0) is None and _soft_map(d, 19.0, 20.0) is None
 
 
-def test_active_frames_with_specks_drop_them_in_place_as_the_clean_up_does():
+@pytest.mark.parametrize(
+    ("window", "step", "roi"), [(16, 8, False), (24, 16, False), (20, 12, True), (16, 6, False)]
+)
+def test_active_frames_with_specks_drop_them_in_place_as_the_clean_up_does(window, step, roi):
     """The minimum area applied in the frame's own binary buffer (recycled frame after frame)
-    gives _clean's pixels, and the frame's integral image is that of the cleaned binary."""
+    gives _clean's pixels, and the frame's integral image is that of the cleaned binary: at
+    the PIV grid's block lattice (grid margins not 0, pitch 8 or 4; with a region of
+    interest), whole when the window and step share no divisor >= 4 (16/6)."""
+    from granpiv.piv.energy import block_lattice, mass_and_weights
+    from granpiv.piv.grid import make_grid
     from granpiv.piv.prepare import _clean
 
     rng = np.random.default_rng(11)
@@ -195,18 +202,32 @@ def test_active_frames_with_specks_drop_them_in_place_as_the_clean_up_does():
         for i in range(12):  # specks of 1-9 px, some beside a disk
             f[r[i] : r[i] + 1 + i % 3, c[i] : c[i] + 1 + i // 4] = 250
         frames.append(f)
-    st = PIVSettings(window=16, step=8)
+    st = PIVSettings(window=window, step=step)
+    grid = make_grid(frames[0].shape, window, step)
     level, floor = frame_level(frames[0]), soft_floor(frames[0])
     opts = {"min_area": 20}
+    mask = np.ones(frames[0].shape, bool)
+    if roi:
+        mask[:, 250:] = False  # a region of interest cutting a cluster
+        opts["roi"] = mask
     prev = spare = None
     dropped = 0
     for f in frames:
         cur = prepare_frame(f, st, opts, level, True, spare, floor, near=prev)
-        want = _clean(f > level, opts)
-        dropped += int((f > level).sum() - want.sum())
+        want = _clean((f > level) & mask, {"min_area": 20})
+        dropped += int(((f > level) & mask).sum() - want.sum())
         np.testing.assert_array_equal(cur.binary, want)
-        np.testing.assert_array_equal(
-            cur.integral, cv2.integral(want.view(np.uint8), sdepth=cv2.CV_32S)
-        )
+        integ = cv2.integral(want.view(np.uint8), sdepth=cv2.CV_32S)
+        lattice = block_lattice(grid)
+        if lattice is None:
+            np.testing.assert_array_equal(cur.integral, integ)
+        else:
+            r0, c0, g, m, n = lattice
+            lat = cur.integral
+            assert (lat.r0, lat.c0, lat.pitch) == (r0, c0, g) and (r0, c0) != (0, 0)
+            np.testing.assert_array_equal(cur.integral.values, integ[r0::g, c0::g][:m, :n])
+        for a, b in zip(mass_and_weights(want, grid, cur.integral), mass_and_weights(want, grid),
+                        strict=True):  # fmt: skip
+            np.testing.assert_array_equal(a, b)
         spare, prev = prev, cur
     assert dropped > 0

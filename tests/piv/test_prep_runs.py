@@ -150,6 +150,30 @@ def test_integral_of_runs_is_cv2s_integral_image(seed):
         np.testing.assert_array_equal(got, cv2.integral(kept.view(np.uint8), sdepth=cv2.CV_32S))
 
 
+@pytest.mark.parametrize("seed", range(3))
+def test_lattice_of_runs_is_cv2s_integral_image_at_the_lattice(seed):
+    """Every pitch 1-17 and lattice origin (0, at the far border, random) on the random and
+    edge-case frames (empty, all white, borders, one row or column), after a minimum area."""
+    rng = np.random.default_rng(seed)
+    for white in _frames(rng):
+        white = np.ascontiguousarray(white)
+        runs = K.runs_in_tiles(white, _marked(rng, white), T)
+        kept = white.copy()
+        K.drop_runs(*runs, 5, kept)  # (emptied runs are skipped)
+        h, w = white.shape
+        want = cv2.integral(kept.view(np.uint8), sdepth=cv2.CV_32S)
+        for g in [1, 4, 8, 16, int(rng.integers(1, 18))]:
+            inside = (int(rng.integers(0, h + 1)), int(rng.integers(0, w + 1)))
+            for r0, c0 in [(0, 0), (h, w), inside]:
+                m, n = (h - r0) // g + 1, (w - c0) // g + 1
+                out = np.full((m, n), -12345, np.int32)  # every value written
+                assert K.lattice_of_runs(*runs, r0, c0, g, out) is out
+                np.testing.assert_array_equal(out, want[r0::g, c0::g])
+                if m > 1 and n > 1:  # a lattice ending before the frame's last row / column
+                    part = K.lattice_of_runs(*runs, r0, c0, g, np.empty((m - 1, n - 1), np.int32))
+                    np.testing.assert_array_equal(part, want[r0::g, c0::g][:-1, :-1])
+
+
 @pytest.mark.parametrize("dtype", [np.uint8, np.uint16])
 def test_threshold_tiles_is_the_comparison_and_its_tiles(dtype):
     """A frame, its bottom-up view (flipped), thresholds at 0 and at the dtype's top, sizes
