@@ -136,24 +136,10 @@ def test_the_minimum_area_boundary_keeps_a_component_of_exactly_min_area():
 
 
 @pytest.mark.parametrize("seed", range(3))
-def test_integral_of_runs_is_cv2s_integral_image(seed):
-    rng = np.random.default_rng(seed)
-    for white in _frames(rng):
-        white = np.ascontiguousarray(white)
-        runs = K.runs_in_tiles(white, _marked(rng, white), T)
-        kept = white.copy()
-        K.drop_runs(*runs, 5, kept)  # (emptied runs are skipped)
-        h, w = white.shape
-        buf = np.full((h + 1, w + 1), 12345, np.int32)  # a recycled buffer: every value rewritten
-        got = K.integral_of_runs(*runs, buf)
-        assert got is buf
-        np.testing.assert_array_equal(got, cv2.integral(kept.view(np.uint8), sdepth=cv2.CV_32S))
-
-
-@pytest.mark.parametrize("seed", range(3))
-def test_lattice_of_runs_is_cv2s_integral_image_at_the_lattice(seed):
-    """Every pitch 1-17 and lattice origin (0, at the far border, random) on the random and
-    edge-case frames (empty, all white, borders, one row or column), after a minimum area."""
+def test_integral_of_runs_is_cv2s_integral_image_whole_and_at_a_lattice(seed):
+    """On the random and edge-case frames (empty, all white, borders, one row or column),
+    after a minimum area: the whole image, and at lattices of every pitch 1-17 and origin (0,
+    at the far border, random), to the frame's end or short of it."""
     rng = np.random.default_rng(seed)
     for white in _frames(rng):
         white = np.ascontiguousarray(white)
@@ -162,6 +148,10 @@ def test_lattice_of_runs_is_cv2s_integral_image_at_the_lattice(seed):
         K.drop_runs(*runs, 5, kept)  # (emptied runs are skipped)
         h, w = white.shape
         want = cv2.integral(kept.view(np.uint8), sdepth=cv2.CV_32S)
+        buf = np.full((h + 1, w + 1), 12345, np.int32)  # a recycled buffer: every value rewritten
+        got = K.integral_of_runs(*runs, buf)
+        assert got is buf
+        np.testing.assert_array_equal(got, want)
         for g in [1, 4, 8, 16, int(rng.integers(1, 18))]:
             inside = (int(rng.integers(0, h + 1)), int(rng.integers(0, w + 1)))
             for r0, c0 in [(0, 0), (h, w), inside]:
