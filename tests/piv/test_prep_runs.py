@@ -136,7 +136,10 @@ def test_the_minimum_area_boundary_keeps_a_component_of_exactly_min_area():
 
 
 @pytest.mark.parametrize("seed", range(3))
-def test_integral_of_runs_is_cv2s_integral_image(seed):
+def test_integral_of_runs_is_cv2s_integral_image_whole_and_at_a_lattice(seed):
+    """On the random and edge-case frames (empty, all white, borders, one row or column),
+    after a minimum area: the whole image, and at lattices of every pitch 1-17 and origin (0,
+    at the far border, random), to the frame's end or short of it."""
     rng = np.random.default_rng(seed)
     for white in _frames(rng):
         white = np.ascontiguousarray(white)
@@ -144,10 +147,21 @@ def test_integral_of_runs_is_cv2s_integral_image(seed):
         kept = white.copy()
         K.drop_runs(*runs, 5, kept)  # (emptied runs are skipped)
         h, w = white.shape
+        want = cv2.integral(kept.view(np.uint8), sdepth=cv2.CV_32S)
         buf = np.full((h + 1, w + 1), 12345, np.int32)  # a recycled buffer: every value rewritten
         got = K.integral_of_runs(*runs, buf)
         assert got is buf
-        np.testing.assert_array_equal(got, cv2.integral(kept.view(np.uint8), sdepth=cv2.CV_32S))
+        np.testing.assert_array_equal(got, want)
+        for g in [1, 4, 8, 16, int(rng.integers(1, 18))]:
+            inside = (int(rng.integers(0, h + 1)), int(rng.integers(0, w + 1)))
+            for r0, c0 in [(0, 0), (h, w), inside]:
+                m, n = (h - r0) // g + 1, (w - c0) // g + 1
+                out = np.full((m, n), -12345, np.int32)  # every value written
+                assert K.lattice_of_runs(*runs, r0, c0, g, out) is out
+                np.testing.assert_array_equal(out, want[r0::g, c0::g])
+                if m > 1 and n > 1:  # a lattice ending before the frame's last row / column
+                    part = K.lattice_of_runs(*runs, r0, c0, g, np.empty((m - 1, n - 1), np.int32))
+                    np.testing.assert_array_equal(part, want[r0::g, c0::g][:-1, :-1])
 
 
 @pytest.mark.parametrize("dtype", [np.uint8, np.uint16])
