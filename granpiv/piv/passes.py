@@ -33,6 +33,7 @@ Where the sub-pixel estimate comes from (DESIGN section 4 asks to decide it deli
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 import threading
@@ -284,20 +285,17 @@ def _validate_options(shape, conv, ratio, keep, where, q):
 def _grid_windows(shape, window, step):
     """The grid of (h, w) frames and its windows' top-left corners, flat ((ny * nx,), row
     by row; read-only, shared by the calls with these arguments)."""
-    key = (tuple(int(n) for n in shape), int(window), int(step))
-    held = _GRIDS.get(key)
-    if held is None:
-        grid = make_grid(shape, window, step)
-        ny, nx = grid.n
-        r0, c0 = np.repeat(grid.r0, nx), np.tile(grid.c0, ny)
-        for a in (grid.r0, grid.c0, r0, c0):
-            a.flags.writeable = False
-        held = _GRIDS[key] = (grid, r0, c0)
-    return held
+    return _grid_and_corners(tuple(int(n) for n in shape), int(window), int(step))
 
 
-#: :func:`_grid_windows`' grids (a handful in a process)
-_GRIDS: dict = {}
+@functools.lru_cache(maxsize=16)  # (a handful of grids in a process)
+def _grid_and_corners(shape, window, step):
+    grid = make_grid(shape, window, step)
+    ny, nx = grid.n
+    r0, c0 = np.repeat(grid.r0, nx), np.tile(grid.c0, ny)
+    for a in (grid.r0, grid.c0, r0, c0):
+        a.flags.writeable = False
+    return grid, r0, c0
 
 
 @dataclass(frozen=True)
