@@ -13,10 +13,16 @@ import math
 import numpy as np
 from numba import njit
 
+from granpiv.piv._simd import load8, prefetch, splat8, store8
+
 # fastmath without "reassoc" (all kernels here): LLVM may not reorder float sums, so results
 # do not depend on how the arrays happen to be aligned in memory (with reassociation the vectorized
 # loop's peeling changed the last bit of peak ratios from one process to the next, and a
 # resumed analysis differed from an uninterrupted one).
+#: how far ahead (float32 values down a column of a transposed image) the fine fit asks for
+#: the next blocks' data: the blocks of a block column are visited in order, and without it the
+#: loads of each new column wait for memory (measured 1.3x on the whole fit kernel)
+_PREFETCH_AHEAD = np.uint64(32)
 _DETERMINISTIC_FASTMATH = {"nnan", "ninf", "nsz", "arcp", "contract", "afn"}
 
 
@@ -1010,6 +1016,74 @@ def _column_order(c0, org_c, g, w):
     return order
 
 
+@njit(cache=True, nogil=True, inline="always", fastmath=_DETERMINISTIC_FASTMATH)
+def _column_terms8(f, q, m2, m1, p1, p2, c8, k):
+    """One frame's part of :func:`_pixel_terms` for 8 rows side by side (lanes) at flat index
+    ``q .. q + 7`` of a transposed image ``f``: the column differences from the columns two
+    and one before and after (``m2``, ``m1``, ``p1``, ``p2``, already loaded), the row
+    differences read here, and the centre."""
+    one = np.uint64(1)
+    two = np.uint64(2)
+    dc1 = m2 - p2
+    dc2 = p1 - m1
+    dr1 = load8(f, q - two) - load8(f, q + two)
+    dr2 = load8(f, q + one) - load8(f, q - one)
+    return dc1, dc2, dr1, dr2
+
+
+@njit(cache=True, nogil=True, inline="always", fastmath=_DETERMINISTIC_FASTMATH)
+def _lane_sums8(at, bt, pa, pb, h, ncol, acc, lane0):
+    """The six float32 sums of :func:`_block_sums_t` of 8 rows side by side (lanes) over
+    ``ncol`` columns in order, from flat indices ``pa``, ``pb`` (first column, first row)
+    on, stored at ``acc[16 t + lane0 ...]`` for sum t: :func:`_pixel_terms`' expressions in
+    its order, lane by lane (each column's centre is loaded once and kept for its
+    neighbours' differences)."""
+    c8 = splat8(np.float32(8.0))
+    k = splat8(np.float32(1.0 / 24.0))
+    z = splat8(np.float32(0.0))
+    s0 = z
+    s1 = z
+    s2 = z
+    s3 = z
+    s4 = z
+    s5 = z
+    h2 = np.uint64(2) * h
+    am2 = load8(at, pa - h2)
+    am1 = load8(at, pa - h)
+    a0 = load8(at, pa)
+    ap1 = load8(at, pa + h)
+    bm2 = load8(bt, pb - h2)
+    bm1 = load8(bt, pb - h)
+    b0 = load8(bt, pb)
+    bp1 = load8(bt, pb + h)
+    for j in range(ncol):
+        qa = pa + np.uint64(j) * h
+        qb = pb + np.uint64(j) * h
+        ap2 = load8(at, qa + h2)
+        bp2 = load8(bt, qb + h2)
+        prefetch(at, qa + h2 + _PREFETCH_AHEAD)
+        prefetch(bt, qb + h2 + _PREFETCH_AHEAD)
+        ac1, ac2, ar1, ar2 = _column_terms8(at, qa, am2, am1, ap1, ap2, c8, k)
+        bc1, bc2, br1, br2 = _column_terms8(bt, qb, bm2, bm1, bp1, bp2, c8, k)
+        gc = (ac1 + c8 * ac2 + bc1 + c8 * bc2) * k
+        gr = (ar1 + c8 * ar2 + br1 + c8 * br2) * k
+        it = b0 - a0
+        s0 = s0 + gr * gr
+        s1 = s1 + gr * gc
+        s2 = s2 + gc * gc
+        s3 = s3 + gr * it
+        s4 = s4 + gc * it
+        s5 = s5 + it * it
+        am2, am1, a0, ap1 = am1, a0, ap1, ap2
+        bm2, bm1, b0, bp1 = bm1, b0, bp1, bp2
+    store8(acc, lane0, s0)
+    store8(acc, 16 + lane0, s1)
+    store8(acc, 32 + lane0, s2)
+    store8(acc, 48 + lane0, s3)
+    store8(acc, 64 + lane0, s4)
+    store8(acc, 80 + lane0, s5)
+
+
 @njit(cache=True, nogil=True, fastmath=_DETERMINISTIC_FASTMATH)
 def _block_sums_t(at, bt, h, w, r, c, g, ir, ic, margin, s, acc):
     """:func:`_block_sums` reading the transposed images ``at``, ``bt`` (flat, ``x * h + y``).
@@ -1034,7 +1108,15 @@ def _block_sums_t(at, bt, h, w, r, c, g, ir, ic, margin, s, acc):
     ihi = min(g, min(h - margin - ya0, h - margin - yb0))
     for q in range(96):
         acc[q] = 0.0
-    if ihi > ilo:
+    if ihi - ilo == 8 or ihi - ilo == 16:  # whole rows of 8 lanes: explicit vectors
+        for i0 in range(0, ihi - ilo, 8):
+            pa = np.uint64((xa0 + jlo) * h + ya0 + ilo + i0)
+            pb = np.uint64((xb0 + jlo) * h + yb0 + ilo + i0)
+            if jhi - jlo == 8:  # a literal trip count: unrolled, neighbouring columns' loads shared
+                _lane_sums8(at, bt, pa, pb, np.uint64(h), 8, acc, i0)
+            else:
+                _lane_sums8(at, bt, pa, pb, np.uint64(h), jhi - jlo, acc, i0)
+    elif ihi > ilo:
         n = np.uint64(ihi - ilo)
         ug = np.uint64(16)  # a literal stride: the loop below is vectorized
         for j in range(jlo, jhi):

@@ -1,0 +1,143 @@
+"""Eight float32 lanes as one numba value (an LLVM ``<8 x float>``), for the fine fit's kernels.
+
+LLVM vectorizes a loop only along its innermost dimension; the fine fit's block sums
+(:func:`granpiv.piv._kernels._block_sums_t`) want the rows of a block side by side (one lane a
+row, the columns in order within each lane) with the six running sums held in registers
+across the columns.  Written as a loop over the lanes, the sums go through memory once a
+column and each column pays the loop's set-up; with these values the lanes are explicit.
+
+Each operation is the scalar one applied lane by lane (IEEE float32: ``+``, ``-``, ``*``);
+inside a function compiled with ``fastmath`` the operations get its flags like any other
+float operation (numba adds them to the whole module), so LLVM contracts a multiply and an
+add into a fused one exactly where it does for the scalar expressions: the same numbers as
+the scalar code, lane for lane.
+"""
+
+from __future__ import annotations
+
+import operator
+
+from llvmlite import ir
+from numba import types
+from numba.core import cgutils
+from numba.extending import intrinsic, models, overload, register_model
+
+_LANES = 8
+_VEC = ir.VectorType(ir.FloatType(), _LANES)
+
+
+class F32x8(types.Type):
+    """Eight float32 lanes (LLVM ``<8 x float>``)."""
+
+    def __init__(self):
+        super().__init__(name="F32x8")
+
+
+f32x8 = F32x8()
+
+
+@register_model(F32x8)
+class _F32x8Model(models.PrimitiveModel):
+    def __init__(self, dmm, fe_type):
+        super().__init__(dmm, fe_type, _VEC)
+
+
+def _check_array(arr):
+    if not (
+        isinstance(arr, types.Array) and arr.dtype == types.float32 and arr.ndim == 1
+    ):  # pragma: no cover (typing-time guard)
+        raise TypeError("a 1-d float32 array is needed")
+
+
+@intrinsic
+def load8(typingctx, arr, idx):
+    """Lanes ``arr[idx], ..., arr[idx + 7]`` (a 1-d contiguous float32 array; no bounds
+    check: the caller keeps ``idx + 7`` inside)."""
+    _check_array(arr)
+
+    def codegen(context, builder, sig, args):
+        ary = context.make_array(sig.args[0])(context, builder, args[0])
+        ptr = builder.gep(ary.data, [args[1]])
+        return builder.load(builder.bitcast(ptr, _VEC.as_pointer()), align=4)
+
+    return f32x8(arr, idx), codegen
+
+
+@intrinsic
+def store8(typingctx, arr, idx, vec):
+    """``arr[idx + i] = vec[i]`` for the 8 lanes (no bounds check)."""
+    _check_array(arr)
+
+    def codegen(context, builder, sig, args):
+        ary = context.make_array(sig.args[0])(context, builder, args[0])
+        ptr = builder.gep(ary.data, [args[1]])
+        builder.store(args[2], builder.bitcast(ptr, _VEC.as_pointer()), align=4)
+        return context.get_dummy_value()
+
+    return types.none(arr, idx, vec), codegen
+
+
+@intrinsic
+def splat8(typingctx, x):
+    """Eight lanes of the float32 ``x``."""
+
+    def codegen(context, builder, sig, args):
+        val = context.cast(builder, args[0], sig.args[0], types.float32)
+        vec = cgutils.get_null_value(_VEC)
+        for i in range(_LANES):
+            vec = builder.insert_element(vec, val, ir.Constant(ir.IntType(32), i))
+        return vec
+
+    return f32x8(x), codegen
+
+
+def _binop(name):
+    @intrinsic
+    def op(typingctx, a, b):
+        if not (isinstance(a, F32x8) and isinstance(b, F32x8)):
+            return None
+
+        def codegen(context, builder, sig, args):
+            return getattr(builder, name)(args[0], args[1])
+
+        return f32x8(a, b), codegen
+
+    return op
+
+
+_add8 = _binop("fadd")
+_sub8 = _binop("fsub")
+_mul8 = _binop("fmul")
+
+
+def _overload_op(op, impl):
+    @overload(op)
+    def _ov(a, b):
+        if isinstance(a, F32x8) and isinstance(b, F32x8):
+            return lambda a, b: impl(a, b)
+        return None
+
+
+_overload_op(operator.add, _add8)
+_overload_op(operator.sub, _sub8)
+_overload_op(operator.mul, _mul8)
+
+
+@intrinsic
+def prefetch(typingctx, arr, idx):
+    """Ask the processor to bring the cache line of the ``idx``-th value of ``arr``'s data
+    (a C-contiguous array of any shape, counted flat) closer: a hint that never faults and
+    changes no value (``idx`` may be past the end)."""
+
+    def codegen(context, builder, sig, args):
+        ary = context.make_array(sig.args[0])(context, builder, args[0])
+        ptr = builder.gep(ary.data, [args[1]])
+        i8p = ir.IntType(8).as_pointer()
+        i32 = ir.IntType(32)
+        fnty = ir.FunctionType(ir.VoidType(), [i8p, i32, i32, i32])
+        fn = cgutils.get_or_insert_function(builder.module, fnty, "llvm.prefetch.p0")
+        # read, high temporal locality, data cache
+        builder.call(fn, [builder.bitcast(ptr, i8p), i32(0), i32(3), i32(1)])
+        return context.get_dummy_value()
+
+    return types.none(arr, idx), codegen
