@@ -17,6 +17,7 @@ import math
 
 import numpy as np
 from numba import njit
+from numba.cpython.unsafe.numbers import trailing_zeros
 
 from granpiv.piv._kernels import (
     _DETERMINISTIC_FASTMATH,
@@ -165,27 +166,48 @@ def _new_body(white, lab, runs, n_runs, bodies, n_bodies, i, j, cap, rz):
 def _scan_runs(white, lab, r0, r1, c0, c1, label, include, out):
     """The runs (into ``out``, (3, m)) of the white pixels of [r0, r1) x [c0, c1) (clipped to
     the image) labelled ``label`` (``include``) or not labelled ``label`` (not
-    ``include``); returns their count."""
+    ``include``); returns their count.  Each row is read 64 pixels a word, branch-free
+    (:func:`_row_word`), and its runs are read off the words' bits."""
     h, w = white.shape
     n = 0
+    xs = max(c0, 0)
+    xe = min(c1, w)
     for y in range(max(r0, 0), min(r1, h)):
-        x = max(c0, 0)
-        xe = min(c1, w)
-        hit = False
-        for j in range(x, xe):  # branch-free: most rows of a body's surroundings have none
-            hit |= white[y, j] & ((lab[y, j] == label) == include)
-        if not hit:
-            continue
-        while x < xe:
-            if white[y, x] and (lab[y, x] == label) == include:
-                a = x
-                while x < xe and white[y, x] and (lab[y, x] == label) == include:
-                    x += 1
-                out[0, n], out[1, n], out[2, n] = y, a, x
+        a = -1  # the first column of a run not yet ended (it may go on in the next word)
+        for base in range(xs, xe, 64):
+            nb = min(64, xe - base)
+            m = _row_word(white, lab, y, base, nb, label, include)
+            pos = 0
+            while pos < nb:
+                if a < 0:  # find the next run's first pixel
+                    mm = m >> np.uint64(pos)
+                    if mm == 0:
+                        break
+                    pos += int(trailing_zeros(mm))
+                    a = base + pos
+                rest = ~m >> np.uint64(pos)  # (bits past nb are clear in m: set here)
+                if rest == 0:  # the run fills the word: it goes on in the next one
+                    break
+                pos = min(pos + int(trailing_zeros(rest)), nb)
+                out[0, n], out[1, n], out[2, n] = y, a, base + pos
                 n += 1
-            else:
-                x += 1
+                a = -1
+        if a >= 0:
+            out[0, n], out[1, n], out[2, n] = y, a, xe
+            n += 1
     return n
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _row_word(white, lab, y, base, nb, label, include):
+    """Bit j (j < nb <= 64) set where pixel (y, base + j) is white and labelled ``label``
+    (``include``) or not (not ``include``)."""
+    m = np.uint64(0)
+    for j in range(nb):
+        x = base + j
+        bit = white[y, x] & ((lab[y, x] == label) == include)
+        m |= np.uint64(bit) << np.uint64(j)
+    return m
 
 
 @njit(cache=True, nogil=True)
