@@ -624,3 +624,32 @@ def drop_small(white, min_area, out):
     (:func:`drop_small_runs` over the whole frame)."""
     h, w = white.shape
     return drop_small_runs(white, min_area, out, np.ones((1, 1), np.bool_), max(h, w, 1))
+
+
+@njit(cache=True, nogil=True)
+def coarse_of_grey(frame, spans, floor, inv):
+    """``cv2.resize(soft[:4 hc, :4 wc], (wc, hc), interpolation=cv2.INTER_AREA)`` (``hc, wc =
+    h // 4, w // 4``) of the soft image of the 8/16-bit ``frame`` (:func:`_load_row`'s map)
+    inside the rectangles ``spans`` (r0, r1, c0, c1) and zero elsewhere, without making it:
+    bit for bit, as OpenCV reduces 4 times (each row's four values summed in order, then the
+    four rows' sums, times 1/16)."""
+    h, w = frame.shape
+    hc, wc = h // 4, w // 4
+    out = np.zeros((hc, wc), np.float32)
+    row = np.zeros(4 * wc, np.float32)  # one row of the soft image
+    sixteenth = np.float32(1.0 / 16.0)
+    for i in range(hc):
+        acc = out[i]
+        for sy in range(4):
+            r = 4 * i + sy
+            row[:] = 0.0
+            for q in range(spans.shape[0]):
+                lo, hi = max(spans[q, 2], 0), min(spans[q, 3], 4 * wc)
+                if spans[q, 0] <= r < spans[q, 1] and lo < hi:
+                    _load_row(frame, floor, inv, r, lo, hi, row, lo)
+            for j in range(wc):
+                s = ((row[4 * j] + row[4 * j + 1]) + row[4 * j + 2]) + row[4 * j + 3]
+                acc[j] = s if sy == 0 else acc[j] + s
+        for j in range(wc):
+            acc[j] = acc[j] * sixteenth
+    return out

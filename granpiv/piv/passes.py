@@ -654,8 +654,12 @@ def piv_pair(
     make_grid(a.shape, window, step)  # size checks before any work
     level = frame_level(a, binarize_options) if b.dtype != bool else None
     spare = getattr(_PAIR_BUFFERS, "frames", None) or (None, None)
-    pa = prepare_frame(a, st, binarize_options, level, True, spare[0])
-    pb = prepare_frame(b, st, binarize_options, level, False, spare[1])
+    bg = (binarize_options or {}).get("background")
+    # each frame's own floor (soft_image's default), given: grey frames are then prepared
+    # only near their particles and frame a's (prepare_frame), as in a video
+    fa, fb = (None, None) if level is None else (soft_floor(a, bg), soft_floor(b, bg))
+    pa = prepare_frame(a, st, binarize_options, level, True, spare[0], fa)
+    pb = prepare_frame(b, st, binarize_options, level, False, spare[1], fb, near=pa)
     field = piv_prepared(pa, pb, st)
     _PAIR_BUFFERS.frames = (pa, pb)
     return field

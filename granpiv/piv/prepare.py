@@ -130,6 +130,9 @@ class PreparedFrame:
     #: :func:`soft_image`), when ``soft`` is made on first use (:func:`_prepare_active`)
     _frame: np.ndarray | None = None
     _lut: np.ndarray | None = None
+    #: the map (floor, 1 / span) with which the blur read the grey frame as its soft image
+    #: (:func:`_soft_map`), when it did
+    _map: tuple | None = None
     #: buffers a recycled frame hands to the next (``"frame"``, ``"white"``, ``"integral"``
     #: once made)
     _buffers: dict | None = None
@@ -169,7 +172,18 @@ class PreparedFrame:
     @property
     def coarse(self) -> np.ndarray:
         if self._coarse is None:
-            self._coarse = _reduce(self.soft, self.downsample)
+            h, w = self.shape
+            if (
+                self._soft is None
+                and self._map is not None
+                and self.downsample == 4
+                and min(h, w) >= 4
+            ):
+                from granpiv.piv._prep_kernels import coarse_of_grey  # (no soft image made)
+
+                self._coarse = coarse_of_grey(self._frame, self.spans, *self._map)
+            else:
+                self._coarse = _reduce(self.soft, self.downsample)
         return self._coarse
 
 
@@ -524,6 +538,7 @@ def _prepare_active(arr, st, opts, level, floor, need_binary, reuse, near) -> Pr
         tiles=tiles,
         _frame=grey if soft is None else None,
         _lut=lut,
+        _map=mapping if smooth_t is not None else None,
         _buffers=bufs,
     )
     if smooth_t is not None:

@@ -127,3 +127,29 @@ def test_outside_all_covers_exactly_the_old_rectangles_minus_every_new_one():
             assert not got[r0:r1, c0:c1].any() or len(old) > 1  # one old rectangle: no overlap
             got[r0:r1, c0:c1] = True
         np.testing.assert_array_equal(got, want)
+
+
+@pytest.mark.parametrize("dtype", [np.uint8, np.uint16])
+def test_coarse_of_grey_equals_the_reduced_soft_image(dtype):
+    """The coarse image made straight from the grey frame equals, bit for bit, OpenCV's 4x
+    area reduction of the soft image made over the same rectangles (zero elsewhere)."""
+    from granpiv.piv._prep_kernels import coarse_of_grey
+    from granpiv.piv.prepare import _reduce, _soft_in, _soft_lut, _soft_map
+
+    rng = np.random.default_rng(4)
+    top = np.iinfo(dtype).max
+    for _ in range(60):
+        h, w = (int(x) for x in rng.integers(4, 203, 2))
+        frame = rng.integers(0, top, (h, w), endpoint=True).astype(dtype)
+        frame[rng.random((h, w)) < 0.3] = 0
+        spans = np.array(
+            [[*np.sort(rng.integers(0, h + 1, 2)), *np.sort(rng.integers(0, w + 1, 2))]
+             for _ in range(int(rng.integers(1, 5)))], np.int64)  # fmt: skip
+        level, floor = float(rng.uniform(0.2, 0.8) * top), float(rng.integers(0, top // 10))
+        lut = _soft_lut(np.dtype(dtype), level, floor)
+        mapping = _soft_map(np.dtype(dtype), level, floor)
+        assert mapping is not None  # (the map the blur reads a grey frame with)
+        want = _reduce(_soft_in(frame, lut, spans), 4)
+        got = coarse_of_grey(frame, spans, *mapping)
+        assert got.dtype == np.float32 and got.shape == want.shape == (h // 4, w // 4)
+        np.testing.assert_array_equal(got, want)
