@@ -633,6 +633,14 @@ def piv_pair(
         False where a vector was replaced; ``peak_ratio`` of the coarse correlation at the
         nearest coarse window.  Windows without mass have NaN ``u``, ``v``, zero mass and
         ``valid`` False.
+
+    Notes
+    -----
+    8- and 16-bit frames are prepared as a video prepares them
+    (:func:`granpiv.piv.prepare.prepare_frame` with each frame's own floor): the images are
+    made only near the particles of frame a and of frame b, far enough for every window
+    with mass to see what full frames give; so only ``peak_ratio`` far from any particle
+    can differ from full frames' (there the plate's noise is zero).
     """
     st = PIVSettings(
         window,
