@@ -24,10 +24,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from granpiv.analysis import _image_ops as ops
 from granpiv.analysis.settings import ContactSettings
 from granpiv.errors import InputError
-
-_EIGHT = np.ones((3, 3), dtype=bool)
 
 
 def particle_area_px(binary: np.ndarray) -> float:
@@ -36,12 +35,10 @@ def particle_area_px(binary: np.ndarray) -> float:
     Close-packed particles that touch merge into larger blobs; the median is
     dominated by single particles as long as most are separate.
     """
-    from scipy import ndimage
-
-    lab, n = ndimage.label(np.asarray(binary, dtype=bool), structure=_EIGHT)
+    _, n, stats = ops.label8(binary, stats=True)
     if n == 0:
         raise InputError("the frame has no white pixels: check the binarization")
-    areas = np.bincount(lab.ravel())[1:]
+    areas = stats[1:, 4].astype(np.int64)  # cv2.CC_STAT_AREA
     areas = areas[areas >= 4]  # single-pixel specks are noise, not particles
     if areas.size == 0:
         raise InputError("the frame has no particle-sized white blobs")
@@ -52,18 +49,17 @@ def _cluster_regions(
     binary: np.ndarray, smooth_px: int, density_threshold: float, min_fraction: float
 ) -> tuple[np.ndarray, np.ndarray]:
     """Label image (0, 1, 2) of the two densest large regions, 1 = the left one."""
-    from scipy import ndimage
-
-    b = np.asarray(binary, dtype=np.float32)
-    dens = ndimage.uniform_filter(b, size=max(3, int(smooth_px)), mode="constant")
-    lab, n = ndimage.label(dens > density_threshold, structure=_EIGHT)
+    b = np.asarray(binary, dtype=bool)
+    dens = ops.box_fraction(b, max(3, int(smooth_px)))
+    lab, n = ops.label8(dens > density_threshold)
     if n < 2:
         raise InputError(
             f"found {n} dense cluster region(s) in the first frame, expected two separate "
             "clusters: start the analysis before the collision (--frames) or check "
             "[contact] density_threshold"
         )
-    mass = ndimage.sum_labels(b, lab, index=np.arange(1, n + 1))
+    flat = lab.ravel()
+    mass = np.bincount(flat, weights=b.ravel(), minlength=n + 1)[1:]
     order = np.argsort(mass)[::-1]
     first, second = order[0] + 1, order[1] + 1
     if mass[order[1]] < min_fraction * mass[order[0]]:
@@ -72,11 +68,10 @@ def _cluster_regions(
             f"{mass[order[1]] / mass[order[0]]:.0%} of the largest's mass): start before the "
             "collision (--frames)"
         )
-    cols = np.arange(b.shape[1])
-    cx = [
-        float(ndimage.sum_labels(b * cols[None, :], lab, index=k) / mass[k - 1])
-        for k in (first, second)
-    ]
+    # column sums of the white pixels: whole numbers, exact in any order of summation
+    cols = np.broadcast_to(np.arange(b.shape[1], dtype=np.float64), b.shape)
+    moment = np.bincount(flat[b.ravel()], weights=cols[b], minlength=n + 1)
+    cx = [float(moment[k] / mass[k - 1]) for k in (first, second)]
     left, right = (first, second) if cx[0] <= cx[1] else (second, first)
     out = np.zeros(b.shape, dtype=np.int8)
     out[lab == left] = 1
@@ -119,8 +114,6 @@ def white_gap(a: np.ndarray, b: np.ndarray, *, max_px: float) -> tuple[float, tu
     where : tuple (row, col) or ()
         The midpoint (image rows/columns, float) of the closest pair, when found.
     """
-    from scipy import ndimage
-
     ba, bb = _bbox(a), _bbox(b)
     if ba is None or bb is None:
         return float("inf"), ()
@@ -141,13 +134,9 @@ def white_gap(a: np.ndarray, b: np.ndarray, *, max_px: float) -> tuple[float, tu
     cb = b[r0 : r1 + 1, c0 : c1 + 1]
     if not ca.any() or not cb.any():
         return max(box, float(m)), ()
-    dist, ind = ndimage.distance_transform_edt(~ca, return_indices=True)
-    d = np.where(cb, dist, np.inf)
-    k = int(np.argmin(d))
-    rb, cbb = np.unravel_index(k, d.shape)
-    ra, caa = ind[0][rb, cbb], ind[1][rb, cbb]
+    d2, (rb, cbb), (ra, caa) = ops.nearest_pair(ca, cb)
     mid = (r0 + (ra + rb) / 2.0, c0 + (caa + cbb) / 2.0)
-    return float(d.flat[k]) - 1.0, mid
+    return float(np.sqrt(np.float64(d2))) - 1.0, mid
 
 
 @dataclass
@@ -195,8 +184,6 @@ class ContactTracker:
         min_fraction: float = ContactSettings.min_cluster_fraction,
         touch_px: float = ContactSettings.touch_px,
     ) -> None:
-        from scipy import ndimage
-
         first = np.asarray(first, dtype=bool)
         if first.ndim != 2:
             raise InputError(f"a binary frame must be 2-D, got shape {first.shape}")
@@ -205,7 +192,7 @@ class ContactTracker:
         if smooth_px <= 0:
             smooth_px = int(round(4 * self.particle_radius)) | 1
         regions, _ = _cluster_regions(first, smooth_px, density_threshold, min_fraction)
-        lab, n = ndimage.label(first, structure=_EIGHT)
+        lab, n = ops.label8(first)
         cnt1 = np.bincount(lab[regions == 1], minlength=n + 1)
         cnt2 = np.bincount(lab[regions == 2], minlength=n + 1)
         self.touch_px = float(touch_px)
@@ -272,15 +259,13 @@ class ContactTracker:
         Only a window around the clusters (grown by two particle diameters and the last
         displacement) is labelled: blobs far from both clusters are gas either way.
         """
-        from scipy import ndimage
-
         binary = np.asarray(binary, dtype=bool)
         before = self.centroids()
         r0, r1, c0, c1 = self._crop_box(binary.shape)
         pred = [
             _shift(m, *d)[r0:r1, c0:c1] for m, d in zip(self.masks, self.displacement, strict=True)
         ]
-        lab, n = ndimage.label(binary[r0:r1, c0:c1], structure=_EIGHT)
+        lab, n = ops.label8(binary[r0:r1, c0:c1])
         cnt1 = np.bincount(lab[pred[0]], minlength=n + 1)
         cnt2 = np.bincount(lab[pred[1]], minlength=n + 1)
         spanning = self._assign(lab, cnt1, cnt2, window=(binary.shape, (r0, r1, c0, c1)))
@@ -327,8 +312,6 @@ class ClusterGeometry:
 
 def filled_outline(mask: np.ndarray, radius_px: float) -> np.ndarray:
     """The cluster's filled outline: closing with a disk of ``radius_px``, holes filled."""
-    from scipy import ndimage
-
     r = max(1, int(np.ceil(radius_px)))
     yy, xx = np.mgrid[-r : r + 1, -r : r + 1]
     disk = xx * xx + yy * yy <= r * r
@@ -339,8 +322,7 @@ def filled_outline(mask: np.ndarray, radius_px: float) -> np.ndarray:
     r0, c0 = max(bb[0] - pad, 0), max(bb[2] - pad, 0)
     r1, c1 = min(bb[1] + pad + 1, mask.shape[0]), min(bb[3] + pad + 1, mask.shape[1])
     crop = np.pad(mask[r0:r1, c0:c1], pad)
-    closed = ndimage.binary_closing(crop, structure=disk)
-    filled = ndimage.binary_fill_holes(closed)[pad:-pad, pad:-pad]
+    filled = ops.close_and_fill(crop, disk)[pad:-pad, pad:-pad]
     out = np.zeros(mask.shape, dtype=bool)
     out[r0:r1, c0:c1] = filled
     return out
@@ -405,14 +387,12 @@ def window_cluster_labels(
         Grow each outline by this much first (about half a window), so windows
         straddling the edge still count.
     """
-    from scipy import ndimage
-
     h, w = outlines[0].shape
     cols = np.clip(np.floor(x_px).astype(int), 0, w - 1)
     rows = np.clip(np.floor(h - y_px).astype(int), 0, h - 1)
     out = np.zeros((y_px.size, x_px.size), dtype=np.int8)
     for k, ol in enumerate(outlines, start=1):
-        grown = ndimage.distance_transform_edt(~ol) <= margin_px
+        grown = ops.grow(ol, margin_px)
         sel = grown[np.ix_(rows, cols)]
         out[sel & (out == 0)] = k
     return out
