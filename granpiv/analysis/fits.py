@@ -82,11 +82,18 @@ NAN_POWER_LAW = PowerLawFit(
 
 
 def _t_quantile(confidence: float, dof: int) -> float:
-    # scipy.special, not scipy.stats: the latter takes seconds to import
-    from scipy.special import stdtrit
+    """Two-sided Student-t quantile: ``scipy.special.stdtrit(dof, 0.5 + confidence / 2)``,
+    from scipy's own values tabulated at the default level (no scipy import on analyze's
+    path, issue 17), else from scipy (``scipy.special``, not ``scipy.stats``: the latter
+    takes seconds to import)."""
+    from granpiv.analysis import _t_table
 
     if dof <= 0:
         return float("inf")
+    if confidence == _t_table.LEVEL and dof <= _t_table.DOF_MAX and int(dof) == dof:
+        return _t_table.T975[int(dof) - 1]
+    from scipy.special import stdtrit
+
     return float(stdtrit(dof, 0.5 + confidence / 2.0))
 
 

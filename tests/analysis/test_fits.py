@@ -57,3 +57,39 @@ def test_linear_fit_matches_numpy_polyfit(rng):
     slope, icpt = np.polyfit(x, y, 1)
     assert fit.slope == pytest.approx(slope) and fit.intercept == pytest.approx(icpt)
     assert fit.slope_ci[0] < fit.slope < fit.slope_ci[1]
+
+
+def test_t_quantiles_are_scipys_own_in_and_beyond_the_table():
+    """The tabulated quantiles (issue 17: no scipy import on analyze's path) are exactly
+    scipy's, at every tabulated dof; other levels and larger dof still ask scipy."""
+    from scipy.special import stdtrit
+
+    from granpiv.analysis import _t_table
+    from granpiv.analysis.fits import _t_quantile
+
+    dofs = np.arange(1, _t_table.DOF_MAX + 1)
+    want = stdtrit(dofs, 0.5 + _t_table.LEVEL / 2.0)
+    got = np.array([_t_quantile(_t_table.LEVEL, int(d)) for d in dofs])
+    assert np.array_equal(got, want)
+    for conf, dof in ((0.95, _t_table.DOF_MAX + 1), (0.9, 7), (0.99, 3), (0.95, 2.5)):
+        assert _t_quantile(conf, dof) == float(stdtrit(dof, 0.5 + conf / 2.0))
+    assert _t_quantile(0.95, 0) == float("inf")
+
+
+def test_linear_fit_does_not_import_scipy_at_the_default_level():
+    """A fresh interpreter fitting a line at the default level loads no scipy module."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    repo = str(Path(__file__).resolve().parents[2])
+    env = {**os.environ, "PYTHONPATH": repo}
+    code = (
+        "import sys, numpy as np; from granpiv.analysis.fits import linear_fit; "
+        "f = linear_fit(np.arange(9.0), np.arange(9.0) ** 1.5); "
+        "print(sorted(m for m in sys.modules if m.split('.')[0] == 'scipy'))"
+    )
+    cmd = [sys.executable, "-c", code]
+    out = subprocess.run(cmd, capture_output=True, text=True, check=True, cwd=repo, env=env)
+    assert out.stdout.strip() == "[]"
