@@ -46,18 +46,6 @@ def label8(mask, stats: bool = False):
     return lab, int(n) - 1
 
 
-def _window_sums(c: np.ndarray, size: int, axis: int) -> np.ndarray:
-    """Sums over windows of ``size`` along ``axis``, centred as scipy centres them (``size //
-    2`` before, the rest after), zero outside; ``c`` the cumulative sums with a leading zero."""
-    n = c.shape[axis] - 1
-    before = size // 2
-    after = size - before - 1
-    i = np.arange(n)
-    hi = np.minimum(i + after + 1, n)
-    lo = np.maximum(i - before, 0)
-    return np.take(c, hi, axis=axis) - np.take(c, lo, axis=axis)
-
-
 def box_fraction(mask, size: int) -> np.ndarray:
     """Local white fraction of a binary image in ``size`` x ``size`` boxes (zero outside).
 
@@ -65,18 +53,21 @@ def box_fraction(mask, size: int) -> np.ndarray:
     the bit: scipy filters along the rows' axis, stores ``count / size`` as float32, then
     filters those along the columns' axis, each pass a running sum in float64 divided by
     ``size`` at the end.  For 0/1 input every such sum is exact in float64 (the values are
-    float32 multiples of ``2**-24 / size``, at most ``size`` or the width of them), so exact
-    sums taken here another way round the same.
+    float32 multiples of ``2**-24 / size``, at most ``size`` or the width of them), so
+    OpenCV's box sums (float64 for float input; windows placed as scipy's, ``size // 2``
+    before) round the same.
     """
-    m = np.asarray(mask, dtype=bool)
+    import cv2
+
+    m = _u8(mask)
     size = int(size)
-    h, w = m.shape
-    col = np.zeros((h + 1, w), np.int64)
-    np.cumsum(m, axis=0, out=col[1:])
-    first = (_window_sums(col, size, 0) / size).astype(np.float32)
-    row = np.zeros((h, w + 1), np.float64)
-    np.cumsum(first, axis=1, dtype=np.float64, out=row[:, 1:])
-    return (_window_sums(row, size, 1) / size).astype(np.float32)
+    if m.size == 0:
+        return np.zeros(m.shape, np.float32)
+    box = {"normalize": False, "borderType": cv2.BORDER_CONSTANT}
+    count = cv2.boxFilter(m, cv2.CV_32S, (1, size), **box)
+    first = (count / size).astype(np.float32)
+    total = cv2.boxFilter(first, cv2.CV_64F, (size, 1), **box)
+    return np.divide(total, size, out=total).astype(np.float32)
 
 
 def _edge_pixels(mask: np.ndarray) -> np.ndarray:

@@ -36,6 +36,11 @@ def particle_area_px(binary: np.ndarray) -> float:
     dominated by single particles as long as most are separate.
     """
     _, n, stats = ops.label8(binary, stats=True)
+    return _median_area(stats, n)
+
+
+def _median_area(stats: np.ndarray, n: int) -> float:
+    """:func:`particle_area_px` from the statistics of :func:`~._image_ops.label8`."""
     if n == 0:
         raise InputError("the frame has no white pixels: check the binarization")
     areas = stats[1:, 4].astype(np.int64)  # cv2.CC_STAT_AREA
@@ -58,8 +63,9 @@ def _cluster_regions(
             "clusters: start the analysis before the collision (--frames) or check "
             "[contact] density_threshold"
         )
-    flat = lab.ravel()
-    mass = np.bincount(flat, weights=b.ravel(), minlength=n + 1)[1:]
+    white = lab[b]  # the region of each white pixel, in raster order
+    # white pixels per region (whole numbers: what summing the 0/1 frame gives)
+    mass = np.bincount(white, minlength=n + 1)[1:].astype(np.float64)
     order = np.argsort(mass)[::-1]
     first, second = order[0] + 1, order[1] + 1
     if mass[order[1]] < min_fraction * mass[order[0]]:
@@ -69,14 +75,12 @@ def _cluster_regions(
             "collision (--frames)"
         )
     # column sums of the white pixels: whole numbers, exact in any order of summation
-    cols = np.broadcast_to(np.arange(b.shape[1], dtype=np.float64), b.shape)
-    moment = np.bincount(flat[b.ravel()], weights=cols[b], minlength=n + 1)
+    moment = np.bincount(white, weights=np.nonzero(b)[1].astype(np.float64), minlength=n + 1)
     cx = [float(moment[k] / mass[k - 1]) for k in (first, second)]
     left, right = (first, second) if cx[0] <= cx[1] else (second, first)
-    out = np.zeros(b.shape, dtype=np.int8)
-    out[lab == left] = 1
-    out[lab == right] = 2
-    return out, np.array([mass[left - 1], mass[right - 1]])
+    which = np.zeros(n + 1, dtype=np.int8)
+    which[left], which[right] = 1, 2
+    return which[lab], np.array([mass[left - 1], mass[right - 1]])
 
 
 def _shift(mask: np.ndarray, dr: int, dc: int) -> np.ndarray:
@@ -187,12 +191,12 @@ class ContactTracker:
         first = np.asarray(first, dtype=bool)
         if first.ndim != 2:
             raise InputError(f"a binary frame must be 2-D, got shape {first.shape}")
-        self.particle_area = particle_area_px(first)
+        lab, n, stats = ops.label8(first, stats=True)
+        self.particle_area = _median_area(stats, n)
         self.particle_radius = float(np.sqrt(self.particle_area / np.pi))
         if smooth_px <= 0:
             smooth_px = int(round(4 * self.particle_radius)) | 1
         regions, _ = _cluster_regions(first, smooth_px, density_threshold, min_fraction)
-        lab, n = ops.label8(first)
         cnt1 = np.bincount(lab[regions == 1], minlength=n + 1)
         cnt2 = np.bincount(lab[regions == 2], minlength=n + 1)
         self.touch_px = float(touch_px)
@@ -312,20 +316,39 @@ class ClusterGeometry:
 
 def filled_outline(mask: np.ndarray, radius_px: float) -> np.ndarray:
     """The cluster's filled outline: closing with a disk of ``radius_px``, holes filled."""
+    out = np.zeros(np.shape(mask), dtype=bool)
+    box = _outline_box(np.asarray(mask, dtype=bool), radius_px)
+    if box is not None:
+        filled, r0, c0 = box
+        out[r0 : r0 + filled.shape[0], c0 : c0 + filled.shape[1]] = filled
+    return out
+
+
+def _outline_box(mask: np.ndarray, radius_px: float) -> tuple[np.ndarray, int, int] | None:
+    """:func:`filled_outline` within the box around ``mask`` grown by the disk (nothing
+    outside it is filled), and the box's first row and column; None for an empty mask."""
     r = max(1, int(np.ceil(radius_px)))
     yy, xx = np.mgrid[-r : r + 1, -r : r + 1]
     disk = xx * xx + yy * yy <= r * r
     bb = _bbox(mask)
     if bb is None:
-        return np.zeros_like(mask, dtype=bool)
+        return None
     pad = r + 2
     r0, c0 = max(bb[0] - pad, 0), max(bb[2] - pad, 0)
     r1, c1 = min(bb[1] + pad + 1, mask.shape[0]), min(bb[3] + pad + 1, mask.shape[1])
     crop = np.pad(mask[r0:r1, c0:c1], pad)
-    filled = ops.close_and_fill(crop, disk)[pad:-pad, pad:-pad]
-    out = np.zeros(mask.shape, dtype=bool)
-    out[r0:r1, c0:c1] = filled
-    return out
+    return ops.close_and_fill(crop, disk)[pad:-pad, pad:-pad], r0, c0
+
+
+def _nonzero(mask: np.ndarray, r0: int = 0, c0: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """``np.nonzero`` of the part of a big image that holds all its white pixels (``mask``,
+    whose first row and column are ``r0``, ``c0``), in the big image's coordinates: the same
+    pixels in the same (raster) order, so sums and moments over them round the same."""
+    bb = _bbox(mask)
+    if bb is None:
+        return np.zeros(0, np.intp), np.zeros(0, np.intp)
+    r, c = np.nonzero(mask[bb[0] : bb[1] + 1, bb[2] : bb[3] + 1])
+    return r + (bb[0] + r0), c + (bb[2] + c0)
 
 
 def cluster_geometry(
@@ -351,23 +374,25 @@ def cluster_geometry(
     mask = np.asarray(mask, dtype=bool)
     if not mask.any():
         raise InputError(f"the {side} cluster has no white pixels")
-    outline = filled_outline(mask, fill_radius_px)
+    filled, r0, c0 = _outline_box(mask, fill_radius_px)
+    outline = np.zeros(mask.shape, dtype=bool)
+    outline[r0 : r0 + filled.shape[0], c0 : c0 + filled.shape[1]] = filled
     h = mask.shape[0]
-    r, c = np.nonzero(outline)
+    r, c = _nonzero(filled, r0, c0)
     x = c + 0.5
     y = h - r - 0.5
     a_px = 2.0 * float(np.sqrt(x.var() + 1.0 / 12.0))
     b_px = 2.0 * float(np.sqrt(y.var() + 1.0 / 12.0))
-    wr, wc = np.nonzero(mask)
+    wr, wc = _nonzero(mask)
     geom = ClusterGeometry(
         side=side,
-        phi0=float(mask.sum() / outline.sum()),
+        phi0=float(wr.size / r.size),
         a_cm=a_px / px_per_cm,
         b_cm=b_px / px_per_cm,
         x_cm=float((wc + 0.5).mean()) / px_per_cm,
         y_cm=float((h - wr - 0.5).mean()) / px_per_cm,
-        mass_px=float(mask.sum()),
-        outline_px=float(outline.sum()),
+        mass_px=float(wr.size),
+        outline_px=float(r.size),
     )
     return geom, outline
 
