@@ -52,20 +52,20 @@ def _median_area(stats: np.ndarray, n: int) -> float:
 
 def _cluster_regions(
     binary: np.ndarray, smooth_px: int, density_threshold: float, min_fraction: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """Label image (0, 1, 2) of the two densest large regions, 1 = the left one."""
+) -> list[tuple[tuple[int, int, int, int], np.ndarray]]:
+    """The two densest large regions, left one first: each as its box (rows ``r0:r1``,
+    columns ``c0:c1``) and the region's pixels in that box."""
     b = np.asarray(binary, dtype=bool)
     dens = ops.box_fraction(b, max(3, int(smooth_px)))
-    lab, n = ops.label8(dens > density_threshold)
+    lab, n, stats = ops.label8(dens > density_threshold, stats=True)
     if n < 2:
         raise InputError(
             f"found {n} dense cluster region(s) in the first frame, expected two separate "
             "clusters: start the analysis before the collision (--frames) or check "
             "[contact] density_threshold"
         )
-    white = lab[b]  # the region of each white pixel, in raster order
     # white pixels per region (whole numbers: what summing the 0/1 frame gives)
-    mass = np.bincount(white, minlength=n + 1)[1:].astype(np.float64)
+    mass = np.bincount(lab[b], minlength=n + 1)[1:].astype(np.float64)
     order = np.argsort(mass)[::-1]
     first, second = order[0] + 1, order[1] + 1
     if mass[order[1]] < min_fraction * mass[order[0]]:
@@ -74,26 +74,29 @@ def _cluster_regions(
             f"{mass[order[1]] / mass[order[0]]:.0%} of the largest's mass): start before the "
             "collision (--frames)"
         )
-    # column sums of the white pixels: whole numbers, exact in any order of summation
-    moment = np.bincount(white, weights=np.nonzero(b)[1].astype(np.float64), minlength=n + 1)
-    cx = [float(moment[k] / mass[k - 1]) for k in (first, second)]
-    left, right = (first, second) if cx[0] <= cx[1] else (second, first)
-    which = np.zeros(n + 1, dtype=np.int8)
-    which[left], which[right] = 1, 2
-    return which[lab], np.array([mass[left - 1], mass[right - 1]])
+    regions, cx = [], []
+    for k in (first, second):
+        c0, r0, w, h = (int(v) for v in stats[k, :4])
+        inside = lab[r0 : r0 + h, c0 : c0 + w] == k
+        # the column sum of its white pixels: a whole number, exact however it is summed
+        cols = np.count_nonzero(inside & b[r0 : r0 + h, c0 : c0 + w], axis=0)
+        moment = int(np.dot(np.arange(c0, c0 + w, dtype=np.int64), cols))
+        cx.append(float(np.float64(moment) / mass[k - 1]))
+        regions.append(((r0, r0 + h, c0, c0 + w), inside))
+    return regions if cx[0] <= cx[1] else regions[::-1]
 
 
-def _shift(mask: np.ndarray, dr: int, dc: int) -> np.ndarray:
-    """``mask`` moved by (dr, dc) pixels with zero fill (no wrap-around)."""
-    out = np.zeros_like(mask)
+def _shifted_window(mask: np.ndarray, dr: int, dc: int, window: tuple) -> np.ndarray:
+    """Rows ``r0:r1``, columns ``c0:c1`` (``window``) of ``mask`` moved by (dr, dc) pixels
+    with zero fill (no wrap-around)."""
+    r0, r1, c0, c1 = window
     h, w = mask.shape
-    if abs(dr) >= h or abs(dc) >= w:
-        return out
-    src_r = slice(max(0, -dr), h - max(0, dr))
-    dst_r = slice(max(0, dr), h - max(0, -dr))
-    src_c = slice(max(0, -dc), w - max(0, dc))
-    dst_c = slice(max(0, dc), w - max(0, -dc))
-    out[dst_r, dst_c] = mask[src_r, src_c]
+    out = np.zeros((r1 - r0, c1 - c0), dtype=mask.dtype)
+    # source rows/columns that land in the window, and where they land
+    sr0, sr1 = max(r0 - dr, 0), min(r1 - dr, h)
+    sc0, sc1 = max(c0 - dc, 0), min(c1 - dc, w)
+    if sr1 > sr0 and sc1 > sc0:
+        out[sr0 + dr - r0 : sr1 + dr - r0, sc0 + dc - c0 : sc1 + dc - c0] = mask[sr0:sr1, sc0:sc1]
     return out
 
 
@@ -105,12 +108,20 @@ def _bbox(mask: np.ndarray) -> tuple[int, int, int, int] | None:
     return int(rows[0]), int(rows[-1]), int(cols[0]), int(cols[-1])
 
 
-def white_gap(a: np.ndarray, b: np.ndarray, *, max_px: float) -> tuple[float, tuple]:
+def white_gap(
+    a: np.ndarray, b: np.ndarray, *, max_px: float, boxes: tuple | None = None
+) -> tuple[float, tuple]:
     """Smallest distance between the white pixels of two masks, minus one pixel.
 
     Two pixels side by side give 0 (they touch); one black pixel between them
     gives 1.  Distances above ``max_px`` are reported as a lower bound (the
     boxes' separation), which is all contact detection needs.
+
+    Parameters
+    ----------
+    boxes : (box of a, box of b), optional
+        Their bounding boxes (first row, last row, first column, last column; None if
+        empty), when known.
 
     Returns
     -------
@@ -118,7 +129,7 @@ def white_gap(a: np.ndarray, b: np.ndarray, *, max_px: float) -> tuple[float, tu
     where : tuple (row, col) or ()
         The midpoint (image rows/columns, float) of the closest pair, when found.
     """
-    ba, bb = _bbox(a), _bbox(b)
+    ba, bb = boxes if boxes is not None else (_bbox(a), _bbox(b))
     if ba is None or bb is None:
         return float("inf"), ()
     m = int(np.ceil(max_px)) + 2
@@ -196,17 +207,32 @@ class ContactTracker:
         self.particle_radius = float(np.sqrt(self.particle_area / np.pi))
         if smooth_px <= 0:
             smooth_px = int(round(4 * self.particle_radius)) | 1
-        regions, _ = _cluster_regions(first, smooth_px, density_threshold, min_fraction)
-        cnt1 = np.bincount(lab[regions == 1], minlength=n + 1)
-        cnt2 = np.bincount(lab[regions == 2], minlength=n + 1)
+        regions = _cluster_regions(first, smooth_px, density_threshold, min_fraction)
+        cnt1, cnt2 = (
+            np.bincount(lab[r0:r1, c0:c1][inside], minlength=n + 1)
+            for (r0, r1, c0, c1), inside in regions
+        )
         self.touch_px = float(touch_px)
-        self._assign(lab, cnt1, cnt2)
+        # only the blobs that overlap a region join a cluster: label within their box
+        sel = np.flatnonzero((cnt1 > 0) | (cnt2 > 0))
+        sel = sel[sel > 0]
+        if sel.size:
+            c0, r0 = stats[sel, 0].min(), stats[sel, 1].min()
+            c1, r1 = (stats[sel, 0] + stats[sel, 2]).max(), (stats[sel, 1] + stats[sel, 3]).max()
+            box = (int(r0), int(r1), int(c0), int(c1))
+        else:
+            box = (0, first.shape[0], 0, first.shape[1])
+        sub = lab[box[0] : box[1], box[2] : box[3]]
+        self._assign(sub, cnt1, cnt2, window=(first.shape, box))
         self.displacement = [(0, 0), (0, 0)]
         self.first_step = self._measure()
 
     def _assign(
         self, lab: np.ndarray, cnt1: np.ndarray, cnt2: np.ndarray, window: tuple | None = None
     ) -> bool:
+        """Each blob of ``lab`` (the labels of ``window``: rows ``r0:r1``, columns ``c0:c1``,
+        default the whole frame) to the cluster it overlaps most; the masks, boxes and
+        centroids of both; True when a blob overlaps both substantially."""
         comp = np.zeros(cnt1.size, dtype=np.int8)
         comp[(cnt1 > cnt2) & (cnt1 > 0)] = 1
         comp[(cnt2 >= cnt1) & (cnt2 > 0)] = 2
@@ -215,22 +241,26 @@ class ContactTracker:
         both = np.minimum(cnt1, cnt2) >= max(2.0, 0.05 * self.particle_area)
         both[0] = False
         pix = comp[lab]
-        if window is None:
-            self.masks = [pix == 1, pix == 2]
-        else:
-            shape, (r0, r1, c0, c1) = window
-            self.masks = []
-            for k in (1, 2):
-                m = np.zeros(shape, dtype=bool)
-                m[r0:r1, c0:c1] = pix == k
-                self.masks.append(m)
-        self._boxes = [_bbox(m) for m in self.masks]
+        shape, (r0, r1, c0, c1) = window or (lab.shape, (0, lab.shape[0], 0, lab.shape[1]))
+        self.masks, self._boxes, self._centroids = [], [], []
+        for k in (1, 2):
+            part = pix == k
+            m = np.zeros(shape, dtype=bool)
+            m[r0:r1, c0:c1] = part
+            self.masks.append(m)
+            box = _bbox(part)
+            self._boxes.append(
+                None if box is None else (box[0] + r0, box[1] + r0, box[2] + c0, box[3] + c0)
+            )
+            self._centroids.append(_centroid(part, box, r0, c0))
         return bool(both.any())
 
     def _measure(self, spanning: bool = False) -> ContactStep:
         if spanning:  # the blobs merged: the split into clusters is no longer reliable
             return ContactStep(gap_px=0.0, touching=True, where=(), spanning=True)
-        gap, where = white_gap(self.masks[0], self.masks[1], max_px=self.touch_px + 4)
+        gap, where = white_gap(
+            self.masks[0], self.masks[1], max_px=self.touch_px + 4, boxes=tuple(self._boxes)
+        )
         return ContactStep(gap_px=gap, touching=gap <= self.touch_px, where=where)
 
     def _crop_box(self, shape) -> tuple[int, int, int, int]:
@@ -248,14 +278,7 @@ class ContactTracker:
 
     def centroids(self) -> list[tuple[float, float]]:
         """(row, col) centroid of each cluster's white pixels, left cluster first."""
-        out = []
-        for m, b in zip(self.masks, self._boxes, strict=True):
-            if b is None:
-                out.append((np.nan, np.nan))
-                continue
-            r, c = np.nonzero(m[b[0] : b[1] + 1, b[2] : b[3] + 1])
-            out.append((float(r.mean()) + b[0], float(c.mean()) + b[2]))
-        return out
+        return list(self._centroids)
 
     def step(self, binary: np.ndarray) -> ContactStep:
         """Advance to the next binary frame and report the gap.
@@ -265,14 +288,16 @@ class ContactTracker:
         """
         binary = np.asarray(binary, dtype=bool)
         before = self.centroids()
-        r0, r1, c0, c1 = self._crop_box(binary.shape)
+        window = self._crop_box(binary.shape)
+        r0, r1, c0, c1 = window
         pred = [
-            _shift(m, *d)[r0:r1, c0:c1] for m, d in zip(self.masks, self.displacement, strict=True)
+            _shifted_window(m, *d, window)
+            for m, d in zip(self.masks, self.displacement, strict=True)
         ]
         lab, n = ops.label8(binary[r0:r1, c0:c1])
         cnt1 = np.bincount(lab[pred[0]], minlength=n + 1)
         cnt2 = np.bincount(lab[pred[1]], minlength=n + 1)
-        spanning = self._assign(lab, cnt1, cnt2, window=(binary.shape, (r0, r1, c0, c1)))
+        spanning = self._assign(lab, cnt1, cnt2, window=(binary.shape, window))
         after = self.centroids()
         self.displacement = [
             (int(round(a[0] - b[0])), int(round(a[1] - b[1])))
@@ -281,6 +306,22 @@ class ContactTracker:
             for a, b in zip(after, before, strict=True)
         ]
         return self._measure(spanning)
+
+
+def _centroid(part: np.ndarray, box, r0: int, c0: int) -> tuple[float, float]:
+    """(row, col) mean of the white pixels of ``part`` (whose bounding box is ``box``; ``r0``,
+    ``c0`` its offset in the frame), as ``np.nonzero(...)[i].mean()`` gives it: that sums the
+    indices in float64, exactly (whole numbers below 2**53), so exact integer sums of the
+    rows' and columns' counts weighted by their index, divided by the count, are the same."""
+    if box is None:
+        return (np.nan, np.nan)
+    crop = part[box[0] : box[1] + 1, box[2] : box[3] + 1]
+    rows = np.count_nonzero(crop, axis=1)
+    cols = np.count_nonzero(crop, axis=0)
+    n = int(rows.sum())
+    sr = int(np.dot(np.arange(rows.size, dtype=np.int64), rows))
+    sc = int(np.dot(np.arange(cols.size, dtype=np.int64), cols))
+    return (float(np.float64(sr) / n) + (box[0] + r0), float(np.float64(sc) / n) + (box[2] + c0))
 
 
 @dataclass(frozen=True)
