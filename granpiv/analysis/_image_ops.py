@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 #: at most this many (pixel, pixel) distances at a time in :func:`nearest_pair`
-_PAIR_CHUNK = 1 << 21
+_PAIR_CHUNK = 1 << 20
 
 
 def _u8(mask) -> np.ndarray:
