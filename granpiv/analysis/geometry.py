@@ -213,15 +213,8 @@ class ContactTracker:
             for (r0, r1, c0, c1), inside in regions
         )
         self.touch_px = float(touch_px)
-        # only the blobs that overlap a region join a cluster: label within their box
-        sel = np.flatnonzero((cnt1 > 0) | (cnt2 > 0))
-        sel = sel[sel > 0]
-        if sel.size:
-            c0, r0 = stats[sel, 0].min(), stats[sel, 1].min()
-            c1, r1 = (stats[sel, 0] + stats[sel, 2]).max(), (stats[sel, 1] + stats[sel, 3]).max()
-            box = (int(r0), int(r1), int(c0), int(c1))
-        else:
-            box = (0, first.shape[0], 0, first.shape[1])
+        # only the blobs that overlap a region join a cluster: assign within their box
+        box = _blobs_box(stats, (cnt1 > 0) | (cnt2 > 0), first.shape)
         sub = lab[box[0] : box[1], box[2] : box[3]]
         self._assign(sub, cnt1, cnt2, window=(first.shape, box))
         self.displacement = [(0, 0), (0, 0)]
@@ -306,6 +299,18 @@ class ContactTracker:
             for a, b in zip(after, before, strict=True)
         ]
         return self._measure(spanning)
+
+
+def _blobs_box(stats: np.ndarray, chosen: np.ndarray, shape) -> tuple[int, int, int, int]:
+    """Rows ``r0:r1``, columns ``c0:c1`` holding every ``chosen`` blob (label 0, the
+    background, never), from :func:`~._image_ops.label8`'s statistics; the whole frame when
+    none is chosen."""
+    sel = np.flatnonzero(chosen)
+    sel = sel[sel > 0]
+    if sel.size == 0:
+        return 0, shape[0], 0, shape[1]
+    left, top, width, height = (stats[sel, j] for j in range(4))
+    return int(top.min()), int((top + height).max()), int(left.min()), int((left + width).max())
 
 
 def _centroid(part: np.ndarray, box, r0: int, c0: int) -> tuple[float, float]:
