@@ -24,10 +24,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from granpiv.analysis import _image_ops as ops
 from granpiv.analysis.settings import ContactSettings
 from granpiv.errors import InputError
-
-_EIGHT = np.ones((3, 3), dtype=bool)
 
 
 def particle_area_px(binary: np.ndarray) -> float:
@@ -36,12 +35,15 @@ def particle_area_px(binary: np.ndarray) -> float:
     Close-packed particles that touch merge into larger blobs; the median is
     dominated by single particles as long as most are separate.
     """
-    from scipy import ndimage
+    _, n, stats = ops.label8(binary, stats=True)
+    return _median_area(stats, n)
 
-    lab, n = ndimage.label(np.asarray(binary, dtype=bool), structure=_EIGHT)
+
+def _median_area(stats: np.ndarray, n: int) -> float:
+    """:func:`particle_area_px` from the statistics of :func:`~._image_ops.label8`."""
     if n == 0:
         raise InputError("the frame has no white pixels: check the binarization")
-    areas = np.bincount(lab.ravel())[1:]
+    areas = stats[1:, 4].astype(np.int64)  # cv2.CC_STAT_AREA
     areas = areas[areas >= 4]  # single-pixel specks are noise, not particles
     if areas.size == 0:
         raise InputError("the frame has no particle-sized white blobs")
@@ -50,20 +52,20 @@ def particle_area_px(binary: np.ndarray) -> float:
 
 def _cluster_regions(
     binary: np.ndarray, smooth_px: int, density_threshold: float, min_fraction: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """Label image (0, 1, 2) of the two densest large regions, 1 = the left one."""
-    from scipy import ndimage
-
-    b = np.asarray(binary, dtype=np.float32)
-    dens = ndimage.uniform_filter(b, size=max(3, int(smooth_px)), mode="constant")
-    lab, n = ndimage.label(dens > density_threshold, structure=_EIGHT)
+) -> list[tuple[tuple[int, int, int, int], np.ndarray]]:
+    """The two densest large regions, left one first: each as its box (rows ``r0:r1``,
+    columns ``c0:c1``) and the region's pixels in that box."""
+    b = np.asarray(binary, dtype=bool)
+    dens = ops.box_fraction(b, max(3, int(smooth_px)))
+    lab, n, stats = ops.label8(dens > density_threshold, stats=True)
     if n < 2:
         raise InputError(
             f"found {n} dense cluster region(s) in the first frame, expected two separate "
             "clusters: start the analysis before the collision (--frames) or check "
             "[contact] density_threshold"
         )
-    mass = ndimage.sum_labels(b, lab, index=np.arange(1, n + 1))
+    # white pixels per region (whole numbers: what summing the 0/1 frame gives)
+    mass = np.bincount(lab[b], minlength=n + 1)[1:].astype(np.float64)
     order = np.argsort(mass)[::-1]
     first, second = order[0] + 1, order[1] + 1
     if mass[order[1]] < min_fraction * mass[order[0]]:
@@ -72,29 +74,29 @@ def _cluster_regions(
             f"{mass[order[1]] / mass[order[0]]:.0%} of the largest's mass): start before the "
             "collision (--frames)"
         )
-    cols = np.arange(b.shape[1])
-    cx = [
-        float(ndimage.sum_labels(b * cols[None, :], lab, index=k) / mass[k - 1])
-        for k in (first, second)
-    ]
-    left, right = (first, second) if cx[0] <= cx[1] else (second, first)
-    out = np.zeros(b.shape, dtype=np.int8)
-    out[lab == left] = 1
-    out[lab == right] = 2
-    return out, np.array([mass[left - 1], mass[right - 1]])
+    regions, cx = [], []
+    for k in (first, second):
+        c0, r0, w, h = (int(v) for v in stats[k, :4])
+        inside = lab[r0 : r0 + h, c0 : c0 + w] == k
+        # the column sum of its white pixels: a whole number, exact however it is summed
+        cols = np.count_nonzero(inside & b[r0 : r0 + h, c0 : c0 + w], axis=0)
+        moment = int(np.dot(np.arange(c0, c0 + w, dtype=np.int64), cols))
+        cx.append(float(np.float64(moment) / mass[k - 1]))
+        regions.append(((r0, r0 + h, c0, c0 + w), inside))
+    return regions if cx[0] <= cx[1] else regions[::-1]
 
 
-def _shift(mask: np.ndarray, dr: int, dc: int) -> np.ndarray:
-    """``mask`` moved by (dr, dc) pixels with zero fill (no wrap-around)."""
-    out = np.zeros_like(mask)
+def _shifted_window(mask: np.ndarray, dr: int, dc: int, window: tuple) -> np.ndarray:
+    """Rows ``r0:r1``, columns ``c0:c1`` (``window``) of ``mask`` moved by (dr, dc) pixels
+    with zero fill (no wrap-around)."""
+    r0, r1, c0, c1 = window
     h, w = mask.shape
-    if abs(dr) >= h or abs(dc) >= w:
-        return out
-    src_r = slice(max(0, -dr), h - max(0, dr))
-    dst_r = slice(max(0, dr), h - max(0, -dr))
-    src_c = slice(max(0, -dc), w - max(0, dc))
-    dst_c = slice(max(0, dc), w - max(0, -dc))
-    out[dst_r, dst_c] = mask[src_r, src_c]
+    out = np.zeros((r1 - r0, c1 - c0), dtype=mask.dtype)
+    # source rows/columns that land in the window, and where they land
+    sr0, sr1 = max(r0 - dr, 0), min(r1 - dr, h)
+    sc0, sc1 = max(c0 - dc, 0), min(c1 - dc, w)
+    if sr1 > sr0 and sc1 > sc0:
+        out[sr0 + dr - r0 : sr1 + dr - r0, sc0 + dc - c0 : sc1 + dc - c0] = mask[sr0:sr1, sc0:sc1]
     return out
 
 
@@ -106,12 +108,20 @@ def _bbox(mask: np.ndarray) -> tuple[int, int, int, int] | None:
     return int(rows[0]), int(rows[-1]), int(cols[0]), int(cols[-1])
 
 
-def white_gap(a: np.ndarray, b: np.ndarray, *, max_px: float) -> tuple[float, tuple]:
+def white_gap(
+    a: np.ndarray, b: np.ndarray, *, max_px: float, boxes: tuple | None = None
+) -> tuple[float, tuple]:
     """Smallest distance between the white pixels of two masks, minus one pixel.
 
     Two pixels side by side give 0 (they touch); one black pixel between them
     gives 1.  Distances above ``max_px`` are reported as a lower bound (the
     boxes' separation), which is all contact detection needs.
+
+    Parameters
+    ----------
+    boxes : (box of a, box of b), optional
+        Their bounding boxes (first row, last row, first column, last column; None if
+        empty), when known.
 
     Returns
     -------
@@ -119,9 +129,7 @@ def white_gap(a: np.ndarray, b: np.ndarray, *, max_px: float) -> tuple[float, tu
     where : tuple (row, col) or ()
         The midpoint (image rows/columns, float) of the closest pair, when found.
     """
-    from scipy import ndimage
-
-    ba, bb = _bbox(a), _bbox(b)
+    ba, bb = boxes if boxes is not None else (_bbox(a), _bbox(b))
     if ba is None or bb is None:
         return float("inf"), ()
     m = int(np.ceil(max_px)) + 2
@@ -141,13 +149,9 @@ def white_gap(a: np.ndarray, b: np.ndarray, *, max_px: float) -> tuple[float, tu
     cb = b[r0 : r1 + 1, c0 : c1 + 1]
     if not ca.any() or not cb.any():
         return max(box, float(m)), ()
-    dist, ind = ndimage.distance_transform_edt(~ca, return_indices=True)
-    d = np.where(cb, dist, np.inf)
-    k = int(np.argmin(d))
-    rb, cbb = np.unravel_index(k, d.shape)
-    ra, caa = ind[0][rb, cbb], ind[1][rb, cbb]
+    d2, (rb, cbb), (ra, caa) = ops.nearest_pair(ca, cb)
     mid = (r0 + (ra + rb) / 2.0, c0 + (caa + cbb) / 2.0)
-    return float(d.flat[k]) - 1.0, mid
+    return float(np.sqrt(np.float64(d2))) - 1.0, mid
 
 
 @dataclass
@@ -195,27 +199,33 @@ class ContactTracker:
         min_fraction: float = ContactSettings.min_cluster_fraction,
         touch_px: float = ContactSettings.touch_px,
     ) -> None:
-        from scipy import ndimage
-
         first = np.asarray(first, dtype=bool)
         if first.ndim != 2:
             raise InputError(f"a binary frame must be 2-D, got shape {first.shape}")
-        self.particle_area = particle_area_px(first)
+        lab, n, stats = ops.label8(first, stats=True)
+        self.particle_area = _median_area(stats, n)
         self.particle_radius = float(np.sqrt(self.particle_area / np.pi))
         if smooth_px <= 0:
             smooth_px = int(round(4 * self.particle_radius)) | 1
-        regions, _ = _cluster_regions(first, smooth_px, density_threshold, min_fraction)
-        lab, n = ndimage.label(first, structure=_EIGHT)
-        cnt1 = np.bincount(lab[regions == 1], minlength=n + 1)
-        cnt2 = np.bincount(lab[regions == 2], minlength=n + 1)
+        regions = _cluster_regions(first, smooth_px, density_threshold, min_fraction)
+        cnt1, cnt2 = (
+            np.bincount(lab[r0:r1, c0:c1][inside], minlength=n + 1)
+            for (r0, r1, c0, c1), inside in regions
+        )
         self.touch_px = float(touch_px)
-        self._assign(lab, cnt1, cnt2)
+        # only the blobs that overlap a region join a cluster: assign within their box
+        box = _blobs_box(stats, (cnt1 > 0) | (cnt2 > 0), first.shape)
+        sub = lab[box[0] : box[1], box[2] : box[3]]
+        self._assign(sub, cnt1, cnt2, window=(first.shape, box))
         self.displacement = [(0, 0), (0, 0)]
         self.first_step = self._measure()
 
     def _assign(
         self, lab: np.ndarray, cnt1: np.ndarray, cnt2: np.ndarray, window: tuple | None = None
     ) -> bool:
+        """Each blob of ``lab`` (the labels of ``window``: rows ``r0:r1``, columns ``c0:c1``,
+        default the whole frame) to the cluster it overlaps most; the masks, boxes and
+        centroids of both; True when a blob overlaps both substantially."""
         comp = np.zeros(cnt1.size, dtype=np.int8)
         comp[(cnt1 > cnt2) & (cnt1 > 0)] = 1
         comp[(cnt2 >= cnt1) & (cnt2 > 0)] = 2
@@ -224,22 +234,26 @@ class ContactTracker:
         both = np.minimum(cnt1, cnt2) >= max(2.0, 0.05 * self.particle_area)
         both[0] = False
         pix = comp[lab]
-        if window is None:
-            self.masks = [pix == 1, pix == 2]
-        else:
-            shape, (r0, r1, c0, c1) = window
-            self.masks = []
-            for k in (1, 2):
-                m = np.zeros(shape, dtype=bool)
-                m[r0:r1, c0:c1] = pix == k
-                self.masks.append(m)
-        self._boxes = [_bbox(m) for m in self.masks]
+        shape, (r0, r1, c0, c1) = window or (lab.shape, (0, lab.shape[0], 0, lab.shape[1]))
+        self.masks, self._boxes, self._centroids = [], [], []
+        for k in (1, 2):
+            part = pix == k
+            m = np.zeros(shape, dtype=bool)
+            m[r0:r1, c0:c1] = part
+            self.masks.append(m)
+            box = _bbox(part)
+            self._boxes.append(
+                None if box is None else (box[0] + r0, box[1] + r0, box[2] + c0, box[3] + c0)
+            )
+            self._centroids.append(_centroid(part, box, r0, c0))
         return bool(both.any())
 
     def _measure(self, spanning: bool = False) -> ContactStep:
         if spanning:  # the blobs merged: the split into clusters is no longer reliable
             return ContactStep(gap_px=0.0, touching=True, where=(), spanning=True)
-        gap, where = white_gap(self.masks[0], self.masks[1], max_px=self.touch_px + 4)
+        gap, where = white_gap(
+            self.masks[0], self.masks[1], max_px=self.touch_px + 4, boxes=tuple(self._boxes)
+        )
         return ContactStep(gap_px=gap, touching=gap <= self.touch_px, where=where)
 
     def _crop_box(self, shape) -> tuple[int, int, int, int]:
@@ -257,14 +271,7 @@ class ContactTracker:
 
     def centroids(self) -> list[tuple[float, float]]:
         """(row, col) centroid of each cluster's white pixels, left cluster first."""
-        out = []
-        for m, b in zip(self.masks, self._boxes, strict=True):
-            if b is None:
-                out.append((np.nan, np.nan))
-                continue
-            r, c = np.nonzero(m[b[0] : b[1] + 1, b[2] : b[3] + 1])
-            out.append((float(r.mean()) + b[0], float(c.mean()) + b[2]))
-        return out
+        return list(self._centroids)
 
     def step(self, binary: np.ndarray) -> ContactStep:
         """Advance to the next binary frame and report the gap.
@@ -272,18 +279,18 @@ class ContactTracker:
         Only a window around the clusters (grown by two particle diameters and the last
         displacement) is labelled: blobs far from both clusters are gas either way.
         """
-        from scipy import ndimage
-
         binary = np.asarray(binary, dtype=bool)
         before = self.centroids()
-        r0, r1, c0, c1 = self._crop_box(binary.shape)
+        window = self._crop_box(binary.shape)
+        r0, r1, c0, c1 = window
         pred = [
-            _shift(m, *d)[r0:r1, c0:c1] for m, d in zip(self.masks, self.displacement, strict=True)
+            _shifted_window(m, *d, window)
+            for m, d in zip(self.masks, self.displacement, strict=True)
         ]
-        lab, n = ndimage.label(binary[r0:r1, c0:c1], structure=_EIGHT)
+        lab, n = ops.label8(binary[r0:r1, c0:c1])
         cnt1 = np.bincount(lab[pred[0]], minlength=n + 1)
         cnt2 = np.bincount(lab[pred[1]], minlength=n + 1)
-        spanning = self._assign(lab, cnt1, cnt2, window=(binary.shape, (r0, r1, c0, c1)))
+        spanning = self._assign(lab, cnt1, cnt2, window=(binary.shape, window))
         after = self.centroids()
         self.displacement = [
             (int(round(a[0] - b[0])), int(round(a[1] - b[1])))
@@ -292,6 +299,34 @@ class ContactTracker:
             for a, b in zip(after, before, strict=True)
         ]
         return self._measure(spanning)
+
+
+def _blobs_box(stats: np.ndarray, chosen: np.ndarray, shape) -> tuple[int, int, int, int]:
+    """Rows ``r0:r1``, columns ``c0:c1`` holding every ``chosen`` blob (label 0, the
+    background, never), from :func:`~._image_ops.label8`'s statistics; the whole frame when
+    none is chosen."""
+    sel = np.flatnonzero(chosen)
+    sel = sel[sel > 0]
+    if sel.size == 0:
+        return 0, shape[0], 0, shape[1]
+    left, top, width, height = (stats[sel, j] for j in range(4))
+    return int(top.min()), int((top + height).max()), int(left.min()), int((left + width).max())
+
+
+def _centroid(part: np.ndarray, box, r0: int, c0: int) -> tuple[float, float]:
+    """(row, col) mean of the white pixels of ``part`` (whose bounding box is ``box``; ``r0``,
+    ``c0`` its offset in the frame), as ``np.nonzero(...)[i].mean()`` gives it: that sums the
+    indices in float64, exactly (whole numbers below 2**53), so exact integer sums of the
+    rows' and columns' counts weighted by their index, divided by the count, are the same."""
+    if box is None:
+        return (np.nan, np.nan)
+    crop = part[box[0] : box[1] + 1, box[2] : box[3] + 1]
+    rows = np.count_nonzero(crop, axis=1)
+    cols = np.count_nonzero(crop, axis=0)
+    n = int(rows.sum())
+    sr = int(np.dot(np.arange(rows.size, dtype=np.int64), rows))
+    sc = int(np.dot(np.arange(cols.size, dtype=np.int64), cols))
+    return (float(np.float64(sr) / n) + (box[0] + r0), float(np.float64(sc) / n) + (box[2] + c0))
 
 
 @dataclass(frozen=True)
@@ -327,23 +362,39 @@ class ClusterGeometry:
 
 def filled_outline(mask: np.ndarray, radius_px: float) -> np.ndarray:
     """The cluster's filled outline: closing with a disk of ``radius_px``, holes filled."""
-    from scipy import ndimage
+    out = np.zeros(np.shape(mask), dtype=bool)
+    box = _outline_box(np.asarray(mask, dtype=bool), radius_px)
+    if box is not None:
+        filled, r0, c0 = box
+        out[r0 : r0 + filled.shape[0], c0 : c0 + filled.shape[1]] = filled
+    return out
 
+
+def _outline_box(mask: np.ndarray, radius_px: float) -> tuple[np.ndarray, int, int] | None:
+    """:func:`filled_outline` within the box around ``mask`` grown by the disk (nothing
+    outside it is filled), and the box's first row and column; None for an empty mask."""
     r = max(1, int(np.ceil(radius_px)))
     yy, xx = np.mgrid[-r : r + 1, -r : r + 1]
     disk = xx * xx + yy * yy <= r * r
     bb = _bbox(mask)
     if bb is None:
-        return np.zeros_like(mask, dtype=bool)
+        return None
     pad = r + 2
     r0, c0 = max(bb[0] - pad, 0), max(bb[2] - pad, 0)
     r1, c1 = min(bb[1] + pad + 1, mask.shape[0]), min(bb[3] + pad + 1, mask.shape[1])
     crop = np.pad(mask[r0:r1, c0:c1], pad)
-    closed = ndimage.binary_closing(crop, structure=disk)
-    filled = ndimage.binary_fill_holes(closed)[pad:-pad, pad:-pad]
-    out = np.zeros(mask.shape, dtype=bool)
-    out[r0:r1, c0:c1] = filled
-    return out
+    return ops.close_and_fill(crop, disk)[pad:-pad, pad:-pad], r0, c0
+
+
+def _nonzero(mask: np.ndarray, r0: int = 0, c0: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """``np.nonzero`` of the part of a big image that holds all its white pixels (``mask``,
+    whose first row and column are ``r0``, ``c0``), in the big image's coordinates: the same
+    pixels in the same (raster) order, so sums and moments over them round the same."""
+    bb = _bbox(mask)
+    if bb is None:
+        return np.zeros(0, np.intp), np.zeros(0, np.intp)
+    r, c = np.nonzero(mask[bb[0] : bb[1] + 1, bb[2] : bb[3] + 1])
+    return r + (bb[0] + r0), c + (bb[2] + c0)
 
 
 def cluster_geometry(
@@ -369,23 +420,25 @@ def cluster_geometry(
     mask = np.asarray(mask, dtype=bool)
     if not mask.any():
         raise InputError(f"the {side} cluster has no white pixels")
-    outline = filled_outline(mask, fill_radius_px)
+    filled, r0, c0 = _outline_box(mask, fill_radius_px)
+    outline = np.zeros(mask.shape, dtype=bool)
+    outline[r0 : r0 + filled.shape[0], c0 : c0 + filled.shape[1]] = filled
     h = mask.shape[0]
-    r, c = np.nonzero(outline)
+    r, c = _nonzero(filled, r0, c0)
     x = c + 0.5
     y = h - r - 0.5
     a_px = 2.0 * float(np.sqrt(x.var() + 1.0 / 12.0))
     b_px = 2.0 * float(np.sqrt(y.var() + 1.0 / 12.0))
-    wr, wc = np.nonzero(mask)
+    wr, wc = _nonzero(mask)
     geom = ClusterGeometry(
         side=side,
-        phi0=float(mask.sum() / outline.sum()),
+        phi0=float(wr.size / r.size),
         a_cm=a_px / px_per_cm,
         b_cm=b_px / px_per_cm,
         x_cm=float((wc + 0.5).mean()) / px_per_cm,
         y_cm=float((h - wr - 0.5).mean()) / px_per_cm,
-        mass_px=float(mask.sum()),
-        outline_px=float(outline.sum()),
+        mass_px=float(wr.size),
+        outline_px=float(r.size),
     )
     return geom, outline
 
@@ -405,14 +458,12 @@ def window_cluster_labels(
         Grow each outline by this much first (about half a window), so windows
         straddling the edge still count.
     """
-    from scipy import ndimage
-
     h, w = outlines[0].shape
     cols = np.clip(np.floor(x_px).astype(int), 0, w - 1)
     rows = np.clip(np.floor(h - y_px).astype(int), 0, h - 1)
     out = np.zeros((y_px.size, x_px.size), dtype=np.int8)
     for k, ol in enumerate(outlines, start=1):
-        grown = ndimage.distance_transform_edt(~ol) <= margin_px
+        grown = ops.grow(ol, margin_px)
         sel = grown[np.ix_(rows, cols)]
         out[sel & (out == 0)] = k
     return out
