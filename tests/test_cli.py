@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 import time
+
+import pytest
 
 from click.testing import CliRunner
 
@@ -68,3 +71,26 @@ def test_memory_checks_work_without_psutil(monkeypatch, tmp_path):
 
     assert _available_memory() > 0
     check_run_size(n=10, steps=10, snapshots=1, frames=0, frame_bytes=0, folder=tmp_path)
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc/self/task"), reason="counts threads in Linux's /proc")
+def test_the_cli_starts_no_blas_threads_and_keeps_a_users_setting():
+    """Under the CLI numpy's OpenBLAS runs in the calling thread (its idle threads spin and
+    take CPU from the PIV threads); a user's OPENBLAS_NUM_THREADS is kept."""
+    code = (
+        "import os, granpiv.cli, numpy as np; "
+        "np.linalg.svd(np.ones((300, 300))); "  # large enough for OpenBLAS to use its threads
+        "print(os.environ['OPENBLAS_NUM_THREADS'], len(os.listdir('/proc/self/task')))"
+    )
+    env = {
+        k: v for k, v in os.environ.items() if k not in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")
+    }
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True, env=env
+    )
+    assert out.stdout.split() == ["1", "1"]  # one thread: the interpreter's own
+    env["OPENBLAS_NUM_THREADS"] = "2"
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True, env=env
+    )
+    assert out.stdout.split()[0] == "2"

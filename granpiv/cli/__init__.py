@@ -25,6 +25,11 @@ import click
 from granpiv._version import __version__
 from granpiv.errors import GranpivError, OutputError
 
+# one BLAS thread (before numpy is imported): granpiv's own threads are the parallelism, and
+# an idle OpenBLAS thread spins, taking ~0.15-0.3 s of CPU from the PIV on 2 cores (issue 17);
+# a value the user set is kept
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
 # name -> (module, short help).  The module defines a click command called ``command``.
 COMMANDS: dict[str, tuple[str, str]] = {
     "info": ("granpiv.cli.info", "Describe a video: format, size, frames, timing, camera."),
