@@ -8,7 +8,6 @@ import sys
 import time
 
 import pytest
-
 from click.testing import CliRunner
 
 from granpiv import __version__
