@@ -385,7 +385,7 @@ def stage_times(a, b, repeat=7):
     from granpiv.piv.energy import mass_and_weights
     from granpiv.piv.grid import make_grid
     from granpiv.piv.passes import PIVSettings, _cold_fit, _second_chance, _Windows
-    from granpiv.piv.prepare import frame_level, prepare_frame, soft_floor
+    from granpiv.piv.prepare import frame_level, prepare_frame
 
     st = PIVSettings(window=WINDOW, step=16)
     out = {}
@@ -401,10 +401,8 @@ def stage_times(a, b, repeat=7):
         return r
 
     level = t("level (Otsu)", lambda: frame_level(a))
-    fa, fb = t("floors", lambda: (soft_floor(a), soft_floor(b)))
-    # as piv_pair: each frame near its particles (frame b also near frame a's)
-    pa = t("prepare a", lambda: prepare_frame(a, st, None, level, True, None, fa))
-    pb = t("prepare b", lambda: prepare_frame(b, st, None, level, False, None, fb, near=pa))
+    pa = t("prepare a", lambda: prepare_frame(a, st, None, level))
+    pb = t("prepare b", lambda: prepare_frame(b, st, None, level, need_binary=False))
     grid = make_grid(a.shape, st.window, st.step)
     ny, nx = grid.n
     t(

@@ -1017,7 +1017,7 @@ def _column_order(c0, org_c, g, w):
 
 
 @njit(cache=True, nogil=True, inline="always", fastmath=_DETERMINISTIC_FASTMATH)
-def _column_terms8(f, q, m2, m1, p1, p2, c8, k):
+def _column_terms8(f, q, m2, m1, p1, p2):
     """One frame's part of :func:`_pixel_terms` for 8 rows side by side (lanes) at flat index
     ``q .. q + 7`` of a transposed image ``f``: the column differences from the columns two
     and one before and after (``m2``, ``m1``, ``p1``, ``p2``, already loaded), the row
@@ -1063,8 +1063,8 @@ def _lane_sums8(at, bt, pa, pb, h, ncol, acc, lane0):
         bp2 = load8(bt, qb + h2)
         prefetch(at, qa + h2 + _PREFETCH_AHEAD)
         prefetch(bt, qb + h2 + _PREFETCH_AHEAD)
-        ac1, ac2, ar1, ar2 = _column_terms8(at, qa, am2, am1, ap1, ap2, c8, k)
-        bc1, bc2, br1, br2 = _column_terms8(bt, qb, bm2, bm1, bp1, bp2, c8, k)
+        ac1, ac2, ar1, ar2 = _column_terms8(at, qa, am2, am1, ap1, ap2)
+        bc1, bc2, br1, br2 = _column_terms8(bt, qb, bm2, bm1, bp1, bp2)
         gc = (ac1 + c8 * ac2 + bc1 + c8 * bc2) * k
         gr = (ar1 + c8 * ar2 + br1 + c8 * br2) * k
         it = b0 - a0

@@ -633,14 +633,6 @@ def piv_pair(
         False where a vector was replaced; ``peak_ratio`` of the coarse correlation at the
         nearest coarse window.  Windows without mass have NaN ``u``, ``v``, zero mass and
         ``valid`` False.
-
-    Notes
-    -----
-    8- and 16-bit frames are prepared as a video prepares them
-    (:func:`granpiv.piv.prepare.prepare_frame` with each frame's own floor): the images are
-    made only near the particles of frame a and of frame b, far enough for every window
-    with mass to see what full frames give; so only ``peak_ratio`` far from any particle
-    can differ from full frames' (there the plate's noise is zero).
     """
     st = PIVSettings(
         window,
@@ -662,12 +654,8 @@ def piv_pair(
     make_grid(a.shape, window, step)  # size checks before any work
     level = frame_level(a, binarize_options) if b.dtype != bool else None
     spare = getattr(_PAIR_BUFFERS, "frames", None) or (None, None)
-    bg = (binarize_options or {}).get("background")
-    # each frame's own floor (soft_image's default), given: grey frames are then prepared
-    # only near their particles and frame a's (prepare_frame), as in a video
-    fa, fb = (None, None) if level is None else (soft_floor(a, bg), soft_floor(b, bg))
-    pa = prepare_frame(a, st, binarize_options, level, True, spare[0], fa)
-    pb = prepare_frame(b, st, binarize_options, level, False, spare[1], fb, near=pa)
+    pa = prepare_frame(a, st, binarize_options, level, True, spare[0])
+    pb = prepare_frame(b, st, binarize_options, level, False, spare[1])
     field = piv_prepared(pa, pb, st)
     _PAIR_BUFFERS.frames = (pa, pb)
     return field

@@ -513,16 +513,17 @@ def _prepare_active(arr, st, opts, level, floor, need_binary, reuse, near) -> Pr
     soft = smooth = smooth_t = None
     if kr == 3 and _fit_reads_transposed(st) and _opencv_blurs_avx2():  # blur into smooth_t
         smooth_t = _t_buffer(reuse, halo if len(rects) == 1 else rects, (w, h))
-        direct = roi is None and _soft_map(arr.dtype, level, floor) is not None
+        # the map with which the blur reads the grey frame as its soft image (None: it cannot)
+        mapping = _soft_map(arr.dtype, level, floor) if roi is None else None
+        direct = mapping is not None
         if not direct:
             soft = _soft_only(reuse, halo, (h, w))
     else:
-        direct = False
+        mapping, direct = None, False
         soft, smooth = _soft_and_smooth(reuse, halo, (h, w))
     if not direct:
         _soft_in(grey, lut, halo, soft, roi)
     if smooth_t is not None:
-        mapping = _soft_map(arr.dtype, level, floor) if direct else None
         _blur_t(grey if direct else soft, rects, halo, st.blur, smooth_t, mapping)
     else:
         _blur(soft, rects, halo, st.blur, smooth)
@@ -538,7 +539,7 @@ def _prepare_active(arr, st, opts, level, floor, need_binary, reuse, near) -> Pr
         tiles=tiles,
         _frame=grey if soft is None else None,
         _lut=lut,
-        _map=mapping if smooth_t is not None else None,
+        _map=mapping,
         _buffers=bufs,
     )
     if smooth_t is not None:
