@@ -148,11 +148,12 @@ def startup(cine: Path, out: Path, jobs: int, code: Path | None = None) -> tuple
 
 
 #: the floor of any start-up whose first pair runs numba kernels: a fresh interpreter that
-#: imports numba and calls one cached kernel (numba then loads its registries, which import
-#: scipy.linalg for BLAS), timed like :data:`_STARTUP`
+#: imports numba, loads its CPU target as granpiv's kernels do (granpiv/_numba.py: without
+#: scipy.linalg) and calls one cached kernel, timed like :data:`_STARTUP`
 _FLOOR = (
     _STARTUP.split("import granpiv.piv.video")[0]
     + """
+import granpiv._numba
 import numba
 
 @numba.njit(cache=True, nogil=True)
@@ -169,10 +170,10 @@ os.write(1, f"FIRST_PAIR {time.time() - t_start:.3f} {cpu:.3f}\\n".encode())
 def startup_floor(tmp: Path) -> tuple[float, float]:
     """``(wall, cpu)`` of :data:`_FLOOR` (its kernel compiled and cached by a first run)."""
     script = tmp / "startup_floor.py"
-    if not script.exists():
+    if not script.exists() or script.read_text() != _FLOOR:
         script.write_text(_FLOOR)
-        subprocess.run([sys.executable, str(script)], check=True, capture_output=True)
-    res = subprocess.run([sys.executable, str(script)], capture_output=True, text=True)
+        subprocess.run([sys.executable, str(script)], check=True, capture_output=True, env=_env())
+    res = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, env=_env())
     wall, cpu = res.stdout.split()[1:3]
     return float(wall), float(cpu)
 
@@ -204,7 +205,12 @@ def startups(tmp: Path, cine: Path, args) -> None:
 
 
 def _env() -> dict:
-    return dict(os.environ, OMP_NUM_THREADS="1", NUMBA_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1")
+    """The environment of a timed run: one thread per library, and bytecode caches written
+    and read as in a user's install (a shell with ``PYTHONDONTWRITEBYTECODE`` would make every
+    run compile granpiv's ~70 modules again: ~0.15 s of start-up no user pays)."""
+    env = dict(os.environ, OMP_NUM_THREADS="1", NUMBA_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1")
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
+    return env
 
 
 def run_analyze(

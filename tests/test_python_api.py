@@ -177,3 +177,33 @@ def test_numba_cache_is_a_user_folder_not_the_package(tmp_path):
     assert cached
     pkg = Path(granpiv.__file__).parent
     assert not [p for p in cached if pkg in p.parents]
+
+
+def _run_python(code: str) -> list[str]:
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=300, check=True
+    )
+    return out.stdout.split()
+
+
+def test_kernels_load_without_scipy_linalg_and_linear_algebra_still_works():
+    """numba's target imports scipy.linalg (0.25-0.5 s of start-up) only to choose BLAS for
+    np.correlate/np.convolve: granpiv's kernels load it hidden (granpiv/_numba.py); jitted
+    np.dot still gets BLAS, and np.correlate numba's own loop, both with the right values."""
+    code = (
+        "import sys, numpy as np\n"
+        "from granpiv.io._kernels import unpack_p10\n"
+        "out = np.zeros(4, np.uint16); unpack_p10(np.array([1, 2, 3, 4, 5], np.uint8), out)\n"
+        "print(out.tolist() == [4, 32, 193, 5], 'scipy.linalg' in sys.modules)\n"
+        "import numba\n"
+        "from numba.np import arraymath\n"
+        "dot = numba.njit(lambda a, b: np.dot(a, b))\n"
+        "cor = numba.njit(lambda a, b: np.correlate(a, b))\n"
+        "a, b = np.arange(5.0), np.array([1.0, -2.0, 0.5])\n"
+        "print(dot(a, a) == 30.0, np.array_equal(cor(a, b), np.correlate(a, b)),\n"
+        "      'scipy.linalg' in sys.modules, arraymath._HAVE_BLAS)\n"
+    )
+    assert _run_python(code) == ["True", "False", "True", "True", "True", "False"]
+    # scipy's BLAS imported first (a user's notebook): nothing is hidden from numba
+    first = "import scipy.linalg.cython_blas\n" + code
+    assert _run_python(first) == ["True", "True", "True", "True", "True", "True"]

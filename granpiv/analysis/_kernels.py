@@ -5,6 +5,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+import granpiv._numba  # noqa: F401 - numba's target without scipy.linalg: see there
+
 
 @njit(cache=True, nogil=True)
 def column_masses(u, m, keep, xs, xc, d0, d1, u_cm, thr, mt, mj, fl, fr):

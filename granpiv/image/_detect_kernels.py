@@ -11,6 +11,8 @@ import math
 import numba as nb
 import numpy as np
 
+import granpiv._numba  # noqa: F401 - numba's target without scipy.linalg: see there
+
 
 @nb.njit(cache=True)
 def owners(shape_h, shape_w, cx, cy, reach, owner, owner2):

@@ -16,6 +16,8 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+import granpiv._numba  # noqa: F401 - numba's target without scipy.linalg: see there
+
 
 @numba.njit(cache=True, nogil=True)
 def unpack_p10(src, out):  # pragma: no cover - compiled

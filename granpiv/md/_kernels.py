@@ -23,6 +23,8 @@ import math
 import numpy as np
 from numba import njit, prange
 
+import granpiv._numba  # noqa: F401 - numba's target without scipy.linalg: see there
+
 INERTIA = 0.5  # ½ m σ² with m = σ = 1
 
 

@@ -19,6 +19,7 @@ import numpy as np
 from numba import njit
 from numba.cpython.unsafe.numbers import trailing_zeros
 
+import granpiv._numba  # noqa: F401 - numba's target without scipy.linalg: see there
 from granpiv.piv._kernels import (
     _DETERMINISTIC_FASTMATH,
     _lk_step,

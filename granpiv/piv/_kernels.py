@@ -13,6 +13,7 @@ import math
 import numpy as np
 from numba import njit
 
+import granpiv._numba  # noqa: F401 - numba's target without scipy.linalg: see there
 from granpiv.piv._simd import load8, prefetch, splat8, store8
 
 # fastmath without "reassoc" (all kernels here): LLVM may not reorder float sums, so results

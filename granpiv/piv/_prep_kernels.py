@@ -31,6 +31,8 @@ from numba import njit, types
 from numba.core import cgutils
 from numba.extending import intrinsic, overload
 
+import granpiv._numba  # noqa: F401 - numba's target without scipy.linalg: see there
+
 
 @intrinsic
 def _fma(typingctx, a, b, c):

@@ -22,6 +22,8 @@ from numba import types
 from numba.core import cgutils
 from numba.extending import intrinsic, models, overload, register_model
 
+import granpiv._numba  # noqa: F401 - numba's target without scipy.linalg: see there
+
 _LANES = 8
 _VEC = ir.VectorType(ir.FloatType(), _LANES)
 
