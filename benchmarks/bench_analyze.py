@@ -201,6 +201,15 @@ def startups(tmp: Path, cine: Path, args) -> None:
             f"  {name:28s} {min(w):.2f}-{max(w):.2f} s ({min(c):.2f}-{max(c):.2f} s CPU); "
             f"target <= 0.5 s: {'met' if max(w) <= 0.5 else 'NOT met'}"
         )
+    if args.startup_peer:  # same-round ratios: the VM's speed moves between rounds
+        ratios = sorted(
+            p[0] / t[0]
+            for p, t in zip(rows[f"peer {args.startup_peer}"], rows["this checkout"], strict=True)
+        )
+        print(
+            f"  peer / this checkout, same round: {ratios[0]:.2f}-{ratios[-1]:.2f} "
+            f"(median {ratios[len(ratios) // 2]:.2f})"
+        )
     print(f"  load average now {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs")
 
 
