@@ -112,6 +112,7 @@ class ResultWriter:
             raise InputError(f"output folder does not exist: {self.out.parent}")
         self._file = None
         self._hash_future = None
+        self._piv_cache = None  # (file, datasets) of _piv_datasets
         self.overwrite = overwrite
         self._lock = output_lock(self.out)
         try:
@@ -326,20 +327,33 @@ class ResultWriter:
             self._append_pairs(arrays)
 
     def _append_pairs(self, arrays) -> None:
-        g = self._file["piv"]
         k = None
-        for name in list(PIV_DATASETS) + list(SERIES):
+        for name, (d, layout) in self._piv_datasets().items():
             a = np.asarray(arrays[name])
             if k is None:
                 k = a.shape[0]
-            d = g[name]
             n0 = d.shape[0]
             d.resize(n0 + k, axis=0)
-            n = _write_whole_chunks(d, a, n0) if name in PIV_DATASETS else n0
+            n = _write_whole_chunks(d, a, n0, layout) if layout is not None else n0
             if n < n0 + k:  # what is left (a last, partial chunk) through h5py's filters
                 d[n : n0 + k] = a[n - n0 :]
         self._file.attrs["pairs_done"] = self.pairs_done + int(k)
         self._file.flush()
+
+    def _piv_datasets(self) -> dict:
+        """name -> ``(dataset, layout)`` of ``/piv``'s appended datasets, looked up once per
+        open file (h5py's lookups and filter queries hold the GIL the PIV threads need:
+        ~10 ms a block); ``layout`` is :func:`_direct_layout`'s, None for a series."""
+        f = self._file
+        cached = self._piv_cache
+        if cached is None or cached[0] is not f:
+            g = f["piv"]
+            names = list(PIV_DATASETS) + list(SERIES)
+            ds = {n: g[n] for n in names}
+            cached = (f, {n: (d, _direct_layout(d) if n in PIV_DATASETS else None)
+                          for n, d in ds.items()})  # fmt: skip
+            self._piv_cache = cached
+        return cached[1]
 
     def write_group(
         self,
@@ -619,21 +633,34 @@ def read_run_info(f) -> RunInfo:
     )
 
 
-def _write_whole_chunks(d, a: np.ndarray, n: int) -> int:
+def _direct_layout(d) -> tuple[int, np.dtype] | None:
+    """``(pairs a chunk, dtype)`` of an appended dataset whose chunks
+    :func:`_write_whole_chunks` can write (byte shuffle + gzip, whole frames a chunk), else
+    None (e.g. a file of another version: h5py's filters then)."""
+    plain = d.compression == "gzip" and d.shuffle and not d.fletcher32 and not d.scaleoffset
+    if not plain or d.chunks is None or d.chunks[1:] != d.shape[1:]:
+        return None
+    return d.chunks[0], d.dtype
+
+
+def _write_whole_chunks(d, a: np.ndarray, n: int, layout="ask") -> int:
     """Write the whole chunks of block ``a`` (pairs ``n, n + 1, ...``) of dataset ``d``
     compressed here (byte shuffle + deflate, as the dataset's filters would) with
-    ``write_direct_chunk``; returns the index of the first pair not written.
+    ``write_direct_chunk``; returns the index of the first pair not written.  ``layout``:
+    :func:`_direct_layout` of ``d`` (asked when not given).
 
     h5py holds Python's GIL while its filters compress, which would stall the PIV threads
     for ~2 ms a pair; the shuffle kernel and the deflate release it, so compressing here lets
     them run.
     """
-    c = d.chunks[0]
+    layout = _direct_layout(d) if layout == "ask" else layout
+    if layout is None:
+        return n
+    c, dtype = layout
     first = -(-n // c) * c  # the first chunk boundary at or after n
-    plain = d.compression == "gzip" and d.shuffle and not d.fletcher32 and not d.scaleoffset
-    if first != n or not plain or d.chunks[1:] != d.shape[1:]:
-        return n  # not a layout this writes (e.g. a file of another version): h5py's filters
-    arr = np.ascontiguousarray(a, dtype=d.dtype)
+    if first != n:
+        return n  # (a block not on a chunk boundary: h5py's filters)
+    arr = np.ascontiguousarray(a, dtype=dtype)
     while n + c <= first + len(arr):
         block = arr[n - first : n - first + c]
         d.id.write_direct_chunk((n, 0, 0), _deflate(_shuffled(block)))
