@@ -68,14 +68,6 @@ class FrameSource(abc.ABC):
         """Frame ``i`` as a 2-D array of shape (h, w) (or (h, w, 3) for colour)."""
         return self._read(self._index(i))
 
-    def read_reusing(self, i: int, buf: np.ndarray | None = None) -> tuple[np.ndarray, Any]:
-        """``(frame, buffer)``: frame ``i`` as :meth:`read` gives it (the same values, shape
-        and dtype), possibly held in ``buf``, a buffer an earlier call returned, which this
-        may overwrite.  Pass the buffer again once the frame is no longer used; None: the
-        frame is not held in one.  Readers that would return views of a memory map copy the
-        bytes into the buffer instead (:class:`granpiv.io.cine.CineReader`)."""
-        return self.read(i), None
-
     def read_range(self, a: int, b: int, out: np.ndarray | None = None) -> np.ndarray:
         """Frames ``a`` to ``b - 1`` stacked, shape (b - a, h, w).
 
@@ -190,9 +182,6 @@ class FrameSlice(FrameSource):
 
     def _read(self, i: int) -> np.ndarray:
         return self.parent._read(self.indices[i])
-
-    def read_reusing(self, i: int, buf: np.ndarray | None = None) -> tuple[np.ndarray, Any]:
-        return self.parent.read_reusing(self.indices[self._index(i)], buf)
 
     def read_range(self, a: int, b: int, out: np.ndarray | None = None) -> np.ndarray:
         out = self._range_out(a, b, out)

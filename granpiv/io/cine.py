@@ -551,22 +551,6 @@ class CineReader(FrameSource):
             _kernels.unpack_p12(raw, flat)
         return out
 
-    def read_reusing(self, i: int, buf: np.ndarray | None = None) -> tuple[np.ndarray, Any]:
-        """Frame ``i`` copied into ``buf`` (made when None or of another size) by one read
-        of the file: a stream's threads prepare each frame once, and touching a fresh part
-        of the memory map (page-table faults, then unmapping) cost more than the copy
-        (issue 17: 0.8 against 0.4 ms a 1200 x 1200 8-bit frame with its threshold).
-        Packed and colour frames are decoded as :meth:`read` does."""
-        j = self._index(i)
-        hd = self.header
-        if hd.kind not in ("mono", "bayer") or (hd.kind == "bayer" and self._bayer == "gray"):
-            return self.read(j), None
-        if buf is None or buf.dtype != np.uint8 or buf.shape != (hd.frame_bytes,):
-            buf = np.empty(hd.frame_bytes, dtype=np.uint8)
-        self._pread(self._pixels_at(j), buf)
-        h, w = self.shape
-        return buf.view(self.dtype.newbyteorder("<")).reshape(h, w)[::-1], buf
-
     def _p10_lut(self) -> np.ndarray:
         if self._lut is None:
             self._lut = p10_linearization_table()

@@ -242,23 +242,6 @@ def _process_chunk(read, a: int, b: int, plan: _Plan, done=None) -> list[Velocit
     return out
 
 
-def _recycling(reader):
-    """``i -> frame i`` of ``reader`` read into three buffers in turn
-    (:meth:`~granpiv.io.base.FrameSource.read_reusing`: a .cine's frames copied by one read
-    each instead of touching a fresh part of its memory map).  While a chunk reads a frame
-    it holds at most the two before it (a pair), so the buffer reused is the frame's before
-    those."""
-    bufs: list = [None, None, None]
-    turn = [0]
-
-    def read(i: int) -> np.ndarray:
-        k = turn[0] = (turn[0] + 1) % 3
-        frame, bufs[k] = reader.read_reusing(i, bufs[k])
-        return frame
-
-    return read
-
-
 class _Frames:
     """Frame access for the chunk tasks of one stream.
 
@@ -286,7 +269,7 @@ class _Frames:
             own = src.reopen()
             if own is not None:
                 try:
-                    return _process_chunk(_recycling(own), a, b, plan, done)
+                    return _process_chunk(own.read, a, b, plan, done)
                 finally:
                     own.close()
         reader = getattr(self.local, "reader", None)
