@@ -130,3 +130,52 @@ def test_a_partial_whose_input_was_never_hashed_is_started_over(tmp_path):
     w.finalize()
     with pytest.raises(InputError, match="input changed"):  # and checked
         ResultWriter(out, fingerprint="t", resume=True, input_sha256="abd", root_attrs={})
+
+
+def test_a_resumed_writer_appends_to_its_own_file(tmp_path):
+    """The datasets a writer looked up are its open file's: a writer that resumes the
+    .partial appends after the pairs of the first, and every pair reads back."""
+    rng = np.random.default_rng(8)
+    ny, nx = 5, 6
+    first = [_block(rng, PAIR_CHUNK, ny, nx) for _ in range(2)]
+    w = ResultWriter(tmp_path / "r.h5", fingerprint="t", resume=False, root_attrs={})
+    w.init_piv(np.arange(nx, dtype=float), np.arange(ny, dtype=float))
+    for b in first:
+        w.append_pairs(b)
+    w.close()
+    w = ResultWriter(tmp_path / "r.h5", fingerprint="t", resume=True, root_attrs={})
+    assert w.resumed_from == 2 * PAIR_CHUNK
+    w.init_piv(np.arange(nx, dtype=float), np.arange(ny, dtype=float))
+    more = [_block(rng, PAIR_CHUNK, ny, nx), _block(rng, 3, ny, nx)]
+    for b in more:
+        w.append_pairs(b)
+    w.close()
+    with h5py.File(tmp_path / "r.h5.partial", "r") as f:
+        assert f.attrs["pairs_done"] == 3 * PAIR_CHUNK + 3
+        for name in [*PIV_DATASETS, *SERIES]:
+            want = np.concatenate([b[name] for b in first + more])
+            np.testing.assert_array_equal(f["piv"][name][:], want)
+
+
+def test_datasets_of_another_layout_go_through_hdf5s_filters(tmp_path):
+    """A /piv dataset this writer did not make (no byte shuffle, as a file of another version
+    might have) is appended through h5py: its chunks are not written pre-shuffled."""
+    rng = np.random.default_rng(9)
+    ny, nx = 4, 5
+    w = ResultWriter(tmp_path / "r.h5", fingerprint="t", resume=False, root_attrs={})
+    w.init_piv(np.arange(nx, dtype=float), np.arange(ny, dtype=float))
+    g = w.file["piv"]
+    for name in ("u", "valid"):
+        dtype = PIV_DATASETS[name][0]
+        del g[name]
+        g.create_dataset(name, shape=(0, ny, nx), maxshape=(None, ny, nx), dtype=dtype,
+                         chunks=(PAIR_CHUNK, ny, nx), compression="gzip")  # fmt: skip
+    blocks = [_block(rng, PAIR_CHUNK, ny, nx) for _ in range(3)]
+    for b in blocks:
+        w.append_pairs(b)
+    w.close()
+    with h5py.File(tmp_path / "r.h5.partial", "r") as f:
+        assert not f["piv"]["u"].shuffle and f["piv"]["v"].shuffle
+        for name in PIV_DATASETS:
+            want = np.concatenate([b[name] for b in blocks])
+            np.testing.assert_array_equal(f["piv"][name][:], want)
