@@ -342,8 +342,8 @@ class ResultWriter:
 
     def _piv_datasets(self) -> dict:
         """name -> ``(dataset, layout)`` of ``/piv``'s appended datasets, looked up once per
-        open file (h5py's lookups and filter queries hold the GIL the PIV threads need:
-        ~10 ms a block); ``layout`` is :func:`_direct_layout`'s, None for a series."""
+        open file (h5py's lookups and filter queries, Python under the GIL, cost ~3 ms of
+        the main thread a block); ``layout`` is :func:`_direct_layout`'s, None for a series."""
         f = self._file
         cached = self._piv_cache
         if cached is None or cached[0] is not f:
