@@ -230,50 +230,54 @@ def _paint_rows(runs, q0, q1, hr0, zc0, rz, hd):
 
 
 @njit(cache=True, nogil=True)
-def _column_min(hd, yy, rz, d):
-    """``d[x]`` = the chessboard distance from (yy, x) to the pixels behind ``hd`` (the row
-    distances of :func:`_paint_rows`): the least of max(|dy|, hd[yy + dy, x]), |dy| <= rz."""
-    nr, nw = hd.shape
+def _zone_min(hf, nzr, nw, rz, d):
+    """``d[r * nw + x]`` = the chessboard distance from zone row r, column x to the pixels
+    behind ``hf`` (the row distances of :func:`_paint_rows`, flat, ``nzr + 2 rz`` rows of
+    ``nw``, the zone's rows from ``rz`` before its first to ``rz`` after its last): the least of
+    max(|dy|, h[r + rz + dy, x]), |dy| <= rz, for the zone's ``nzr`` rows at once."""
+    n = nzr * nw
     far = np.uint8(rz + 1)
-    for x in range(nw):
-        d[x] = far
+    for i in range(n):
+        d[i] = far
     for dy in range(-rz, rz + 1):
-        y = yy + dy
-        if y < 0 or y >= nr:
-            continue
         ady = np.uint8(abs(dy))
-        # uint8 throughout: the loop runs 32 columns a vector instruction
-        for x in range(nw):
-            v = max(ady, hd[y, x])
-            d[x] = min(d[x], v)
+        src = hf[(dy + rz) * nw : (dy + rz) * nw + n]
+        # uint8 throughout, the whole zone in one loop: 32 pixels a vector instruction
+        for i in range(n):
+            d[i] = min(d[i], max(ady, src[i]))
 
 
 @njit(cache=True, nogil=True)
 def _zone_general(mine, m0, m1, other, n_other, zr0, zr1, zc0, zc1, rz, hm, ho, dm, do, z):
     """The zone's runs (into ``z``) over rows [zr0, zr1), columns [zc0, zc1): the pixels at
     chessboard distance <= rz from the runs ``mine[:, m0:m1]`` and nearer to them than to
-    ``other[:, :n_other]`` (ties: nobody's).  ``hm``, ``ho`` (2-D), ``dm``, ``do``: uint8
-    scratch, at least (zr1 - zr0 + 2 rz) x (zc1 - zc0)."""
+    ``other[:, :n_other]`` (ties: nobody's).  ``hm``, ``ho``, ``dm``, ``do``: uint8 scratch
+    (C-contiguous), at least (zr1 - zr0 + 2 rz) * (zc1 - zc0) values each."""
     nw = zc1 - zc0
-    nr = zr1 - zr0 + 2 * rz
+    nzr = zr1 - zr0
+    nr = nzr + 2 * rz
     hr0 = zr0 - rz
-    hmv = hm[:nr, :nw]
-    hov = ho[:nr, :nw]
-    hmv[:, :] = rz + 1
-    hov[:, :] = rz + 1
-    _paint_rows(mine, m0, m1, hr0, zc0, rz, hmv)
-    _paint_rows(other, 0, n_other, hr0, zc0, rz, hov)
+    # the rows nw apart: the distances of the whole zone are one flat loop (_zone_min)
+    hmf = hm.reshape(-1)[: nr * nw]
+    hof = ho.reshape(-1)[: nr * nw]
+    hmf[:] = rz + 1
+    hof[:] = rz + 1
+    _paint_rows(mine, m0, m1, hr0, zc0, rz, hmf.reshape((nr, nw)))
+    _paint_rows(other, 0, n_other, hr0, zc0, rz, hof.reshape((nr, nw)))
+    dmf = dm.reshape(-1)
+    dof = do.reshape(-1)
+    _zone_min(hmf, nzr, nw, rz, dmf)
+    _zone_min(hof, nzr, nw, rz, dof)
     nz = 0
-    for y in range(zr0, zr1):
-        _column_min(hmv, y - hr0, rz, dm)
-        _column_min(hov, y - hr0, rz, do)
+    for r in range(nzr):
+        base = r * nw
         x = 0
         while x < nw:
-            if dm[x] <= rz and dm[x] < do[x]:
+            if dmf[base + x] <= rz and dmf[base + x] < dof[base + x]:
                 a = x
-                while x < nw and dm[x] <= rz and dm[x] < do[x]:
+                while x < nw and dmf[base + x] <= rz and dmf[base + x] < dof[base + x]:
                     x += 1
-                z[0, nz], z[1, nz], z[2, nz] = y, zc0 + a, zc0 + x
+                z[0, nz], z[1, nz], z[2, nz] = zr0 + r, zc0 + a, zc0 + x
                 nz += 1
             else:
                 x += 1
@@ -496,8 +500,8 @@ def body_fit(
         np.empty((3, side * side), np.int32),  # a large body's runs in the window
         np.empty((side, side), np.uint8),
         np.empty((side, side), np.uint8),
-        np.empty(side, np.uint8),
-        np.empty(side, np.uint8),
+        np.empty(side * side, np.uint8),
+        np.empty(side * side, np.uint8),
     )
     # cells[i, j, 0]: the count (only the counts are cleared: a frame's cells are ~0.3 MB)
     cells = np.empty(((h + CELL - 1) // CELL, (w + CELL - 1) // CELL, CELL_SLOTS + 1), np.int32)
