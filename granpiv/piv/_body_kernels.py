@@ -223,10 +223,14 @@ def _paint_rows(runs, q0, q1, hr0, zc0, rz, hd):
         a = runs[1, q] - zc0
         b = runs[2, q] - zc0
         row = hd[y]
-        for x in range(max(a - rz, 0), min(b + rz, nw)):
-            dd = max(a - x, x - b + 1, 0)
-            if dd < row[x]:
-                row[x] = dd
+        # the distance max(a - x, x - b + 1, 0): rz .. 1 before the run, 0 on it, 1 .. rz
+        # after it (three branch-free loops)
+        for x in range(max(a - rz, 0), min(a, nw)):
+            row[x] = min(row[x], np.uint8(a - x))
+        for x in range(max(a, 0), min(b, nw)):
+            row[x] = 0
+        for x in range(max(b, 0), min(b + rz, nw)):
+            row[x] = min(row[x], np.uint8(x - b + 1))
 
 
 @njit(cache=True, nogil=True)
@@ -544,7 +548,9 @@ def body_fit(
         # a window of one large body only: its part is the window's own content, fitted
         # already (the second chance re-fits it from its neighbours if it fails); told from
         # its pixels (cheaper than counting its bodies' pixels, the same answer)
-        if _large_only(white, lab, wr0, wr1, wc0, wc1):
+        if _no_small_cells(cells, wr0, wr1, wc0, wc1) or _large_only(
+            white, lab, wr0, wr1, wc0, wc1
+        ):
             _window_result(ctx, k, wr0, wr1, wc0, wc1, 0, wl, wm, 0, q_fit[k], units, out[k])
             continue
         nl = _window_bodies(
@@ -555,6 +561,19 @@ def body_fit(
         _window_result(ctx, k, wr0, wr1, wc0, wc1, ns, wl, wm, nu, q_fit[k], units, out[k])
     _relabel(lab, runs, 0, n_runs, 0)
     return out
+
+
+@njit(cache=True, nogil=True)
+def _no_small_cells(cells, r0, r1, c0, c1):
+    """Whether no small body is entered in the cells (:func:`_register`) that [r0, r1) x
+    [c0, c1) overlaps: then none has a pixel there (a body is entered in every cell its
+    bounding box overlaps), and the window's only unit, if any, is the large bodies' part
+    (as :func:`_large_only` finds pixel by pixel; a full cell, count -1, does not say)."""
+    for ci in range(r0 // CELL, (r1 - 1) // CELL + 1):
+        for cj in range(c0 // CELL, (c1 - 1) // CELL + 1):
+            if cells[ci, cj, 0] != 0:
+                return False
+    return True
 
 
 @njit(cache=True, nogil=True)
