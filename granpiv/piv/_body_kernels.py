@@ -174,10 +174,12 @@ def _scan_runs(white, lab, r0, r1, c0, c1, label, include, out):
     xs = max(c0, 0)
     xe = min(c1, w)
     for y in range(max(r0, 0), min(r1, h)):
+        wrow = white[y]
+        lrow = lab[y]
         a = -1  # the first column of a run not yet ended (it may go on in the next word)
         for base in range(xs, xe, 64):
             nb = min(64, xe - base)
-            m = _row_word(white, lab, y, base, nb, label, include)
+            m = _row_word(wrow, lrow, base, nb, label, include)
             pos = 0
             while pos < nb:
                 if a < 0:  # find the next run's first pixel
@@ -200,14 +202,17 @@ def _scan_runs(white, lab, r0, r1, c0, c1, label, include, out):
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _row_word(white, lab, y, base, nb, label, include):
-    """Bit j (j < nb <= 64) set where pixel (y, base + j) is white and labelled ``label``
-    (``include``) or not (not ``include``)."""
+def _row_word(wrow, lrow, base, nb, label, include):
+    """Bit j (j < nb <= 64) set where pixel base + j of a row (``wrow``, ``lrow``: its white
+    and label rows) is white and labelled ``label`` (``include``) or not (not
+    ``include``).  Unsigned indices: no negative-index test on each load (the loop is then
+    vectorized, ~5x faster)."""
     m = np.uint64(0)
-    for j in range(nb):
-        x = base + j
-        bit = white[y, x] & ((lab[y, x] == label) == include)
-        m |= np.uint64(bit) << np.uint64(j)
+    b0 = np.uint64(base)
+    for j in range(np.uint64(nb)):
+        x = b0 + j
+        bit = wrow[x] & ((lrow[x] == label) == include)
+        m |= np.uint64(bit) << j
     return m
 
 
