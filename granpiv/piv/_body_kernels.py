@@ -49,12 +49,17 @@ CELL_SLOTS = 14
 def _run_at(white, lab, y, x, w):
     """The unlabelled white run through (y, x): (first, end) columns, and whether a pixel
     just beyond either end is white and labelled -1 (a large body)."""
-    a = x
-    while a > 0 and white[y, a - 1] and lab[y, a - 1] == 0:
-        a -= 1
-    b = x + 1
-    while b < w and white[y, b] and lab[y, b] == 0:
-        b += 1
+    wrow = white[y]
+    lrow = lab[y]
+    one = np.uint64(1)
+    ua = np.uint64(x)  # (unsigned indices: no negative-index test on each load)
+    while ua > 0 and wrow[ua - one] and lrow[ua - one] == 0:
+        ua -= one
+    ub = np.uint64(x + 1)
+    while ub < w and wrow[ub] and lrow[ub] == 0:
+        ub += one
+    a = np.int64(ua)
+    b = np.int64(ub)
     touch = (a > 0 and white[y, a - 1] and lab[y, a - 1] == -1) or (
         b < w and white[y, b] and lab[y, b] == -1
     )
@@ -124,10 +129,14 @@ def _label_rect(white, lab, done, runs, n_runs, bodies, n_bodies, r0, r1, c0, c1
             if done[ti, tj]:
                 continue
             done[ti, tj] = True
+            j0 = np.uint64(tj * TILE)
+            j1 = np.uint64(min(tj * TILE + TILE, w))
             for i in range(ti * TILE, min(ti * TILE + TILE, h)):
+                wrow = white[i]
+                lrow = lab[i]
                 new = False
-                for j in range(tj * TILE, min(tj * TILE + TILE, w)):
-                    new |= white[i, j] & (lab[i, j] == 0)
+                for j in range(j0, j1):  # (unsigned: no negative-index test on each load)
+                    new |= wrow[j] & (lrow[j] == 0)
                 if not new:  # (most rows: branch-free)
                     continue
                 for j in range(tj * TILE, min(tj * TILE + TILE, w)):
@@ -586,9 +595,11 @@ def _large_only(white, lab, r0, r1, c0, c1):
     """Whether no white pixel of [r0, r1) x [c0, c1) (labelled) belongs to a small body:
     the window's only unit, if any, is the large bodies' part (:func:`_window_bodies`)."""
     for i in range(r0, r1):
+        wrow = white[i]
+        lrow = lab[i]
         small = False
-        for j in range(c0, c1):  # branch-free along the row
-            small |= white[i, j] & (lab[i, j] != -1)
+        for j in range(np.uint64(c0), np.uint64(c1)):  # branch-free, unsigned indices
+            small |= wrow[j] & (lrow[j] != -1)
         if small:
             return False
     return True
