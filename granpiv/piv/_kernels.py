@@ -613,6 +613,33 @@ def fit_fields(res, idx, dr0, dc0, f, conv):
 
 
 @njit(cache=True, nogil=True)
+def refit_fields(res, idx, same, bad, first, f):
+    """The second chance's re-fits on the grid (flat, n points) at the rejected windows
+    ``bad`` only (flat indices; ``f``'s other entries are left as they were): ``f`` ((4, n))
+    = u (dc), v (-dr), lambda and q of the fine fit's rows ``res`` ((m, 6), as
+    :func:`fit_fields`) at the windows ``idx``, the first fit's (``first`` = (u, v, lambda,
+    q), each (ny, nx)) at the windows ``same``, NaN at the others."""
+    fu, fv, flam, fq = first
+    for k in range(bad.shape[0]):
+        for t in range(4):
+            f[t, bad[k]] = np.nan
+    for k in range(idx.shape[0]):
+        i = idx[k]
+        f[0, i] = res[k, 1]
+        f[1, i] = -res[k, 0]
+        f[2, i] = res[k, 2]
+        f[3, i] = res[k, 5]
+    nx = fu.shape[1]
+    for k in range(same.shape[0]):
+        s = same[k]
+        i, j = s // nx, s % nx
+        f[0, s] = fu[i, j]
+        f[1, s] = fv[i, j]
+        f[2, s] = flam[i, j]
+        f[3, s] = fq[i, j]
+
+
+@njit(cache=True, nogil=True)
 def validate_fit(u, v, lam, opt, flags, limits, sel, out):
     """Validity of a fit's vectors (see :func:`granpiv.piv.passes._validate`) into ``out``.
 

@@ -34,23 +34,27 @@ def test_a_refit_that_would_repeat_the_first_fit_takes_it_again(monkeypatch):
     level = frame_level(frames[0])
     pa, pb, pc = (prepare_frame(f, st, None, level) for f in frames)
     prev = passes.piv_prepared(pa, pb, st)
-    real = passes._fit
+    real, real_refit = passes._fit, passes._refit_rows
     refits = []
 
     def counted(forget_starts):
         def fit(pa, pb, st, win, dr0, dc0, idx=None):
             out = real(pa, pb, st, win, dr0, dc0, idx)
-            if idx is not None:  # the second chance's re-fit
-                refits.append(len(idx))
-            elif forget_starts:  # no window's median rounds as a NaN start
+            if forget_starts:  # no window's median rounds as a NaN start
                 out.start = np.full_like(out.start, np.nan)
             return out
 
-        return fit
+        def refit(pa, pb, st, win, dr0, dc0, idx):  # the second chance's re-fit
+            refits.append(len(idx))
+            return real_refit(pa, pb, st, win, dr0, dc0, idx)
+
+        return fit, refit
 
     fields = []
     for forget in (False, True):
-        monkeypatch.setattr(passes, "_fit", counted(forget))
+        fit, refit = counted(forget)
+        monkeypatch.setattr(passes, "_fit", fit)
+        monkeypatch.setattr(passes, "_refit_rows", refit)
         fields.append(passes.piv_prepared(pb, pc, st, (prev.u, prev.v)))
     here, full = fields
     for name in ("u", "v", "valid"):

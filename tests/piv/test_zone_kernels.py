@@ -135,3 +135,26 @@ def test_empty_cells_mean_large_bodies_only(seed):
             assert BK._large_only(white, lab, r0, r1, c0, c1)
         seen[empty] += 1
     assert seen[True] > 10 and seen[False] > 10
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_refit_fields_at_the_rejected_windows(seed):
+    """``_kernels.refit_fields``: at the rejected windows the re-fits' u, v, lambda, q (from
+    the fit rows, u = dc, v = -dr), the first fit's where it is taken again, NaN elsewhere;
+    every other entry untouched."""
+    from granpiv.piv import _kernels
+
+    rng = np.random.default_rng(seed)
+    ny, nx = 9, 13
+    first = tuple(rng.normal(size=(ny, nx)) for _ in range(4))
+    bad = np.sort(rng.choice(ny * nx, 40, replace=False))
+    pick = rng.permutation(bad)
+    idx, same = np.sort(pick[:15]), np.sort(pick[15:25])  # the rest: no finite median
+    res = rng.normal(size=(idx.size, 6))
+    f = rng.normal(size=(4, ny * nx))
+    want = f.copy()
+    want[:, bad] = np.nan
+    want[:, idx] = [res[:, 1], -res[:, 0], res[:, 2], res[:, 5]]
+    want[:, same] = [a.ravel()[same] for a in first]
+    _kernels.refit_fields(res, idx, same, bad, first, f)
+    np.testing.assert_array_equal(f, want)
