@@ -22,10 +22,12 @@ from numba.cpython.unsafe.numbers import trailing_zeros
 import granpiv._numba  # noqa: F401 - numba's target without scipy.linalg: see there
 from granpiv.piv._kernels import (
     _DETERMINISTIC_FASTMATH,
+    _column_terms8,
     _lk_step,
     _match_residual,
     _pixel_terms,
 )
+from granpiv.piv._simd import HAS_FMA, fma8, load8, select_in8, splat8, store8
 
 #: a small body's bounding box plus its zone's reach on both sides is at most this many px on
 #: a side; a wider body is fitted window by window, as a large body
@@ -372,32 +374,130 @@ def _zone_sums(af, bf, h, w, srow, scol, z, nz, ir, ic, margin):
     """Gradient-fit sums (srr, src, scc, srt, sct, stt, pixel count) of the zone at the integer
     displacement (ir, ic): frame a at each zone pixel p, frame b at p + (ir, ic).  Each run's
     sums in float32 (as the window kernels' rows), added up in float64.  ``srow``, ``scol``: as
-    :func:`_zone_ssd` (the same numbers either way)."""
+    :func:`_zone_ssd` (the same numbers either way).  On transposed images (``srow`` 1),
+    eight runs of consecutive rows are summed side by side (:func:`_rows_sums8`; where the
+    processor fuses multiply-adds, as the scalar sums then do)."""
     off = ir * srow + ic * scol
     cnt = 0
     srr = src = scc = srt = sct = stt = 0.0
-    for t in range(nz):
-        x0, x1 = _span(z, t, h, w, ir, ic, margin)
-        if x1 <= x0:
+    lim = np.zeros(16, np.float32)  # the eight runs' first and end columns
+    t = 0
+    while t < nz:
+        if HAS_FMA and srow == 1 and t + 8 <= nz and _consecutive8(z, t):
+            n8, s8 = _rows_sums8(af, bf, h, w, z, t, ir, ic, margin, lim)
+            cnt += n8
+            for q in range(8):
+                if lim[8 + q] > lim[q]:  # (an empty run adds nothing, as below)
+                    srr += s8[0, q]
+                    src += s8[1, q]
+                    scc += s8[2, q]
+                    srt += s8[3, q]
+                    sct += s8[4, q]
+                    stt += s8[5, q]
+            t += 8
             continue
-        cnt += x1 - x0
-        p0 = z[0, t] * srow
-        prr = prc = pcc = prt = pct = ptt = np.float32(0.0)
-        for x in range(x0, x1):
-            gr, gc, it = _pixel_terms(af, bf, p0 + x * scol, p0 + x * scol + off, srow, scol)
-            prr += gr * gr
-            prc += gr * gc
-            pcc += gc * gc
-            prt += gr * it
-            pct += gc * it
-            ptt += it * it
-        srr += prr
-        src += prc
-        scc += pcc
-        srt += prt
-        sct += pct
-        stt += ptt
+        x0, x1 = _span(z, t, h, w, ir, ic, margin)
+        if x1 > x0:
+            cnt += x1 - x0
+            p0 = z[0, t] * srow
+            prr = prc = pcc = prt = pct = ptt = np.float32(0.0)
+            for x in range(x0, x1):
+                gr, gc, it = _pixel_terms(af, bf, p0 + x * scol, p0 + x * scol + off, srow, scol)
+                prr += gr * gr
+                prc += gr * gc
+                pcc += gc * gc
+                prt += gr * it
+                pct += gc * it
+                ptt += it * it
+            srr += prr
+            src += prc
+            scc += pcc
+            srt += prt
+            sct += pct
+            stt += ptt
+        t += 1
     return srr, src, scc, srt, sct, stt, float(cnt)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _consecutive8(z, t):
+    """Whether zone runs t .. t + 7 are on consecutive rows."""
+    ok = True
+    for q in range(1, 8):
+        ok &= z[0, t + q] == z[0, t] + q
+    return ok
+
+
+@njit(cache=True, nogil=True, fastmath=_DETERMINISTIC_FASTMATH)
+def _rows_sums8(af, bf, h, w, z, t, ir, ic, margin, lim):
+    """The float32 sums of :func:`_zone_sums` of the zone runs t .. t + 7 (consecutive rows,
+    transposed images: a column of the eight rows is contiguous), one SIMD lane a run: each
+    lane's sums over its own columns in order (:func:`_pixel_terms`' expressions, as
+    :func:`granpiv.piv._kernels._block_sums_t`), the lanes outside their run left as they
+    were.  ``lim`` receives the runs' first and end columns (``lim[q]``, ``lim[8 + q]``;
+    equal for an empty run).  Returns (pixels, sums (6, 8))."""
+    n = 0
+    xs = w
+    xe = 0
+    for q in range(8):
+        x0, x1 = _span(z, t + q, h, w, ir, ic, margin)
+        if x1 <= x0:
+            x0 = x1 = 0
+        lim[q] = x0
+        lim[8 + q] = x1
+        if x1 > x0:
+            n += x1 - x0
+            xs = min(xs, x0)
+            xe = max(xe, x1)
+    out = np.zeros((6, 8), np.float32)
+    if xe <= xs:
+        return n, out
+    lo = load8(lim, 0)
+    hi = load8(lim, 8)
+    c8 = splat8(np.float32(8.0))
+    k = splat8(np.float32(1.0 / 24.0))
+    s0 = s1 = s2 = s3 = s4 = s5 = splat8(np.float32(0.0))
+    uh = np.uint64(h)
+    h2 = np.uint64(2) * uh
+    # every load stays inside the images: the columns xs - 2 .. xe + 1 (and their partners)
+    # are inside the margin (>= 2), the rows at most 2 + |ir| outside a column's
+    pa = np.uint64(xs * h + z[0, t])
+    pb = np.uint64((xs + ic) * h + z[0, t] + ir)
+    am2 = load8(af, pa - h2)
+    am1 = load8(af, pa - uh)
+    a0 = load8(af, pa)
+    ap1 = load8(af, pa + uh)
+    bm2 = load8(bf, pb - h2)
+    bm1 = load8(bf, pb - uh)
+    b0 = load8(bf, pb)
+    bp1 = load8(bf, pb + uh)
+    for j in range(xe - xs):
+        qa = pa + np.uint64(j) * uh
+        qb = pb + np.uint64(j) * uh
+        ap2 = load8(af, qa + h2)
+        bp2 = load8(bf, qb + h2)
+        ac1, ac2, ar1, ar2 = _column_terms8(af, qa, am2, am1, ap1, ap2)
+        bc1, bc2, br1, br2 = _column_terms8(bf, qb, bm2, bm1, bp1, bp2)
+        gc = (ac1 + c8 * ac2 + bc1 + c8 * bc2) * k
+        gr = (ar1 + c8 * ar2 + br1 + c8 * br2) * k
+        it = b0 - a0
+        x = np.float32(xs + j)
+        s0 = select_in8(lo, hi, x, fma8(gr, gr, s0), s0)
+        s1 = select_in8(lo, hi, x, fma8(gr, gc, s1), s1)
+        s2 = select_in8(lo, hi, x, fma8(gc, gc, s2), s2)
+        s3 = select_in8(lo, hi, x, fma8(gr, it, s3), s3)
+        s4 = select_in8(lo, hi, x, fma8(gc, it, s4), s4)
+        s5 = select_in8(lo, hi, x, fma8(it, it, s5), s5)
+        am2, am1, a0, ap1 = am1, a0, ap1, ap2
+        bm2, bm1, b0, bp1 = bm1, b0, bp1, bp2
+    flat = out.reshape(-1)
+    store8(flat, 0, s0)
+    store8(flat, 8, s1)
+    store8(flat, 16, s2)
+    store8(flat, 24, s3)
+    store8(flat, 32, s4)
+    store8(flat, 40, s5)
+    return n, out
 
 
 @njit(cache=True, nogil=True, fastmath=_DETERMINISTIC_FASTMATH)

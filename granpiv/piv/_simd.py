@@ -25,6 +25,21 @@ from numba.extending import intrinsic, models, overload, register_model
 import granpiv._numba  # noqa: F401 - numba's target without scipy.linalg: see there
 
 _LANES = 8
+
+
+def _host_has_fma() -> bool:
+    """Whether the processor fuses multiply-adds (then the scalar kernels' contracted
+    ``s + a * b`` is one fused operation, and :func:`fma8` computes the same numbers)."""
+    from llvmlite import binding
+
+    try:
+        return bool(binding.get_host_cpu_features().get("fma", False))
+    except RuntimeError:  # pragma: no cover (features unknown: take the scalar way)
+        return False
+
+
+#: whether :func:`fma8` gives the scalar kernels' numbers on this processor
+HAS_FMA = _host_has_fma()
 _VEC = ir.VectorType(ir.FloatType(), _LANES)
 
 
@@ -91,6 +106,56 @@ def splat8(typingctx, x):
         return vec
 
     return f32x8(x), codegen
+
+
+@intrinsic
+def lane8(typingctx, vec, i):
+    """Lane ``i`` of the eight (a float32; ``0 <= i < 8``, not checked)."""
+    if not isinstance(vec, F32x8):
+        return None
+
+    def codegen(context, builder, sig, args):
+        idx = context.cast(builder, args[1], sig.args[1], types.int32)
+        return builder.extract_element(args[0], idx)
+
+    return types.float32(vec, i), codegen
+
+
+@intrinsic
+def select_in8(typingctx, lo, hi, x, a, b):
+    """Lane by lane: ``a`` where ``lo <= x < hi`` (``x`` one number for every lane), else
+    ``b`` (no arithmetic: the lanes of ``a`` or ``b`` as they are)."""
+    if not all(isinstance(t, F32x8) for t in (lo, hi, a, b)):
+        return None
+
+    def codegen(context, builder, sig, args):
+        val = context.cast(builder, args[2], sig.args[2], types.float32)
+        xv = cgutils.get_null_value(_VEC)
+        for i in range(_LANES):
+            xv = builder.insert_element(xv, val, ir.Constant(ir.IntType(32), i))
+        inside = builder.and_(
+            builder.fcmp_ordered("<=", args[0], xv), builder.fcmp_ordered("<", xv, args[1])
+        )
+        return builder.select(inside, args[3], args[4])
+
+    return f32x8(lo, hi, x, a, b), codegen
+
+
+@intrinsic
+def fma8(typingctx, a, b, c):
+    """``a * b + c`` lane by lane, rounded once (LLVM's ``fma``: what a contracted ``c + a *
+    b`` compiles to in the scalar kernels).  Explicit, so that no rewrite of what follows
+    (a select) can split it."""
+    if not all(isinstance(t, F32x8) for t in (a, b, c)):
+        return None
+
+    def codegen(context, builder, sig, args):
+        fn = cgutils.get_or_insert_function(
+            builder.module, ir.FunctionType(_VEC, [_VEC, _VEC, _VEC]), "llvm.fma.v8f32"
+        )
+        return builder.call(fn, list(args))
+
+    return f32x8(a, b, c), codegen
 
 
 def _binop(name):

@@ -158,3 +158,32 @@ def test_refit_fields_at_the_rejected_windows(seed):
     want[:, same] = [a.ravel()[same] for a in first]
     _kernels.refit_fields(res, idx, same, bad, first, f)
     np.testing.assert_array_equal(f, want)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_zone_sums_on_transposed_images_equal_the_row_major_ones(seed):
+    """``_zone_sums`` on transposed images (eight runs of consecutive rows side by side,
+    ``_rows_sums8``, where the processor fuses multiply-adds: ``_simd.HAS_FMA``) against
+    the same zone on the row-major images (run by run, scalar): the same seven numbers,
+    bit for bit, for zones of consecutive rows, rows with two runs, empty runs, runs cut
+    by the margin and offsets up to 3 px."""
+    rng = np.random.default_rng(seed)
+    h, w = 61, 73
+    a, b = (rng.random((h, w)).astype(np.float32) for _ in range(2))
+    at, bt = np.ascontiguousarray(a.T).ravel(), np.ascontiguousarray(b.T).ravel()
+    grouped = 0
+    for _ in range(200):
+        z = np.zeros((3, 64), np.int32)
+        n, y = 0, int(rng.integers(-2, 30))
+        while n < int(rng.integers(1, 40)):
+            x0 = int(rng.integers(-3, w))
+            z[:, n] = (y, x0, x0 + int(rng.integers(0, 30)))
+            n += 1
+            y += int(rng.random() < 0.9)  # mostly one run a row
+        grouped += n >= 8
+        ir, ic = (int(v) for v in rng.integers(-3, 4, 2))
+        margin = int(rng.integers(2, 6))
+        got = BK._zone_sums(at, bt, h, w, 1, h, z, n, ir, ic, margin)
+        want = BK._zone_sums(a.ravel(), b.ravel(), h, w, w, 1, z, n, ir, ic, margin)
+        assert got == want
+    assert grouped > 50  # (the vector path where HAS_FMA)
