@@ -380,20 +380,19 @@ def _zone_sums(af, bf, h, w, srow, scol, z, nz, ir, ic, margin):
     off = ir * srow + ic * scol
     cnt = 0
     srr = src = scc = srt = sct = stt = 0.0
-    lim = np.zeros(16, np.float32)  # the eight runs' first and end columns
+    lim = np.zeros(64, np.float32)  # the eight runs' first and end columns, their sums
     t = 0
     while t < nz:
         if HAS_FMA and srow == 1 and t + 8 <= nz and _consecutive8(z, t):
-            n8, s8 = _rows_sums8(af, bf, h, w, z, t, ir, ic, margin, lim)
-            cnt += n8
+            cnt += _rows_sums8(af, bf, h, w, z, t, ir, ic, margin, lim)
             for q in range(8):
                 if lim[8 + q] > lim[q]:  # (an empty run adds nothing, as below)
-                    srr += s8[0, q]
-                    src += s8[1, q]
-                    scc += s8[2, q]
-                    srt += s8[3, q]
-                    sct += s8[4, q]
-                    stt += s8[5, q]
+                    srr += lim[16 + q]
+                    src += lim[24 + q]
+                    scc += lim[32 + q]
+                    srt += lim[40 + q]
+                    sct += lim[48 + q]
+                    stt += lim[56 + q]
             t += 8
             continue
         x0, x1 = _span(z, t, h, w, ir, ic, margin)
@@ -434,8 +433,9 @@ def _rows_sums8(af, bf, h, w, z, t, ir, ic, margin, lim):
     transposed images: a column of the eight rows is contiguous), one SIMD lane a run: each
     lane's sums over its own columns in order (:func:`_pixel_terms`' expressions, as
     :func:`granpiv.piv._kernels._block_sums_t`), the lanes outside their run left as they
-    were.  ``lim`` receives the runs' first and end columns (``lim[q]``, ``lim[8 + q]``;
-    equal for an empty run).  Returns (pixels, sums (6, 8))."""
+    were.  ``lim`` (64 float32) receives the runs' first and end columns (``lim[q]``,
+    ``lim[8 + q]``; equal for an empty run) and their six sums (``lim[16 + 8 t + q]`` for
+    sum t, when not empty).  Returns the pixels summed."""
     n = 0
     xs = w
     xe = 0
@@ -449,9 +449,8 @@ def _rows_sums8(af, bf, h, w, z, t, ir, ic, margin, lim):
             n += x1 - x0
             xs = min(xs, x0)
             xe = max(xe, x1)
-    out = np.zeros((6, 8), np.float32)
     if xe <= xs:
-        return n, out
+        return n
     lo = load8(lim, 0)
     hi = load8(lim, 8)
     c8 = splat8(np.float32(8.0))
@@ -490,14 +489,13 @@ def _rows_sums8(af, bf, h, w, z, t, ir, ic, margin, lim):
         s5 = select_in8(lo, hi, x, fma8(it, it, s5), s5)
         am2, am1, a0, ap1 = am1, a0, ap1, ap2
         bm2, bm1, b0, bp1 = bm1, b0, bp1, bp2
-    flat = out.reshape(-1)
-    store8(flat, 0, s0)
-    store8(flat, 8, s1)
-    store8(flat, 16, s2)
-    store8(flat, 24, s3)
-    store8(flat, 32, s4)
-    store8(flat, 40, s5)
-    return n, out
+    store8(lim, 16, s0)
+    store8(lim, 24, s1)
+    store8(lim, 32, s2)
+    store8(lim, 40, s3)
+    store8(lim, 48, s4)
+    store8(lim, 56, s5)
+    return n
 
 
 @njit(cache=True, nogil=True, fastmath=_DETERMINISTIC_FASTMATH)
