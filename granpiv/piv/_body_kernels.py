@@ -703,7 +703,7 @@ def _large_only(white, lab, r0, r1, c0, c1):
     return True
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def _window_result(ctx, k, wr0, wr1, wc0, wc1, ns, wl, wm, nu, q_own, units, res):
     """``res`` = (dr, dc, q, units, fitted share) of window k from its first ``nu`` units
     (``wl``, ``wm``: see :func:`_window_bodies`; ``units``: scratch of (dr, dc, q) a unit).
@@ -755,7 +755,7 @@ def _window_result(ctx, k, wr0, wr1, wc0, wc1, ns, wl, wm, nu, q_own, units, res
     res[4] = sm / tot if tot > 0.0 else 0.0
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def _unit_fit(ctx, v, k, wr0, wr1, wc0, wc1, ns):
     """(dr, dc, q) of body ``v`` of window k (``v == -1``: the large bodies' part of the
     window, fitted for this window only; a small body's fit is kept in ``fit`` and tried
