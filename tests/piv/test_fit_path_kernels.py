@@ -131,6 +131,20 @@ def _fake_fit(rng_seed):
     return fit
 
 
+def _fake_rows(rng_seed):
+    """:func:`_fake_fit`'s results as the fine fit's rows (``passes._refit_rows``: dr, dc,
+    lambda, used, converged, q), for the second chance's re-fits."""
+    fake = _fake_fit(rng_seed)
+
+    def rows(pa, pb, st, win, dr0, dc0, idx):
+        f = fake(pa, pb, st, win, dr0, dc0, idx)
+        idx = np.asarray(idx, np.int64)
+        cols = (-f.v, f.u, f.lam, np.zeros(win.shape), f.conv, f.q)
+        return np.stack([np.asarray(c, float).ravel()[idx] for c in cols], axis=1)
+
+    return rows
+
+
 @pytest.mark.parametrize("seed", range(5))
 @pytest.mark.parametrize("body", [True, False])
 def test_second_chance_is_the_numpy_steps(monkeypatch, seed, body):
@@ -150,6 +164,7 @@ def test_second_chance_is_the_numpy_steps(monkeypatch, seed, body):
     bad = has & ~valid
     ratio_ok = rng.random(SHAPE) < 0.8
     monkeypatch.setattr(passes, "_fit", _fake_fit(seed))
+    monkeypatch.setattr(passes, "_refit_rows", _fake_rows(seed))
     want = _second_chance_numpy(None, None, st, win, fit, valid, bad, ratio_ok)
     got = passes._second_chance(None, None, st, win, fit, valid, bad, ratio_ok)
     for a, b in zip(got, want, strict=True):
