@@ -619,9 +619,10 @@ def body_fit(
         np.empty(side * side, np.uint8),
         np.empty(side * side, np.uint8),
     )
-    # cells[i, j, 0]: the count (only the counts are cleared: a frame's cells are ~0.3 MB)
-    cells = np.empty(((h + CELL - 1) // CELL, (w + CELL - 1) // CELL, CELL_SLOTS + 1), np.int32)
-    cells[:, :, 0] = 0
+    # cells[0, i, j]: the count, cells[1:, i, j] its bodies (only the counts are cleared, one
+    # plane of ~20 kB: the others are written where bodies are entered)
+    cells = np.empty((CELL_SLOTS + 1, (h + CELL - 1) // CELL, (w + CELL - 1) // CELL), np.int32)
+    cells[0] = 0
     gidx, nx, fu, fv, good, pu, pv = grid
     starts = np.empty((10, 2))
     units = np.empty((win * win + 1, 3))
@@ -683,7 +684,7 @@ def _no_small_cells(cells, r0, r1, c0, c1):
     (as :func:`_large_only` finds pixel by pixel; a full cell, count -1, does not say)."""
     for ci in range(r0 // CELL, (r1 - 1) // CELL + 1):
         for cj in range(c0 // CELL, (c1 - 1) // CELL + 1):
-            if cells[ci, cj, 0] != 0:
+            if cells[0, ci, cj] != 0:
                 return False
     return True
 
@@ -822,14 +823,14 @@ def _register(cells, body, t):
     """Enter body t in the cells its bounding box overlaps (a full cell: count -1)."""
     for ci in range(body[3] // CELL, (body[4] - 1) // CELL + 1):
         for cj in range(body[5] // CELL, (body[6] - 1) // CELL + 1):
-            m = cells[ci, cj, 0]
+            m = cells[0, ci, cj]
             if m < 0:
                 continue
             if m >= CELL_SLOTS:
-                cells[ci, cj, 0] = -1
+                cells[0, ci, cj] = -1
                 continue
-            cells[ci, cj, m + 1] = t
-            cells[ci, cj, 0] = m + 1
+            cells[m + 1, ci, cj] = t
+            cells[0, ci, cj] = m + 1
 
 
 @njit(cache=True, nogil=True)
@@ -842,15 +843,15 @@ def _window_bodies(white, lab, runs, bodies, cells, k, wr0, wr1, wc0, wc1, wmass
     full = False
     for ci in range(wr0 // CELL, (wr1 - 1) // CELL + 1):
         for cj in range(wc0 // CELL, (wc1 - 1) // CELL + 1):
-            full |= cells[ci, cj, 0] < 0
+            full |= cells[0, ci, cj] < 0
     if full:
         return _window_bodies_scan(white, lab, bodies, k, wr0, wr1, wc0, wc1, wl, wm)
     nl = 0
     small = 0.0
     for ci in range(wr0 // CELL, (wr1 - 1) // CELL + 1):
         for cj in range(wc0 // CELL, (wc1 - 1) // CELL + 1):
-            for e in range(1, cells[ci, cj, 0] + 1):
-                t = cells[ci, cj, e]
+            for e in range(1, cells[0, ci, cj] + 1):
+                t = cells[e, ci, cj]
                 row = bodies[t]
                 if row[8] == k:
                     continue

@@ -211,7 +211,7 @@ def test_a_window_of_large_bodies_only_is_told_as_by_counting_its_bodies(seed):
     runs = np.empty((3, h * w), np.int32)
     bodies = np.empty((h * w, 10), np.int64)
     done = np.zeros((h // BK.TILE, w // BK.TILE), bool)
-    cells = np.zeros((h // BK.CELL, w // BK.CELL, BK.CELL_SLOTS + 1), np.int32)
+    cells = np.zeros((BK.CELL_SLOTS + 1, h // BK.CELL, w // BK.CELL), np.int32)
     wl = np.empty(257, np.int64)
     wm = np.zeros(257)
     n_runs = n_bodies = 0

@@ -116,7 +116,7 @@ def test_empty_cells_mean_large_bodies_only(seed):
     runs = np.empty((3, h * w), np.int32)
     bodies = np.empty((h * w, 10), np.int64)
     done = np.zeros((h // BK.TILE, w // BK.TILE), bool)
-    cells = np.zeros((h // BK.CELL, w // BK.CELL, BK.CELL_SLOTS + 1), np.int32)
+    cells = np.zeros((BK.CELL_SLOTS + 1, h // BK.CELL, w // BK.CELL), np.int32)
     n_runs = n_bodies = 0
     seen = {True: 0, False: 0}
     win, cap, rz = 16, 120, 4
