@@ -593,6 +593,15 @@ def fill_holes(u, v, sel, ou, ov):
     return True
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _fit_row_at(res, k, f, i):
+    """``f[:4, i]`` = u (dc), v (-dr), lambda and q of the fine fit's row ``res[k]``."""
+    f[0, i] = res[k, 1]
+    f[1, i] = -res[k, 0]
+    f[2, i] = res[k, 2]
+    f[3, i] = res[k, 5]
+
+
 @njit(cache=True, nogil=True)
 def fit_fields(res, idx, dr0, dc0, f, conv):
     """A fit's fields on the grid (flat, n points) from the fine fit's rows ``res`` ((m, 6):
@@ -603,10 +612,7 @@ def fit_fields(res, idx, dr0, dc0, f, conv):
     conv[:] = False
     for k in range(idx.shape[0]):
         i = idx[k]
-        f[0, i] = res[k, 1]
-        f[1, i] = -res[k, 0]
-        f[2, i] = res[k, 2]
-        f[3, i] = res[k, 5]
+        _fit_row_at(res, k, f, i)
         f[4, i] = dr0[k]
         f[5, i] = dc0[k]
         conv[i] = res[k, 4] > 0
@@ -624,11 +630,7 @@ def refit_fields(res, idx, same, bad, first, f):
         for t in range(4):
             f[t, bad[k]] = np.nan
     for k in range(idx.shape[0]):
-        i = idx[k]
-        f[0, i] = res[k, 1]
-        f[1, i] = -res[k, 0]
-        f[2, i] = res[k, 2]
-        f[3, i] = res[k, 5]
+        _fit_row_at(res, k, f, idx[k])
     nx = fu.shape[1]
     for k in range(same.shape[0]):
         s = same[k]
