@@ -350,20 +350,10 @@ def _fit(pa, pb, st: PIVSettings, win: _Windows, dr0, dc0, idx=None) -> _Fit:
         pa, pb, win.r0[idx], win.c0[idx], st.window, dr0, dc0, st.n_iter, win.margin, st.step,
         win.stamp,
     )  # fmt: skip
-    f, conv = _fit_buffers(win.shape)
+    f = np.empty((6, *win.shape))
+    conv = np.empty(win.shape, bool)
     _kernels.fit_fields(rows, idx, dr0, dc0, f.reshape(6, -1), conv.reshape(-1))
     return _Fit(f[0], f[1], f[2], conv, f[3], start=f[4:])
-
-
-def _fit_buffers(shape):
-    """This thread's arrays of :func:`_fit`'s fields ((6, ny, nx) and (ny, nx) bool), kept
-    between pairs: a pair's first fit never outlives the next pair's (its fields reach no
-    result: :func:`piv_prepared` returns new arrays), and fresh ones cost ~50 page faults a
-    pair."""
-    held = getattr(_CACHES, "fit", None)
-    if held is None or held[1].shape != tuple(shape):
-        held = _CACHES.fit = (np.empty((6, *shape)), np.empty(shape, bool))
-    return held
 
 
 def _body_pass(pa, pb, st, win, fit: _Fit, predictor) -> None:
@@ -463,7 +453,7 @@ def _second_chance(pa, pb, st, win, fit: _Fit, valid, bad, ratio_ok):
     rows = _refit_rows(pa, pb, st, win, dr0, dc0, idx)
     # the re-fits' (u, v, lambda, q) at the rejected windows (the only ones read): the
     # re-fits, the first fits taken again (``same``), NaN for the others
-    ru, rv, rlam, rq = refit = _refit_buffer(valid.shape)
+    ru, rv, rlam, rq = refit = np.empty((4, *valid.shape))
     f = (fit.u, fit.v, fit.lam, fit.q)
     _kernels.refit_fields(rows, idx, same, bad, f, refit.reshape(4, -1))
     # the re-fits validated among the valid windows (only their verdicts are used), the
@@ -494,15 +484,6 @@ def _refit_rows(pa, pb, st, win, dr0, dc0, idx):
         pa, pb, win.r0[idx], win.c0[idx], st.window, dr0, dc0, st.n_iter, win.margin, st.step,
         win.stamp,
     )  # fmt: skip
-
-
-def _refit_buffer(shape):
-    """This thread's (4, ny, nx) array of the second chance's re-fits (only the rejected
-    windows' entries are written and read: :func:`granpiv.piv._kernels.refit_fields`)."""
-    held = getattr(_CACHES, "refit", None)
-    if held is None or held.shape[1:] != tuple(shape):
-        held = _CACHES.refit = np.empty((4, *shape))
-    return held
 
 
 def piv_prepared(
