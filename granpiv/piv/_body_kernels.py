@@ -22,10 +22,12 @@ from numba.cpython.unsafe.numbers import trailing_zeros
 import granpiv._numba  # noqa: F401 - numba's target without scipy.linalg: see there
 from granpiv.piv._kernels import (
     _DETERMINISTIC_FASTMATH,
+    _column_terms8,
     _lk_step,
     _match_residual,
     _pixel_terms,
 )
+from granpiv.piv._simd import HAS_FMA, fma8, load8, select_in8, splat8, store8
 
 #: a small body's bounding box plus its zone's reach on both sides is at most this many px on
 #: a side; a wider body is fitted window by window, as a large body
@@ -49,12 +51,17 @@ CELL_SLOTS = 14
 def _run_at(white, lab, y, x, w):
     """The unlabelled white run through (y, x): (first, end) columns, and whether a pixel
     just beyond either end is white and labelled -1 (a large body)."""
-    a = x
-    while a > 0 and white[y, a - 1] and lab[y, a - 1] == 0:
-        a -= 1
-    b = x + 1
-    while b < w and white[y, b] and lab[y, b] == 0:
-        b += 1
+    wrow = white[y]
+    lrow = lab[y]
+    one = np.uint64(1)
+    ua = np.uint64(x)  # (unsigned indices: no negative-index test on each load)
+    while ua > 0 and wrow[ua - one] and lrow[ua - one] == 0:
+        ua -= one
+    ub = np.uint64(x + 1)
+    while ub < w and wrow[ub] and lrow[ub] == 0:
+        ub += one
+    a = np.int64(ua)
+    b = np.int64(ub)
     touch = (a > 0 and white[y, a - 1] and lab[y, a - 1] == -1) or (
         b < w and white[y, b] and lab[y, b] == -1
     )
@@ -124,10 +131,14 @@ def _label_rect(white, lab, done, runs, n_runs, bodies, n_bodies, r0, r1, c0, c1
             if done[ti, tj]:
                 continue
             done[ti, tj] = True
+            j0 = np.uint64(tj * TILE)
+            j1 = np.uint64(min(tj * TILE + TILE, w))
             for i in range(ti * TILE, min(ti * TILE + TILE, h)):
+                wrow = white[i]
+                lrow = lab[i]
                 new = False
-                for j in range(tj * TILE, min(tj * TILE + TILE, w)):
-                    new |= white[i, j] & (lab[i, j] == 0)
+                for j in range(j0, j1):  # (unsigned: no negative-index test on each load)
+                    new |= wrow[j] & (lrow[j] == 0)
                 if not new:  # (most rows: branch-free)
                     continue
                 for j in range(tj * TILE, min(tj * TILE + TILE, w)):
@@ -174,10 +185,12 @@ def _scan_runs(white, lab, r0, r1, c0, c1, label, include, out):
     xs = max(c0, 0)
     xe = min(c1, w)
     for y in range(max(r0, 0), min(r1, h)):
+        wrow = white[y]
+        lrow = lab[y]
         a = -1  # the first column of a run not yet ended (it may go on in the next word)
         for base in range(xs, xe, 64):
             nb = min(64, xe - base)
-            m = _row_word(white, lab, y, base, nb, label, include)
+            m = _row_word(wrow, lrow, base, nb, label, include)
             pos = 0
             while pos < nb:
                 if a < 0:  # find the next run's first pixel
@@ -200,14 +213,17 @@ def _scan_runs(white, lab, r0, r1, c0, c1, label, include, out):
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _row_word(white, lab, y, base, nb, label, include):
-    """Bit j (j < nb <= 64) set where pixel (y, base + j) is white and labelled ``label``
-    (``include``) or not (not ``include``)."""
+def _row_word(wrow, lrow, base, nb, label, include):
+    """Bit j (j < nb <= 64) set where pixel base + j of a row (``wrow``, ``lrow``: its white
+    and label rows) is white and labelled ``label`` (``include``) or not (not
+    ``include``).  Unsigned indices: no negative-index test on each load (the loop is then
+    vectorized, ~5x faster)."""
     m = np.uint64(0)
-    for j in range(nb):
-        x = base + j
-        bit = white[y, x] & ((lab[y, x] == label) == include)
-        m |= np.uint64(bit) << np.uint64(j)
+    b0 = np.uint64(base)
+    for j in range(np.uint64(nb)):
+        x = b0 + j
+        bit = wrow[x] & ((lrow[x] == label) == include)
+        m |= np.uint64(bit) << j
     return m
 
 
@@ -223,57 +239,65 @@ def _paint_rows(runs, q0, q1, hr0, zc0, rz, hd):
         a = runs[1, q] - zc0
         b = runs[2, q] - zc0
         row = hd[y]
-        for x in range(max(a - rz, 0), min(b + rz, nw)):
-            dd = max(a - x, x - b + 1, 0)
-            if dd < row[x]:
-                row[x] = dd
+        # the distance max(a - x, x - b + 1, 0): rz .. 1 before the run, 0 on it, 1 .. rz
+        # after it (three branch-free loops)
+        for x in range(max(a - rz, 0), min(a, nw)):
+            row[x] = min(row[x], np.uint8(a - x))
+        for x in range(max(a, 0), min(b, nw)):
+            row[x] = 0
+        for x in range(max(b, 0), min(b + rz, nw)):
+            row[x] = min(row[x], np.uint8(x - b + 1))
 
 
 @njit(cache=True, nogil=True)
-def _column_min(hd, yy, rz, d):
-    """``d[x]`` = the chessboard distance from (yy, x) to the pixels behind ``hd`` (the row
-    distances of :func:`_paint_rows`): the least of max(|dy|, hd[yy + dy, x]), |dy| <= rz."""
-    nr, nw = hd.shape
+def _zone_min(hf, nzr, nw, rz, d):
+    """``d[r * nw + x]`` = the chessboard distance from zone row r, column x to the pixels
+    behind ``hf`` (the row distances of :func:`_paint_rows`, flat, ``nzr + 2 rz`` rows of
+    ``nw``, the zone's rows from ``rz`` before its first to ``rz`` after its last): the least of
+    max(|dy|, h[r + rz + dy, x]), |dy| <= rz, for the zone's ``nzr`` rows at once."""
+    n = nzr * nw
     far = np.uint8(rz + 1)
-    for x in range(nw):
-        d[x] = far
+    for i in range(n):
+        d[i] = far
     for dy in range(-rz, rz + 1):
-        y = yy + dy
-        if y < 0 or y >= nr:
-            continue
         ady = np.uint8(abs(dy))
-        # uint8 throughout: the loop runs 32 columns a vector instruction
-        for x in range(nw):
-            v = max(ady, hd[y, x])
-            d[x] = min(d[x], v)
+        src = hf[(dy + rz) * nw : (dy + rz) * nw + n]
+        # uint8 throughout, the whole zone in one loop: 32 pixels a vector instruction
+        for i in range(n):
+            d[i] = min(d[i], max(ady, src[i]))
 
 
 @njit(cache=True, nogil=True)
 def _zone_general(mine, m0, m1, other, n_other, zr0, zr1, zc0, zc1, rz, hm, ho, dm, do, z):
     """The zone's runs (into ``z``) over rows [zr0, zr1), columns [zc0, zc1): the pixels at
     chessboard distance <= rz from the runs ``mine[:, m0:m1]`` and nearer to them than to
-    ``other[:, :n_other]`` (ties: nobody's).  ``hm``, ``ho`` (2-D), ``dm``, ``do``: uint8
-    scratch, at least (zr1 - zr0 + 2 rz) x (zc1 - zc0)."""
+    ``other[:, :n_other]`` (ties: nobody's).  ``hm``, ``ho``, ``dm``, ``do``: uint8 scratch
+    (C-contiguous), at least (zr1 - zr0 + 2 rz) * (zc1 - zc0) values each."""
     nw = zc1 - zc0
-    nr = zr1 - zr0 + 2 * rz
+    nzr = zr1 - zr0
+    nr = nzr + 2 * rz
     hr0 = zr0 - rz
-    hmv = hm[:nr, :nw]
-    hov = ho[:nr, :nw]
-    hmv[:, :] = rz + 1
-    hov[:, :] = rz + 1
-    _paint_rows(mine, m0, m1, hr0, zc0, rz, hmv)
-    _paint_rows(other, 0, n_other, hr0, zc0, rz, hov)
+    # the rows nw apart: the distances of the whole zone are one flat loop (_zone_min)
+    hmf = hm.reshape(-1)[: nr * nw]
+    hof = ho.reshape(-1)[: nr * nw]
+    hmf[:] = rz + 1
+    hof[:] = rz + 1
+    _paint_rows(mine, m0, m1, hr0, zc0, rz, hmf.reshape((nr, nw)))
+    _paint_rows(other, 0, n_other, hr0, zc0, rz, hof.reshape((nr, nw)))
+    dmf = dm.reshape(-1)
+    dof = do.reshape(-1)
+    _zone_min(hmf, nzr, nw, rz, dmf)
+    _zone_min(hof, nzr, nw, rz, dof)
     nz = 0
-    for y in range(zr0, zr1):
-        _column_min(hmv, y - hr0, rz, dm)
-        _column_min(hov, y - hr0, rz, do)
+    for r in range(nzr):
+        base = r * nw
         x = 0
         while x < nw:
-            if dm[x] <= rz and dm[x] < do[x]:
+            if dmf[base + x] <= rz and dmf[base + x] < dof[base + x]:
                 a = x
-                while x < nw and dm[x] <= rz and dm[x] < do[x]:
+                while x < nw and dmf[base + x] <= rz and dmf[base + x] < dof[base + x]:
                     x += 1
-                z[0, nz], z[1, nz], z[2, nz] = y, zc0 + a, zc0 + x
+                z[0, nz], z[1, nz], z[2, nz] = zr0 + r, zc0 + a, zc0 + x
                 nz += 1
             else:
                 x += 1
@@ -350,32 +374,128 @@ def _zone_sums(af, bf, h, w, srow, scol, z, nz, ir, ic, margin):
     """Gradient-fit sums (srr, src, scc, srt, sct, stt, pixel count) of the zone at the integer
     displacement (ir, ic): frame a at each zone pixel p, frame b at p + (ir, ic).  Each run's
     sums in float32 (as the window kernels' rows), added up in float64.  ``srow``, ``scol``: as
-    :func:`_zone_ssd` (the same numbers either way)."""
+    :func:`_zone_ssd` (the same numbers either way).  On transposed images (``srow`` 1),
+    eight runs of consecutive rows are summed side by side (:func:`_rows_sums8`; where the
+    processor fuses multiply-adds, as the scalar sums then do)."""
     off = ir * srow + ic * scol
     cnt = 0
     srr = src = scc = srt = sct = stt = 0.0
-    for t in range(nz):
-        x0, x1 = _span(z, t, h, w, ir, ic, margin)
-        if x1 <= x0:
+    lim = np.zeros(64, np.float32)  # the eight runs' first and end columns, their sums
+    t = 0
+    while t < nz:
+        if HAS_FMA and srow == 1 and t + 8 <= nz and _consecutive8(z, t):
+            cnt += _rows_sums8(af, bf, h, w, z, t, ir, ic, margin, lim)
+            for q in range(8):
+                if lim[8 + q] > lim[q]:  # (an empty run adds nothing, as below)
+                    srr += lim[16 + q]
+                    src += lim[24 + q]
+                    scc += lim[32 + q]
+                    srt += lim[40 + q]
+                    sct += lim[48 + q]
+                    stt += lim[56 + q]
+            t += 8
             continue
-        cnt += x1 - x0
-        p0 = z[0, t] * srow
-        prr = prc = pcc = prt = pct = ptt = np.float32(0.0)
-        for x in range(x0, x1):
-            gr, gc, it = _pixel_terms(af, bf, p0 + x * scol, p0 + x * scol + off, srow, scol)
-            prr += gr * gr
-            prc += gr * gc
-            pcc += gc * gc
-            prt += gr * it
-            pct += gc * it
-            ptt += it * it
-        srr += prr
-        src += prc
-        scc += pcc
-        srt += prt
-        sct += pct
-        stt += ptt
+        x0, x1 = _span(z, t, h, w, ir, ic, margin)
+        if x1 > x0:
+            cnt += x1 - x0
+            p0 = z[0, t] * srow
+            prr = prc = pcc = prt = pct = ptt = np.float32(0.0)
+            for x in range(x0, x1):
+                gr, gc, it = _pixel_terms(af, bf, p0 + x * scol, p0 + x * scol + off, srow, scol)
+                prr += gr * gr
+                prc += gr * gc
+                pcc += gc * gc
+                prt += gr * it
+                pct += gc * it
+                ptt += it * it
+            srr += prr
+            src += prc
+            scc += pcc
+            srt += prt
+            sct += pct
+            stt += ptt
+        t += 1
     return srr, src, scc, srt, sct, stt, float(cnt)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _consecutive8(z, t):
+    """Whether zone runs t .. t + 7 are on consecutive rows."""
+    ok = True
+    for q in range(1, 8):
+        ok &= z[0, t + q] == z[0, t] + q
+    return ok
+
+
+@njit(cache=True, nogil=True, fastmath=_DETERMINISTIC_FASTMATH)
+def _rows_sums8(af, bf, h, w, z, t, ir, ic, margin, lim):
+    """The float32 sums of :func:`_zone_sums` of the zone runs t .. t + 7 (consecutive rows,
+    transposed images: a column of the eight rows is contiguous), one SIMD lane a run: each
+    lane's sums over its own columns in order (:func:`_pixel_terms`' expressions, as
+    :func:`granpiv.piv._kernels._block_sums_t`), the lanes outside their run left as they
+    were.  ``lim`` (64 float32) receives the runs' first and end columns (``lim[q]``,
+    ``lim[8 + q]``; equal for an empty run) and their six sums (``lim[16 + 8 t + q]`` for
+    sum t, when not empty).  Returns the pixels summed."""
+    n = 0
+    xs = w
+    xe = 0
+    for q in range(8):
+        x0, x1 = _span(z, t + q, h, w, ir, ic, margin)
+        if x1 <= x0:
+            x0 = x1 = 0
+        lim[q] = x0
+        lim[8 + q] = x1
+        if x1 > x0:
+            n += x1 - x0
+            xs = min(xs, x0)
+            xe = max(xe, x1)
+    if xe <= xs:
+        return n
+    lo = load8(lim, 0)
+    hi = load8(lim, 8)
+    c8 = splat8(np.float32(8.0))
+    k = splat8(np.float32(1.0 / 24.0))
+    s0 = s1 = s2 = s3 = s4 = s5 = splat8(np.float32(0.0))
+    uh = np.uint64(h)
+    h2 = np.uint64(2) * uh
+    # every load stays inside the images: the columns xs - 2 .. xe + 1 (and their partners)
+    # are inside the margin (>= 2), the rows at most 2 + |ir| outside a column's
+    pa = np.uint64(xs * h + z[0, t])
+    pb = np.uint64((xs + ic) * h + z[0, t] + ir)
+    am2 = load8(af, pa - h2)
+    am1 = load8(af, pa - uh)
+    a0 = load8(af, pa)
+    ap1 = load8(af, pa + uh)
+    bm2 = load8(bf, pb - h2)
+    bm1 = load8(bf, pb - uh)
+    b0 = load8(bf, pb)
+    bp1 = load8(bf, pb + uh)
+    for j in range(xe - xs):
+        qa = pa + np.uint64(j) * uh
+        qb = pb + np.uint64(j) * uh
+        ap2 = load8(af, qa + h2)
+        bp2 = load8(bf, qb + h2)
+        ac1, ac2, ar1, ar2 = _column_terms8(af, qa, am2, am1, ap1, ap2)
+        bc1, bc2, br1, br2 = _column_terms8(bf, qb, bm2, bm1, bp1, bp2)
+        gc = (ac1 + c8 * ac2 + bc1 + c8 * bc2) * k
+        gr = (ar1 + c8 * ar2 + br1 + c8 * br2) * k
+        it = b0 - a0
+        x = np.float32(xs + j)
+        s0 = select_in8(lo, hi, x, fma8(gr, gr, s0), s0)
+        s1 = select_in8(lo, hi, x, fma8(gr, gc, s1), s1)
+        s2 = select_in8(lo, hi, x, fma8(gc, gc, s2), s2)
+        s3 = select_in8(lo, hi, x, fma8(gr, it, s3), s3)
+        s4 = select_in8(lo, hi, x, fma8(gc, it, s4), s4)
+        s5 = select_in8(lo, hi, x, fma8(it, it, s5), s5)
+        am2, am1, a0, ap1 = am1, a0, ap1, ap2
+        bm2, bm1, b0, bp1 = bm1, b0, bp1, bp2
+    store8(lim, 16, s0)
+    store8(lim, 24, s1)
+    store8(lim, 32, s2)
+    store8(lim, 40, s3)
+    store8(lim, 48, s4)
+    store8(lim, 56, s5)
+    return n
 
 
 @njit(cache=True, nogil=True, fastmath=_DETERMINISTIC_FASTMATH)
@@ -496,12 +616,13 @@ def body_fit(
         np.empty((3, side * side), np.int32),  # a large body's runs in the window
         np.empty((side, side), np.uint8),
         np.empty((side, side), np.uint8),
-        np.empty(side, np.uint8),
-        np.empty(side, np.uint8),
+        np.empty(side * side, np.uint8),
+        np.empty(side * side, np.uint8),
     )
-    # cells[i, j, 0]: the count (only the counts are cleared: a frame's cells are ~0.3 MB)
-    cells = np.empty(((h + CELL - 1) // CELL, (w + CELL - 1) // CELL, CELL_SLOTS + 1), np.int32)
-    cells[:, :, 0] = 0
+    # cells[0, i, j]: the count, cells[1:, i, j] its bodies (only the counts are cleared, one
+    # plane of ~20 kB: the others are written where bodies are entered)
+    cells = np.empty((CELL_SLOTS + 1, (h + CELL - 1) // CELL, (w + CELL - 1) // CELL), np.int32)
+    cells[0] = 0
     gidx, nx, fu, fv, good, pu, pv = grid
     starts = np.empty((10, 2))
     units = np.empty((win * win + 1, 3))
@@ -540,7 +661,9 @@ def body_fit(
         # a window of one large body only: its part is the window's own content, fitted
         # already (the second chance re-fits it from its neighbours if it fails); told from
         # its pixels (cheaper than counting its bodies' pixels, the same answer)
-        if _large_only(white, lab, wr0, wr1, wc0, wc1):
+        if _no_small_cells(cells, wr0, wr1, wc0, wc1) or _large_only(
+            white, lab, wr0, wr1, wc0, wc1
+        ):
             _window_result(ctx, k, wr0, wr1, wc0, wc1, 0, wl, wm, 0, q_fit[k], units, out[k])
             continue
         nl = _window_bodies(
@@ -554,19 +677,34 @@ def body_fit(
 
 
 @njit(cache=True, nogil=True)
+def _no_small_cells(cells, r0, r1, c0, c1):
+    """Whether no small body is entered in the cells (:func:`_register`) that [r0, r1) x
+    [c0, c1) overlaps: then none has a pixel there (a body is entered in every cell its
+    bounding box overlaps), and the window's only unit, if any, is the large bodies' part
+    (as :func:`_large_only` finds pixel by pixel; a full cell, count -1, does not say)."""
+    for ci in range(r0 // CELL, (r1 - 1) // CELL + 1):
+        for cj in range(c0 // CELL, (c1 - 1) // CELL + 1):
+            if cells[0, ci, cj] != 0:
+                return False
+    return True
+
+
+@njit(cache=True, nogil=True)
 def _large_only(white, lab, r0, r1, c0, c1):
     """Whether no white pixel of [r0, r1) x [c0, c1) (labelled) belongs to a small body:
     the window's only unit, if any, is the large bodies' part (:func:`_window_bodies`)."""
     for i in range(r0, r1):
+        wrow = white[i]
+        lrow = lab[i]
         small = False
-        for j in range(c0, c1):  # branch-free along the row
-            small |= white[i, j] & (lab[i, j] != -1)
+        for j in range(np.uint64(c0), np.uint64(c1)):  # branch-free, unsigned indices
+            small |= wrow[j] & (lrow[j] != -1)
         if small:
             return False
     return True
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def _window_result(ctx, k, wr0, wr1, wc0, wc1, ns, wl, wm, nu, q_own, units, res):
     """``res`` = (dr, dc, q, units, fitted share) of window k from its first ``nu`` units
     (``wl``, ``wm``: see :func:`_window_bodies`; ``units``: scratch of (dr, dc, q) a unit).
@@ -618,7 +756,7 @@ def _window_result(ctx, k, wr0, wr1, wc0, wc1, ns, wl, wm, nu, q_own, units, res
     res[4] = sm / tot if tot > 0.0 else 0.0
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def _unit_fit(ctx, v, k, wr0, wr1, wc0, wc1, ns):
     """(dr, dc, q) of body ``v`` of window k (``v == -1``: the large bodies' part of the
     window, fitted for this window only; a small body's fit is kept in ``fit`` and tried
@@ -685,14 +823,14 @@ def _register(cells, body, t):
     """Enter body t in the cells its bounding box overlaps (a full cell: count -1)."""
     for ci in range(body[3] // CELL, (body[4] - 1) // CELL + 1):
         for cj in range(body[5] // CELL, (body[6] - 1) // CELL + 1):
-            m = cells[ci, cj, 0]
+            m = cells[0, ci, cj]
             if m < 0:
                 continue
             if m >= CELL_SLOTS:
-                cells[ci, cj, 0] = -1
+                cells[0, ci, cj] = -1
                 continue
-            cells[ci, cj, m + 1] = t
-            cells[ci, cj, 0] = m + 1
+            cells[m + 1, ci, cj] = t
+            cells[0, ci, cj] = m + 1
 
 
 @njit(cache=True, nogil=True)
@@ -705,15 +843,15 @@ def _window_bodies(white, lab, runs, bodies, cells, k, wr0, wr1, wc0, wc1, wmass
     full = False
     for ci in range(wr0 // CELL, (wr1 - 1) // CELL + 1):
         for cj in range(wc0 // CELL, (wc1 - 1) // CELL + 1):
-            full |= cells[ci, cj, 0] < 0
+            full |= cells[0, ci, cj] < 0
     if full:
         return _window_bodies_scan(white, lab, bodies, k, wr0, wr1, wc0, wc1, wl, wm)
     nl = 0
     small = 0.0
     for ci in range(wr0 // CELL, (wr1 - 1) // CELL + 1):
         for cj in range(wc0 // CELL, (wc1 - 1) // CELL + 1):
-            for e in range(1, cells[ci, cj, 0] + 1):
-                t = cells[ci, cj, e]
+            for e in range(1, cells[0, ci, cj] + 1):
+                t = cells[e, ci, cj]
                 row = bodies[t]
                 if row[8] == k:
                     continue

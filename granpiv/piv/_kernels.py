@@ -593,6 +593,15 @@ def fill_holes(u, v, sel, ou, ov):
     return True
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _fit_row_at(res, k, f, i):
+    """``f[:4, i]`` = u (dc), v (-dr), lambda and q of the fine fit's row ``res[k]``."""
+    f[0, i] = res[k, 1]
+    f[1, i] = -res[k, 0]
+    f[2, i] = res[k, 2]
+    f[3, i] = res[k, 5]
+
+
 @njit(cache=True, nogil=True)
 def fit_fields(res, idx, dr0, dc0, f, conv):
     """A fit's fields on the grid (flat, n points) from the fine fit's rows ``res`` ((m, 6):
@@ -603,13 +612,33 @@ def fit_fields(res, idx, dr0, dc0, f, conv):
     conv[:] = False
     for k in range(idx.shape[0]):
         i = idx[k]
-        f[0, i] = res[k, 1]
-        f[1, i] = -res[k, 0]
-        f[2, i] = res[k, 2]
-        f[3, i] = res[k, 5]
+        _fit_row_at(res, k, f, i)
         f[4, i] = dr0[k]
         f[5, i] = dc0[k]
         conv[i] = res[k, 4] > 0
+
+
+@njit(cache=True, nogil=True)
+def refit_fields(res, idx, same, bad, first, f):
+    """The second chance's re-fits on the grid (flat, n points) at the rejected windows
+    ``bad`` only (flat indices; ``f``'s other entries are left as they were): ``f`` ((4, n))
+    = u (dc), v (-dr), lambda and q of the fine fit's rows ``res`` ((m, 6), as
+    :func:`fit_fields`) at the windows ``idx``, the first fit's (``first`` = (u, v, lambda,
+    q), each (ny, nx)) at the windows ``same``, NaN at the others."""
+    fu, fv, flam, fq = first
+    for k in range(bad.shape[0]):
+        for t in range(4):
+            f[t, bad[k]] = np.nan
+    for k in range(idx.shape[0]):
+        _fit_row_at(res, k, f, idx[k])
+    nx = fu.shape[1]
+    for k in range(same.shape[0]):
+        s = same[k]
+        i, j = s // nx, s % nx
+        f[0, s] = fu[i, j]
+        f[1, s] = fv[i, j]
+        f[2, s] = flam[i, j]
+        f[3, s] = fq[i, j]
 
 
 @njit(cache=True, nogil=True)

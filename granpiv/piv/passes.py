@@ -350,9 +350,8 @@ def _fit(pa, pb, st: PIVSettings, win: _Windows, dr0, dc0, idx=None) -> _Fit:
         pa, pb, win.r0[idx], win.c0[idx], st.window, dr0, dc0, st.n_iter, win.margin, st.step,
         win.stamp,
     )  # fmt: skip
-    ny, nx = win.shape
-    f = np.empty((6, ny, nx))
-    conv = np.empty((ny, nx), bool)
+    f = np.empty((6, *win.shape))
+    conv = np.empty(win.shape, bool)
     _kernels.fit_fields(rows, idx, dr0, dc0, f.reshape(6, -1), conv.reshape(-1))
     return _Fit(f[0], f[1], f[2], conv, f[3], start=f[4:])
 
@@ -451,9 +450,12 @@ def _second_chance(pa, pb, st, win, fit: _Fit, valid, bad, ratio_ok):
     idx, dr0, dc0, same = _kernels.refit_starts(
         fit.u, fit.v, valid, bad, fit.start, fit.body if body else valid, body
     )
-    refit = _fit(pa, pb, st, win, dr0, dc0, idx)
-    for name in ("u", "v", "lam", "q"):
-        getattr(refit, name).ravel()[same] = getattr(fit, name).ravel()[same]
+    rows = _refit_rows(pa, pb, st, win, dr0, dc0, idx)
+    # the re-fits' (u, v, lambda, q) at the rejected windows (the only ones read): the
+    # re-fits, the first fits taken again (``same``), NaN for the others
+    ru, rv, rlam, rq = refit = np.empty((4, *valid.shape))
+    f = (fit.u, fit.v, fit.lam, fit.q)
+    _kernels.refit_fields(rows, idx, same, bad, f, refit.reshape(4, -1))
     # the re-fits validated among the valid windows (only their verdicts are used), the
     # rescued ones taken, the others replaced by their valid neighbours' median
     limits = (
@@ -467,12 +469,21 @@ def _second_chance(pa, pb, st, win, fit: _Fit, valid, bad, ratio_ok):
     _kernels.second_chance_merge(
         (fit.u, fit.v, valid, np.ascontiguousarray(ratio_ok, bool)),
         bad,
-        (refit.u, refit.v, refit.lam, refit.q),
+        (ru, rv, rlam, rq),
         bool(st.body_fit),
         limits,
         *out,
     )
     return out[0][0], out[0][1], out[1]
+
+
+def _refit_rows(pa, pb, st, win, dr0, dc0, idx):
+    """The fine fit's rows (:func:`_lk_rows`) of the windows ``idx`` (flat indices) from the
+    starts (``dr0``, ``dc0``), for the second chance."""
+    return _lk_rows(
+        pa, pb, win.r0[idx], win.c0[idx], st.window, dr0, dc0, st.n_iter, win.margin, st.step,
+        win.stamp,
+    )  # fmt: skip
 
 
 def piv_prepared(
