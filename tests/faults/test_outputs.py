@@ -110,11 +110,17 @@ def test_a_kill_keeps_the_old_result_and_the_rerun_resumes_to_the_same_numbers(
     assert not partial.exists()
 
 
-def _pairs_done(partial) -> int:
+def _pairs_done(partial, *, hashed: bool = False) -> int:
+    """Pairs stored in ``partial`` so far (0 while unreadable); with ``hashed``, 0 until the
+    input's hash is recorded too (a run killed before it is starts over on ``--resume``)."""
     import h5py
+
+    from granpiv.io.results import PENDING
 
     try:
         with h5py.File(partial, "r", locking=False) as f:
+            if hashed and f.attrs.get("input_sha256", PENDING) == PENDING:
+                return 0
             return int(f.attrs.get("pairs_done", 0))
     except (OSError, KeyError, ValueError, RuntimeError):
         return 0
@@ -190,7 +196,7 @@ def test_ctrl_c_is_one_line_exit_130_and_keeps_a_resumable_partial(tmp_path, fas
 def test_resume_refuses_a_changed_input(tmp_path, frames, fast):
     partial = tmp_path / "r.h5.partial"
     p = start(_analyze("frames", "r.h5"), cwd=tmp_path)
-    wait_for(lambda: _pairs_done(partial) >= 4, proc=p)
+    wait_for(lambda: _pairs_done(partial, hashed=True) >= 4, proc=p)
     stop(p, signal.SIGKILL)
     # the same names, one frame's content changed
     shutil.copy(frames / "frame_000001.png", frames / "frame_000002.png")
