@@ -188,8 +188,9 @@ def _run_python(code: str) -> list[str]:
 
 def test_kernels_load_without_scipy_linalg_and_linear_algebra_still_works():
     """numba's target imports scipy.linalg (0.25-0.5 s of start-up) only to choose BLAS for
-    np.correlate/np.convolve: granpiv's kernels load it hidden (granpiv/_numba.py); jitted
-    np.dot still gets BLAS, and np.correlate numba's own loop, both with the right values."""
+    np.correlate/np.convolve: granpiv's kernels load it with that check answering "no"
+    (granpiv/_numba.py); jitted np.dot still gets BLAS, and np.correlate numba's own loop,
+    both with the right values."""
     code = (
         "import sys, numpy as np\n"
         "from granpiv.io._kernels import unpack_p10\n"

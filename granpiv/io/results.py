@@ -334,7 +334,7 @@ class ResultWriter:
                 k = a.shape[0]
             n0 = d.shape[0]
             d.resize(n0 + k, axis=0)
-            n = _write_whole_chunks(d, a, n0, layout) if layout is not None else n0
+            n = _write_whole_chunks(d, a, n0, layout)
             if n < n0 + k:  # what is left (a last, partial chunk) through h5py's filters
                 d[n : n0 + k] = a[n - n0 :]
         self._file.attrs["pairs_done"] = self.pairs_done + int(k)
@@ -344,16 +344,14 @@ class ResultWriter:
         """name -> ``(dataset, layout)`` of ``/piv``'s appended datasets, looked up once per
         open file (h5py's lookups and filter queries, Python under the GIL, cost ~3 ms of
         the main thread a block); ``layout`` is :func:`_direct_layout`'s, None for a series."""
-        f = self._file
-        cached = self._piv_cache
-        if cached is None or cached[0] is not f:
-            g = f["piv"]
-            names = list(PIV_DATASETS) + list(SERIES)
-            ds = {n: g[n] for n in names}
-            cached = (f, {n: (d, _direct_layout(d) if n in PIV_DATASETS else None)
-                          for n, d in ds.items()})  # fmt: skip
-            self._piv_cache = cached
-        return cached[1]
+        if self._piv_cache is None or self._piv_cache[0] is not self._file:
+            g = self._file["piv"]
+            ds = {n: g[n] for n in (*PIV_DATASETS, *SERIES)}
+            layouts = {
+                n: (d, _direct_layout(d) if n in PIV_DATASETS else None) for n, d in ds.items()
+            }
+            self._piv_cache = (self._file, layouts)
+        return self._piv_cache[1]
 
     def write_group(
         self,
@@ -643,17 +641,16 @@ def _direct_layout(d) -> tuple[int, np.dtype] | None:
     return d.chunks[0], d.dtype
 
 
-def _write_whole_chunks(d, a: np.ndarray, n: int, layout="ask") -> int:
+def _write_whole_chunks(d, a: np.ndarray, n: int, layout: tuple | None) -> int:
     """Write the whole chunks of block ``a`` (pairs ``n, n + 1, ...``) of dataset ``d``
     compressed here (byte shuffle + deflate, as the dataset's filters would) with
     ``write_direct_chunk``; returns the index of the first pair not written.  ``layout``:
-    :func:`_direct_layout` of ``d`` (asked when not given).
+    :func:`_direct_layout` of ``d`` (None: nothing is written here, h5py's filters then).
 
     h5py holds Python's GIL while its filters compress, which would stall the PIV threads
     for ~2 ms a pair; the shuffle kernel and the deflate release it, so compressing here lets
     them run.
     """
-    layout = _direct_layout(d) if layout == "ask" else layout
     if layout is None:
         return n
     c, dtype = layout

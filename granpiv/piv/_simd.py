@@ -94,31 +94,23 @@ def store8(typingctx, arr, idx, vec):
     return types.none(arr, idx, vec), codegen
 
 
+def _splat(context, builder, val, ty):
+    """The IR of eight lanes of the number ``val`` (numba type ``ty``) as float32."""
+    val = context.cast(builder, val, ty, types.float32)
+    vec = cgutils.get_null_value(_VEC)
+    for i in range(_LANES):
+        vec = builder.insert_element(vec, val, ir.Constant(ir.IntType(32), i))
+    return vec
+
+
 @intrinsic
 def splat8(typingctx, x):
     """Eight lanes of the float32 ``x``."""
 
     def codegen(context, builder, sig, args):
-        val = context.cast(builder, args[0], sig.args[0], types.float32)
-        vec = cgutils.get_null_value(_VEC)
-        for i in range(_LANES):
-            vec = builder.insert_element(vec, val, ir.Constant(ir.IntType(32), i))
-        return vec
+        return _splat(context, builder, args[0], sig.args[0])
 
     return f32x8(x), codegen
-
-
-@intrinsic
-def lane8(typingctx, vec, i):
-    """Lane ``i`` of the eight (a float32; ``0 <= i < 8``, not checked)."""
-    if not isinstance(vec, F32x8):
-        return None
-
-    def codegen(context, builder, sig, args):
-        idx = context.cast(builder, args[1], sig.args[1], types.int32)
-        return builder.extract_element(args[0], idx)
-
-    return types.float32(vec, i), codegen
 
 
 @intrinsic
@@ -129,10 +121,7 @@ def select_in8(typingctx, lo, hi, x, a, b):
         return None
 
     def codegen(context, builder, sig, args):
-        val = context.cast(builder, args[2], sig.args[2], types.float32)
-        xv = cgutils.get_null_value(_VEC)
-        for i in range(_LANES):
-            xv = builder.insert_element(xv, val, ir.Constant(ir.IntType(32), i))
+        xv = _splat(context, builder, args[2], sig.args[2])
         inside = builder.and_(
             builder.fcmp_ordered("<=", args[0], xv), builder.fcmp_ordered("<", xv, args[1])
         )
