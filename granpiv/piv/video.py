@@ -6,7 +6,9 @@ it cannot be reopened: :class:`_Frames`), at most ``workers + 1`` chunks are in 
 results come back in order.  Threads, not processes:
 the numba kernels release the GIL, as do OpenCV and NumPy's large-array operations, so two
 threads keep two cores busy without pickling frames or starting interpreters (~1.5 s each).
-Each frame is prepared once for the two pairs it belongs to, into recycled buffers.
+Each frame is prepared once for the two pairs it belongs to, into recycled buffers.  When
+fewer chunks run than there are threads (a stream's last chunks), a running chunk prepares its
+next frame on an idle core while it fits a pair (:class:`_Lender`).
 
 Velocities use each pair's own time step from the frame timestamps:
 ``u = displacement / (t[i+1] - t[i])`` in px/s, and the pair's time is the midpoint.
@@ -209,37 +211,97 @@ def video_binarization(source, cfg: dict, start: int, stop: int, roi_mask=None) 
     return Binarization(opts, level, float(np.median([p[1] for p in pairs])))
 
 
-def _process_chunk(read, a: int, b: int, plan: _Plan, done=None) -> list[VelocityField]:
+def _process_chunk(read, a: int, b: int, plan: _Plan, done=None, lend=None) -> list[VelocityField]:
     """Fields of the pairs (i, i + 1) for i in a .. b - 1; ``read(i)`` gives frame i.
 
     Each frame is prepared once (three prepared frames' buffers are recycled).  With
     ``plan.warm``, every pair after the chunk's first starts from the previous pair's field
     scaled by the ratio of the time steps (``plan.times``, s, indexed by frame): see
     :func:`granpiv.piv.passes.piv_prepared`.  ``done`` (a :class:`threading.Event`) is set
-    after the first pair.
+    after the first pair.  ``lend(fn, *args)``, when given, runs ``fn(*args)`` on a core the
+    stream's other chunks leave idle and returns its future, or returns None (no core idle):
+    the next frame is then prepared there while this pair is fitted (:class:`_Lender`); the
+    frames, and so the fields, are the same.
     """
     st, times, warm = plan.settings, plan.times, plan.warm
     opts, level, floor = plan.binarization.options, plan.binarization.level, plan.binarization.floor
+
+    def prepare(i, spare, near):
+        return prepare_frame(read(i), st, opts, level, i < b, spare, floor, near=near)
+
     out = []
     prev = prepare_frame(read(a), st, opts, level, floor=floor)
-    spare = None
-    field = None
+    spare = ahead = field = None
     stats: dict = {}
     baseline = 0.0  # share of windows the last cold pair rejected: the video's noise floor
-    for i in range(a + 1, b + 1):
-        cur = prepare_frame(read(i), st, opts, level, i < b, spare, floor, near=prev)
-        predictor = None
-        if warm and field is not None:
-            ratio = (times[i] - times[i - 1]) / (times[i - 1] - times[i - 2])
-            predictor = (field.u * ratio, field.v * ratio)
-        field = piv_prepared(prev, cur, st, predictor, stats=stats, expected_rejected=baseline)
-        if not stats["warm"]:
-            baseline = stats["rejected"]
-        out.append(field)
-        if done is not None:
-            done.set()
-        spare, prev = prev, cur
+    try:
+        for i in range(a + 1, b + 1):
+            if ahead is None:
+                cur, spare = prepare(i, spare, prev), None
+            else:
+                cur, ahead = ahead.result(), None
+            if lend is not None and i < b:
+                ahead = lend(prepare, i + 1, spare, cur)  # reads frame i + 1 while i is fitted
+                if ahead is not None:
+                    spare = None
+            predictor = None
+            if warm and field is not None:
+                ratio = (times[i] - times[i - 1]) / (times[i - 1] - times[i - 2])
+                predictor = (field.u * ratio, field.v * ratio)
+            field = piv_prepared(prev, cur, st, predictor, stats=stats, expected_rejected=baseline)
+            if not stats["warm"]:
+                baseline = stats["rejected"]
+            out.append(field)
+            if done is not None:
+                done.set()
+            spare, prev = prev, cur
+    finally:
+        if ahead is not None:  # an error: the frame's reader must outlive its last read
+            ahead.exception()
     return out
+
+
+class _Lender:
+    """The cores a stream's chunk tasks leave idle, lent to the running chunks.
+
+    A stream of ``workers`` threads keeps them all busy while chunks are waiting; in its last
+    chunks (and in a stream of fewer chunks than threads) some are idle.  A running chunk then
+    prepares its next frame on an idle core while it fits the current pair
+    (:func:`_process_chunk`'s ``lend``): the same work on more cores, the same fields.
+    """
+
+    def __init__(self, workers: int) -> None:
+        self.idle = workers
+        self.workers = workers
+        self.lock = threading.Lock()
+        self.pool = None
+
+    def running(self, n: int) -> None:
+        """``n`` more (or fewer) chunks are running."""
+        with self.lock:
+            self.idle -= n
+
+    def __call__(self, fn, *args):
+        """``fn(*args)`` on an idle core (its future), or None when no core is idle."""
+        from concurrent.futures import ThreadPoolExecutor
+
+        with self.lock:
+            if self.idle <= 0 or self.workers < 2:
+                return None
+            self.idle -= 1
+            if self.pool is None:
+                self.pool = ThreadPoolExecutor(self.workers - 1, thread_name_prefix="granpiv-prep")
+        try:
+            fut = self.pool.submit(fn, *args)
+        except BaseException:
+            self.running(-1)
+            raise
+        fut.add_done_callback(lambda _: self.running(-1))
+        return fut
+
+    def close(self) -> None:
+        if self.pool is not None:
+            self.pool.shutdown(wait=True)
 
 
 class _Frames:
@@ -249,14 +311,16 @@ class _Frames:
     each chunk, so the pages a map gathers are dropped with it and the resident set stays
     bounded whatever the video's length; other readers are opened once per thread (reopening
     a video file or an image folder re-indexes it); sources that cannot be reopened (frames in
-    memory) are shared under a lock.
+    memory) are shared under a lock.  The chunks of a stream of ``workers`` threads share its
+    idle cores (:class:`_Lender`).
     """
 
-    def __init__(self, source):
+    def __init__(self, source, workers: int = 1):
         self.source = source
         self.lock = threading.Lock()
         self.local = threading.local()
         self.opened: list = []
+        self.lend = _Lender(workers)
 
     def _shared_read(self, i):
         with self.lock:
@@ -264,12 +328,19 @@ class _Frames:
 
     def process(self, a: int, b: int, plan: _Plan, done=None) -> list[VelocityField]:
         """:func:`_process_chunk` of pairs ``a .. b - 1`` on this thread's reader."""
+        self.lend.running(1)
+        try:
+            return self._process(a, b, plan, done)
+        finally:
+            self.lend.running(-1)
+
+    def _process(self, a: int, b: int, plan: _Plan, done) -> list[VelocityField]:
         src = self.source
         if getattr(src, "reopen_per_chunk", False):
             own = src.reopen()
             if own is not None:
                 try:
-                    return _process_chunk(own.read, a, b, plan, done)
+                    return _process_chunk(own.read, a, b, plan, done, self.lend)
                 finally:
                     own.close()
         reader = getattr(self.local, "reader", None)
@@ -280,9 +351,10 @@ class _Frames:
                 with self.lock:
                     self.opened.append(reader)
         read = self._shared_read if reader is self else reader.read
-        return _process_chunk(read, a, b, plan, done)
+        return _process_chunk(read, a, b, plan, done, self.lend)
 
     def close(self) -> None:
+        self.lend.close()
         with self.lock:
             for r in self.opened:
                 r.close()
@@ -362,7 +434,7 @@ class _Started:
         from concurrent.futures import ThreadPoolExecutor
 
         self.plan = plan
-        self.frames = _Frames(source)
+        self.frames = _Frames(source, plan.workers)
         self.bounds = iter(plan.bounds)
         self.pending: list = []
         self.closed = False
@@ -422,7 +494,7 @@ def _stream(source, plan: _Plan) -> Iterator[tuple[int, float, float, VelocityFi
             started.close()
         return
     times = plan.times
-    frames = _Frames(source)
+    frames = _Frames(source, plan.workers)
     _opencv_single_threaded(True)
     try:
         for a, b in plan.bounds:

@@ -185,3 +185,56 @@ def test_a_started_stream_gives_the_lazy_streams_pairs(video, jobs):
     unused = start_piv_video(video, cfg)
     unused.close()
     assert not [t for t in threading.enumerate() if t.name.startswith("granpiv-piv")]
+
+
+def _lent(monkeypatch):
+    """Count the frames :class:`granpiv.piv.video._Lender` prepared on an idle core."""
+    from granpiv.piv import video as video_module
+
+    lent = []
+    lend = video_module._Lender.__call__
+
+    def counted(self, fn, *args):
+        fut = lend(self, fn, *args)
+        lent.append(fut is not None)
+        return fut
+
+    monkeypatch.setattr(video_module._Lender, "__call__", counted)
+    return lent
+
+
+@pytest.mark.parametrize("chunk", [9, 6])
+def test_idle_cores_prepare_the_next_frames_with_the_same_fields(video, monkeypatch, chunk):
+    """A stream with fewer running chunks than threads (one chunk on 2 threads; the last of
+    2 uneven chunks) prepares each chunk's next frame on the idle core while it fits a pair:
+    bit for bit the fields of one thread."""
+    import threading
+
+    fields = ("u", "v", "valid", "mass", "weight", "peak_ratio")
+    one = piv_video(video, {"pipeline": {"jobs": 1, "chunk_pairs": chunk}})
+    lent = _lent(monkeypatch)
+    two = piv_video(video, {"pipeline": {"jobs": 2, "chunk_pairs": chunk}})
+    assert sum(lent) >= 2  # frames prepared on the idle core
+    for name in fields:
+        np.testing.assert_array_equal(getattr(one, name), getattr(two, name), err_msg=name)
+    assert not [t for t in threading.enumerate() if t.name.startswith("granpiv-prep")]
+
+
+def test_a_frame_that_fails_on_an_idle_core_fails_the_stream_as_on_one_thread(video, monkeypatch):
+    """A read error in a frame prepared ahead reaches the caller as the same one-line error,
+    and the stream's threads stop."""
+    import threading
+
+    class Broken(MemorySource):
+        def _read(self, i):
+            if i == 6 and self.reads[-1:] == [5]:  # the stream's read (not the level's)
+                raise InputError("frame 6 of the file is truncated")
+            return super()._read(i)
+
+    src = Broken(video.frames, video.times)
+    lent = _lent(monkeypatch)
+    for jobs in (1, 2):
+        with pytest.raises(InputError, match="frame 6 of the file is truncated"):
+            piv_video(src, {"pipeline": {"jobs": jobs, "chunk_pairs": 9}})
+    assert any(lent)
+    assert not [t for t in threading.enumerate() if t.name.startswith("granpiv-")]
