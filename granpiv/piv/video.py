@@ -638,34 +638,24 @@ def piv_video(source, config: dict | None = None, *, roi_mask=None) -> PIVRun:
 
 
 def _piv_run(source, cfg, roi_mask, times) -> PIVRun:
-    rows: dict[str, list] = {
-        k: [] for k in ("frame", "time", "dt", "u", "v", "mass", "weight", "valid", "peak_ratio")
-    }
+    """The stream's fields written into the run's arrays as they come (no lists to stack)."""
     plan = _plan(source, cfg, roi_mask, times)
+    m = sum(b - a for a, b in plan.bounds)
+    frame, time, dts = np.empty(m, np.int64), np.empty(m), np.empty(m)
+    out: dict[str, np.ndarray] = {}
     x = y = None
-    for i, t, dt, f in _stream(source, plan):
-        x, y = f.x, f.y
-        rows["frame"].append(i)
-        rows["time"].append(t)
-        rows["dt"].append(dt)
-        rows["u"].append((f.u / dt).astype(np.float32))
-        rows["v"].append((f.v / dt).astype(np.float32))
-        rows["mass"].append(f.mass.astype(np.float32))
-        rows["weight"].append(f.weight.astype(np.float32))
-        rows["valid"].append(f.valid)
-        rows["peak_ratio"].append(f.peak_ratio.astype(np.float32))
-    level = plan.binarization.level
-    return PIVRun(
-        x=x,
-        y=y,
-        frame=np.asarray(rows["frame"], np.int64),
-        time=np.asarray(rows["time"], np.float64),
-        dt=np.asarray(rows["dt"], np.float64),
-        u=np.stack(rows["u"]),
-        v=np.stack(rows["v"]),
-        mass=np.stack(rows["mass"]),
-        weight=np.stack(rows["weight"]),
-        valid=np.stack(rows["valid"]),
-        peak_ratio=np.stack(rows["peak_ratio"]),
-        level=level,
-    )
+    for k, (i, t, dt, f) in enumerate(_stream(source, plan)):
+        if not out:
+            x, y = f.x, f.y
+            out = {n: np.empty((m, *f.shape), np.float32) for n in _RUN_FIELDS}
+            out["valid"] = np.empty((m, *f.shape), bool)
+        frame[k], time[k], dts[k] = i, t, dt
+        np.divide(f.u, dt, out=out["u"][k], casting="same_kind")  # (f.u / dt) in float32
+        np.divide(f.v, dt, out=out["v"][k], casting="same_kind")
+        for n in ("mass", "weight", "peak_ratio", "valid"):
+            out[n][k] = getattr(f, n)
+    return PIVRun(x=x, y=y, frame=frame, time=time, dt=dts, level=plan.binarization.level, **out)
+
+
+#: the per-window fields of a :class:`PIVRun`, (m, ny, nx) each (``valid`` bool, else float32)
+_RUN_FIELDS = ("u", "v", "mass", "weight", "valid", "peak_ratio")
