@@ -14,7 +14,7 @@ import numpy as np
 from numba import njit
 
 import granpiv._numba  # noqa: F401 - numba's target without scipy.linalg: see there
-from granpiv.piv._simd import load8, prefetch, splat8, store8
+from granpiv.piv._simd import HAS_FMA, data_ptr, fma8, load8, prefetch, splat8, store8
 
 # fastmath without "reassoc" (all kernels here): LLVM may not reorder float sums, so results
 # do not depend on how the arrays happen to be aligned in memory (with reassociation the vectorized
@@ -960,6 +960,9 @@ def _refine_blocks(
     tmp = np.zeros(7)
     af = a.reshape(-1)
     bf = b.reshape(-1)
+    ap = data_ptr(af)  # (the arrays stay alive here)
+    bp = data_ptr(bf)
+    accp = data_ptr(acc)
     nbr = (h - org_r) // g + 1
     nbc = (w - org_c) // g + 1
     # windows in the order of the images' memory: for transposed images column by column
@@ -998,11 +1001,13 @@ def _refine_blocks(
                         rb = org_r + p * g
                         cb = org_c + q * g
                         if transposed:
-                            _block_sums_t(af, bf, h, w, rb, cb, g, ir, ic, margin, tmp, acc)
+                            sums = _block_sums_p(ap, bp, h, w, rb, cb, g, ir, ic, margin, accp)
+                            for t in range(7):
+                                val[e, t] = sums[t]
                         else:
                             _block_sums(af, bf, h, w, rb, cb, g, ir, ic, margin, tmp)
-                        for t in range(7):
-                            val[e, t] = tmp[t]
+                            for t in range(7):
+                                val[e, t] = tmp[t]
                         key[e] = kv
                     elif key[e] != kv:
                         e += 1
@@ -1098,12 +1103,20 @@ def _lane_sums8(at, bt, pa, pb, h, ncol, acc, lane0):
         gc = (ac1 + c8 * ac2 + bc1 + c8 * bc2) * k
         gr = (ar1 + c8 * ar2 + br1 + c8 * br2) * k
         it = b0 - a0
-        s0 = s0 + gr * gr
-        s1 = s1 + gr * gc
-        s2 = s2 + gc * gc
-        s3 = s3 + gr * it
-        s4 = s4 + gc * it
-        s5 = s5 + it * it
+        if HAS_FMA:  # the scalar kernels' contracted `s += x * y`, fused explicitly
+            s0 = fma8(gr, gr, s0)
+            s1 = fma8(gr, gc, s1)
+            s2 = fma8(gc, gc, s2)
+            s3 = fma8(gr, it, s3)
+            s4 = fma8(gc, it, s4)
+            s5 = fma8(it, it, s5)
+        else:
+            s0 = s0 + gr * gr
+            s1 = s1 + gr * gc
+            s2 = s2 + gc * gc
+            s3 = s3 + gr * it
+            s4 = s4 + gc * it
+            s5 = s5 + it * it
         am2, am1, a0, ap1 = am1, a0, ap1, ap2
         bm2, bm1, b0, bp1 = bm1, b0, bp1, bp2
     store8(acc, lane0, s0)
@@ -1114,7 +1127,7 @@ def _lane_sums8(at, bt, pa, pb, h, ncol, acc, lane0):
     store8(acc, 80 + lane0, s5)
 
 
-@njit(cache=True, nogil=True, fastmath=_DETERMINISTIC_FASTMATH)
+@njit(cache=True, nogil=True)
 def _block_sums_t(at, bt, h, w, r, c, g, ir, ic, margin, s, acc):
     """:func:`_block_sums` reading the transposed images ``at``, ``bt`` (flat, ``x * h + y``).
 
@@ -1123,7 +1136,18 @@ def _block_sums_t(at, bt, h, w, r, c, g, ir, ic, margin, s, acc):
     of the block is contiguous in the transposed image), and the rows' sums are then added up
     in row order: the same operations in the same order as the row-major kernel (so the same
     numbers), several times faster.  Needs g <= 16; ``acc``: float32 scratch of 96 values.
+    (:func:`_block_sums_p` on the arrays' data.)
     """
+    sums = _block_sums_p(data_ptr(at), data_ptr(bt), h, w, r, c, g, ir, ic, margin, data_ptr(acc))
+    for t in range(7):
+        s[t] = sums[t]
+
+
+@njit(cache=True, nogil=True, fastmath=_DETERMINISTIC_FASTMATH)
+def _block_sums_p(at, bt, h, w, r, c, g, ir, ic, margin, acc):
+    """:func:`_block_sums_t` on the images' and the scratch's data pointers
+    (:func:`granpiv.piv._simd.data_ptr`), returning the seven sums: a call passes no array
+    (an array is 7 words and two atomic reference counts a call, ~1/3 of a block's time)."""
     lr = ir // 2
     lc = ic // 2
     hr = ir - lr
@@ -1173,13 +1197,7 @@ def _block_sums_t(at, bt, h, w, r, c, g, ir, ic, margin, s, acc):
         srt += acc[48 + i]
         sct += acc[64 + i]
         stt += acc[80 + i]
-    s[0] = srr
-    s[1] = src
-    s[2] = scc
-    s[3] = srt
-    s[4] = sct
-    s[5] = max(ihi - ilo, 0) * max(jhi - jlo, 0)
-    s[6] = stt
+    return srr, src, scc, srt, sct, float(max(ihi - ilo, 0) * max(jhi - jlo, 0)), stt
 
 
 @njit(cache=True, nogil=True)

@@ -61,9 +61,35 @@ class _F32x8Model(models.PrimitiveModel):
 
 def _check_array(arr):
     if not (
-        isinstance(arr, types.Array) and arr.dtype == types.float32 and arr.ndim == 1
+        (isinstance(arr, types.Array) and arr.dtype == types.float32 and arr.ndim == 1)
+        or arr == _F32P
     ):  # pragma: no cover (typing-time guard)
-        raise TypeError("a 1-d float32 array is needed")
+        raise TypeError("a 1-d float32 array (or its data pointer, :func:`data_ptr`) is needed")
+
+
+_F32P = types.CPointer(types.float32)
+
+
+def _data(context, builder, ty, val):
+    """The IR pointer to the first value of ``val``: an array's data, or the pointer itself."""
+    if isinstance(ty, types.CPointer):
+        return val
+    return context.make_array(ty)(context, builder, val).data
+
+
+@intrinsic
+def data_ptr(typingctx, arr):
+    """The data pointer of a C-contiguous float32 array, as a value :func:`load8`,
+    :func:`store8`, :func:`prefetch` and indexing (``p[i]``, ``p[i] = x``) take: passed to a
+    compiled function it is one word, with no reference count to keep (the caller keeps the
+    array alive and ``i`` inside it)."""
+    if not (isinstance(arr, types.Array) and arr.dtype == types.float32 and arr.layout == "C"):
+        return None
+
+    def codegen(context, builder, sig, args):
+        return _data(context, builder, sig.args[0], args[0])
+
+    return _F32P(arr), codegen
 
 
 @intrinsic
@@ -73,8 +99,7 @@ def load8(typingctx, arr, idx):
     _check_array(arr)
 
     def codegen(context, builder, sig, args):
-        ary = context.make_array(sig.args[0])(context, builder, args[0])
-        ptr = builder.gep(ary.data, [args[1]])
+        ptr = builder.gep(_data(context, builder, sig.args[0], args[0]), [args[1]])
         return builder.load(builder.bitcast(ptr, _VEC.as_pointer()), align=4)
 
     return f32x8(arr, idx), codegen
@@ -86,8 +111,7 @@ def store8(typingctx, arr, idx, vec):
     _check_array(arr)
 
     def codegen(context, builder, sig, args):
-        ary = context.make_array(sig.args[0])(context, builder, args[0])
-        ptr = builder.gep(ary.data, [args[1]])
+        ptr = builder.gep(_data(context, builder, sig.args[0], args[0]), [args[1]])
         builder.store(args[2], builder.bitcast(ptr, _VEC.as_pointer()), align=4)
         return context.get_dummy_value()
 
@@ -186,8 +210,7 @@ def prefetch(typingctx, arr, idx):
     changes no value (``idx`` may be past the end)."""
 
     def codegen(context, builder, sig, args):
-        ary = context.make_array(sig.args[0])(context, builder, args[0])
-        ptr = builder.gep(ary.data, [args[1]])
+        ptr = builder.gep(_data(context, builder, sig.args[0], args[0]), [args[1]])
         i8p = ir.IntType(8).as_pointer()
         i32 = ir.IntType(32)
         fnty = ir.FunctionType(ir.VoidType(), [i8p, i32, i32, i32])
