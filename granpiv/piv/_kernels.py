@@ -960,9 +960,6 @@ def _refine_blocks(
     tmp = np.zeros(7)
     af = a.reshape(-1)
     bf = b.reshape(-1)
-    ap = data_ptr(af)  # (the arrays stay alive here)
-    bp = data_ptr(bf)
-    accp = data_ptr(acc)
     nbr = (h - org_r) // g + 1
     nbc = (w - org_c) // g + 1
     # windows in the order of the images' memory: for transposed images column by column
@@ -1001,6 +998,9 @@ def _refine_blocks(
                         rb = org_r + p * g
                         cb = org_c + q * g
                         if transposed:
+                            # (pointers taken here, where the arrays are in use: numba frees an
+                            # array after its last use, and a pointer does not keep it)
+                            ap, bp, accp = data_ptr(af), data_ptr(bf), data_ptr(acc)
                             sums = _block_sums_p(ap, bp, h, w, rb, cb, g, ir, ic, margin, accp)
                             for t in range(7):
                                 val[e, t] = sums[t]

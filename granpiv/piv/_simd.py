@@ -81,8 +81,9 @@ def _data(context, builder, ty, val):
 def data_ptr(typingctx, arr):
     """The data pointer of a C-contiguous float32 array, as a value :func:`load8`,
     :func:`store8`, :func:`prefetch` and indexing (``p[i]``, ``p[i] = x``) take: passed to a
-    compiled function it is one word, with no reference count to keep (the caller keeps the
-    array alive and ``i`` inside it)."""
+    compiled function it is one word, with no reference count to keep.  The pointer does not
+    keep the array alive: numba frees a function's own array after its last use, so take the
+    pointer where the array is still used later (and keep ``i`` inside it)."""
     if not (isinstance(arr, types.Array) and arr.dtype == types.float32 and arr.layout == "C"):
         return None
 
