@@ -893,15 +893,17 @@ def lk_refine_blocks_t(at, bt, r0, c0, win, g, org_r, org_c, dr, dc, n_iter, mar
 
 @njit(cache=True, nogil=True)
 def block_cache(h, w, g, org_r, org_c, transposed):
-    """A fresh block cache of :func:`lk_refine_blocks_cached` for (h, w) images (keys -1:
-    nothing cached): two entries a block, each a key (stamp and integer offset in one int64,
-    :func:`_block_key`) and the block's 7 sums (padded to 8), and which entry is replaced
-    next; the blocks laid out as the images' memory, block rows first, or block columns
-    first for transposed images."""
+    """A fresh block cache of :func:`lk_refine_blocks_cached` for (h, w) images: two entries
+    a block, each the block's 7 sums and, as the int64 bits of its 8th value, its key (stamp
+    and integer offset, :func:`_block_key`; -1: nothing cached), so that a look-up reads one
+    cache line; and which entry is replaced next.  The blocks are laid out as the images'
+    memory, block rows first, or block columns first for transposed images."""
     nbr = (h - org_r) // g + 1
     nbc = (w - org_c) // g + 1
     n = nbr * nbc
-    return np.full(2 * n, -1, np.int64), np.zeros((2 * n, 8)), np.zeros(n, np.uint8)
+    val = np.zeros((2 * n, 8))
+    val.reshape(-1).view(np.int64)[7::8] = -1
+    return val, np.zeros(n, np.uint8)
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -928,7 +930,6 @@ def lk_refine_blocks_cached(
     dc,
     n_iter,
     margin,
-    key,
     val,
     slot,
     stamp,
@@ -944,16 +945,16 @@ def lk_refine_blocks_cached(
     else:
         h, w = a.shape
     args = (r0, c0, win, g, org_r, org_c, dr, dc, n_iter, margin, out)
-    return _refine_blocks(a, b, h, w, transposed, *args, key, val, slot, stamp)
+    return _refine_blocks(a, b, h, w, transposed, *args, val, slot, stamp)
 
 
 @njit(cache=True, nogil=True)
 def _refine_blocks(
-    a, b, h, w, transposed, r0, c0, win, g, org_r, org_c, dr, dc, n_iter, margin, out, key,
-    val, slot, stamp
+    a, b, h, w, transposed, r0, c0, win, g, org_r, org_c, dr, dc, n_iter, margin, out, val,
+    slot, stamp
 ):  # fmt: skip
     """The body of :func:`lk_refine_blocks` (images of shape (h, w), or transposed; the
-    block cache ``key``, ``val``, ``slot`` as :func:`block_cache`, entries of ``stamp``)."""
+    block cache ``val``, ``slot`` as :func:`block_cache`, entries of ``stamp``)."""
     acc = np.zeros(96, np.float32)
     n = r0.shape[0]
     nb = win // g
@@ -962,6 +963,7 @@ def _refine_blocks(
     bf = b.reshape(-1)
     nbr = (h - org_r) // g + 1
     nbc = (w - org_c) // g + 1
+    key = val.reshape(-1).view(np.int64)  # an entry's key in its 8th value (one cache line)
     # windows in the order of the images' memory: for transposed images column by column
     # (along a grid row a block's columns are a frame height apart: ~3x the cache misses);
     # a window's numbers do not depend on the order (a block's sums are the same whenever
@@ -992,7 +994,7 @@ def _refine_blocks(
                     b0 = q * nbr + p if transposed else p * nbc + q
                     # two cache entries per block: the predictor's and the converged offset
                     e = 2 * b0
-                    if kv < 0 or (key[e] != kv and key[e + 1] != kv):
+                    if kv < 0 or (key[8 * e + 7] != kv and key[8 * e + 15] != kv):
                         e += slot[b0]
                         slot[b0] = 1 - slot[b0]
                         rb = org_r + p * g
@@ -1008,8 +1010,8 @@ def _refine_blocks(
                             _block_sums(af, bf, h, w, rb, cb, g, ir, ic, margin, tmp)
                             for t in range(7):
                                 val[e, t] = tmp[t]
-                        key[e] = kv
-                    elif key[e] != kv:
+                        key[8 * e + 7] = kv
+                    elif key[8 * e + 7] != kv:
                         e += 1
                     srr += val[e, 0]
                     src += val[e, 1]
