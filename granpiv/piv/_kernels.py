@@ -978,6 +978,14 @@ def _refine_blocks(
         conv = 0.0
         p0 = (r0[k] - org_r) // g
         q0 = (c0[k] - org_c) // g
+        if transposed and kk + 2 < n:  # ask for the cache entries of the window after next
+            kn = order[kk + 2]
+            pn = (r0[kn] - org_r) // g
+            qn = (c0[kn] - org_c) // g
+            for q in range(qn, qn + nb):
+                for p in range(pn, pn + nb):
+                    prefetch(val, 16 * (q * nbr + p))
+                    prefetch(val, 16 * (q * nbr + p) + 8)
         for _ in range(n_iter):
             ir = int(math.floor(er + 0.5))
             ic = int(math.floor(ec + 0.5))
