@@ -112,3 +112,29 @@ def test_the_vector_sums_see_every_term():
                 _kernels._block_sums(imgs[0].ravel(), imgs[1].ravel(), h, w, r, c, 8, 0, 0, 2, want)
                 np.testing.assert_array_equal(got, want)
                 assert not np.array_equal(got, base), (img, y, x)
+
+
+def test_vector_loads_through_a_data_pointer_read_the_array():
+    """`_simd.data_ptr` (what the block sums are given instead of arrays): eight lanes
+    loaded, stored and indexed through the pointer are the array's values at those
+    places, at any offset."""
+    from numba import njit
+
+    from granpiv.piv._simd import data_ptr, load8, store8
+
+    @njit
+    def copy_both_ways(src, dst_arr, dst_ptr, off):
+        p = data_ptr(src)
+        q = data_ptr(dst_ptr)
+        for i in range(off, src.size - 7, 8):
+            store8(dst_arr, np.uint64(i), load8(src, np.uint64(i)))
+            store8(q, np.uint64(i), load8(p, np.uint64(i)))
+        return p[off + 3], src[off + 3]
+
+    src = np.random.default_rng(0).normal(size=67).astype(np.float32)
+    for off in (0, 3):
+        a, b = np.zeros_like(src), np.zeros_like(src)
+        via_ptr, via_arr = copy_both_ways(src, a, b, off)
+        np.testing.assert_array_equal(a, b)
+        np.testing.assert_array_equal(b[off : off + 64], src[off : off + 64])
+        assert via_ptr == via_arr == src[off + 3]
