@@ -14,7 +14,7 @@ import numpy as np
 from numba import njit
 
 import granpiv._numba  # noqa: F401 - numba's target without scipy.linalg: see there
-from granpiv.piv._simd import load8, prefetch, splat8, store8
+from granpiv.piv._simd import HAS_FMA, data_ptr, fma8, load8, prefetch, splat8, store8
 
 # fastmath without "reassoc" (all kernels here): LLVM may not reorder float sums, so results
 # do not depend on how the arrays happen to be aligned in memory (with reassociation the vectorized
@@ -893,15 +893,17 @@ def lk_refine_blocks_t(at, bt, r0, c0, win, g, org_r, org_c, dr, dc, n_iter, mar
 
 @njit(cache=True, nogil=True)
 def block_cache(h, w, g, org_r, org_c, transposed):
-    """A fresh block cache of :func:`lk_refine_blocks_cached` for (h, w) images (keys -1:
-    nothing cached): two entries a block, each a key (stamp and integer offset in one int64,
-    :func:`_block_key`) and the block's 7 sums (padded to 8), and which entry is replaced
-    next; the blocks laid out as the images' memory, block rows first, or block columns
-    first for transposed images."""
+    """A fresh block cache of :func:`lk_refine_blocks_cached` for (h, w) images: two entries
+    a block, each the block's 7 sums and, as the int64 bits of its 8th value, its key (stamp
+    and integer offset, :func:`_block_key`; -1: nothing cached), so that a look-up reads one
+    cache line; and which entry is replaced next.  The blocks are laid out as the images'
+    memory, block rows first, or block columns first for transposed images."""
     nbr = (h - org_r) // g + 1
     nbc = (w - org_c) // g + 1
     n = nbr * nbc
-    return np.full(2 * n, -1, np.int64), np.zeros((2 * n, 8)), np.zeros(n, np.uint8)
+    val = np.zeros((2 * n, 8))
+    val.reshape(-1).view(np.int64)[7::8] = -1
+    return val, np.zeros(n, np.uint8)
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -928,7 +930,6 @@ def lk_refine_blocks_cached(
     dc,
     n_iter,
     margin,
-    key,
     val,
     slot,
     stamp,
@@ -944,16 +945,16 @@ def lk_refine_blocks_cached(
     else:
         h, w = a.shape
     args = (r0, c0, win, g, org_r, org_c, dr, dc, n_iter, margin, out)
-    return _refine_blocks(a, b, h, w, transposed, *args, key, val, slot, stamp)
+    return _refine_blocks(a, b, h, w, transposed, *args, val, slot, stamp)
 
 
 @njit(cache=True, nogil=True)
 def _refine_blocks(
-    a, b, h, w, transposed, r0, c0, win, g, org_r, org_c, dr, dc, n_iter, margin, out, key,
-    val, slot, stamp
+    a, b, h, w, transposed, r0, c0, win, g, org_r, org_c, dr, dc, n_iter, margin, out, val,
+    slot, stamp
 ):  # fmt: skip
     """The body of :func:`lk_refine_blocks` (images of shape (h, w), or transposed; the
-    block cache ``key``, ``val``, ``slot`` as :func:`block_cache`, entries of ``stamp``)."""
+    block cache ``val``, ``slot`` as :func:`block_cache`, entries of ``stamp``)."""
     acc = np.zeros(96, np.float32)
     n = r0.shape[0]
     nb = win // g
@@ -962,6 +963,7 @@ def _refine_blocks(
     bf = b.reshape(-1)
     nbr = (h - org_r) // g + 1
     nbc = (w - org_c) // g + 1
+    key = val.reshape(-1).view(np.int64)  # an entry's key in its 8th value (one cache line)
     # windows in the order of the images' memory: for transposed images column by column
     # (along a grid row a block's columns are a frame height apart: ~3x the cache misses);
     # a window's numbers do not depend on the order (a block's sums are the same whenever
@@ -976,6 +978,14 @@ def _refine_blocks(
         conv = 0.0
         p0 = (r0[k] - org_r) // g
         q0 = (c0[k] - org_c) // g
+        if transposed and kk + 2 < n:  # ask for the cache entries of the window after next
+            kn = order[kk + 2]
+            pn = (r0[kn] - org_r) // g
+            qn = (c0[kn] - org_c) // g
+            for q in range(qn, qn + nb):
+                for p in range(pn, pn + nb):
+                    prefetch(val, 16 * (q * nbr + p))
+                    prefetch(val, 16 * (q * nbr + p) + 8)
         for _ in range(n_iter):
             ir = int(math.floor(er + 0.5))
             ic = int(math.floor(ec + 0.5))
@@ -992,19 +1002,24 @@ def _refine_blocks(
                     b0 = q * nbr + p if transposed else p * nbc + q
                     # two cache entries per block: the predictor's and the converged offset
                     e = 2 * b0
-                    if kv < 0 or (key[e] != kv and key[e + 1] != kv):
+                    if kv < 0 or (key[8 * e + 7] != kv and key[8 * e + 15] != kv):
                         e += slot[b0]
                         slot[b0] = 1 - slot[b0]
                         rb = org_r + p * g
                         cb = org_c + q * g
                         if transposed:
-                            _block_sums_t(af, bf, h, w, rb, cb, g, ir, ic, margin, tmp, acc)
+                            # (pointers taken here, where the arrays are in use: numba frees an
+                            # array after its last use, and a pointer does not keep it)
+                            ap, bp, accp = data_ptr(af), data_ptr(bf), data_ptr(acc)
+                            sums = _block_sums_p(ap, bp, h, w, rb, cb, g, ir, ic, margin, accp)
+                            for t in range(7):
+                                val[e, t] = sums[t]
                         else:
                             _block_sums(af, bf, h, w, rb, cb, g, ir, ic, margin, tmp)
-                        for t in range(7):
-                            val[e, t] = tmp[t]
-                        key[e] = kv
-                    elif key[e] != kv:
+                            for t in range(7):
+                                val[e, t] = tmp[t]
+                        key[8 * e + 7] = kv
+                    elif key[8 * e + 7] != kv:
                         e += 1
                     srr += val[e, 0]
                     src += val[e, 1]
@@ -1098,12 +1113,20 @@ def _lane_sums8(at, bt, pa, pb, h, ncol, acc, lane0):
         gc = (ac1 + c8 * ac2 + bc1 + c8 * bc2) * k
         gr = (ar1 + c8 * ar2 + br1 + c8 * br2) * k
         it = b0 - a0
-        s0 = s0 + gr * gr
-        s1 = s1 + gr * gc
-        s2 = s2 + gc * gc
-        s3 = s3 + gr * it
-        s4 = s4 + gc * it
-        s5 = s5 + it * it
+        if HAS_FMA:  # the scalar kernels' contracted `s += x * y`, fused explicitly
+            s0 = fma8(gr, gr, s0)
+            s1 = fma8(gr, gc, s1)
+            s2 = fma8(gc, gc, s2)
+            s3 = fma8(gr, it, s3)
+            s4 = fma8(gc, it, s4)
+            s5 = fma8(it, it, s5)
+        else:
+            s0 = s0 + gr * gr
+            s1 = s1 + gr * gc
+            s2 = s2 + gc * gc
+            s3 = s3 + gr * it
+            s4 = s4 + gc * it
+            s5 = s5 + it * it
         am2, am1, a0, ap1 = am1, a0, ap1, ap2
         bm2, bm1, b0, bp1 = bm1, b0, bp1, bp2
     store8(acc, lane0, s0)
@@ -1114,7 +1137,7 @@ def _lane_sums8(at, bt, pa, pb, h, ncol, acc, lane0):
     store8(acc, 80 + lane0, s5)
 
 
-@njit(cache=True, nogil=True, fastmath=_DETERMINISTIC_FASTMATH)
+@njit(cache=True, nogil=True)
 def _block_sums_t(at, bt, h, w, r, c, g, ir, ic, margin, s, acc):
     """:func:`_block_sums` reading the transposed images ``at``, ``bt`` (flat, ``x * h + y``).
 
@@ -1123,7 +1146,18 @@ def _block_sums_t(at, bt, h, w, r, c, g, ir, ic, margin, s, acc):
     of the block is contiguous in the transposed image), and the rows' sums are then added up
     in row order: the same operations in the same order as the row-major kernel (so the same
     numbers), several times faster.  Needs g <= 16; ``acc``: float32 scratch of 96 values.
+    (:func:`_block_sums_p` on the arrays' data.)
     """
+    sums = _block_sums_p(data_ptr(at), data_ptr(bt), h, w, r, c, g, ir, ic, margin, data_ptr(acc))
+    for t in range(7):
+        s[t] = sums[t]
+
+
+@njit(cache=True, nogil=True, fastmath=_DETERMINISTIC_FASTMATH)
+def _block_sums_p(at, bt, h, w, r, c, g, ir, ic, margin, acc):
+    """:func:`_block_sums_t` on the images' and the scratch's data pointers
+    (:func:`granpiv.piv._simd.data_ptr`), returning the seven sums: a call passes no array
+    (an array is 7 words and two atomic reference counts a call, ~1/3 of a block's time)."""
     lr = ir // 2
     lc = ic // 2
     hr = ir - lr
@@ -1173,13 +1207,7 @@ def _block_sums_t(at, bt, h, w, r, c, g, ir, ic, margin, s, acc):
         srt += acc[48 + i]
         sct += acc[64 + i]
         stt += acc[80 + i]
-    s[0] = srr
-    s[1] = src
-    s[2] = scc
-    s[3] = srt
-    s[4] = sct
-    s[5] = max(ihi - ilo, 0) * max(jhi - jlo, 0)
-    s[6] = stt
+    return srr, src, scc, srt, sct, float(max(ihi - ilo, 0) * max(jhi - jlo, 0)), stt
 
 
 @njit(cache=True, nogil=True)
