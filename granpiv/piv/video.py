@@ -291,13 +291,18 @@ class _Lender:
             self.idle -= 1
             if self.pool is None:
                 self.pool = ThreadPoolExecutor(self.workers - 1, thread_name_prefix="granpiv-prep")
+
+        def lent():
+            try:
+                return fn(*args)
+            finally:  # (before the future is done: its waiter finds the core idle again)
+                self.running(-1)
+
         try:
-            fut = self.pool.submit(fn, *args)
+            return self.pool.submit(lent)
         except BaseException:
             self.running(-1)
             raise
-        fut.add_done_callback(lambda _: self.running(-1))
-        return fut
 
     def close(self) -> None:
         if self.pool is not None:
