@@ -300,6 +300,9 @@ class _Lender:
 
         try:
             return self.pool.submit(lent)
+        except RuntimeError:  # the pool takes no more work (the interpreter is ending)
+            self.running(-1)
+            return None  # (the chunk prepares the frame itself)
         except BaseException:
             self.running(-1)
             raise

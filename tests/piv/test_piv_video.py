@@ -241,3 +241,17 @@ def test_a_frame_that_fails_on_an_idle_core_fails_the_stream_as_on_one_thread(vi
     assert any(lent)
     names = [t.name for t in threading.enumerate()]
     assert not [n for n in names if n.startswith(("granpiv-piv", "granpiv-prep"))]
+
+
+def test_a_lender_whose_pool_takes_no_more_work_lends_nothing():
+    """After its pool has shut down (as at the interpreter's end) a lender returns None, so
+    the chunk prepares the frame itself, and the core is counted idle again."""
+    from granpiv.piv.video import _Lender
+
+    lend = _Lender(2)
+    lend.running(1)  # one chunk running: one core idle
+    assert lend(lambda: 7).result() == 7
+    assert lend.idle == 1
+    lend.close()
+    assert lend(lambda: 7) is None
+    assert lend.idle == 1
