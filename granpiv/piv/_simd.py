@@ -27,19 +27,24 @@ import granpiv._numba  # noqa: F401 - numba's target without scipy.linalg: see t
 _LANES = 8
 
 
-def _host_has_fma() -> bool:
-    """Whether the processor fuses multiply-adds (then the scalar kernels' contracted
-    ``s + a * b`` is one fused operation, and :func:`fma8` computes the same numbers)."""
+def _target_has_fma() -> bool:
+    """Whether numba compiles for a processor that fuses multiply-adds (then the scalar
+    kernels' contracted ``s + a * b`` is one fused operation, and :func:`fma8` computes the
+    same numbers): the features numba's CPU target uses, ``NUMBA_CPU_FEATURES`` (``""`` for
+    ``NUMBA_CPU_NAME=generic``) when set, else the host's."""
     from llvmlite import binding
+    from numba.core import config
 
+    if config.CPU_FEATURES is not None:
+        return "+fma" in config.CPU_FEATURES.split(",")
     try:
         return bool(binding.get_host_cpu_features().get("fma", False))
     except RuntimeError:  # pragma: no cover (features unknown: take the scalar way)
         return False
 
 
-#: whether :func:`fma8` gives the scalar kernels' numbers on this processor
-HAS_FMA = _host_has_fma()
+#: whether :func:`fma8` gives the scalar kernels' numbers on the processor numba compiles for
+HAS_FMA = _target_has_fma()
 _VEC = ir.VectorType(ir.FloatType(), _LANES)
 
 

@@ -138,3 +138,22 @@ def test_vector_loads_through_a_data_pointer_read_the_array():
         np.testing.assert_array_equal(a, b)
         np.testing.assert_array_equal(b[off : off + 64], src[off : off + 64])
         assert via_ptr == via_arr == src[off + 3]
+
+
+@pytest.mark.parametrize(
+    ("env", "want"),
+    [({"NUMBA_CPU_NAME": "generic"}, False), ({"NUMBA_CPU_FEATURES": "+sse2,+fma"}, True)],
+)
+def test_the_vector_kernels_fuse_as_the_target_numba_compiles_for(env, want):
+    """`_simd.HAS_FMA` follows numba's target, not the host: under NUMBA_CPU_NAME=generic
+    the scalar sums are not contracted, so the vector sums must not fuse either."""
+    import os
+    import subprocess
+    import sys
+
+    code = "from granpiv.piv import _simd; print(_simd.HAS_FMA)"
+    out = subprocess.run(
+        [sys.executable, "-c", code], env={**os.environ, **env}, capture_output=True, text=True
+    )
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == str(want)
