@@ -276,8 +276,8 @@ class _Lender:
         self.lock = threading.Lock()
         self.pool = None
 
-    def running(self, n: int) -> None:
-        """``n`` more (or fewer) chunks are running."""
+    def busy(self, n: int) -> None:
+        """``n`` more cores are busy (a chunk started, or lent work; negative: ended)."""
         with self.lock:
             self.idle -= n
 
@@ -296,15 +296,15 @@ class _Lender:
             try:
                 return fn(*args)
             finally:  # (before the future is done: its waiter finds the core idle again)
-                self.running(-1)
+                self.busy(-1)
 
         try:
             return self.pool.submit(lent)
         except RuntimeError:  # the pool takes no more work (the interpreter is ending)
-            self.running(-1)
+            self.busy(-1)
             return None  # (the chunk prepares the frame itself)
         except BaseException:
-            self.running(-1)
+            self.busy(-1)
             raise
 
     def close(self) -> None:
@@ -336,11 +336,11 @@ class _Frames:
 
     def process(self, a: int, b: int, plan: _Plan, done=None) -> list[VelocityField]:
         """:func:`_process_chunk` of pairs ``a .. b - 1`` on this thread's reader."""
-        self.lend.running(1)
+        self.lend.busy(1)
         try:
             return self._process(a, b, plan, done)
         finally:
-            self.lend.running(-1)
+            self.lend.busy(-1)
 
     def _process(self, a: int, b: int, plan: _Plan, done) -> list[VelocityField]:
         src = self.source
@@ -647,6 +647,8 @@ def piv_video(source, config: dict | None = None, *, roi_mask=None) -> PIVRun:
 
 def _piv_run(source, cfg, roi_mask, times) -> PIVRun:
     """The stream's fields written into the run's arrays as they come (no lists to stack)."""
+    from granpiv.io.results import PIV_DATASETS  # the per-window fields and their dtypes
+
     plan = _plan(source, cfg, roi_mask, times)
     m = sum(b - a for a, b in plan.bounds)
     frame, time, dts = np.empty(m, np.int64), np.empty(m), np.empty(m)
@@ -655,15 +657,10 @@ def _piv_run(source, cfg, roi_mask, times) -> PIVRun:
     for k, (i, t, dt, f) in enumerate(_stream(source, plan)):
         if not out:
             x, y = f.x, f.y
-            out = {n: np.empty((m, *f.shape), np.float32) for n in _RUN_FIELDS}
-            out["valid"] = np.empty((m, *f.shape), bool)
+            out = {n: np.empty((m, *f.shape), dtype) for n, (dtype, _) in PIV_DATASETS.items()}
         frame[k], time[k], dts[k] = i, t, dt
         np.divide(f.u, dt, out=out["u"][k], casting="same_kind")  # (f.u / dt) in float32
         np.divide(f.v, dt, out=out["v"][k], casting="same_kind")
         for n in ("mass", "weight", "peak_ratio", "valid"):
             out[n][k] = getattr(f, n)
     return PIVRun(x=x, y=y, frame=frame, time=time, dt=dts, level=plan.binarization.level, **out)
-
-
-#: the per-window fields of a :class:`PIVRun`, (m, ny, nx) each (``valid`` bool, else float32)
-_RUN_FIELDS = ("u", "v", "mass", "weight", "valid", "peak_ratio")

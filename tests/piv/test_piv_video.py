@@ -214,9 +214,10 @@ def test_idle_cores_prepare_the_next_frames_with_the_same_fields(video, monkeypa
     one = piv_video(video, {"pipeline": {"jobs": 1, "chunk_pairs": chunk}})
     lent = _lent(monkeypatch)
     two = piv_video(video, {"pipeline": {"jobs": 2, "chunk_pairs": chunk}})
-    # one chunk on 2 threads: every next frame on the idle core; two chunks: those of the
-    # longer one after the shorter has ended, if it ends first (timing)
-    assert sum(lent) == 8 if chunk == 9 else len(lent) == 5 + 2
+    if chunk == 9:  # one chunk on 2 threads: every next frame on the idle core
+        assert sum(lent) == 8
+    else:  # 6 + 3 pairs: each asks for its next frames; lent once the other chunk has ended
+        assert len(lent) == 5 + 2
     for name in fields:
         np.testing.assert_array_equal(getattr(one, name), getattr(two, name), err_msg=name)
     assert not [t for t in threading.enumerate() if t.name.startswith("granpiv-prep")]
@@ -249,7 +250,7 @@ def test_a_lender_whose_pool_takes_no_more_work_lends_nothing():
     from granpiv.piv.video import _Lender
 
     lend = _Lender(2)
-    lend.running(1)  # one chunk running: one core idle
+    lend.busy(1)  # one chunk running: one core idle
     assert lend(lambda: 7).result() == 7
     assert lend.idle == 1
     lend.close()
